@@ -1,0 +1,315 @@
+"""The pinhole camera with OpenCV's distortion model."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["Camera"]
+
+
+def _frozen(a, shape, name, dtype=float):
+    arr = np.array(a, dtype=dtype, copy=True)
+    if arr.shape != shape:
+        raise ValueError(f"Camera {name} must have shape {shape}, got {arr.shape}.")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"Camera {name} contains NaN or inf: {arr.tolist()}.")
+    arr.setflags(write=False)
+    return arr
+
+
+class Camera:
+    """A calibrated camera in OpenCV's convention.
+
+    A world point ``X`` (mm) maps to camera coordinates ``x_cam = R @ X + t``, is divided by its
+    depth, distorted with ``dist = (k1, k2, p1, p2, k3)`` and mapped to pixels by ``K``.
+    Cameras are immutable: their arrays are read-only copies.
+
+    Parameters
+    ----------
+    name : str
+        Camera name, as in the detections (``"bottom"``, ``"side1"``).
+    K : array-like of shape (3, 3)
+        Intrinsic matrix ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]``.
+    dist : array-like of shape (5,) or None
+        Distortion ``(k1, k2, p1, p2, k3)``; fewer coefficients are padded with zeros.
+    R : array-like of shape (3, 3) or (3,)
+        World-to-camera rotation matrix, or a Rodrigues vector.
+    t : array-like of shape (3,)
+        World-to-camera translation in mm.
+    size : tuple of int (width, height), default=None
+        Image size in px.
+
+    Attributes
+    ----------
+    center : ndarray of shape (3,)
+        The camera's optical centre in world coordinates, ``-R.T @ t``.
+    rvec : ndarray of shape (3,)
+        Rodrigues vector of ``R``.
+    P : ndarray of shape (3, 4)
+        Projection matrix ``K @ [R | t]`` (no distortion).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.cameras import Camera
+    >>> cam = Camera("front", K=[[1000, 0, 320], [0, 1000, 240], [0, 0, 1]], dist=None,
+    ...              R=np.eye(3), t=[0, 0, 500])
+    >>> cam.project([[0.0, 0.0, 0.0], [50.0, 0.0, 0.0]])
+    array([[320., 240.],
+           [420., 240.]])
+    """
+
+    __slots__ = ("name", "K", "dist", "R", "t", "size")
+
+    def __init__(self, name, K, dist, R, t, size=None):
+        R = np.asarray(R, dtype=float)
+        if R.shape == (3,) or R.shape == (3, 1):
+            R = cv2.Rodrigues(R.reshape(3, 1))[0]
+        R = _frozen(R, (3, 3), "R")
+        if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+            raise ValueError(f"Camera R must be a rotation matrix (orthonormal, det +1), got {R}.")
+        dist = np.zeros(5) if dist is None else np.ravel(np.asarray(dist, dtype=float))
+        if dist.size > 5:
+            if np.any(dist[5:] != 0):
+                raise ValueError(
+                    "Only OpenCV's 5-coefficient model (k1, k2, p1, p2, k3) is supported; got "
+                    f"{dist.size} coefficients with non-zero entries beyond the fifth."
+                )
+            dist = dist[:5]
+        dist = np.pad(dist, (0, 5 - dist.size))
+        K = _frozen(K, (3, 3), "K")
+        if K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1 or K[1, 0] != 0:
+            raise ValueError(f"Camera K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {K}.")
+        object.__setattr__(self, "name", str(name))
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "dist", _frozen(dist, (5,), "dist"))
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "t", _frozen(np.ravel(t), (3,), "t"))
+        object.__setattr__(self, "size", None if size is None else tuple(int(s) for s in size))
+
+    def __setattr__(self, key, value):
+        raise AttributeError("Camera is immutable; use Camera.replace(...) for a changed copy.")
+
+    def __repr__(self):
+        f = self.K[0, 0], self.K[1, 1]
+        c = np.round(self.center, 1).tolist()
+        return f"Camera(name={self.name!r}, f=({f[0]:.1f}, {f[1]:.1f}), center={c}, size={self.size})"
+
+    def __eq__(self, other):
+        if not isinstance(other, Camera):
+            return NotImplemented
+        return (
+            self.name == other.name
+            and self.size == other.size
+            and all(np.array_equal(getattr(self, a), getattr(other, a)) for a in "K dist R t".split())
+        )
+
+    def __hash__(self):
+        return hash((self.name, self.K.tobytes(), self.R.tobytes(), self.t.tobytes()))
+
+    def __reduce__(self):
+        return (Camera, (self.name, self.K, self.dist, self.R, self.t, self.size))
+
+    def replace(self, **changes):
+        """Return a copy with some of ``name, K, dist, R, t, size`` replaced."""
+        kw = {a: getattr(self, a) for a in self.__slots__}
+        unknown = set(changes) - set(kw)
+        if unknown:
+            raise TypeError(f"Unknown Camera field(s) {sorted(unknown)}; use {list(kw)}.")
+        kw.update(changes)
+        return Camera(**kw)
+
+    @property
+    def center(self):
+        """Optical centre in world coordinates, shape (3,)."""
+        return -self.R.T @ self.t
+
+    @property
+    def rvec(self):
+        """Rodrigues vector of ``R``, shape (3,)."""
+        return cv2.Rodrigues(np.asarray(self.R))[0].ravel()
+
+    @property
+    def P(self):
+        """Projection matrix ``K @ [R | t]``, shape (3, 4)."""
+        return self.K @ np.hstack([self.R, self.t[:, None]])
+
+    @property
+    def has_distortion(self):
+        """Whether any distortion coefficient is non-zero."""
+        return bool(np.any(self.dist != 0))
+
+    @classmethod
+    def from_projection_matrix(cls, name, P, size=None):
+        """Build a distortion-free camera from a projection matrix ``P = K [R | t]``.
+
+        Parameters
+        ----------
+        name : str
+            Camera name.
+        P : array-like of shape (3, 4)
+            Projection matrix, any scale.
+        size : tuple of int, default=None
+            Image size (width, height).
+
+        Returns
+        -------
+        camera : Camera
+        """
+        P = np.asarray(P, dtype=float)
+        if P.shape != (3, 4) or not np.isfinite(P).all():
+            raise ValueError(f"P must be a finite (3, 4) projection matrix, got shape {P.shape}.")
+        M = P[:, :3]
+        if abs(np.linalg.det(M)) < 1e-12 * np.abs(M).max() ** 3:
+            raise ValueError("P's left 3x3 block is singular: not a finite camera.")
+        # Scale so that the last row of K is (0, 0, 1) and det(R) = +1 (RQ decomposition).
+        K, R = _rq(M)
+        signs = np.diag(np.sign(np.diag(K)))
+        K, R = K @ signs, signs @ R
+        scale = K[2, 2]
+        t = np.linalg.solve(K, P[:, 3])
+        if np.linalg.det(R) < 0:
+            R, t = -R, -t
+        return cls(name, K / scale, None, R, t / 1.0, size=size)
+
+    def to_camera_frame(self, points):
+        """World points ``(..., 3)`` in camera coordinates ``R @ X + t``."""
+        points = _check_points(points, 3)
+        return points @ self.R.T + self.t
+
+    def project(self, points):
+        """Project world points to pixels with distortion.
+
+        Parameters
+        ----------
+        points : array-like of shape (..., 3)
+            World points in mm; NaN rows project to NaN.
+
+        Returns
+        -------
+        pixels : ndarray of shape (..., 2)
+            Pixel coordinates, identical to ``cv2.projectPoints``.
+        """
+        xc = self.to_camera_frame(points)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xn = xc[..., :2] / xc[..., 2:3]
+        return self._distort_normalized(xn)
+
+    def _distort_normalized(self, xn):
+        k1, k2, p1, p2, k3 = self.dist
+        x, y = xn[..., 0], xn[..., 1]
+        r2 = x * x + y * y
+        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        K = self.K
+        u = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
+        v = K[1, 1] * yd + K[1, 2]
+        return np.stack([u, v], axis=-1)
+
+    def normalize(self, pixels):
+        """Undistorted normalized image coordinates ``(x / z, y / z)`` of pixels.
+
+        Parameters
+        ----------
+        pixels : array-like of shape (..., 2)
+            Distorted pixel coordinates; NaN stays NaN.
+
+        Returns
+        -------
+        xn : ndarray of shape (..., 2)
+        """
+        pixels = _check_points(pixels, 2)
+        K = self.K
+        yd = (pixels[..., 1] - K[1, 2]) / K[1, 1]
+        xd = (pixels[..., 0] - K[0, 2] - K[0, 1] * yd) / K[0, 0]
+        if not self.has_distortion:
+            return np.stack([xd, yd], axis=-1)
+        # Newton's method on the distortion polynomial, all points at once.
+        k1, k2, p1, p2, k3 = self.dist
+        x, y = xd.copy(), yd.copy()
+        for _ in range(20):
+            r2 = x * x + y * y
+            radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
+            fx = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x) - xd
+            fy = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y - yd
+            a = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
+            b = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
+            c = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
+            d = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
+            det = a * d - b * c
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dx = (d * fx - b * fy) / det
+                dy = (a * fy - c * fx) / det
+            x, y = x - dx, y - dy
+            if not (np.nanmax(np.abs(dx), initial=0) > 1e-14 or np.nanmax(np.abs(dy), initial=0) > 1e-14):
+                break
+        return np.stack([x, y], axis=-1)
+
+    def undistort(self, pixels):
+        """Remove lens distortion: the pixels an ideal pinhole camera with ``K`` would see.
+
+        Parameters
+        ----------
+        pixels : array-like of shape (..., 2)
+            Distorted pixel coordinates.
+
+        Returns
+        -------
+        pixels : ndarray of shape (..., 2)
+        """
+        xn = self.normalize(pixels)
+        K = self.K
+        u = K[0, 0] * xn[..., 0] + K[0, 1] * xn[..., 1] + K[0, 2]
+        v = K[1, 1] * xn[..., 1] + K[1, 2]
+        return np.stack([u, v], axis=-1)
+
+    def rays(self, pixels):
+        """Unit viewing directions in world coordinates through the given pixels.
+
+        Parameters
+        ----------
+        pixels : array-like of shape (..., 2)
+
+        Returns
+        -------
+        directions : ndarray of shape (..., 3)
+            A point on the ray is ``center + s * direction`` for ``s > 0``.
+        """
+        xn = self.normalize(pixels)
+        d = np.concatenate([xn, np.ones(xn.shape[:-1] + (1,))], axis=-1) @ self.R
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def to_dict(self):
+        """The camera as plain Python types (for JSON or TOML)."""
+        return {
+            "name": self.name,
+            "K": self.K.tolist(),
+            "dist": self.dist.tolist(),
+            "R": self.R.tolist(),
+            "t": self.t.tolist(),
+            "size": None if self.size is None else list(self.size),
+        }
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict`."""
+        return cls(d["name"], d["K"], d.get("dist"), d["R"], d["t"], size=d.get("size"))
+
+
+def _rq(M):
+    # RQ decomposition through QR of the flipped transpose.
+    flip = np.flipud(np.eye(3))
+    Q, R = np.linalg.qr((flip @ M).T)
+    K = flip @ R.T @ flip
+    Rot = flip @ Q.T
+    return K, Rot
+
+
+def _check_points(points, n):
+    points = np.asarray(points, dtype=float)
+    if points.ndim == 0 or points.shape[-1] != n:
+        raise ValueError(f"Expected points of shape (..., {n}), got shape {points.shape}.")
+    return points

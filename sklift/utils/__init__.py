@@ -1,0 +1,35 @@
+"""Array conventions, validation helpers and estimator discovery."""
+
+from sklift.utils._discovery import all_estimators
+from sklift.utils._validation import (
+    COORDS_2D,
+    COORDS_3D,
+    DETECTION_COORDS,
+    check_groups,
+    check_keypoint_indices,
+    check_multiview,
+    check_n_dims,
+    make_feature_names,
+    multiview_to_frame,
+    parse_feature_names,
+    sequence_bounds,
+    to_flat,
+    to_pose_array,
+)
+
+__all__ = [
+    "COORDS_2D",
+    "COORDS_3D",
+    "DETECTION_COORDS",
+    "all_estimators",
+    "check_groups",
+    "check_keypoint_indices",
+    "check_multiview",
+    "check_n_dims",
+    "make_feature_names",
+    "multiview_to_frame",
+    "parse_feature_names",
+    "sequence_bounds",
+    "to_flat",
+    "to_pose_array",
+]

@@ -1,0 +1,53 @@
+"""Discovery of sklift's public estimators."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import pkgutil
+
+from sklearn.base import BaseEstimator
+
+__all__ = ["all_estimators"]
+
+_SKIP = {"sklift.cli", "sklift.plotting"}
+
+
+def all_estimators():
+    """List every public estimator of sklift.
+
+    Walks every public subpackage of sklift and collects the classes that subclass
+    :class:`sklearn.base.BaseEstimator` and are exported in a subpackage's ``__all__``.
+
+    Returns
+    -------
+    estimators : list of (str, type)
+        ``(name, class)`` pairs sorted by name.
+
+    Examples
+    --------
+    >>> from sklift.utils import all_estimators
+    >>> names = [name for name, _ in all_estimators()]
+    >>> isinstance(names, list)
+    True
+    """
+    import sklift
+
+    found = {}
+    for info in pkgutil.walk_packages(sklift.__path__, prefix="sklift."):
+        name = info.name
+        if any(part.startswith("_") for part in name.split(".")[1:]) or name in _SKIP:
+            continue
+        if name.startswith("sklift.tests"):
+            continue
+        module = importlib.import_module(name)
+        for public in getattr(module, "__all__", []):
+            obj = getattr(module, public, None)
+            if (
+                inspect.isclass(obj)
+                and issubclass(obj, BaseEstimator)
+                and not inspect.isabstract(obj)
+                and obj.__module__.startswith("sklift.")
+            ):
+                found[public] = obj
+    return sorted(found.items())

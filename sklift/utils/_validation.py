@@ -1,0 +1,468 @@
+"""The array conventions of sklift, written once.
+
+Public estimators take and return 2D arrays whose rows are frames in time order and whose columns
+are keypoint-major (``[nose_x, nose_y, nose_z, ear_left_x, ...]``).  Internally a pose array is
+``(n_frames, n_keypoints, n_dims)``; :func:`to_pose_array` and :func:`to_flat` are the only places
+that reshape between the two.  Multi-view detections are a DataFrame with a column MultiIndex
+``(camera, keypoint, coord)`` (coord in ``x, y, likelihood``) or a numpy array
+``(n_frames, n_cameras, n_keypoints, 3)``.
+"""
+
+from __future__ import annotations
+
+import numbers
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "COORDS_2D",
+    "COORDS_3D",
+    "DETECTION_COORDS",
+    "check_groups",
+    "check_keypoint_indices",
+    "check_multiview",
+    "check_n_dims",
+    "make_feature_names",
+    "multiview_to_frame",
+    "parse_feature_names",
+    "sequence_bounds",
+    "to_flat",
+    "to_pose_array",
+]
+
+COORDS_3D = ("x", "y", "z")
+COORDS_2D = ("x", "y")
+DETECTION_COORDS = ("x", "y", "likelihood")
+
+
+def check_n_dims(n_dims):
+    """Check that ``n_dims`` is a positive integer and return it as ``int``."""
+    if isinstance(n_dims, bool) or not isinstance(n_dims, numbers.Integral) or n_dims < 1:
+        raise ValueError(f"n_dims must be a positive integer, got {n_dims!r}.")
+    return int(n_dims)
+
+
+def to_pose_array(X, n_dims, *, copy=False):
+    """Reshape flat poses ``(n_frames, n_keypoints * n_dims)`` to ``(n_frames, n_keypoints, n_dims)``.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_frames, n_keypoints * n_dims) or (n_frames, n_keypoints, n_dims)
+        Poses, keypoint-major columns (``[k0_x, k0_y, k0_z, k1_x, ...]``).  A 3D array is
+        accepted when its last axis has ``n_dims`` entries and is returned as it is.
+    n_dims : int
+        Coordinates per keypoint (2 for image points, 3 for 3D poses, 1 for depth only).
+    copy : bool, default=False
+        Return a copy even when no reshape is needed.
+
+    Returns
+    -------
+    poses : ndarray of shape (n_frames, n_keypoints, n_dims)
+        A view of ``X`` where possible.
+
+    Raises
+    ------
+    ValueError
+        If the array is not 2D or 3D, or the number of columns is not a multiple of ``n_dims``.
+
+    See Also
+    --------
+    to_flat : The inverse reshape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.utils import to_pose_array
+    >>> to_pose_array(np.arange(12.0).reshape(2, 6), n_dims=3).shape
+    (2, 2, 3)
+    """
+    n_dims = check_n_dims(n_dims)
+    X = np.asarray(X)
+    if X.ndim == 3:
+        if X.shape[2] != n_dims:
+            raise ValueError(
+                f"Expected poses of shape (n_frames, n_keypoints, {n_dims}), got an array of "
+                f"shape {X.shape}: its last axis has {X.shape[2]} coordinates, not {n_dims}."
+            )
+        return X.copy() if copy else X
+    if X.ndim != 2:
+        raise ValueError(
+            f"Expected flat poses of shape (n_frames, n_keypoints * {n_dims}), got an array with "
+            f"{X.ndim} dimension(s) of shape {X.shape}. Reshape a single frame with "
+            "X.reshape(1, -1)."
+        )
+    n_frames, n_columns = X.shape
+    if n_columns == 0 or n_columns % n_dims:
+        raise ValueError(
+            f"Expected n_keypoints * {n_dims} columns (keypoint-major: k0_x, k0_y, ...), got "
+            f"{n_columns} column(s), which is not a positive multiple of {n_dims}."
+        )
+    out = X.reshape(n_frames, n_columns // n_dims, n_dims)
+    return out.copy() if copy else out
+
+
+def to_flat(poses):
+    """Reshape ``(n_frames, n_keypoints, n_dims)`` poses to flat ``(n_frames, n_keypoints * n_dims)``.
+
+    Parameters
+    ----------
+    poses : array-like of shape (n_frames, n_keypoints, n_dims)
+        Poses.
+
+    Returns
+    -------
+    X : ndarray of shape (n_frames, n_keypoints * n_dims)
+        Keypoint-major columns.
+
+    See Also
+    --------
+    to_pose_array : The inverse reshape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.utils import to_flat
+    >>> to_flat(np.zeros((4, 8, 3))).shape
+    (4, 24)
+    """
+    poses = np.asarray(poses)
+    if poses.ndim != 3:
+        raise ValueError(
+            "Expected poses of shape (n_frames, n_keypoints, n_dims), got an array of shape "
+            f"{poses.shape}."
+        )
+    return poses.reshape(poses.shape[0], -1)
+
+
+def make_feature_names(keypoints, coords=COORDS_3D):
+    """Feature names ``f"{keypoint}_{coord}"`` in keypoint-major order.
+
+    Parameters
+    ----------
+    keypoints : sequence of str
+        Keypoint names.
+    coords : sequence of str, default=("x", "y", "z")
+        Coordinate names.
+
+    Returns
+    -------
+    names : ndarray of str of shape (n_keypoints * n_coords,)
+
+    Examples
+    --------
+    >>> from sklift.utils import make_feature_names
+    >>> make_feature_names(["nose", "tailbase"], ["x", "y"]).tolist()
+    ['nose_x', 'nose_y', 'tailbase_x', 'tailbase_y']
+    """
+    keypoints = [str(k) for k in keypoints]
+    coords = [str(c) for c in coords]
+    return np.asarray([f"{k}_{c}" for k in keypoints for c in coords], dtype=object)
+
+
+def parse_feature_names(names, n_dims=None):
+    """Split keypoint-major feature names ``f"{keypoint}_{coord}"`` into keypoints and coords.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Feature names such as ``["nose_x", "nose_y", "tailbase_x", "tailbase_y"]``.
+    n_dims : int, default=None
+        Coordinates per keypoint. If None, it is inferred as the length of the run of names
+        that share the first keypoint.
+
+    Returns
+    -------
+    keypoints : list of str
+        Keypoint names in order.
+    coords : list of str
+        The coordinate names, the same for every keypoint.
+
+    Raises
+    ------
+    ValueError
+        If the names are not ``keypoint_coord`` or not keypoint-major with one set of coords.
+
+    Examples
+    --------
+    >>> from sklift.utils import parse_feature_names
+    >>> parse_feature_names(["nose_x", "nose_y", "ear_left_x", "ear_left_y"])
+    (['nose', 'ear_left'], ['x', 'y'])
+    """
+    names = [str(n) for n in names]
+    bad = [n for n in names if "_" not in n]
+    if bad:
+        raise ValueError(
+            f"Expected feature names 'keypoint_coord' such as 'nose_x'; got {bad[:5]} without '_'."
+        )
+    split = [n.rsplit("_", 1) for n in names]
+    if n_dims is None:
+        first = split[0][0]
+        n_dims = 1
+        while n_dims < len(split) and split[n_dims][0] == first:
+            n_dims += 1
+    n_dims = check_n_dims(n_dims)
+    if len(names) % n_dims:
+        raise ValueError(f"{len(names)} feature names are not a multiple of n_dims={n_dims}.")
+    keypoints = [split[i][0] for i in range(0, len(split), n_dims)]
+    coords = [c for _, c in split[:n_dims]]
+    expected = make_feature_names(keypoints, coords).tolist()
+    if expected != names:
+        raise ValueError(
+            "Expected keypoint-major feature names with the same coordinates for every keypoint "
+            f"(e.g. {expected[: 2 * n_dims]}), got {names[: 2 * n_dims]}..."
+        )
+    return keypoints, coords
+
+
+def check_keypoint_indices(requested, keypoints, *, what="keypoint"):
+    """Indices of ``requested`` names in ``keypoints``, with a clear error for unknown names.
+
+    Parameters
+    ----------
+    requested : str or sequence of str
+        Names to look up.
+    keypoints : sequence of str
+        Available names.
+    what : str, default="keypoint"
+        What the names are, for the error message.
+
+    Returns
+    -------
+    indices : int or ndarray of int
+        An int when ``requested`` is a single name.
+
+    Examples
+    --------
+    >>> from sklift.utils import check_keypoint_indices
+    >>> check_keypoint_indices("tailbase", ["nose", "tailbase"])
+    1
+    """
+    keypoints = [str(k) for k in keypoints]
+    lookup = {k: i for i, k in enumerate(keypoints)}
+    single = isinstance(requested, str)
+    names = [requested] if single else [str(r) for r in requested]
+    unknown = [n for n in names if n not in lookup]
+    if unknown:
+        raise ValueError(f"Unknown {what}(s) {unknown}; expected one of {keypoints}.")
+    idx = np.asarray([lookup[n] for n in names], dtype=int)
+    return int(idx[0]) if single else idx
+
+
+def check_groups(groups, n_samples):
+    """Validate per-row sequence ids and return them as an array.
+
+    Parameters
+    ----------
+    groups : array-like of shape (n_samples,) or None
+        A sequence id per row; contiguous rows with one id form one sequence.
+        None means all rows are one sequence.
+    n_samples : int
+        Number of rows of ``X``.
+
+    Returns
+    -------
+    groups : ndarray of shape (n_samples,)
+    """
+    if groups is None:
+        return np.zeros(n_samples, dtype=int)
+    groups = np.asarray(groups)
+    if groups.ndim != 1 or groups.shape[0] != n_samples:
+        raise ValueError(
+            f"groups must hold one sequence id per row: expected shape ({n_samples},), got "
+            f"{groups.shape}."
+        )
+    if groups.dtype.kind == "f" and np.isnan(groups).any():
+        raise ValueError("groups contains NaN; every row needs a sequence id.")
+    return groups
+
+
+def sequence_bounds(groups, n_samples=None):
+    """Start and stop rows of each sequence: contiguous runs of equal ``groups``.
+
+    Parameters
+    ----------
+    groups : array-like of shape (n_samples,) or None
+        Sequence ids. None means one sequence of ``n_samples`` rows.
+    n_samples : int, default=None
+        Required when ``groups`` is None.
+
+    Returns
+    -------
+    starts, stops : ndarray of int of shape (n_sequences,)
+        Sequence ``i`` is rows ``starts[i]:stops[i]``.
+
+    Examples
+    --------
+    >>> from sklift.utils import sequence_bounds
+    >>> sequence_bounds([0, 0, 1, 1, 1, 0])
+    (array([0, 2, 5]), array([2, 5, 6]))
+    """
+    if groups is None:
+        if n_samples is None:
+            raise ValueError("n_samples is required when groups is None.")
+        return np.array([0]), np.array([int(n_samples)])
+    groups = np.asarray(groups)
+    n = groups.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+    change = np.flatnonzero(groups[1:] != groups[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    stops = np.concatenate([change, [n]])
+    return starts, stops
+
+
+def _detection_error(msg):
+    return ValueError(
+        "Expected multi-view detections as a DataFrame with column MultiIndex "
+        "(camera, keypoint, coord), coord in ('x', 'y', 'likelihood'), or an array of shape "
+        f"(n_frames, n_cameras, n_keypoints, 3); {msg}"
+    )
+
+
+def check_multiview(detections, *, cameras=None, keypoints=None, require_likelihood=True):
+    """Validate multi-view detections and return them as one array.
+
+    Parameters
+    ----------
+    detections : DataFrame or array-like of shape (n_frames, n_cameras, n_keypoints, 3)
+        DataFrame columns are a MultiIndex ``(camera, keypoint, coord)``; coords ``x, y`` and,
+        optionally, ``likelihood``.  A missing ``likelihood`` is taken as 1 where x and y
+        are finite (unless ``require_likelihood``).
+    cameras : sequence of str, default=None
+        Camera names for an array input (default ``cam0, cam1, ...``), or the cameras to select
+        (in this order) from a DataFrame.
+    keypoints : sequence of str, default=None
+        Keypoint names for an array input (default ``kp0, ...``), or the keypoints to select
+        from a DataFrame.
+    require_likelihood : bool, default=True
+        Whether a DataFrame must have a ``likelihood`` coord.
+
+    Returns
+    -------
+    values : ndarray of shape (n_frames, n_cameras, n_keypoints, 3), float64
+        x, y in px and likelihood; a new array, never a view of the input.
+    cameras : list of str
+    keypoints : list of str
+    """
+    if isinstance(detections, pd.DataFrame):
+        cols = detections.columns
+        if not isinstance(cols, pd.MultiIndex) or cols.nlevels != 3:
+            raise _detection_error(
+                f"got a DataFrame with {cols.nlevels} column level(s) {list(cols.names)}. "
+                "Use sklift.io.read_dlc with a dict {camera: path} to build one."
+            )
+        cols = cols.remove_unused_levels()
+        cams_in = list(dict.fromkeys(cols.get_level_values(0)))
+        kps_in = list(dict.fromkeys(cols.get_level_values(1)))
+        coords_in = set(cols.get_level_values(2))
+        if not {"x", "y"} <= coords_in:
+            raise _detection_error(f"got coords {sorted(coords_in)}.")
+        if require_likelihood and "likelihood" not in coords_in:
+            raise _detection_error(
+                f"got coords {sorted(coords_in)} without 'likelihood'; DeepLabCut files have one."
+            )
+        cams = cams_in if cameras is None else [str(c) for c in cameras]
+        kps = kps_in if keypoints is None else [str(k) for k in keypoints]
+        missing_c = [c for c in cams if c not in cams_in]
+        if missing_c:
+            raise ValueError(
+                f"Camera(s) {missing_c} are not in the detections, which have cameras {cams_in}."
+            )
+        missing_k = [k for k in kps if k not in kps_in]
+        if missing_k:
+            raise ValueError(
+                f"Keypoint(s) {missing_k} are not in the detections, which have keypoints {kps_in}."
+            )
+        present = set(cols)
+        absent = [
+            (c, k) for c in cams for k in kps if (c, k, "x") not in present or (c, k, "y") not in present
+        ]
+        if absent:
+            raise ValueError(
+                f"Every camera must have every keypoint; missing (camera, keypoint) pairs: "
+                f"{absent[:5]}{' ...' if len(absent) > 5 else ''}."
+            )
+        frame = detections.apply(pd.to_numeric, errors="coerce")
+        n_frames = len(frame)
+        values = np.empty((n_frames, len(cams), len(kps), 3))
+        for ci, c in enumerate(cams):
+            sub = frame[c]
+            values[:, ci, :, 0] = sub.xs("x", axis=1, level=1)[kps].to_numpy(float)
+            values[:, ci, :, 1] = sub.xs("y", axis=1, level=1)[kps].to_numpy(float)
+            if "likelihood" in coords_in:
+                values[:, ci, :, 2] = sub.xs("likelihood", axis=1, level=1)[kps].to_numpy(float)
+            else:
+                values[:, ci, :, 2] = 1.0
+        return _finish_multiview(values), cams, kps
+
+    values = np.asarray(detections)
+    if values.dtype.kind not in "biuf":
+        raise _detection_error(f"got an array of dtype {values.dtype}.")
+    if values.ndim != 4 or values.shape[-1] not in (2, 3):
+        raise _detection_error(f"got an array of shape {values.shape}.")
+    n_frames, n_cams, n_kps, n_c = values.shape
+    out = np.empty((n_frames, n_cams, n_kps, 3))
+    out[..., :n_c] = values
+    if n_c == 2:
+        out[..., 2] = 1.0
+    cams = [f"cam{i}" for i in range(n_cams)] if cameras is None else [str(c) for c in cameras]
+    kps = [f"kp{i}" for i in range(n_kps)] if keypoints is None else [str(k) for k in keypoints]
+    if len(cams) != n_cams:
+        raise ValueError(f"Got {len(cams)} camera names for an array with {n_cams} cameras.")
+    if len(kps) != n_kps:
+        raise ValueError(f"Got {len(kps)} keypoint names for an array with {n_kps} keypoints.")
+    return _finish_multiview(out), cams, kps
+
+
+def _finish_multiview(values):
+    if np.isinf(values[..., :2]).any():
+        raise ValueError("Detections contain inf pixel coordinates; use NaN for missing points.")
+    # A point without finite pixels has no likelihood; a NaN likelihood with finite pixels is 0.
+    missing = ~np.isfinite(values[..., :2]).all(axis=-1)
+    values[..., :2][missing] = np.nan
+    lik = values[..., 2]
+    lik[missing] = 0.0
+    lik[~np.isfinite(lik)] = 0.0
+    return values
+
+
+def multiview_to_frame(values, cameras, keypoints, coords=DETECTION_COORDS):
+    """Build the multi-view detection DataFrame from an array.
+
+    Parameters
+    ----------
+    values : array-like of shape (n_frames, n_cameras, n_keypoints, n_coords)
+        Detections.
+    cameras : sequence of str
+        Camera names.
+    keypoints : sequence of str
+        Keypoint names.
+    coords : sequence of str, default=("x", "y", "likelihood")
+        Coordinate names.
+
+    Returns
+    -------
+    detections : DataFrame
+        Columns MultiIndex ``(camera, keypoint, coord)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.utils import multiview_to_frame
+    >>> df = multiview_to_frame(np.zeros((5, 2, 3, 3)), ["bottom", "side1"], ["a", "b", "c"])
+    >>> df.shape
+    (5, 18)
+    """
+    values = np.asarray(values, dtype=float)
+    cameras = [str(c) for c in cameras]
+    keypoints = [str(k) for k in keypoints]
+    coords = [str(c) for c in coords]
+    if values.ndim != 4 or values.shape[1:] != (len(cameras), len(keypoints), len(coords)):
+        raise ValueError(
+            f"Expected values of shape (n_frames, {len(cameras)}, {len(keypoints)}, "
+            f"{len(coords)}), got {values.shape}."
+        )
+    columns = pd.MultiIndex.from_product(
+        [cameras, keypoints, coords], names=["camera", "keypoint", "coord"]
+    )
+    return pd.DataFrame(values.reshape(values.shape[0], -1), columns=columns)
