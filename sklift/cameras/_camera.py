@@ -94,7 +94,9 @@ class Camera:
     def __repr__(self):
         f = self.K[0, 0], self.K[1, 1]
         c = np.round(self.center, 1).tolist()
-        return f"Camera(name={self.name!r}, f=({f[0]:.1f}, {f[1]:.1f}), center={c}, size={self.size})"
+        return (
+            f"Camera(name={self.name!r}, f=({f[0]:.1f}, {f[1]:.1f}), center={c}, size={self.size})"
+        )
 
     def __eq__(self, other):
         if not isinstance(other, Camera):
@@ -102,7 +104,9 @@ class Camera:
         return (
             self.name == other.name
             and self.size == other.size
-            and all(np.array_equal(getattr(self, a), getattr(other, a)) for a in "K dist R t".split())
+            and all(
+                np.array_equal(getattr(self, a), getattr(other, a)) for a in ["K", "dist", "R", "t"]
+            )
         )
 
     def __hash__(self):
@@ -244,7 +248,9 @@ class Camera:
                 dx = (d * fx - b * fy) / det
                 dy = (a * fy - c * fx) / det
             x, y = x - dx, y - dy
-            if not (np.nanmax(np.abs(dx), initial=0) > 1e-14 or np.nanmax(np.abs(dy), initial=0) > 1e-14):
+            if not (
+                np.nanmax(np.abs(dx), initial=0) > 1e-14 or np.nanmax(np.abs(dy), initial=0) > 1e-14
+            ):
                 break
         return np.stack([x, y], axis=-1)
 

@@ -11,6 +11,7 @@ that reshape between the two.  Multi-view detections are a DataFrame with a colu
 from __future__ import annotations
 
 import numbers
+
 import numpy as np
 import pandas as pd
 
@@ -375,7 +376,10 @@ def check_multiview(detections, *, cameras=None, keypoints=None, require_likelih
             )
         present = set(cols)
         absent = [
-            (c, k) for c in cams for k in kps if (c, k, "x") not in present or (c, k, "y") not in present
+            (c, k)
+            for c in cams
+            for k in kps
+            if (c, k, "x") not in present or (c, k, "y") not in present
         ]
         if absent:
             raise ValueError(

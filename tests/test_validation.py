@@ -1,0 +1,145 @@
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_array_equal
+
+from sklift.utils import (
+    check_groups,
+    check_keypoint_indices,
+    check_multiview,
+    make_feature_names,
+    multiview_to_frame,
+    parse_feature_names,
+    sequence_bounds,
+    to_flat,
+    to_pose_array,
+)
+
+
+@pytest.mark.parametrize("n_dims", [1, 2, 3])
+def test_reshape_round_trip(n_dims, rng):
+    poses = rng.normal(size=(7, 5, n_dims))
+    flat = to_flat(poses)
+    assert flat.shape == (7, 5 * n_dims)
+    # keypoint-major: the first n_dims columns are keypoint 0
+    assert_array_equal(flat[:, :n_dims], poses[:, 0])
+    assert_array_equal(to_pose_array(flat, n_dims), poses)
+
+
+def test_to_pose_array_is_a_view_unless_copy(rng):
+    flat = rng.normal(size=(3, 6))
+    assert np.shares_memory(to_pose_array(flat, 3), flat)
+    assert not np.shares_memory(to_pose_array(flat, 3, copy=True), flat)
+
+
+@pytest.mark.parametrize(
+    "X, match",
+    [
+        (np.zeros((4, 7)), "7 column.*not a positive multiple of 3"),
+        (np.zeros(6), "1 dimension.*reshape\\(1, -1\\)"),
+        (np.zeros((2, 3, 4, 5)), "4 dimension"),
+        (np.zeros((4, 5, 2)), "last axis has 2 coordinates, not 3"),
+        (np.zeros((4, 0)), "0 column"),
+    ],
+)
+def test_to_pose_array_rejects_ambiguous_shapes(X, match):
+    with pytest.raises(ValueError, match=match):
+        to_pose_array(X, 3)
+
+
+@pytest.mark.parametrize("n_dims", [0, -1, 1.5, True])
+def test_to_pose_array_rejects_bad_n_dims(n_dims):
+    with pytest.raises(ValueError, match="n_dims must be a positive integer"):
+        to_pose_array(np.zeros((2, 6)), n_dims)
+
+
+def test_to_flat_rejects_flat_input():
+    with pytest.raises(ValueError, match="n_frames, n_keypoints, n_dims"):
+        to_flat(np.zeros((3, 6)))
+
+
+def test_feature_names_round_trip():
+    names = make_feature_names(["nose", "ear_left", "tail_base"], ["x", "y", "z"])
+    assert names[:4].tolist() == ["nose_x", "nose_y", "nose_z", "ear_left_x"]
+    assert parse_feature_names(names) == (["nose", "ear_left", "tail_base"], ["x", "y", "z"])
+    assert parse_feature_names(["nose_z", "ear_z"], n_dims=1) == (["nose", "ear"], ["z"])
+
+
+@pytest.mark.parametrize(
+    "names, match",
+    [
+        (["nose", "ear"], "without '_'"),
+        (["nose_x", "nose_y", "ear_y", "ear_x"], "keypoint-major"),
+        (["nose_x", "nose_y", "ear_x"], "not a multiple"),
+    ],
+)
+def test_parse_feature_names_rejects_malformed(names, match):
+    with pytest.raises(ValueError, match=match):
+        parse_feature_names(names)
+
+
+def test_check_keypoint_indices():
+    kps = ["nose", "ear_left", "tailbase"]
+    assert check_keypoint_indices("tailbase", kps) == 2
+    assert_array_equal(check_keypoint_indices(["ear_left", "nose"], kps), [1, 0])
+    with pytest.raises(ValueError, match=r"Unknown keypoint\(s\) \['tail'\]; expected one of"):
+        check_keypoint_indices("tail", kps)
+
+
+def test_sequence_bounds_and_groups():
+    starts, stops = sequence_bounds(["a", "a", "b", "b", "a"])
+    assert_array_equal(starts, [0, 2, 4])
+    assert_array_equal(stops, [2, 4, 5])
+    assert_array_equal(sequence_bounds(None, 9)[1], [9])
+    assert_array_equal(check_groups(None, 3), [0, 0, 0])
+    with pytest.raises(ValueError, match=r"expected shape \(5,\), got \(4,\)"):
+        check_groups(np.zeros(4), 5)
+    with pytest.raises(ValueError, match="NaN"):
+        check_groups(np.array([0.0, np.nan]), 2)
+
+
+def test_multiview_round_trip(rng):
+    values = rng.uniform(0, 100, size=(6, 2, 3, 3))
+    df = multiview_to_frame(values, ["bottom", "side1"], ["nose", "ear", "tail"])
+    assert df.columns.names == ["camera", "keypoint", "coord"]
+    assert df[("side1", "ear", "likelihood")].tolist() == values[:, 1, 1, 2].tolist()
+    out, cams, kps = check_multiview(df)
+    assert cams == ["bottom", "side1"] and kps == ["nose", "ear", "tail"]
+    assert_array_equal(out, values)
+    # selection and reordering of cameras and keypoints
+    sub, cams, kps = check_multiview(df, cameras=["side1"], keypoints=["tail", "nose"])
+    assert_array_equal(sub[:, 0], values[:, 1][:, [2, 0]])
+
+
+def test_check_multiview_does_not_modify_input(rng):
+    values = rng.uniform(0, 100, size=(4, 2, 3, 3))
+    values[0, 0, 0, :2] = np.nan
+    before = values.copy()
+    out, _, _ = check_multiview(values)
+    assert_array_equal(values, before)
+    assert out[0, 0, 0, 2] == 0.0  # a point without pixels has likelihood 0
+
+
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (np.zeros((4, 2, 3)), r"got an array of shape \(4, 2, 3\)"),
+        (np.zeros((4, 2, 3, 5)), r"shape \(4, 2, 3, 5\)"),
+        (pd.DataFrame(np.zeros((2, 3))), "1 column level"),
+    ],
+)
+def test_check_multiview_rejects_malformed(bad, match):
+    with pytest.raises(ValueError, match=match):
+        check_multiview(bad)
+
+
+def test_check_multiview_unknown_camera_and_keypoint(rng):
+    df = multiview_to_frame(rng.uniform(size=(3, 1, 2, 3)), ["bottom"], ["nose", "tail"])
+    with pytest.raises(ValueError, match=r"Camera\(s\) \['side9'\] are not in the detections"):
+        check_multiview(df, cameras=["side9"])
+    with pytest.raises(ValueError, match=r"Keypoint\(s\) \['paw'\]"):
+        check_multiview(df, keypoints=["paw"])
+    with pytest.raises(ValueError, match="without 'likelihood'"):
+        check_multiview(df.drop(columns="likelihood", level="coord"))
+    with pytest.raises(ValueError, match="inf"):
+        check_multiview(np.full((2, 1, 1, 3), np.inf))
