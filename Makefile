@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.sklift-installed
 TORCH := torch==2.13.0
 
-.PHONY: install test lint demo
+.PHONY: install test lint demo docs
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -24,3 +24,7 @@ lint: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/sklift demo
+
+docs: $(STAMP)
+	$(PY) -m pip install -q -e ".[docs]"
+	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html

@@ -1,0 +1,93 @@
+"""Sphinx configuration for sklift."""
+
+import importlib
+import os
+import sys
+from pathlib import Path
+
+import sklift
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+project = "sklift"
+author = "the sklift developers"
+copyright = "2026, the sklift developers"
+release = version = sklift.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.intersphinx",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+    "numpydoc",
+    "sphinx_gallery.gen_gallery",
+]
+
+templates_path = ["_templates"]
+exclude_patterns = ["_build", "auto_examples/*.ipynb", "auto_examples/*.py", "**.codeobj.json"]
+html_theme = "pydata_sphinx_theme"
+html_title = "sklift"
+html_theme_options = {"navigation_with_keys": False, "show_toc_level": 2}
+
+autosummary_generate = True
+autodoc_default_options = {"members": True, "inherited-members": False}
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_validation_checks = set()
+nitpicky = False
+
+intersphinx_mapping = {}  # no network on the build machines
+
+sphinx_gallery_conf = {
+    "examples_dirs": str(HERE.parent / "examples"),
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",
+    "backreferences_dir": "generated/backreferences",
+    "doc_module": ("sklift",),
+    "reference_url": {"sklift": None},
+    "within_subsection_order": "FileNameSortKey",
+    "remove_config_comments": True,
+    "show_memory": False,
+    "matplotlib_animations": False,
+}
+
+# The API reference lists every public name of every public subpackage (their ``__all__``), so a
+# name that lands in the code appears in the docs without editing this folder.
+SUBPACKAGES = [
+    ("sklift.datasets", "Data sets and the rig simulator"),
+    ("sklift.io", "File formats"),
+    ("sklift.cameras", "Cameras and calibration"),
+    ("sklift.triangulation", "Triangulation"),
+    ("sklift.preprocessing", "Preprocessing"),
+    ("sklift.nn", "Lifting models"),
+    ("sklift.metrics", "Metrics"),
+    ("sklift.model_selection", "Model selection"),
+    ("sklift.plotting", "Plotting"),
+    ("sklift.utils", "Utilities"),
+]
+
+
+def _write_api_reference():
+    lines = ["API reference", "=============", "", "Every public name of sklift.", ""]
+    for modname, title in SUBPACKAGES:
+        try:
+            module = importlib.import_module(modname)
+        except ImportError:
+            continue
+        names = sorted(getattr(module, "__all__", []))
+        if not names:
+            continue
+        lines += [f"``{modname}``: {title}", "-" * (len(modname) + len(title) + 6), ""]
+        lines += [f".. automodule:: {modname}", "   :no-members:", "   :no-inherited-members:", ""]
+        lines += [f".. currentmodule:: {modname}", "", ".. autosummary::", "   :toctree: generated/"]
+        lines += ["   :template: autosummary.rst", "", *[f"   {n}" for n in names], ""]
+    text = "\n".join(lines)
+    path = HERE / "api.rst"
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+
+
+_write_api_reference()
