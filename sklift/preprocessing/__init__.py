@@ -1,0 +1,37 @@
+"""Pose preprocessing: egocentric alignment, view rotation and selection, scaling, gap filling.
+
+Every transformer takes flat poses ``(n_frames, n_keypoints * n_dims)`` (keypoint-major
+columns), composes in a :class:`~sklearn.pipeline.Pipeline`, is refitted in every
+cross-validation split, and can be undone where the operation is invertible.  Each has a
+function twin that does the geometry.
+"""
+
+from sklift.preprocessing._confidence import ConfidenceFilter, filter_by_confidence
+from sklift.preprocessing._egocentric import (
+    EgocentricAligner,
+    align_egocentric,
+    unalign_egocentric,
+)
+from sklift.preprocessing._gaps import GapFiller, fill_gaps
+from sklift.preprocessing._rotation import ViewRotator, rotate_view, rotation_matrix
+from sklift.preprocessing._scaling import PoseScaler, scale_poses
+from sklift.preprocessing._views import SCENARIOS, ViewSelector, merge_view, split_view
+
+__all__ = [
+    "SCENARIOS",
+    "ConfidenceFilter",
+    "EgocentricAligner",
+    "GapFiller",
+    "PoseScaler",
+    "ViewRotator",
+    "ViewSelector",
+    "align_egocentric",
+    "fill_gaps",
+    "filter_by_confidence",
+    "merge_view",
+    "rotate_view",
+    "rotation_matrix",
+    "scale_poses",
+    "split_view",
+    "unalign_egocentric",
+]

@@ -1,0 +1,280 @@
+"""Helpers shared by the pose preprocessing transformers.
+
+Keypoint names of flat pose arrays come from, in this order: the ``keypoints`` parameter, the
+feature names of a DataFrame (``nose_x, nose_y, nose_z`` via
+:func:`sklift.utils.parse_feature_names`), or the defaults ``kp0, kp1, ...``.  Keypoint-name
+parameters (``nose="nose"``) then resolve to column indices; with the default names they must be
+integers.
+
+``EXPECTED_FAILED_CHECKS`` lists, per estimator class name, the scikit-learn estimator checks
+that cannot pass, with the reason; ``tests/test_common.py`` collects it.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+import pandas as pd
+
+from sklift.utils import (
+    COORDS_3D,
+    check_keypoint_indices,
+    make_feature_names,
+    parse_feature_names,
+    to_flat,
+    to_pose_array,
+)
+
+__all__ = ["EXPECTED_FAILED_CHECKS"]
+
+_NEEDS_POSE_COLUMNS = (
+    "the check fits on data with {n} column(s), but the estimator needs flat poses of "
+    "n_keypoints * {d} columns and rejects it with a clear ValueError"
+)
+
+EXPECTED_FAILED_CHECKS = {
+    # Every check listed here fails for one reason: it builds X with a number of columns that is
+    # not a multiple of 3 (make_blobs with 2 features, a single feature, ...), and a 3D pose
+    # transformer must refuse such X.  The checks with 3, 6, 9 ... columns all pass.
+    "ViewRotator": {
+        "check_fit2d_predict1d": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_transformer_data_not_an_array": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_transformer_general": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_transformer_preserve_dtypes": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_methods_sample_order_invariance": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_methods_subset_invariance": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_dict_unchanged": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_dont_overwrite_parameters": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_fit_idempotent": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_fit_check_is_fitted": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_n_features_in": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_transformer_get_feature_names_out": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_transformer_get_feature_names_out_pandas": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_set_output_transform": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_set_output_transform_pandas": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_global_output_transform_pandas": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_set_output_transform_polars": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_global_set_output_transform_polars": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_estimators_empty_data_messages": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
+        "check_fit2d_1sample": _NEEDS_POSE_COLUMNS.format(n=10, d=3),
+        "check_fit2d_1feature": _NEEDS_POSE_COLUMNS.format(n=1, d=3),
+        "check_fit1d": _NEEDS_POSE_COLUMNS.format(n=1, d=3),
+    },
+}
+
+
+def _is_int(value):
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def default_keypoints(n_keypoints):
+    """Names ``kp0, kp1, ...`` for poses whose keypoints are not named."""
+    return [f"kp{i}" for i in range(n_keypoints)]
+
+
+def check_pose_columns(n_features, n_dims, *, who):
+    """Number of keypoints of flat poses, with a clear error when the columns do not fit."""
+    if n_features == 0 or n_features % n_dims:
+        raise ValueError(
+            f"{who} expects flat poses of shape (n_frames, n_keypoints * {n_dims}) with "
+            f"keypoint-major columns (k0_x, k0_y, ...); got {n_features} column(s), which is not "
+            f"a positive multiple of {n_dims}."
+        )
+    return n_features // n_dims
+
+
+def resolve_keypoints(
+    n_features, n_dims, *, feature_names=None, keypoints=None, coords=None, who="poses"
+):
+    """Keypoint names of flat poses with ``n_features`` columns.
+
+    Parameters
+    ----------
+    n_features : int
+        Number of columns.
+    n_dims : int
+        Coordinates per keypoint.
+    feature_names : array-like of str or None
+        The input's column names (``feature_names_in_``).  Names that parse as
+        ``keypoint_coord`` give the keypoints; names that do not parse (``col_0, col_1``) are
+        ignored.  Coords named from ``x, y, z`` other than ``coords`` are an error.
+    keypoints : sequence of str or None
+        Names given by the user; they take precedence and must agree with parsed feature names.
+    coords : sequence of str or None
+        The expected coords, default ``("x", "y", "z")[:n_dims]``.
+    who : str
+        Who asks, for error messages.
+
+    Returns
+    -------
+    keypoints : list of str
+    """
+    n_keypoints = check_pose_columns(n_features, n_dims, who=who)
+    parsed = None
+    if feature_names is not None:
+        try:
+            names, coords = parse_feature_names(list(feature_names), n_dims=n_dims)
+        except ValueError:
+            names = None
+        if names is not None:
+            expected = list(COORDS_3D[:n_dims] if coords is None else coords)
+            if set(coords) <= set(COORDS_3D) and coords != expected:
+                raise ValueError(
+                    f"{who} expects each keypoint's columns to be the coords {expected} in this "
+                    f"order; X's feature names have {coords}. Select and order the columns, "
+                    f"e.g. X[make_feature_names(keypoints, {tuple(expected)})]."
+                )
+            parsed = names
+    if keypoints is not None:
+        if isinstance(keypoints, str):
+            raise ValueError(f"keypoints must be a list of names, got the string {keypoints!r}.")
+        keypoints = [str(k) for k in keypoints]
+        if len(keypoints) != n_keypoints:
+            raise ValueError(
+                f"keypoints has {len(keypoints)} name(s) but X has {n_features} columns, i.e. "
+                f"{n_keypoints} keypoint(s) of {n_dims} coordinates."
+            )
+        if len(set(keypoints)) != len(keypoints):
+            raise ValueError(f"keypoints must be unique, got {keypoints}.")
+        if parsed is not None and parsed != keypoints:
+            raise ValueError(
+                f"keypoints={keypoints} disagree with the keypoints of X's feature names "
+                f"{parsed}; pass keypoints=None to use the feature names."
+            )
+        return keypoints
+    if parsed is not None:
+        return parsed
+    return default_keypoints(n_keypoints)
+
+
+def keypoint_index(value, keypoints, *, param):
+    """Column index of one keypoint given by name or integer index."""
+    if _is_int(value):
+        if not 0 <= value < len(keypoints):
+            raise ValueError(
+                f"{param}={value} is out of range for {len(keypoints)} keypoint(s) "
+                f"(valid indices 0 to {len(keypoints) - 1})."
+            )
+        return int(value)
+    if isinstance(value, str):
+        if value not in keypoints:
+            hint = ""
+            if keypoints == default_keypoints(len(keypoints)):
+                hint = (
+                    " X has no keypoint feature names (such as 'nose_x') and keypoints=None, so "
+                    "the keypoints are kp0, kp1, ...; pass keypoints=[...] or an integer index."
+                )
+            shown = keypoints if len(keypoints) <= 12 else keypoints[:12] + ["..."]
+            raise ValueError(f"{param}={value!r} is not a keypoint; expected one of {shown}.{hint}")
+        return check_keypoint_indices(value, keypoints)
+    raise ValueError(
+        f"{param} must be a keypoint name or an integer index, got {value!r} of type "
+        f"{type(value).__name__}."
+    )
+
+
+def keypoint_indices(values, keypoints, *, param):
+    """Column indices of a list of keypoints given by names or integer indices."""
+    if isinstance(values, (str, numbers.Integral)):
+        return np.asarray([keypoint_index(values, keypoints, param=param)])
+    values = list(values)
+    if not values:
+        raise ValueError(f"{param} must name at least one keypoint, got an empty list.")
+    return np.asarray([keypoint_index(v, keypoints, param=param) for v in values], dtype=int)
+
+
+def as_poses(poses, n_dims=None, keypoints=None, *, coords=None, who="poses"):
+    """Read the poses argument of a function twin.
+
+    Parameters
+    ----------
+    poses : DataFrame, array-like of shape (n_frames, n_keypoints * n_dims) or (n_frames, n_keypoints, n_dims)
+        Poses.
+    n_dims : int or None
+        Coordinates per keypoint; None takes the last axis of a 3D array, or 3 for flat poses.
+    keypoints : sequence of str or None
+        Keypoint names.
+    coords : sequence of str or None
+        Expected coords of named columns, default ``("x", "y", "z")[:n_dims]``.
+    who : str
+        For error messages.
+
+    Returns
+    -------
+    P : ndarray of shape (n_frames, n_keypoints, n_dims), float64
+        A new array (never a view of the input).
+    keypoints : list of str
+    named : bool
+        Whether the keypoints were given or read from feature names (not ``kp0, ...``).
+    restore : callable
+        Maps a result of P's shape back to the input's form (a 3D array, a flat array, or a
+        DataFrame with the input's index and columns).
+    index : pandas Index or None
+        The index of a DataFrame input.
+    """
+    index = None
+    feature_names = None
+    if isinstance(poses, pd.DataFrame):
+        index = poses.index
+        feature_names = [str(c) for c in poses.columns]
+        values = poses.to_numpy()
+        if n_dims is None:
+            try:
+                _, parsed_coords = parse_feature_names(feature_names)
+            except ValueError:
+                parsed_coords = None
+            if parsed_coords is not None and set(parsed_coords) <= set(COORDS_3D):
+                n_dims = len(parsed_coords)
+    else:
+        values = np.asarray(poses)
+    if values.dtype.kind not in "biuf":
+        raise ValueError(f"{who} expects numeric poses, got an array of dtype {values.dtype}.")
+    flat_input = values.ndim == 2
+    if values.ndim == 3:
+        if n_dims is not None and values.shape[2] != n_dims:
+            raise ValueError(
+                f"{who} expects poses of shape (n_frames, n_keypoints, {n_dims}), got shape "
+                f"{values.shape}."
+            )
+        n_dims = values.shape[2]
+    elif values.ndim == 2:
+        n_dims = 3 if n_dims is None else n_dims
+    else:
+        raise ValueError(
+            f"{who} expects poses of shape (n_frames, n_keypoints * n_dims) or "
+            f"(n_frames, n_keypoints, n_dims), got an array of shape {values.shape}."
+        )
+    if np.isinf(values).any():
+        raise ValueError(f"{who}: poses contain inf; use NaN for missing values.")
+    n_features = values.shape[1] * (1 if flat_input else values.shape[2])
+    kps = resolve_keypoints(
+        n_features, n_dims, feature_names=feature_names, keypoints=keypoints, coords=coords, who=who
+    )
+    named = keypoints is not None or kps != default_keypoints(len(kps))
+    P = np.array(to_pose_array(values, n_dims), dtype=np.float64, copy=True)
+
+    def restore(result):
+        """Put a result of the input's shape back into the input's form."""
+        if index is not None:
+            return pd.DataFrame(to_flat(result), index=index, columns=poses.columns)
+        if flat_input:
+            return to_flat(result)
+        return result
+
+    return P, kps, named, restore, index
+
+
+def pose_feature_names_out(estimator, input_features, coords):
+    """``get_feature_names_out`` of a one-to-one pose transformer.
+
+    The input names when there are any (given or ``feature_names_in_``), else
+    ``{keypoint}_{coord}`` from the fitted ``keypoints_``.
+    """
+    from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
+
+    check_is_fitted(estimator, "n_features_in_")
+    names = _check_feature_names_in(estimator, input_features, generate_names=False)
+    if names is not None:
+        return np.asarray(names, dtype=object)
+    return make_feature_names(estimator.keypoints_, coords)

@@ -1,0 +1,222 @@
+"""Filling gaps (NaN runs) in pose time series, per sequence."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+import pandas as pd
+from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, _fit_context
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklift.utils import check_groups, sequence_bounds
+
+__all__ = ["GapFiller", "fill_gaps"]
+
+
+def _fill_sequence(V, method, span, max_gap):
+    """Fill the NaN runs of one sequence ``V`` (n_frames, n_columns), all columns at once."""
+    n = V.shape[0]
+    ok = np.isfinite(V)
+    if ok.all() or n == 0:
+        return V
+    t = np.arange(n)[:, None]
+    prev = np.maximum.accumulate(np.where(ok, t, -1), axis=0)
+    nxt = np.minimum.accumulate(np.where(ok, t, n)[::-1], axis=0)[::-1]
+    has_prev = prev >= 0
+    has_next = nxt < n
+    gap = nxt - prev - 1  # length of the NaN run a missing value sits in (edges included)
+    fill = ~ok & (has_prev | has_next)
+    if max_gap is not None:
+        fill &= gap <= max_gap
+    if not fill.any():
+        return V
+    cols = np.arange(V.shape[1])[None, :]
+    p = np.clip(prev, 0, n - 1)
+    q = np.clip(nxt, 0, n - 1)
+    if method == "linear":
+        left = V[p, cols]
+        right = V[q, cols]
+    else:
+        # The EWMA of what came before the gap (forward) and of what comes after it (backward).
+        forward = pd.DataFrame(V).ewm(span=span).mean().to_numpy()
+        backward = pd.DataFrame(V[::-1]).ewm(span=span).mean().to_numpy()[::-1]
+        left = forward[p, cols]
+        right = backward[q, cols]
+    both = has_prev & has_next
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = np.where(both, (t - prev) / np.where(both, nxt - prev, 1), 0.0)
+        value = np.where(both, left + w * (right - left), np.where(has_prev, left, right))
+    return np.where(fill, value, V)
+
+
+def _fill(X, groups, method, span, max_gap):
+    out = np.array(X, dtype=np.float64, copy=True)
+    groups = check_groups(groups, out.shape[0])
+    starts, stops = sequence_bounds(groups, out.shape[0])
+    for start, stop in zip(starts, stops, strict=True):  # a loop over sequences, not frames
+        out[start:stop] = _fill_sequence(out[start:stop], method, span, max_gap)
+    return out
+
+
+class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
+    """Fill missing values (NaN) over time, per sequence, never across a sequence boundary.
+
+    Each column (keypoint coordinate) is filled on its own; observed values are never changed.
+    A gap with observations on both sides gets
+
+    - ``method="linear"``: the straight line between the last value before and the first value
+      after the gap;
+    - ``method="ewma"``: the same blend, from the exponentially weighted moving average (span
+      ``span``) of the values up to the gap to the one of the values after it (the backward
+      EWMA), so a noisy last sample does not set the whole fill.  The paper fills the frames
+      without a side-camera detection this way.  ``span=1`` is linear interpolation.
+
+    A gap at the start or end of a sequence takes the nearest value (``"linear"``) or the
+    one-sided EWMA (``"ewma"``).  Gaps longer than ``max_gap`` frames stay NaN whole, and so do
+    columns without any observation in a sequence.
+
+    Rows are frames in time order; ``groups`` (a sequence id per row, contiguous rows with one
+    id form one sequence) is passed to :meth:`transform` and :meth:`fit_transform`.  In a
+    Pipeline, route it with ``set_transform_request(groups=True)``.
+
+    Parameters
+    ----------
+    method : {"ewma", "linear"}, default="ewma"
+        How to fill.
+    span : float, default=5
+        Span (in frames) of the EWMA, ``alpha = 2 / (span + 1)``; at least 1.
+    max_gap : int, default=None
+        Longest gap (in frames) that is filled; None fills every gap.
+
+    Attributes
+    ----------
+    n_features_in_ : int
+        Number of columns.
+    feature_names_in_ : ndarray of str
+        Column names of a DataFrame X.
+
+    See Also
+    --------
+    fill_gaps : The function twin.
+    ConfidenceFilter : Turn unreliable detections into NaN first.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.preprocessing import GapFiller
+    >>> X = np.array([[0.0], [np.nan], [np.nan], [3.0], [np.nan], [10.0]])
+    >>> GapFiller(method="linear").fit_transform(X, groups=[0, 0, 0, 0, 1, 1]).ravel()
+    array([ 0.,  1.,  2.,  3., 10., 10.])
+    """
+
+    _parameter_constraints = {
+        "method": [StrOptions({"ewma", "linear"})],
+        "span": [Interval(numbers.Real, 1, None, closed="left")],
+        "max_gap": [Interval(numbers.Integral, 1, None, closed="left"), None],
+    }
+
+    def __init__(self, method="ewma", span=5, max_gap=None):
+        self.method = method
+        self.span = span
+        self.max_gap = max_gap
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y=None):
+        """Check X; nothing is learned.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_features)
+            Time series, rows in time order.
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : GapFiller
+        """
+        validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
+        return self
+
+    def transform(self, X, groups=None):
+        """Fill the gaps of every sequence.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_features)
+            Time series, rows in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id per row; None is one sequence.
+
+        Returns
+        -------
+        X_filled : ndarray of shape (n_frames, n_features)
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        return _fill(X, groups, self.method, self.span, self.max_gap)
+
+    def fit_transform(self, X, y=None, groups=None):
+        """Fit, then fill the gaps of every sequence.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_features)
+            Time series, rows in time order.
+        y : None
+            Ignored.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id per row; None is one sequence.
+
+        Returns
+        -------
+        X_filled : ndarray of shape (n_frames, n_features)
+        """
+        return self.fit(X).transform(X, groups=groups)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.allow_nan = True
+        tags.transformer_tags.preserves_dtype = ["float64"]
+        return tags
+
+
+def fill_gaps(X, *, method="ewma", span=5, max_gap=None, groups=None):
+    """Fill missing values (NaN) over time, per sequence.
+
+    Parameters
+    ----------
+    X : DataFrame or array-like of shape (n_frames, n_features)
+        Time series, rows in time order.
+    method : {"ewma", "linear"}, default="ewma"
+        How to fill; see :class:`GapFiller`.
+    span : float, default=5
+        Span of the EWMA in frames.
+    max_gap : int, default=None
+        Longest gap that is filled.
+    groups : array-like of shape (n_frames,), default=None
+        Sequence id per row; no gap is filled across a sequence boundary.
+
+    Returns
+    -------
+    X_filled : DataFrame or ndarray of shape (n_frames, n_features)
+        A DataFrame (same index and columns) for a DataFrame input.
+
+    See Also
+    --------
+    GapFiller : The transformer.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.preprocessing import fill_gaps
+    >>> fill_gaps(np.array([[1.0], [np.nan], [5.0]]), method="linear").ravel()
+    array([1., 3., 5.])
+    """
+    filler = GapFiller(method=method, span=span, max_gap=max_gap)
+    out = filler.fit(X).transform(X, groups=groups)
+    if isinstance(X, pd.DataFrame):
+        return pd.DataFrame(out, index=X.index, columns=X.columns)
+    return out

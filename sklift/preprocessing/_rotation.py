@@ -1,0 +1,232 @@
+"""Rotation of 3D poses to another view."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
+from sklearn.utils._param_validation import StrOptions
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklift.preprocessing._common import as_poses, pose_feature_names_out, resolve_keypoints
+from sklift.utils import COORDS_3D, to_flat, to_pose_array
+
+__all__ = ["ViewRotator", "rotate_view", "rotation_matrix"]
+
+_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def rotation_matrix(angle, axis="x", *, degrees=True):
+    """The right-handed rotation by ``angle`` about ``axis``.
+
+    Parameters
+    ----------
+    angle : float
+        Rotation angle, counter-clockwise when looking down the axis towards the origin.
+    axis : {"x", "y", "z"} or array-like of shape (3,), default="x"
+        Rotation axis; a vector need not be of unit length.
+    degrees : bool, default=True
+        Whether ``angle`` is in degrees (else radians).
+
+    Returns
+    -------
+    R : ndarray of shape (3, 3)
+        Rotation matrix; a point ``p`` rotates to ``R @ p``.
+
+    Examples
+    --------
+    >>> from sklift.preprocessing import rotation_matrix
+    >>> (rotation_matrix(90, "z") @ [1.0, 0.0, 0.0]).round(6) + 0.0
+    array([0., 1., 0.])
+    """
+    if isinstance(angle, bool) or not isinstance(angle, numbers.Real) or not np.isfinite(angle):
+        raise ValueError(f"angle must be a finite number, got {angle!r}.")
+    if isinstance(axis, str):
+        if axis not in _AXES:
+            raise ValueError(f"axis must be 'x', 'y', 'z' or a 3-vector, got {axis!r}.")
+        k = np.asarray(_AXES[axis])
+    else:
+        k = np.asarray(axis, dtype=np.float64)
+        norm = np.linalg.norm(k) if k.shape == (3,) else 0.0
+        if k.shape != (3,) or not np.isfinite(norm) or norm == 0.0:
+            raise ValueError(
+                f"axis must be 'x', 'y', 'z' or a finite non-zero 3-vector, got {axis!r}."
+            )
+        k = k / norm
+    theta = np.radians(angle) if degrees else float(angle)
+    c, s = np.cos(theta), np.sin(theta)
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return c * np.eye(3) + s * kx + (1.0 - c) * np.outer(k, k)
+
+
+def rotate_view(poses, angle=45.0, axis="x", *, degrees=True, keypoints=None):
+    """Rotate 3D poses about an axis through the origin.
+
+    With the defaults (45 degrees about x) the poses are seen as by a camera looking
+    diagonally down on the animal (the paper's rotated side view): every point ``p`` becomes
+    ``R @ p`` with ``R`` from :func:`rotation_matrix`.
+
+    Parameters
+    ----------
+    poses : DataFrame or array-like of shape (n_frames, n_keypoints, 3) or (n_frames, n_keypoints * 3)
+        3D poses.
+    angle : float, default=45.0
+        Rotation angle (right-handed about ``axis``).
+    axis : {"x", "y", "z"} or array-like of shape (3,), default="x"
+        Rotation axis.
+    degrees : bool, default=True
+        Whether ``angle`` is in degrees.
+    keypoints : list of str, default=None
+        Keypoint names, for DataFrame input whose columns do not name them.
+
+    Returns
+    -------
+    rotated : same type and shape as ``poses``
+        Rotated poses, float64.
+
+    See Also
+    --------
+    ViewRotator : The transformer.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.preprocessing import rotate_view
+    >>> rotate_view(np.array([[0.0, 1.0, 0.0]]), 90, "x").round(6) + 0.0
+    array([[0., 0., 1.]])
+    """
+    P, _, _, restore, _ = as_poses(poses, 3, keypoints, who="rotate_view")
+    R = rotation_matrix(angle, axis, degrees=degrees)
+    return restore(P @ R.T)
+
+
+class ViewRotator(TransformerMixin, BaseEstimator):
+    """Rotate 3D poses about an axis, e.g. 45 degrees about x for a diagonal top-down view.
+
+    Each keypoint ``p`` becomes ``R @ p`` (right-handed rotation by ``angle`` about ``axis``);
+    :meth:`inverse_transform` rotates back.  Feature names stay ``nose_x, nose_y, nose_z``: they
+    are the coordinates of the rotated frame.
+
+    Parameters
+    ----------
+    angle : float, default=45.0
+        Rotation angle.
+    axis : {"x", "y", "z"} or array-like of shape (3,), default="x"
+        Rotation axis.
+    degrees : bool, default=True
+        Whether ``angle`` is in degrees (else radians).
+
+    Attributes
+    ----------
+    rotation_ : ndarray of shape (3, 3)
+        The rotation matrix.
+    keypoints_ : list of str
+        Keypoint names (from the feature names, else ``kp0, kp1, ...``).
+    n_features_in_ : int
+        ``n_keypoints * 3``.
+    feature_names_in_ : ndarray of str
+        Column names of a DataFrame X.
+
+    See Also
+    --------
+    rotate_view : The function twin.
+    rotation_matrix : The matrix.
+    EgocentricAligner : Align the poses first.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.preprocessing import ViewRotator
+    >>> X = np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])
+    >>> rot = ViewRotator(angle=90).fit(X)
+    >>> rot.transform(X).round(6) + 0.0
+    array([[0., 0., 1., 1., 0., 0.]])
+    >>> np.allclose(rot.inverse_transform(rot.transform(X)), X)
+    True
+    """
+
+    _parameter_constraints = {
+        "angle": [numbers.Real],
+        "axis": [StrOptions({"x", "y", "z"}), "array-like"],
+        "degrees": ["boolean"],
+    }
+
+    def __init__(self, angle=45.0, axis="x", degrees=True):
+        self.angle = angle
+        self.axis = axis
+        self.degrees = degrees
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y=None):
+        """Build the rotation matrix and check that X holds 3D poses.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_keypoints * 3)
+            Flat 3D poses.
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : ViewRotator
+        """
+        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
+        self.keypoints_ = resolve_keypoints(
+            X.shape[1], 3, feature_names=getattr(self, "feature_names_in_", None), who="ViewRotator"
+        )
+        self.rotation_ = rotation_matrix(self.angle, self.axis, degrees=self.degrees)
+        return self
+
+    def transform(self, X):
+        """Rotate every keypoint.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_keypoints * 3)
+            Flat 3D poses.
+
+        Returns
+        -------
+        X_rotated : ndarray of shape (n_frames, n_keypoints * 3)
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        return to_flat(to_pose_array(X, 3) @ self.rotation_.T)
+
+    def inverse_transform(self, X):
+        """Rotate back.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_keypoints * 3)
+            Rotated flat 3D poses.
+
+        Returns
+        -------
+        X_original : ndarray of shape (n_frames, n_keypoints * 3)
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        return to_flat(to_pose_array(X, 3) @ self.rotation_)
+
+    def get_feature_names_out(self, input_features=None):
+        """Output feature names: the input names, or ``{keypoint}_{coord}``.
+
+        Parameters
+        ----------
+        input_features : array-like of str, default=None
+            Input feature names.
+
+        Returns
+        -------
+        feature_names_out : ndarray of str
+        """
+        return pose_feature_names_out(self, input_features, COORDS_3D)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.allow_nan = True
+        tags.transformer_tags.preserves_dtype = ["float64"]
+        return tags

@@ -1,0 +1,211 @@
+"""Z-scoring of poses, per feature or per axis."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, _fit_context
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklift.preprocessing._common import check_pose_columns
+
+__all__ = ["PoseScaler", "scale_poses"]
+
+
+def _nan_moments(X, per, n_dims):
+    """NaN-aware mean and variance per column of X, pooled per axis when ``per="axis"``."""
+    n, n_features = X.shape
+    cols = X if per == "feature" else X.reshape(n * (n_features // n_dims), n_dims)
+    ok = np.isfinite(cols)
+    count = ok.sum(axis=0)
+    safe = np.maximum(count, 1)
+    mean = np.where(ok, cols, 0.0).sum(axis=0) / safe
+    var = np.where(ok, (cols - mean) ** 2, 0.0).sum(axis=0) / safe
+    mean = np.where(count > 0, mean, 0.0)
+    var = np.where(count > 0, var, 0.0)
+    if per == "axis":
+        mean = np.tile(mean, n_features // n_dims)
+        var = np.tile(var, n_features // n_dims)
+    return mean, var
+
+
+def _scale_from_var(var, mean):
+    scale = np.sqrt(var)
+    # A constant (or all-NaN) feature keeps its values instead of dividing by ~0.
+    tiny = 10 * np.finfo(np.float64).eps * np.maximum(1.0, np.abs(mean))
+    return np.where(scale > tiny, scale, 1.0)
+
+
+def scale_poses(X, *, per="feature", n_dims=3, with_mean=True, with_std=True):
+    """Z-score poses: subtract the mean and divide by the standard deviation.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_frames, n_features)
+        Flat poses (keypoint-major for ``per="axis"``).  NaN is ignored in the statistics and
+        stays NaN.
+    per : {"feature", "axis"}, default="feature"
+        ``"feature"``: one mean and deviation per column (as the paper).  ``"axis"``: one per
+        coordinate axis, shared by all keypoints, which keeps the shape of the pose.
+    n_dims : int, default=3
+        Coordinates per keypoint, used by ``per="axis"``.
+    with_mean : bool, default=True
+        Subtract the mean.
+    with_std : bool, default=True
+        Divide by the standard deviation.
+
+    Returns
+    -------
+    X_scaled : ndarray of shape (n_frames, n_features)
+
+    See Also
+    --------
+    PoseScaler : The transformer, with inverse_transform.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.preprocessing import scale_poses
+    >>> scale_poses(np.array([[0.0, 10.0], [2.0, 30.0]]), n_dims=2)
+    array([[-1., -1.],
+           [ 1.,  1.]])
+    """
+    return (
+        PoseScaler(per=per, n_dims=n_dims, with_mean=with_mean, with_std=with_std)
+        .fit(X)
+        .transform(X)
+    )
+
+
+class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
+    """Z-score poses, per feature or per axis, with an exact inverse.
+
+    The paper trains on "mean centered and z-scored values", per feature.  ``per="axis"`` uses
+    one mean and deviation per coordinate axis shared by all keypoints, so a scaled pose keeps
+    its shape (distances scale by the same factor along an axis).  Statistics ignore NaN; NaN
+    passes through :meth:`transform` and :meth:`inverse_transform`.
+
+    As the ``transformer`` of :class:`sklearn.compose.TransformedTargetRegressor`, a lifter
+    trains on z-scored depth and predicts in mm::
+
+        TransformedTargetRegressor(regressor=lifter, transformer=PoseScaler())
+
+    Parameters
+    ----------
+    per : {"feature", "axis"}, default="feature"
+        One mean and deviation per column, or per coordinate axis (columns ``c::n_dims``).
+    n_dims : int, default=3
+        Coordinates per keypoint; used by ``per="axis"`` only (1 for a depth-only target).
+    with_mean : bool, default=True
+        Subtract the mean.
+    with_std : bool, default=True
+        Divide by the standard deviation.
+
+    Attributes
+    ----------
+    mean_ : ndarray of shape (n_features,)
+        The mean subtracted from each column (zeros when ``with_mean=False``); per axis it
+        repeats every ``n_dims`` columns.
+    var_ : ndarray of shape (n_features,)
+        The measured (NaN-ignoring) variance of each column or axis.
+    scale_ : ndarray of shape (n_features,)
+        The divisor of each column: the standard deviation, 1 where it is zero or
+        ``with_std=False``.
+    n_features_in_ : int
+        Number of columns.
+    feature_names_in_ : ndarray of str
+        Column names of a DataFrame X.
+
+    See Also
+    --------
+    scale_poses : The function twin.
+    sklearn.preprocessing.StandardScaler : The per-feature scaler without NaN-aware axis mode.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.preprocessing import PoseScaler
+    >>> X = np.array([[0.0, 10.0, 1.0, 30.0], [2.0, 30.0, 3.0, 50.0]])
+    >>> scaler = PoseScaler(per="axis", n_dims=2).fit(X)
+    >>> scaler.mean_
+    array([ 1.5, 30. ,  1.5, 30. ])
+    >>> np.allclose(scaler.inverse_transform(scaler.transform(X)), X)
+    True
+    """
+
+    _parameter_constraints = {
+        "per": [StrOptions({"feature", "axis"})],
+        "n_dims": [Interval(numbers.Integral, 1, None, closed="left")],
+        "with_mean": ["boolean"],
+        "with_std": ["boolean"],
+    }
+
+    def __init__(self, per="feature", n_dims=3, with_mean=True, with_std=True):
+        self.per = per
+        self.n_dims = n_dims
+        self.with_mean = with_mean
+        self.with_std = with_std
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y=None):
+        """Compute the means and deviations, ignoring NaN.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_features)
+            Flat poses.
+        y : None
+            Ignored.
+
+        Returns
+        -------
+        self : PoseScaler
+        """
+        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
+        if self.per == "axis":
+            check_pose_columns(X.shape[1], self.n_dims, who='PoseScaler(per="axis")')
+        mean, var = _nan_moments(X, self.per, self.n_dims)
+        self.var_ = var
+        self.mean_ = mean if self.with_mean else np.zeros_like(mean)
+        self.scale_ = _scale_from_var(var, mean) if self.with_std else np.ones_like(var)
+        return self
+
+    def transform(self, X):
+        """Z-score X.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_features)
+            Flat poses.
+
+        Returns
+        -------
+        X_scaled : ndarray of shape (n_frames, n_features)
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        return (X - self.mean_) / self.scale_
+
+    def inverse_transform(self, X):
+        """Undo the z-scoring.
+
+        Parameters
+        ----------
+        X : {array-like, DataFrame} of shape (n_frames, n_features)
+            Z-scored values.
+
+        Returns
+        -------
+        X_original : ndarray of shape (n_frames, n_features)
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        return X * self.scale_ + self.mean_
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.allow_nan = True
+        tags.transformer_tags.preserves_dtype = ["float64"]
+        return tags
