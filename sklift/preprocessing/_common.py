@@ -28,40 +28,76 @@ from sklift.utils import (
 
 __all__ = ["EXPECTED_FAILED_CHECKS"]
 
-_NEEDS_POSE_COLUMNS = (
-    "the check fits on data with {n} column(s), but the estimator needs flat poses of "
-    "n_keypoints * {d} columns and rejects it with a clear ValueError"
-)
+
+def _columns_reason(n_columns, n_dims, *, min_keypoints=1):
+    if n_columns % n_dims == 0 and n_columns // n_dims < min_keypoints:
+        return (
+            f"the check fits on X with {n_columns} columns, i.e. {n_columns // n_dims} keypoint, "
+            f"and the estimator needs {min_keypoints} keypoints (nose and tail base); it says so "
+            "in a clear ValueError"
+        )
+    return (
+        f"the check fits on X with {n_columns} columns, and flat poses need n_keypoints * "
+        f"{n_dims} columns; the estimator says so in a clear ValueError"
+    )
+
+
+# Pose transformers need X with n_keypoints * n_dims columns; scikit-learn's checks build X with
+# a fixed number of columns (make_blobs with 2, iris with 4, 5 or 10 ...).  Every entry below
+# fails for that reason alone; the checks with a fitting number of columns all pass.
+_THREE_D_CHECKS = {
+    "check_estimators_overwrite_params": 2,
+    "check_estimators_fit_returns_self": 2,
+    "check_readonly_memmap_input": 2,
+    "check_n_features_in_after_fitting": 4,
+    "check_positive_only_tag_during_fit": 4,
+    "check_estimators_dtypes": 5,
+    "check_dtype_object": 10,
+    "check_fit2d_1sample": 10,
+    "check_fit_idempotent": 2,
+    "check_fit_check_is_fitted": 2,
+    "check_n_features_in": 2,
+}
+# EgocentricAligner is checked as EgocentricAligner(nose=0, tail=1, n_dims=2)
+# (see its _test_instance): X needs an even number of columns and at least 2 keypoints.
+_ALIGNER_2D_CHECKS = {
+    "check_fit_score_takes_y": 3,
+    "check_estimators_overwrite_params": 2,
+    "check_dont_overwrite_parameters": 3,
+    "check_estimators_fit_returns_self": 2,
+    "check_readonly_memmap_input": 2,
+    "check_estimators_dtypes": 5,
+    "check_pipeline_consistency": 3,
+    "check_estimators_pickle": 3,
+    "check_f_contiguous_array_estimator": 3,
+    "check_transformer_data_not_an_array": 3,
+    "check_transformer_general": 3,
+    "check_transformer_preserve_dtypes": 3,
+    "check_methods_sample_order_invariance": 3,
+    "check_methods_subset_invariance": 3,
+    "check_dict_unchanged": 3,
+    "check_fit_idempotent": 2,
+    "check_fit_check_is_fitted": 2,
+    "check_n_features_in": 2,
+    "check_fit2d_predict1d": 3,
+}
 
 EXPECTED_FAILED_CHECKS = {
-    # Every check listed here fails for one reason: it builds X with a number of columns that is
-    # not a multiple of 3 (make_blobs with 2 features, a single feature, ...), and a 3D pose
-    # transformer must refuse such X.  The checks with 3, 6, 9 ... columns all pass.
-    "ViewRotator": {
-        "check_fit2d_predict1d": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_transformer_data_not_an_array": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_transformer_general": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_transformer_preserve_dtypes": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_methods_sample_order_invariance": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_methods_subset_invariance": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_dict_unchanged": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_dont_overwrite_parameters": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_fit_idempotent": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_fit_check_is_fitted": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_n_features_in": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_transformer_get_feature_names_out": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_transformer_get_feature_names_out_pandas": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_set_output_transform": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_set_output_transform_pandas": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_global_output_transform_pandas": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_set_output_transform_polars": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_global_set_output_transform_polars": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_estimators_empty_data_messages": _NEEDS_POSE_COLUMNS.format(n=2, d=3),
-        "check_fit2d_1sample": _NEEDS_POSE_COLUMNS.format(n=10, d=3),
-        "check_fit2d_1feature": _NEEDS_POSE_COLUMNS.format(n=1, d=3),
-        "check_fit1d": _NEEDS_POSE_COLUMNS.format(n=1, d=3),
+    "EgocentricAligner": {
+        check: _columns_reason(n, 2, min_keypoints=2) for check, n in _ALIGNER_2D_CHECKS.items()
+    },
+    **{
+        name: {check: _columns_reason(n, 3) for check, n in _THREE_D_CHECKS.items()}
+        for name in ("ViewRotator", "ViewSelector", "ConfidenceFilter")
     },
 }
+"""Estimator class name -> {scikit-learn check name: why it cannot pass}.
+
+PoseScaler and GapFiller pass every check.  GapFiller uses neighbouring frames, so it is not
+invariant to row order or to subsets of rows when X has gaps; the checks' X has none, so
+``check_methods_sample_order_invariance`` and ``check_methods_subset_invariance`` pass, but
+they say nothing about it.
+"""
 
 
 def _is_int(value):
@@ -78,8 +114,8 @@ def check_pose_columns(n_features, n_dims, *, who):
     if n_features == 0 or n_features % n_dims:
         raise ValueError(
             f"{who} expects flat poses of shape (n_frames, n_keypoints * {n_dims}) with "
-            f"keypoint-major columns (k0_x, k0_y, ...); got {n_features} column(s), which is not "
-            f"a positive multiple of {n_dims}."
+            f"keypoint-major columns (k0_x, k0_y, ...); got n_features={n_features} column(s), "
+            f"which is not a positive multiple of {n_dims}."
         )
     return n_features // n_dims
 
@@ -114,15 +150,15 @@ def resolve_keypoints(
     parsed = None
     if feature_names is not None:
         try:
-            names, coords = parse_feature_names(list(feature_names), n_dims=n_dims)
+            names, found = parse_feature_names(list(feature_names), n_dims=n_dims)
         except ValueError:
             names = None
         if names is not None:
             expected = list(COORDS_3D[:n_dims] if coords is None else coords)
-            if set(coords) <= set(COORDS_3D) and coords != expected:
+            if set(found) <= set(COORDS_3D) and found != expected:
                 raise ValueError(
                     f"{who} expects each keypoint's columns to be the coords {expected} in this "
-                    f"order; X's feature names have {coords}. Select and order the columns, "
+                    f"order; X's feature names have {found}. Select and order the columns, "
                     f"e.g. X[make_feature_names(keypoints, {tuple(expected)})]."
                 )
             parsed = names
@@ -263,6 +299,26 @@ def as_poses(poses, n_dims=None, keypoints=None, *, coords=None, who="poses"):
         return result
 
     return P, kps, named, restore, index
+
+
+def check_inverse_input(estimator, X, n_features=None):
+    """Validate the input of ``inverse_transform``: numeric 2D, NaN allowed, right width.
+
+    Feature names are not compared: the inverse usually gets the transform's (or a model's)
+    array output.
+    """
+    from sklearn.utils import check_array
+    from sklearn.utils.validation import check_is_fitted
+
+    check_is_fitted(estimator)
+    X = check_array(X, dtype=np.float64, ensure_all_finite="allow-nan")
+    widths = {estimator.n_features_in_} if n_features is None else set(n_features)
+    if X.shape[1] not in widths:
+        raise ValueError(
+            f"{type(estimator).__name__}.inverse_transform expects X with "
+            f"{' or '.join(map(str, sorted(widths)))} columns, got {X.shape[1]}."
+        )
+    return X
 
 
 def pose_feature_names_out(estimator, input_features, coords):

@@ -12,6 +12,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.preprocessing._common import (
     as_poses,
+    check_inverse_input,
     keypoint_index,
     keypoint_indices,
     pose_feature_names_out,
@@ -505,15 +506,8 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
             Poses in the arena frame.
         """
         check_is_fitted(self)
-        X = np.asarray(X, dtype=np.float64) if not hasattr(X, "to_numpy") else X.to_numpy(float)
         n_kp = len(self.keypoints_)
-        if X.ndim != 2 or X.shape[1] not in {n_kp * self.n_dims, n_kp * 3}:
-            raise ValueError(
-                f"inverse_transform expects aligned poses of shape (n_frames, {n_kp} * "
-                f"{self.n_dims})"
-                + ("" if self.n_dims == 3 else f" or (n_frames, {n_kp} * 3)")
-                + f", got shape {X.shape}."
-            )
+        X = check_inverse_input(self, X, n_features={n_kp * self.n_dims, n_kp * 3})
         heading, offset = _check_transform_arrays(heading, offset, X.shape[0])
         P = to_pose_array(X, X.shape[1] // n_kp)
         return to_flat(_unapply(P, heading, offset))

@@ -9,7 +9,12 @@ from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from sklift.preprocessing._common import as_poses, pose_feature_names_out, resolve_keypoints
+from sklift.preprocessing._common import (
+    as_poses,
+    check_inverse_input,
+    pose_feature_names_out,
+    resolve_keypoints,
+)
 from sklift.utils import COORDS_3D, to_flat, to_pose_array
 
 __all__ = ["ViewRotator", "rotate_view", "rotation_matrix"]
@@ -207,8 +212,7 @@ class ViewRotator(TransformerMixin, BaseEstimator):
         -------
         X_original : ndarray of shape (n_frames, n_keypoints * 3)
         """
-        check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        X = check_inverse_input(self, X)
         return to_flat(to_pose_array(X, 3) @ self.rotation_)
 
     def get_feature_names_out(self, input_features=None):

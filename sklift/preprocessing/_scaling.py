@@ -9,7 +9,7 @@ from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, 
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from sklift.preprocessing._common import check_pose_columns
+from sklift.preprocessing._common import check_inverse_input, check_pose_columns
 
 __all__ = ["PoseScaler", "scale_poses"]
 
@@ -200,8 +200,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         -------
         X_original : ndarray of shape (n_frames, n_features)
         """
-        check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        X = check_inverse_input(self, X)
         return X * self.scale_ + self.mean_
 
     def __sklearn_tags__(self):
