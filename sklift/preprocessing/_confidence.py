@@ -108,7 +108,13 @@ def filter_by_confidence(detections, threshold=0.95):
         return pd.DataFrame(out, index=detections.index, columns=detections.columns)
     values = np.asarray(detections)
     if values.ndim == 4:
-        values, _, _ = check_multiview(values)
+        if values.shape[-1] != 3 or values.dtype.kind not in "biuf":
+            raise ValueError(
+                "filter_by_confidence expects multi-view detections of shape (n_frames, "
+                f"n_cameras, n_keypoints, 3) (x, y, likelihood), got an array of shape "
+                f"{values.shape} and dtype {values.dtype}."
+            )
+        values = values.astype(np.float64)
         out = values.copy()
         with np.errstate(invalid="ignore"):
             out[..., :2][~(values[..., 2] >= threshold)] = np.nan

@@ -1,0 +1,116 @@
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+from sklearn.base import clone
+from sklearn.compose import TransformedTargetRegressor
+from sklearn.linear_model import Ridge
+from sklearn.preprocessing import StandardScaler
+
+from sklift.preprocessing import PoseScaler, scale_poses
+
+
+@pytest.fixture
+def X():
+    rng = np.random.default_rng(0)
+    return rng.normal(loc=[10, -5, 40, 12, -4, 60], scale=[2, 3, 5, 1, 4, 8], size=(200, 6))
+
+
+def test_pose_scaler_per_feature_matches_standard_scaler(X):
+    scaler = PoseScaler().fit(X)
+    assert_allclose(scaler.transform(X), StandardScaler().fit_transform(X))
+    assert_allclose(scaler.transform(X).mean(axis=0), 0.0, atol=1e-12)
+    assert_allclose(scaler.transform(X).std(axis=0), 1.0)
+
+
+def test_pose_scaler_per_axis_shares_statistics_and_keeps_the_shape(X):
+    scaler = PoseScaler(per="axis", n_dims=3).fit(X)
+    assert_allclose(scaler.mean_[:3], scaler.mean_[3:])
+    assert_allclose(scaler.mean_[:3], X.reshape(-1, 3).mean(axis=0))
+    assert_allclose(scaler.scale_[:3], X.reshape(-1, 3).std(axis=0))
+    Xt = scaler.transform(X)
+    # One factor per axis: the difference between two keypoints scales the same in every frame.
+    ratio = (Xt[:, 0] - Xt[:, 3]) / (X[:, 0] - X[:, 3])
+    assert_allclose(ratio, 1 / scaler.scale_[0])
+    with pytest.raises(ValueError, match="not a positive multiple of 4"):
+        PoseScaler(per="axis", n_dims=4).fit(X)
+
+
+@pytest.mark.parametrize("per", ["feature", "axis"])
+@pytest.mark.parametrize("with_mean, with_std", [(True, True), (False, True), (True, False)])
+def test_pose_scaler_inverse_round_trips(X, per, with_mean, with_std):
+    scaler = PoseScaler(per=per, with_mean=with_mean, with_std=with_std).fit(X)
+    assert_allclose(scaler.inverse_transform(scaler.transform(X)), X, atol=1e-9)
+    if not with_mean:
+        assert_allclose(scaler.mean_, 0.0)
+    if not with_std:
+        assert_allclose(scaler.scale_, 1.0)
+
+
+def test_pose_scaler_is_nan_aware(X):
+    Xn = X.copy()
+    Xn[::3, 1] = np.nan
+    Xn[5, 4] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scaler = PoseScaler().fit(Xn)
+        Xt = scaler.transform(Xn)
+    assert_allclose(scaler.mean_[1], np.nanmean(Xn[:, 1]))
+    assert_allclose(scaler.scale_[1], np.nanstd(Xn[:, 1]))
+    assert np.array_equal(np.isnan(Xt), np.isnan(Xn))
+    axis = PoseScaler(per="axis").fit(Xn)
+    assert_allclose(axis.mean_[1], np.nanmean(Xn.reshape(-1, 3)[:, 1]))
+
+
+def test_pose_scaler_constant_and_empty_columns_do_not_divide_by_zero():
+    X = np.array([[1.0, np.nan, 3.0], [1.0, np.nan, 5.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scaler = PoseScaler().fit(X)
+        Xt = scaler.transform(X)
+    assert_allclose(scaler.scale_, [1.0, 1.0, 1.0])
+    assert_allclose(Xt[:, 0], 0.0)
+    assert np.isnan(Xt[:, 1]).all()
+
+
+def test_scale_poses_is_the_function_twin(X):
+    assert_allclose(scale_poses(X, per="axis"), PoseScaler(per="axis").fit_transform(X))
+
+
+def test_pose_scaler_feature_names_and_clone(X):
+    df = pd.DataFrame(X, columns=[f"k{i // 3}_{'xyz'[i % 3]}" for i in range(6)])
+    scaler = PoseScaler(per="axis").set_output(transform="pandas")
+    out = scaler.fit_transform(df)
+    assert list(out.columns) == list(df.columns)
+    assert clone(scaler).get_params() == scaler.get_params()
+
+
+@pytest.mark.parametrize("y_2d", [False, True])
+def test_pose_scaler_as_target_transformer(X, y_2d):
+    rng = np.random.default_rng(1)
+    W = rng.normal(size=(6, 3))
+    Y = X @ W + 100.0 + rng.normal(scale=0.1, size=(200, 3))
+    y = Y if y_2d else Y[:, 0]
+    model = TransformedTargetRegressor(
+        regressor=Ridge(alpha=1e-6), transformer=PoseScaler(n_dims=1)
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # check_inverse would warn if the inverse were off
+        model.fit(X, y)
+    pred = model.predict(X)
+    assert pred.shape == y.shape
+    scaler = model.transformer_
+    err_mm = np.abs(pred - y).mean()
+    err_z = np.abs(
+        scaler.transform(np.reshape(pred, (200, -1))) - scaler.transform(np.reshape(y, (200, -1)))
+    ).mean()
+    assert err_mm < 0.2
+    assert_allclose(err_z, np.mean(np.abs(pred - y).reshape(200, -1) / scaler.scale_), rtol=1e-9)
+    # per="axis" with n_dims=1 on a depth-only target: one statistic for all keypoints.
+    axis = TransformedTargetRegressor(
+        regressor=Ridge(), transformer=PoseScaler(per="axis", n_dims=1)
+    )
+    axis.fit(X, y)
+    assert np.unique(axis.transformer_.scale_).size == 1
