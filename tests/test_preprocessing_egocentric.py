@@ -247,3 +247,21 @@ def test_egocentric_aligner_on_real_mouse_gives_a_mouse_shaped_spread():
     heading, offset = aligner.compute_transform(X)
     assert_allclose(aligner.inverse_transform(to_flat(A), heading, offset), X, atol=1e-9)
     assert_allclose(_bones(A[:200]), _bones(mouse.poses[:200]), atol=1e-9)
+
+
+def test_egocentric_aligner_groups_route_through_a_pipeline():
+    import sklearn
+    from sklearn.pipeline import make_pipeline
+
+    from sklift.preprocessing import ViewRotator
+
+    P = _poses(np.random.default_rng(15), n_frames=6)
+    P[3, 0] = np.nan
+    X = to_flat(P)
+    groups = np.array([0, 0, 0, 1, 1, 1])
+    expected = to_flat(align_egocentric(P, nose=0, tail=4, groups=groups)[0])
+    with sklearn.config_context(enable_metadata_routing=True):
+        pipe = make_pipeline(EgocentricAligner(nose=0, tail=4), ViewRotator(angle=0.0))
+        assert_allclose(pipe.fit_transform(X, groups=groups), expected, atol=1e-12)
+        assert_allclose(pipe.transform(X, groups=groups), expected, atol=1e-12)
+        assert not np.allclose(pipe.transform(X)[3, 3:], expected[3, 3:])

@@ -106,8 +106,8 @@ def test_gap_filler_groups_route_through_a_pipeline():
     groups = np.array([0, 0, 0, 0, 1, 1, 1])
     with sklearn.config_context(enable_metadata_routing=True):
         pipe = make_pipeline(
-            GapFiller("linear").set_transform_request(groups=True), PoseScaler(with_std=False)
-        )
+            GapFiller("linear"), PoseScaler(with_std=False)
+        )  # requested by default
         out = pipe.fit_transform(X, groups=groups) + pipe[-1].mean_
         assert_allclose(out.ravel(), [0, 1, 2, 2, 10, 10, 10])
         assert_allclose(pipe.transform(X, groups=groups), out - pipe[-1].mean_)
@@ -198,3 +198,25 @@ def test_confidence_filter_flat_layout():
         filter_by_confidence(
             multiview_to_frame(_detections()[..., :2], ["a", "b"], ["n", "e", "t"], ["x", "y"])
         )
+
+
+def test_confidence_filter_then_gap_filler_on_a_real_deeplabcut_file():
+    # Origin: github.com/mlfpm/deepof (MIT), a DeepLabCut top-view file.
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+    path = path / "dlc_topview_square_arena_deepof.h5"
+    if not path.is_file():
+        pytest.skip(f"real data file {path} is not present")
+    df = pd.read_hdf(path)  # columns (scorer, bodyparts, coords): one "camera", the scorer
+    filtered = ConfidenceFilter(threshold=0.95).fit_transform(df)
+    assert filtered.columns.equals(df.columns) and filtered.index.equals(df.index)
+    lik = df.xs("likelihood", axis=1, level="coords")
+    x = filtered.xs("x", axis=1, level="coords")
+    assert np.array_equal(x.isna().to_numpy(), (lik < 0.95).to_numpy())
+    assert 0 < x.isna().to_numpy().sum() < x.size
+    filled = fill_gaps(filtered, method="ewma", span=5)
+    assert filled.columns.equals(df.columns)
+    assert not filled.isna().any().any()
+    kept = ~x.isna().to_numpy()
+    assert_allclose(filled.xs("x", axis=1, level="coords").to_numpy()[kept], x.to_numpy()[kept])

@@ -319,6 +319,12 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         offset (the first valid one for leading frames; none at all gives heading 0, offset 0
         and a warning); ``"nan"`` makes them NaN rows.
 
+    Notes
+    -----
+    ``transform``, ``fit_transform`` and ``compute_transform`` take ``groups`` (a sequence id
+    per row), so ``"carry"`` never carries across a sequence boundary.  With metadata routing
+    enabled, ``groups`` is requested for ``transform`` by default, so a Pipeline passes it on.
+
     Attributes
     ----------
     keypoints_ : list of str
@@ -354,11 +360,15 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
     _parameter_constraints = {
         "nose": [str, Interval(numbers.Integral, 0, None, closed="left")],
         "tail": [str, Interval(numbers.Integral, 0, None, closed="left")],
-        "center": [str, Interval(numbers.Integral, 0, None, closed="left"), list, tuple],
+        "center": [str, Interval(numbers.Integral, 0, None, closed="left"), "array-like"],
         "keypoints": ["array-like", None],
         "n_dims": [Interval(numbers.Integral, 2, 3, closed="both")],
         "missing": [StrOptions({"carry", "nan"})],
     }
+
+    # Sequence ids reach transform whenever metadata routing passes them (Pipeline, sklift's
+    # evaluation helpers): carrying a heading must stop at sequence boundaries.
+    __metadata_request__transform = {"groups": True}
 
     def __init__(
         self,

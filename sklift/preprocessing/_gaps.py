@@ -78,8 +78,9 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     columns without any observation in a sequence.
 
     Rows are frames in time order; ``groups`` (a sequence id per row, contiguous rows with one
-    id form one sequence) is passed to :meth:`transform` and :meth:`fit_transform`.  In a
-    Pipeline, route it with ``set_transform_request(groups=True)``.
+    id form one sequence) is passed to :meth:`transform` and :meth:`fit_transform`.  With
+    metadata routing enabled, ``transform`` requests ``groups`` by default, so a Pipeline
+    passes it on (``set_transform_request(groups=False)`` turns that off).
 
     Parameters
     ----------
@@ -116,6 +117,10 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         "span": [Interval(numbers.Real, 1, None, closed="left")],
         "max_gap": [Interval(numbers.Integral, 1, None, closed="left"), None],
     }
+
+    # Sequence ids reach transform whenever metadata routing passes them: a fill must never
+    # cross a sequence boundary.
+    __metadata_request__transform = {"groups": True}
 
     def __init__(self, method="ewma", span=5, max_gap=None):
         self.method = method
