@@ -265,3 +265,10 @@ def test_egocentric_aligner_groups_route_through_a_pipeline():
         assert_allclose(pipe.fit_transform(X, groups=groups), expected, atol=1e-12)
         assert_allclose(pipe.transform(X, groups=groups), expected, atol=1e-12)
         assert not np.allclose(pipe.transform(X)[3, 3:], expected[3, 3:])
+
+
+@pytest.mark.parametrize("missing", ["carry", "nan"])
+def test_align_egocentric_checks_groups(missing):
+    P = _poses(np.random.default_rng(16), n_frames=4)
+    with pytest.raises(ValueError, match="one sequence id per row"):
+        align_egocentric(P, nose=0, tail=4, missing=missing, groups=[0, 1])

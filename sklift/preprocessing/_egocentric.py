@@ -54,6 +54,7 @@ def _carry_source(valid, groups):
 
 def _compute_transform(P, nose_i, tail_i, center_idx, missing, groups):
     """Per-frame heading (radians) and xy offset of poses ``P`` (n_frames, n_keypoints, >=2)."""
+    groups = check_groups(groups, P.shape[0])
     nose = P[:, nose_i, :2]
     tail = P[:, tail_i, :2]
     d = nose - tail
@@ -80,7 +81,6 @@ def _compute_transform(P, nose_i, tail_i, center_idx, missing, groups):
         offset = np.where(bad[:, None], np.nan, offset)
         return heading, offset
 
-    groups = check_groups(groups, P.shape[0])
     src_h = _carry_source(valid_h, groups)
     src_o = _carry_source(valid_o, groups)
     if (src_h < 0).any() or (src_o < 0).any():
