@@ -62,7 +62,10 @@ def split_view(poses, view="xy", *, keypoints=None):
 
     Any ordered pair of distinct axes (``"yz"``, ``"zx"``, ...) also works.  For ``"xz45"`` the
     coordinates, and the feature names ``nose_x, nose_z`` / ``nose_y``, are those of the
-    rotated frame.
+    rotated frame: every point becomes ``R @ p`` with ``R = rotation_matrix(45, "x")``, i.e.
+    ``x' = x``, ``y' = (y - z) / sqrt(2)``, ``z' = (y + z) / sqrt(2)``; ``X2d`` holds
+    ``(x', z')`` and ``y`` holds ``y'``.  That is a camera looking along the rotated ``y'``
+    axis, i.e. down on the animal at 45 degrees from the ``-y`` side.
 
     Parameters
     ----------
