@@ -107,18 +107,24 @@ def _check_poses(y_true, y_pred, n_dims, sample_weight, *, metric, min_dims=1):
         if np.isinf(arr).any():
             raise ValueError(f"{metric}: {name} contains inf; use NaN for missing keypoints.")
 
-    valid = ~np.isnan(true).any(axis=-1)
+    # Sums over the coordinates are NaN exactly where a coordinate is NaN (inf is excluded
+    # above); the whole-array checks first keep the common case (nothing missing) fast.
+    if np.isnan(true).any():
+        valid = ~np.isnan(np.einsum("nkd->nk", true))
+    else:
+        valid = np.ones(true.shape[:2], dtype=bool)
     if not valid.any():
         raise ValueError(
             f"{metric}: y_true has no valid keypoint: every frame and keypoint is NaN (missing)."
         )
-    bad_pred = valid & np.isnan(pred).any(axis=-1)
-    if bad_pred.any():
-        raise ValueError(
-            f"{metric}: y_pred is NaN at {int(bad_pred.sum())} (frame, keypoint) pair(s) where "
-            f"y_true is valid, e.g. frame {int(np.argwhere(bad_pred)[0, 0])}; a prediction must "
-            "be finite wherever the truth is known."
-        )
+    if np.isnan(pred).any():
+        bad_pred = valid & np.isnan(np.einsum("nkd->nk", pred))
+        if bad_pred.any():
+            raise ValueError(
+                f"{metric}: y_pred is NaN at {int(bad_pred.sum())} (frame, keypoint) pair(s) "
+                f"where y_true is valid, e.g. frame {int(np.argwhere(bad_pred)[0, 0])}; a "
+                "prediction must be finite wherever the truth is known."
+            )
 
     n_frames = true.shape[0]
     if sample_weight is None:
@@ -135,15 +141,21 @@ def _check_poses(y_true, y_pred, n_dims, sample_weight, *, metric, min_dims=1):
     weight = valid * frame_weight[:, None]
     if weight.sum() <= 0:
         raise ValueError(f"{metric}: the valid keypoints have a total sample_weight of 0.")
-    mask = valid[..., None]
-    true = np.where(mask, true, 0.0)
-    pred = np.where(mask, pred, 0.0)
+    if not valid.all():
+        mask = valid[..., None]
+        true = np.where(mask, true, 0.0)
+        pred = np.where(mask, pred, 0.0)
     return true, pred, weight, keypoints
 
 
+def _distances(true, pred):
+    """Euclidean distance per frame and keypoint, shape (n_frames, n_keypoints)."""
+    diff = pred - true
+    return np.sqrt(np.einsum("nkd,nkd->nk", diff, diff))
+
+
 def _mean_error(true, pred, weight):
-    err = np.linalg.norm(pred - true, axis=-1)
-    return float((err * weight).sum() / weight.sum())
+    return float((_distances(true, pred) * weight).sum() / weight.sum())
 
 
 def mpjpe(y_true, y_pred, *, n_dims=None, sample_weight=None):
@@ -207,23 +219,32 @@ def _procrustes_align(true, pred, weight):
     Only the keypoints with a positive weight take part.  The rotation is proper (no
     reflection); the scale is the least-squares optimum.
     """
-    mask = (weight > 0)[..., None]
-    count = mask.sum(axis=1, keepdims=True)
+    n_frames = true.shape[0]
+    valid = weight > 0
+    count = valid.sum(axis=1)[:, None, None]
     count = np.where(count > 0, count, 1)
+    # true and pred are 0 where invalid, so plain sums give the centroids of the valid points
     mu_true = true.sum(axis=1, keepdims=True) / count
-    mu_pred = pred.sum(axis=1, keepdims=True) / count
-    t0 = (true - mu_true) * mask
-    p0 = (pred - mu_pred) * mask
-    # argmin_R ||p0 @ R - t0|| with R = U D Vt from the SVD of p0^T t0.
-    cross = np.einsum("nki,nkj->nij", p0, t0)
+    p0 = pred - pred.sum(axis=1, keepdims=True) / count
+    t0 = true - mu_true
+    if not valid.all():
+        p0 *= valid[..., None]
+        t0 *= valid[..., None]
+    # argmin_R ||p0 @ R - t0|| with R = U D Vt from the SVD of p0^T t0 (batched matmul is
+    # much faster than einsum for these small matrices).
+    cross = np.matmul(p0.transpose(0, 2, 1), t0)
     u, s, vt = np.linalg.svd(cross)
     sign = np.sign(np.linalg.det(u) * np.linalg.det(vt))
     sign = np.where(sign == 0, 1.0, sign)
     u[:, :, -1] *= sign[:, None]
     s[:, -1] *= sign
-    rotation = u @ vt
-    scale = _safe_divide(s.sum(axis=1), (p0**2).sum(axis=(1, 2)))
-    return scale[:, None, None] * (p0 @ rotation) + mu_true
+    rotation = np.matmul(u, vt)
+    flat = p0.reshape(n_frames, -1)
+    scale = _safe_divide(s.sum(axis=1), np.einsum("ij,ij->i", flat, flat))
+    aligned = np.matmul(p0, rotation)
+    aligned *= scale[:, None, None]
+    aligned += mu_true
+    return aligned
 
 
 def p_mpjpe(y_true, y_pred, *, n_dims=None, sample_weight=None):
@@ -314,9 +335,10 @@ def n_mpjpe(y_true, y_pred, *, n_dims=None, sample_weight=None):
     0.0
     """
     true, pred, weight, _ = _check_poses(y_true, y_pred, n_dims, sample_weight, metric="n_mpjpe")
-    mask = weight[..., None] > 0
-    num = (true * pred * mask).sum(axis=(1, 2))
-    den = (pred * pred * mask).sum(axis=(1, 2))
+    # true and pred are 0 at the missing keypoints, so they drop out of these sums
+    t_flat, p_flat = true.reshape(true.shape[0], -1), pred.reshape(pred.shape[0], -1)
+    num = np.einsum("ij,ij->i", t_flat, p_flat)
+    den = np.einsum("ij,ij->i", p_flat, p_flat)
     scale = np.where(den > 0, _safe_divide(num, den), 1.0)
     return _mean_error(true, scale[:, None, None] * pred, weight)
 
@@ -363,7 +385,7 @@ def per_keypoint_error(y_true, y_pred, *, n_dims=None, sample_weight=None):
     true, pred, weight, keypoints = _check_poses(
         y_true, y_pred, n_dims, sample_weight, metric="per_keypoint_error"
     )
-    err = np.linalg.norm(pred - true, axis=-1)
+    err = _distances(true, pred)
     total = weight.sum(axis=0)
     errors = _safe_divide((err * weight).sum(axis=0), total)
     unseen = total <= 0

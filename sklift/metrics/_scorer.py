@@ -77,9 +77,38 @@ def _call_with_groups(estimator, method, *args, groups=None, mode=None):
 class _SequenceScorer(_Scorer):
     """A scikit-learn scorer whose ``predict`` call receives ``groups``.
 
-    Called as ``scorer(estimator, X, y_true, groups=None, sample_weight=None)``.  It requests
-    ``groups`` for its ``score`` by default, so that with metadata routing enabled
+    ``mpjpe_scorer``, ``p_mpjpe_scorer`` and ``n_mpjpe_scorer`` are instances; build others
+    with :func:`make_sequence_scorer`.  Called as ``scorer(estimator, X, y_true, groups=None,
+    sample_weight=None)``, it returns ``sign * score_func(y_true, estimator.predict(X,
+    groups=groups))`` (``groups`` only where the estimator takes it).  It requests ``groups``
+    for its ``score`` by default, so that with metadata routing enabled
     ``cross_validate(..., params={"groups": g})`` hands each test fold's ids to it.
+
+    Parameters
+    ----------
+    score_func : callable
+        ``score_func(y_true, y_pred, **kwargs)``.
+    sign : {1, -1}
+        -1 for a loss.
+    kwargs : dict
+        Fixed keyword arguments of ``score_func``.
+
+    See Also
+    --------
+    make_sequence_scorer : The public way to build one.
+    get_scorer : The pose scorers by name.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import pandas as pd
+    >>> from sklearn.linear_model import LinearRegression
+    >>> from sklift.metrics import mpjpe_scorer
+    >>> X = np.arange(12.0).reshape(4, 3)
+    >>> y = pd.DataFrame(X, columns=["nose_x", "nose_y", "nose_z"])
+    >>> model = LinearRegression().fit(X, y)
+    >>> round(mpjpe_scorer(model, X, y + [0.0, 0.0, 2.0]), 6)
+    -2.0
     """
 
     def __init__(self, score_func, sign, kwargs):

@@ -255,11 +255,14 @@ class EvaluationResult:
 
     def __repr__(self):
         scoring = self.scoring if isinstance(self.scoring, str) else repr(self.scoring)
-        table = self.summary.to_string(float_format=lambda v: f"{v:.4g}")
-        return (
-            f"EvaluationResult: {len(self.splits)} split(s) of {self.cv!r}, "
-            f"scoring={scoring!r}\n{table}"
-        )
+        cv = " ".join(repr(self.cv).split())
+        width = max((len(str(name)) for name in self.summary.index), default=0)
+        lines = [
+            f"  {name!s:<{width}}  {row['mean']:.4g} ± {row['std']:.2g}"
+            for name, row in self.summary.iterrows()
+        ]
+        head = f"EvaluationResult: {len(self.splits)} split(s) of {cv}, scoring={scoring!r}"
+        return "\n".join([head, *lines])
 
 
 def evaluate_lifter(

@@ -130,6 +130,11 @@ class ChunkShuffleSplit(BaseShuffleSplit):
             Pass them as the ``groups`` of ``fit`` and ``predict``: each chunk is then its own
             sequence.
 
+        See Also
+        --------
+        split : The train and test rows, made of whole chunks.
+        evaluate_lifter : Passes these ids to ``fit`` and ``predict``.
+
         Examples
         --------
         >>> import numpy as np
