@@ -297,14 +297,16 @@ def test_evaluate_lifter_routes_chunk_ids_to_a_temporal_estimator(noisy):
     assert_allclose(result.splits["test_error"], -out["test_score"])
 
 
-def test_evaluate_lifter_routes_through_pipeline_and_transformed_target(noisy):
+@pytest.mark.parametrize("routing", [False, True])
+def test_evaluate_lifter_routes_through_pipeline_and_transformed_target(routing, noisy):
     X, y, groups = noisy
     cv = ChunkShuffleSplit(6, n_splits=3, random_state=1)
     model = TransformedTargetRegressor(
         make_pipeline(StandardScaler(), NeighbourMeanRegressor()), transformer=StandardScaler()
     )
     before = get_routing_for_object(model).consumes("fit", ["groups"])
-    result = evaluate_lifter(model, X, y, groups=groups, cv=cv, return_estimator=True)
+    with sklearn.config_context(enable_metadata_routing=routing):
+        result = evaluate_lifter(model, X, y, groups=groups, cv=cv, return_estimator=True)
     # the user's estimator is left as it was
     assert get_routing_for_object(model).consumes("fit", ["groups"]) == before == set()
 
@@ -324,6 +326,21 @@ def test_evaluate_lifter_routes_through_pipeline_and_transformed_target(noisy):
     assert {"train_error_z", "test_error_z"} <= set(result.splits.columns)
     # z-units: the targets have a std of 1 there, so the errors are small numbers
     assert (result.splits["test_error_z"] < result.splits["test_error"] * 10).all()
+
+
+def test_evaluate_lifter_makes_scikit_learn_scorers_predict_per_chunk(noisy):
+    X, y, groups = noisy
+    cv = ChunkShuffleSplit(6, n_splits=2, random_state=0)
+    result = evaluate_lifter(
+        NeighbourMeanRegressor(), X, y, groups=groups, cv=cv, scoring="neg_mean_absolute_error"
+    )
+    chunk = cv.chunk_ids(X, groups)
+    expected = []
+    for train, test in cv.split(X, groups=groups):
+        model = NeighbourMeanRegressor().fit(X[train], y.iloc[train], groups=chunk[train])
+        pred = model.predict(X[test], groups=chunk[test])
+        expected.append(np.abs(pred - y.iloc[test].to_numpy()).mean())
+    assert_allclose(result.splits["test_error"], expected)
 
 
 def test_evaluate_lifter_pipeline_with_plain_ridge(mouse):

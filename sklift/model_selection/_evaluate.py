@@ -408,7 +408,7 @@ def evaluate_lifter(
     error = getattr(scorer, "_sign", 1) < 0
 
     indices = list(cv.split(X, y, groups if _splitter_uses_groups(cv) else None))
-    chunk = cv.chunk_ids(X, groups) if isinstance(cv, ChunkShuffleSplit) else None
+    chunk = cv.chunk_ids(X, groups) if hasattr(cv, "chunk_ids") else None
 
     template = _request_groups(estimator)
     fit_mode = _groups_mode(template, "fit")
