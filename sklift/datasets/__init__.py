@@ -1,5 +1,20 @@
 """Bundled real mouse data and the multi-camera rig simulator."""
 
+from sklift.datasets._motion import make_rodent_motion
 from sklift.datasets._mouse3d import load_mouse3d
+from sklift.datasets._rig import Rig, make_rig
+from sklift.datasets._simulate import (
+    coverage_report,
+    simulate_calibration_session,
+    simulate_session,
+)
 
-__all__ = ["load_mouse3d"]
+__all__ = [
+    "Rig",
+    "coverage_report",
+    "load_mouse3d",
+    "make_rig",
+    "make_rodent_motion",
+    "simulate_calibration_session",
+    "simulate_session",
+]
