@@ -153,7 +153,7 @@ def _sample_bouts(n_frames, fps, arena_radius, rng):
         outward = np.diff(radius, prepend=np.hypot(*pos)) > 0
         outside = np.flatnonzero((radius > r_limit) & outward)
         next_forced = False
-        if outside.size and not forced:
+        if outside.size and not forced and v_target > 0:
             # Heading for the wall: stop the bout here and turn away next.
             n, next_forced = int(outside[0]), True
             if n == 0:
@@ -398,7 +398,7 @@ def make_rodent_motion(n_frames, *, fps=50.0, arena_radius=200.0, random_state=N
     head_w, tucked_w, face_w = to_world(head), to_world(tucked), to_world(face)
     tail_w = to_world(tail[:, None])[:, 0]
     w_rear = _smoothstep((lift - 3.0) / 20.0)[:, None, None]
-    w_groom = _smoothstep(groom)[:, None, None]
+    w_groom = _smoothstep((groom - 0.03) / 0.9)[:, None, None]  # exactly 0 when not grooming
     fore = paws[:, :2] + (tucked_w - paws[:, :2]) * w_rear
     fore = fore + (face_w - fore) * w_groom
     poses = np.concatenate([head_w, fore, paws[:, 2:], tail_w[:, None]], axis=1)

@@ -718,9 +718,13 @@ def simulate_calibration_session(
     True
     """
     rig = _check_rig(rig)
-    n_positions = _check_n_frames(n_positions) if not isinstance(n_positions, bool) else None
-    if n_positions is None:
-        raise ValueError("n_positions must be an integer >= 1, got a bool.")
+    if (
+        isinstance(n_positions, bool)
+        or not isinstance(n_positions, numbers.Integral)
+        or n_positions < 1
+    ):
+        raise ValueError(f"n_positions must be an integer >= 1, got {n_positions!r}.")
+    n_positions = int(n_positions)
     noise_px = _check_noise(noise_px, "noise_px")
     h = np.asarray(heights, dtype=float) if np.ndim(heights) else np.asarray([heights], float)
     if h.ndim != 1 or h.size < 1 or not np.isfinite(h).all() or (h <= 0).any():
