@@ -87,10 +87,10 @@ def test_make_rodent_motion_paws_on_floor_while_walking(motion):
     swing = p[settled][:, paws, 2] > 0
     assert np.mean(swing[:, 0] == swing[:, 3]) > np.mean(swing[:, 0] == swing[:, 2])
     # No foot sliding in stance, anywhere in the session.
-    both = (p[1:, paws, 2] == 0) & (p[:-1, paws, 2] == 0)
-    hind = both[:, 2:]
-    slide = np.linalg.norm(p[1:, paws[2:], :2] - p[:-1, paws[2:], :2], axis=-1)
-    assert slide[hind].max() < 1e-9
+    stance_both = (p[1:, paws, 2] == 0) & (p[:-1, paws, 2] == 0)
+    slide = np.linalg.norm(p[1:, paws, :2] - p[:-1, paws, :2], axis=-1)
+    assert stance_both.mean() > 0.3
+    assert slide[stance_both].max() < 1e-9
 
 
 def test_make_rodent_motion_rearing_lifts_the_head(motion):

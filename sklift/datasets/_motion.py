@@ -275,14 +275,14 @@ def make_rodent_motion(n_frames, *, fps=50.0, arena_radius=200.0, random_state=N
 
     A semi-Markov state machine draws behaviour bouts (walk, turn, rear, groom, pause) with
     gamma-distributed durations (means 1.2, 0.6, 1.0, 2.5 and 0.8 s); each bout sets targets for
-    speed (walking 50 to 130 mm/s), turning rate, rearing height and grooming, which a critically
+    speed (walking 40 to 120 mm/s), turning rate, rearing height and grooming, which a critically
     damped filter (time constants 50 ms for motion, 100 ms for posture) turns into smooth motion.
     The body (nose to tail base about 89 mm, ears 30 mm high) follows the filtered state frame by
     frame, vectorised over frames:
 
-    - walking and turning: a trotting gait, diagonal paws in phase, one step per 18 to 40 mm;
+    - walking and turning: a trotting gait, diagonal paws in phase, one step per 18 to 37 mm;
       stance paws are planted on the floor (``z = 0``, no sliding), swing paws lift by 5 mm for
-      0.14 s;
+      0.15 s;
     - rearing: the body pitches up about the hips and stretches, lifting the nose by 45 to 75 mm;
       hind paws stay on the floor, forepaws are held at the chest;
     - grooming: the mouse sits up slightly, bows the head and strokes the face with both
@@ -292,8 +292,8 @@ def make_rodent_motion(n_frames, *, fps=50.0, arena_radius=200.0, random_state=N
       keypoint stays inside it.
 
     Pose dynamics decorrelate in about half a second, as reported for real mice (Wiltschko et al.
-    2015): the autocorrelation of nose height and of turning rate falls below ``1/e`` at 0.2 to
-    1 s lag.
+    2015): the autocorrelation of nose height falls below ``1/e`` at about 0.7 s lag, that of the
+    turning rate at about 0.3 s.  Each seed also scales the body by up to 5 %.
 
     Parameters
     ----------

@@ -224,7 +224,7 @@ def make_rig(*, arena_radius=200.0, image_size=(1280, 1024), distortion=True, ra
     >>> rig["side1"].center.round(1)
     array([520.,   0.,  40.])
     >>> rig["side1"].project([[0.0, 0.0, 40.0]]).round(1)
-    array([[640., 512.]])
+    array([[639.5, 511.5]])
     >>> make_rig(random_state=0) == make_rig(random_state=0)
     True
     """
@@ -252,6 +252,7 @@ def make_rig(*, arena_radius=200.0, image_size=(1280, 1024), distortion=True, ra
     ]
     for i, az in enumerate(np.deg2rad(_SIDE_AZIMUTHS)):
         direction = np.array([np.cos(az), np.sin(az), 0.0])
+        direction[np.abs(direction) < 1e-12] = 0.0  # exact axes, no -0.0 or 6e-17
         center = _SIDE_DISTANCE * arena_radius * direction + [0.0, 0.0, _SIDE_HEIGHT]
         specs.append(
             (

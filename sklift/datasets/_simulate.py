@@ -420,25 +420,35 @@ def simulate_session(
 ):
     """Film a mouse with the five-camera rig: DeepLabCut-like detections in every camera.
 
-    Each camera projects the 3D poses with its pinhole and distortion model; a detector model
-    then adds what real 2D keypoint detectors do:
+    Each camera projects the 3D poses with its pinhole and distortion model (``pixels``); a
+    detector model then does what real 2D keypoint detectors do, vectorised over frames and
+    keypoints:
 
-    - visible keypoints get Gaussian pixel noise (``noise_px`` per coordinate) and a high
-      likelihood (mostly above 0.95) that drops with the error; 3 % are "hard" (three times the
-      error, likelihood 0.5 to 0.95);
-    - self-occlusion: the body is an ellipsoid fitted per frame to the keypoint cloud (its
-      principal axes, 1.5 robust standard deviations, so any keypoint set works); a keypoint
-      whose line of sight runs more than 3 mm through it is occluded.  The detector still outputs
-      a guess, about 15 px off, with a low likelihood (mostly below 0.5, some in between);
-    - confident outliers (``outlier_fraction`` of the detections in the image): a left/right
-      swap with the keypoint's mirror partner (names with left/right, ``_L``/``_R``), or a jump
-      of 20 to 60 px, with a likelihood above 0.96;
-    - keypoints outside an image (or behind the camera) are NaN with likelihood 0.
+    - **Self-occlusion.**  The body is modelled per frame from the keypoint cloud alone, so any
+      keypoint set works: the trunk is an ellipsoid on the cloud's principal axes (1.3 robust
+      standard deviations; a long tail does not inflate it) and the legs fill the space under
+      it, from the floor to the trunk's centre, over 80 % of its footprint.  A keypoint whose
+      line of sight runs more than 3 mm through the body is occluded (``visible`` is False);
+      a keypoint inside the body (an inner marker) only sees a smaller, concentric body through
+      its own position.  Below the floor nothing hides anything: the bottom camera looks
+      through the glass (refraction ignored) and sees the paws, the side cameras do not see a
+      paw behind the body.
+    - **Visible keypoints** get Gaussian pixel noise (``noise_px`` per coordinate) and a
+      likelihood near 1 that drops with the error.  Some are hard to detect (three times the
+      error, likelihood 0.5 to 0.95): 3 % of all, more where the line of sight grazes the
+      body, where a keypoint far away in 3D projects onto the same pixels (a left and a right
+      paw seen from the side), and for fast keypoints (motion blur above about 135 mm/s, in
+      every camera at once, e.g. a paw in swing).
+    - **Occluded keypoints** still get a guess, about 15 px off, with a likelihood mostly below
+      0.5, higher for shallow occlusions.
+    - **Confident outliers** (a fraction ``outlier_fraction`` of the detections in the image): a
+      left/right swap with the keypoint's mirror partner (names with ``left``/``right``,
+      ``_L``/``_R``, ``L_``/``R_``), or a jump of 20 to 60 px, with a likelihood above 0.96.
+    - Keypoints outside an image, behind a camera or missing (NaN) are NaN with likelihood 0.
 
-    The bottom camera looks through the glass floor (refraction ignored) and sees most
-    keypoints; the side cameras see the far paws hidden behind the body.  With the default rig
-    and motion about 10 to 20 % of frames have a keypoint that no side camera detects reliably
-    (likelihood above 0.95); the paper reports 14 %.  :func:`coverage_report` measures it.
+    With the default rig and motion, 12 to 16 % of frames have a keypoint that no side camera
+    detects reliably (likelihood above 0.95; the paper reports 14 %), and the bottom camera
+    detects about 80 % of the keypoints reliably.  :func:`coverage_report` measures both.
 
     Parameters
     ----------
