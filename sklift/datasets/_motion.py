@@ -42,7 +42,8 @@ _DURATION_SHAPE = np.array([3.0, 4.0, 5.0, 3.0, 2.5])
 _DURATION_MIN = np.array([0.3, 0.25, 0.6, 0.8, 0.2])  # s
 
 # Body geometry in the body frame (mm): x forward, y left, z up, origin on the floor under the
-# body centre.  Nose to tail base is about 89 mm; ears 30 mm high, 18 mm behind the nose.
+# body centre.  Nose to tail base is about 89 mm; ears 29 mm high, 18 mm behind the nose and
+# 30 mm apart (wide enough to show beside the head from below).
 _NOSE = np.array([49.0, 0.0, 17.0])
 _EARS = np.array([[31.0, 15.0, 29.0], [31.0, -15.0, 29.0]])
 _TAILBASE = np.array([-43.0, 0.0, 9.0])
