@@ -52,7 +52,13 @@ def get_axes(plt, ax, caller, *, projection=None, figsize=None):
 
 def next_color(ax):
     """The next colour of the Axes' property cycle (what ``ax.plot`` would use)."""
-    return ax._get_lines.get_next_color()
+    try:
+        return ax._get_lines.get_next_color()
+    except AttributeError:  # matplotlib without this (private) helper: count what is drawn
+        import matplotlib as mpl
+
+        cycle = mpl.rcParams["axes.prop_cycle"].by_key().get("color", ["C0"])
+        return cycle[len(ax.collections) % len(cycle)]
 
 
 def set_equal_3d(ax, points, *, margin=0.05):

@@ -326,7 +326,7 @@ def plot_pose_comparison(
         error = np.linalg.norm(true[ok] - pred[ok], axis=1)
         mean = float(error.mean()) if error.size else float("nan")
         lines = Line3DCollection(
-            segments, colors="tab:red", linewidths=1.0, label=f"error (mean {mean:.1f} mm)"
+            segments, colors="tab:red", linewidths=1.5, label=f"error (mean {mean:.1f} mm)"
         )
         ax.add_collection3d(lines, autolim=False)
     ax.legend(loc="upper left", fontsize="small")
@@ -416,7 +416,8 @@ n_dims), or dict of them
     -------
     ax : Axes or ndarray of Axes
         An Axes for one coordinate, else an array of one Axes per coordinate.  Each holds one
-        line per keypoint and sequence.
+        line per keypoint and sequence; a legend above the first panel names them (when there
+        are at most 12).
 
     See Also
     --------
@@ -503,11 +504,12 @@ n_dims), or dict of them
                 )
         a.set_ylabel(f"{data_coords[c]} (mm)")
     axes[-1].set_xlabel("time (s)" if fps is not None else "frame")
-    axes[0].legend(
-        loc="lower left",
-        bbox_to_anchor=(0.0, 1.02),
-        fontsize="small",
-        ncol=min(4, len(kidx) * len(series)),
-        frameon=False,
-    )
+    if len(kidx) * len(series) <= 12:  # a legend of more entries would hide the figure
+        axes[0].legend(
+            loc="lower left",
+            bbox_to_anchor=(0.0, 1.02),
+            fontsize="small",
+            ncol=min(4, len(kidx) * len(series)),
+            frameon=False,
+        )
     return axes[0] if len(axes) == 1 else axes
