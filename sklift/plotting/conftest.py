@@ -1,19 +1,25 @@
-"""Doctests of sklift.plotting draw on matplotlib's Agg backend and close their figures."""
+"""Doctests of sklift.plotting draw on matplotlib's Agg backend and close their figures.
 
-import pytest
+Importing this module has no side effects (it imports neither pytest nor matplotlib): tools that
+walk the package, such as :func:`sklift.utils.all_estimators`, may import it.
+"""
 
-try:
-    import matplotlib
-except ImportError:  # the optional dependency is missing: skip the examples
-    collect_ignore_glob = ["*.py"]
-else:
-    matplotlib.use("Agg")
+import importlib.util
+import sys
+
+# Without the optional dependency, the examples are not collected.
+collect_ignore_glob = [] if importlib.util.find_spec("matplotlib") else ["*.py"]
 
 
-@pytest.fixture(autouse=True)
-def _close_figures():
-    yield
-    if "matplotlib.pyplot" in __import__("sys").modules:
-        import matplotlib.pyplot as plt
+def pytest_configure(config):
+    """Select the non-interactive Agg backend before any example runs."""
+    if importlib.util.find_spec("matplotlib"):
+        import matplotlib
 
-        plt.close("all")
+        matplotlib.use("Agg")
+
+
+def pytest_runtest_teardown(item, nextitem):
+    """Close the figures an example left open."""
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close("all")
