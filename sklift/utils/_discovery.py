@@ -36,7 +36,9 @@ def all_estimators():
     found = {}
     for info in pkgutil.walk_packages(sklift.__path__, prefix="sklift."):
         name = info.name
-        if any(part.startswith("_") for part in name.split(".")[1:]) or name in _SKIP:
+        if any(part.startswith("_") for part in name.split(".")[1:]):
+            continue
+        if any(name == skip or name.startswith(skip + ".") for skip in _SKIP):
             continue
         if name.startswith("sklift.tests"):
             continue

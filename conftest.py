@@ -1,14 +1,10 @@
-"""Doctests of sklift.plotting draw on matplotlib's Agg backend and close their figures.
-
-Importing this module has no side effects (it imports neither pytest nor matplotlib): tools that
-walk the package, such as :func:`sklift.utils.all_estimators`, may import it.
-"""
+"""Repository-wide pytest set-up: figures draw on matplotlib's Agg backend and are closed."""
 
 import importlib.util
 import sys
 
-# Without the optional dependency, the examples are not collected.
-collect_ignore_glob = [] if importlib.util.find_spec("matplotlib") else ["*.py"]
+# Without the optional dependency, the plotting examples are not collected.
+collect_ignore_glob = [] if importlib.util.find_spec("matplotlib") else ["sklift/plotting/*.py"]
 
 
 def pytest_configure(config):
