@@ -17,5 +17,6 @@ def pytest_configure(config):
 
 def pytest_runtest_teardown(item, nextitem):
     """Close the figures an example left open."""
-    if "matplotlib.pyplot" in sys.modules:
-        sys.modules["matplotlib.pyplot"].close("all")
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:  # a test may block the module by setting it to None
+        plt.close("all")
