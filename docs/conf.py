@@ -82,7 +82,12 @@ def _write_api_reference():
             continue
         lines += [f"``{modname}``: {title}", "-" * (len(modname) + len(title) + 6), ""]
         lines += [f".. automodule:: {modname}", "   :no-members:", "   :no-inherited-members:", ""]
-        lines += [f".. currentmodule:: {modname}", "", ".. autosummary::", "   :toctree: generated/"]
+        lines += [
+            f".. currentmodule:: {modname}",
+            "",
+            ".. autosummary::",
+            "   :toctree: generated/",
+        ]
         lines += ["   :template: autosummary.rst", "", *[f"   {n}" for n in names], ""]
     text = "\n".join(lines)
     path = HERE / "api.rst"

@@ -21,7 +21,9 @@ def _cmd_demo(args):
     report = coverage_report(session)
     print(f"Simulated {n} frames of the bundled real mouse in the rig:")
     print(session.rig)
-    print(f"Detections: {session.detections.shape[0]} frames x {session.detections.shape[1]} columns")
+    print(
+        f"Detections: {session.detections.shape[0]} frames x {session.detections.shape[1]} columns"
+    )
     print(
         "Frames where some keypoint has no reliable side view: "
         f"{1 - report.loc['(all)', 'any_side']:.1%}"
