@@ -1,0 +1,812 @@
+"""The paper's height calibration: a floor homography and a polynomial per side camera.
+
+The paper's rig cannot show one checkerboard to every camera, so its cameras are calibrated
+separately: the bottom camera maps image points to the floor (a homography from marks on the
+floor), and each side camera gets a polynomial that turns its pixel row ``v`` into a height in
+mm, given where on the floor the point stands.  A cylinder with markers at three known heights,
+moved over the arena, gives the training data (the paper's Fig. 3).
+
+Physical model.  A side camera with a horizontal optical axis ``a`` (a unit vector in the floor
+plane), centre ``c`` at height ``z_c``, focal length ``f`` and principal row ``v_c`` sees a point
+at floor position ``p`` and height ``z`` at the row ``v = v_c - f (z - z_c) / depth`` with
+``depth = (p - c) . a``, so
+
+    z = z_c + (v_c - v) ((p - c) . a) / f = b0 + b1 v + b2 x + b3 y + b4 v x + b5 v y,
+
+a polynomial of degree 2 in ``(v, x, y)`` whose only second-order terms are the interactions
+``v x`` and ``v y``.  A tilted camera makes ``z`` a ratio of two such expressions and lens
+distortion bends the rows a little; higher terms of the polynomial absorb both.  With
+``distance="camera_distance"`` the polynomial is in ``(v, d)`` instead, ``d`` the horizontal
+distance of the point to the camera (the paper's Fig. 3); that equals the depth only on the
+optical axis, so points off the axis get a small error (measured in the tests).
+"""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+
+import cv2
+import numpy as np
+import pandas as pd
+from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
+from sklearn.frozen import FrozenEstimator
+from sklearn.model_selection import GroupKFold, cross_val_predict
+from sklearn.preprocessing import PolynomialFeatures
+from sklearn.utils import Bunch
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
+
+from sklift.cameras._camera import Camera
+from sklift.utils import check_multiview
+
+__all__ = [
+    "FloorHomography",
+    "HeightCalibrator",
+    "calibrate_heights",
+    "fit_floor_homography",
+    "height_calibration_data",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# Floor homography
+# --------------------------------------------------------------------------------------------
+
+
+def _check_xy(points, name, n=2):
+    arr = np.asarray(points, dtype=float)
+    if arr.ndim == 0 or arr.shape[-1] != n:
+        raise ValueError(f"{name} must have shape (..., {n}), got an array of shape {arr.shape}.")
+    if np.isinf(arr).any():
+        raise ValueError(f"{name} contains inf; use NaN for missing points.")
+    return arr
+
+
+def _apply_homography(H, points):
+    """``H`` applied to points of shape (..., 2); NaN rows stay NaN."""
+    h = points @ H[:, :2].T + H[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return h[..., :2] / h[..., 2:3]
+
+
+class FloorHomography:
+    """The map between the bottom camera's pixels and floor positions in mm.
+
+    ``transform`` takes pixels to the point of the floor plane (``z = 0``) that they see;
+    ``inverse_transform`` goes back.  With a ``camera``, pixels are undistorted first with its
+    intrinsics (``K`` and ``dist``; its pose is not used), so the homography is exact for a
+    pinhole camera; without one, the homography alone absorbs the lens distortion as well as it
+    can (with the simulated rig's mild barrel distortion, about 0.1 mm median and 0.4 mm worst
+    error on the floor, measured in ``tests/test_height.py``).  Build it from floor marks with
+    :func:`fit_floor_homography`.
+
+    A point above the floor is seen where its line of sight crosses the floor, so its floor
+    position is off by the parallax; :class:`~sklift.triangulation.OrthogonalTriangulator`
+    can correct that.
+
+    Parameters
+    ----------
+    H : array-like of shape (3, 3)
+        Homography from (undistorted) pixels to floor ``x, y`` in mm, homogeneous coordinates.
+    camera : Camera, default=None
+        The bottom camera whose ``K`` and ``dist`` undistort pixels before ``H``.
+    rmse : float, default=None
+        Root mean square error (mm) of the fit on its floor marks, for the record.
+
+    Attributes
+    ----------
+    H : ndarray of shape (3, 3)
+        Read-only.
+    H_inv : ndarray of shape (3, 3)
+        Floor mm to (undistorted) pixels.
+    camera : Camera or None
+    rmse : float or None
+
+    See Also
+    --------
+    fit_floor_homography : Fit one from floor marks.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.cameras import FloorHomography
+    >>> floor = FloorHomography(np.diag([0.5, 0.5, 1.0]))   # 2 px per mm
+    >>> floor.transform([[100.0, 40.0]])
+    array([[50., 20.]])
+    >>> floor.inverse_transform([[50.0, 20.0]])
+    array([[100.,  40.]])
+    """
+
+    __slots__ = ("H", "H_inv", "camera", "rmse")
+
+    def __init__(self, H, camera=None, rmse=None):
+        H = np.array(H, dtype=float)
+        if H.shape != (3, 3) or not np.isfinite(H).all():
+            raise ValueError(f"H must be a finite (3, 3) homography, got shape {H.shape}.")
+        if abs(np.linalg.det(H)) <= 1e-12 * np.abs(H).max() ** 3:
+            raise ValueError("H is singular: not a homography between two planes.")
+        if camera is not None and not isinstance(camera, Camera):
+            raise ValueError(
+                f"camera must be a sklift.cameras.Camera or None, got {type(camera).__name__}."
+            )
+        H = H / H[2, 2] if H[2, 2] != 0 else H
+        H_inv = np.linalg.inv(H)
+        H.setflags(write=False)
+        H_inv.setflags(write=False)
+        object.__setattr__(self, "H", H)
+        object.__setattr__(self, "H_inv", H_inv)
+        object.__setattr__(self, "camera", camera)
+        object.__setattr__(self, "rmse", None if rmse is None else float(rmse))
+
+    def __setattr__(self, key, value):
+        raise AttributeError("FloorHomography is immutable; build a new one.")
+
+    def __reduce__(self):
+        return (FloorHomography, (self.H, self.camera, self.rmse))
+
+    def __deepcopy__(self, memo):
+        return self  # immutable
+
+    def __eq__(self, other):
+        if not isinstance(other, FloorHomography):
+            return NotImplemented
+        return np.array_equal(self.H, other.H) and self.camera == other.camera
+
+    def __hash__(self):
+        return hash((self.H.tobytes(), self.camera))
+
+    def __repr__(self):
+        cam = "None" if self.camera is None else repr(self.camera.name)
+        rmse = "None" if self.rmse is None else f"{self.rmse:.3g} mm"
+        return f"FloorHomography(camera={cam}, rmse={rmse})"
+
+    def transform(self, pixels):
+        """Floor positions (mm) seen at the given bottom-camera pixels.
+
+        Parameters
+        ----------
+        pixels : array-like of shape (..., 2)
+            Pixel coordinates (distorted, as detected); NaN stays NaN.
+
+        Returns
+        -------
+        points : ndarray of shape (..., 2)
+            Floor ``x, y`` in mm.
+        """
+        pixels = _check_xy(pixels, "pixels")
+        if self.camera is not None:
+            pixels = self.camera.undistort(pixels)
+        return _apply_homography(self.H, pixels)
+
+    def inverse_transform(self, points):
+        """Bottom-camera pixels of floor positions.
+
+        Parameters
+        ----------
+        points : array-like of shape (..., 2)
+            Floor ``x, y`` in mm; NaN stays NaN.
+
+        Returns
+        -------
+        pixels : ndarray of shape (..., 2)
+            Distorted pixels when the homography has a camera.
+        """
+        points = _check_xy(points, "points")
+        pixels = _apply_homography(self.H_inv, points)
+        if self.camera is None:
+            return pixels
+        K = self.camera.K
+        yn = (pixels[..., 1] - K[1, 2]) / K[1, 1]
+        xn = (pixels[..., 0] - K[0, 2] - K[0, 1] * yn) / K[0, 0]
+        return self.camera._distort_normalized(np.stack([xn, yn], axis=-1))
+
+
+def fit_floor_homography(pixels, points, *, camera=None):
+    """Fit the homography from bottom-camera pixels to floor positions.
+
+    Least squares on all marks (:func:`cv2.findHomography` with method 0, which refines the
+    normalised DLT by Levenberg-Marquardt).
+
+    Parameters
+    ----------
+    pixels : array-like of shape (n_marks, 2)
+        Detected pixels of floor marks in the bottom camera.
+    points : array-like of shape (n_marks, 2) or (n_marks, 3)
+        The marks' floor positions in mm (``z``, if given, must be 0).
+    camera : Camera, default=None
+        Undistort the pixels with this camera's ``K`` and ``dist`` first (see
+        :class:`FloorHomography`).
+
+    Returns
+    -------
+    floor_map : FloorHomography
+        With ``rmse``, the root mean square error (mm) on the marks.
+
+    See Also
+    --------
+    FloorHomography : The map.
+    sklift.datasets.simulate_calibration_session : Simulated floor marks.
+
+    Examples
+    --------
+    >>> from sklift.cameras import fit_floor_homography
+    >>> from sklift.datasets import simulate_calibration_session
+    >>> calib = simulate_calibration_session(n_positions=5, random_state=0)
+    >>> floor = fit_floor_homography(calib.floor_pixels, calib.floor_points)
+    >>> bool(floor.rmse < 1.0)
+    True
+    >>> floor.transform(calib.floor_pixels[:1]).shape
+    (1, 2)
+    """
+    pixels = _check_xy(pixels, "pixels")
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+        raise ValueError(
+            f"points must have shape (n_marks, 2) or (n_marks, 3) in mm, got {pts.shape}."
+        )
+    if pixels.ndim != 2 or pixels.shape[0] != pts.shape[0]:
+        raise ValueError(
+            f"pixels must have shape (n_marks, 2) with one row per floor point; got pixels of "
+            f"shape {pixels.shape} for {pts.shape[0]} points."
+        )
+    if pts.shape[1] == 3:
+        if np.nanmax(np.abs(pts[:, 2]), initial=0.0) > 1e-6 * max(np.nanmax(np.abs(pts)), 1.0):
+            raise ValueError("Floor points must lie on the floor (z = 0); some have z != 0.")
+        pts = pts[:, :2]
+    if camera is not None and not isinstance(camera, Camera):
+        raise ValueError(
+            f"camera must be a sklift.cameras.Camera or None, got {type(camera).__name__}."
+        )
+    ok = np.isfinite(pixels).all(axis=1) & np.isfinite(pts).all(axis=1)
+    if ok.sum() < 4:
+        raise ValueError(
+            f"A floor homography needs at least 4 marks with finite pixels and positions, got "
+            f"{int(ok.sum())}."
+        )
+    src = camera.undistort(pixels[ok]) if camera is not None else pixels[ok]
+    dst = pts[ok]
+    centred = dst - dst.mean(axis=0)
+    if np.linalg.matrix_rank(centred, tol=1e-6 * max(np.abs(centred).max(), 1e-12)) < 2:
+        raise ValueError("The floor marks are collinear; a homography needs marks spanning 2D.")
+    H, _ = cv2.findHomography(src.astype(np.float64), dst.astype(np.float64), 0)
+    if H is None or not np.isfinite(H).all():
+        raise ValueError("cv2.findHomography failed on these marks (degenerate configuration).")
+    err = np.linalg.norm(_apply_homography(H, src) - dst, axis=1)
+    return FloorHomography(H, camera=camera, rmse=float(np.sqrt(np.mean(err**2))))
+
+
+# --------------------------------------------------------------------------------------------
+# Height calibrator
+# --------------------------------------------------------------------------------------------
+
+
+def _camera_xy(position, name="camera_position"):
+    if isinstance(position, Camera):
+        return np.asarray(position.center[:2], dtype=float)
+    arr = np.asarray(position, dtype=float).ravel()
+    if arr.size not in (2, 3) or not np.isfinite(arr).all():
+        raise ValueError(
+            f"{name} must be a Camera or the camera's (x, y) or (x, y, z) position in mm, got "
+            f"{position!r}."
+        )
+    return arr[:2]
+
+
+def _varies(Z):
+    """Whether any column of ``Z`` takes more than one value (up to rounding)."""
+    spread = np.ptp(Z, axis=0)
+    return bool(np.any(spread > 1e-9 * (np.abs(Z).max(axis=0) + 1.0)))
+
+
+def _design(Z, powers):
+    """Polynomial terms ``prod_j Z[:, j] ** powers[t, j]`` of each row, shape (n, n_terms)."""
+    degree = int(powers.max(initial=0))
+    Zp = np.ones((degree + 1, *Z.shape))
+    for k in range(1, degree + 1):  # a loop over the degree, not over samples
+        Zp[k] = Zp[k - 1] * Z
+    # Zp[powers[t, j], :, j] for every term t and input j: shape (n_terms, n_inputs, n).
+    return np.prod(Zp[powers, :, np.arange(Z.shape[1])], axis=1).T
+
+
+class HeightCalibrator(RegressorMixin, BaseEstimator):
+    """Height (mm) of a point from one side camera's pixel row and the point's floor position.
+
+    A polynomial of degree ``degree`` (all terms, interactions included), fitted by weighted
+    least squares after standardising its inputs.  ``X``'s first column is the side camera's
+    pixel row ``v``; the others give where the point stands on the floor:
+
+    - ``distance="floor_position"``: the polynomial is in all columns of ``X``, which for the
+      triangulator are ``[v, x, y]`` (floor position in mm, from the bottom camera).  For an
+      ideal, level camera ``z`` is exactly a degree-2 polynomial in ``(v, x, y)`` (see the
+      module notes), so the default degree has no model error for a pinhole camera;
+    - ``distance="camera_distance"``: ``X`` must be ``[v, x, y]`` and the polynomial is in
+      ``(v, d)``, ``d = |(x, y) - camera_position|`` the horizontal distance to the camera, as
+      in the paper's Fig. 3.  It needs ``camera_position``, and is exact only on the camera's
+      optical axis.
+
+    Data that cannot determine the model is refused with a ValueError: fewer than three
+    distinct heights (two for ``degree=1``), pixel rows that do not vary, or every point at one
+    floor position (one distance).  A fit with fewer samples than polynomial terms warns and
+    returns the minimum-norm solution.
+
+    Parameters
+    ----------
+    degree : int, default=2
+        Degree of the polynomial, at least 1.
+    distance : {"floor_position", "camera_distance"}, default="floor_position"
+        What the polynomial takes besides ``v``, see above.
+    camera_position : Camera or array-like of shape (2,) or (3,), default=None
+        The side camera's position (its centre, only ``x, y`` are used) in mm, for
+        ``distance="camera_distance"``.
+
+    Attributes
+    ----------
+    coef_ : ndarray of shape (n_terms,)
+        Coefficients of the polynomial terms (of the standardised inputs), bias first.
+    powers_ : ndarray of shape (n_terms, n_inputs)
+        Exponents of each term (:attr:`sklearn.preprocessing.PolynomialFeatures.powers_`).
+    mean_, scale_ : ndarray of shape (n_inputs,)
+        Standardisation of the polynomial's inputs (``v, x, y`` or ``v, d``).
+    residuals_ : ndarray of shape (n_samples,)
+        Training residuals ``y - predict(X)`` in mm.
+    rmse_ : float
+        Root mean square training residual in mm (samples with positive weight).
+    rank_ : int
+        Rank of the least-squares problem.
+    n_features_in_ : int
+    feature_names_in_ : ndarray of str
+        Only for a DataFrame ``X`` with string column names.
+
+    See Also
+    --------
+    height_calibration_data : The training data from a calibration recording.
+    calibrate_heights : One fitted calibrator per side camera.
+    sklift.triangulation.OrthogonalTriangulator : Uses them.
+
+    Examples
+    --------
+    >>> from sklift.cameras import (HeightCalibrator, fit_floor_homography,
+    ...                             height_calibration_data)
+    >>> from sklift.datasets import simulate_calibration_session
+    >>> calib = simulate_calibration_session(random_state=0)
+    >>> floor = fit_floor_homography(calib.floor_pixels, calib.floor_points)
+    >>> X, y = height_calibration_data(calib.detections, "side1", floor, calib.heights)
+    >>> X.shape[1]
+    3
+    >>> model = HeightCalibrator(degree=2).fit(X, y)
+    >>> bool(model.rmse_ < 1.0)
+    True
+    """
+
+    _parameter_constraints: dict = {
+        "degree": [Interval(numbers.Integral, 1, None, closed="left")],
+        "distance": [StrOptions({"floor_position", "camera_distance"})],
+        "camera_position": [Camera, "array-like", None],
+    }
+
+    def __init__(self, degree=2, distance="floor_position", camera_position=None):
+        self.degree = degree
+        self.distance = distance
+        self.camera_position = camera_position
+
+    @classmethod
+    def _test_instance(cls):
+        """The instance scikit-learn's estimator checks run on: ``degree=1``.
+
+        The checks' targets often take only two distinct values, and a degree-2 calibration
+        refuses data with fewer than three distinct heights; degree 1 needs two.
+        """
+        return cls(degree=1)
+
+    def _inputs(self, X):
+        """The polynomial's inputs: X itself, or ``[v, d]``."""
+        if self.distance == "floor_position":
+            return X
+        if X.shape[1] != 3:
+            raise ValueError(
+                "HeightCalibrator(distance='camera_distance') expects X with the 3 columns "
+                f"[v, x, y] (pixel row, floor position in mm), got {X.shape[1]} column(s)."
+            )
+        if self.camera_position is None:
+            raise ValueError(
+                "HeightCalibrator(distance='camera_distance') needs camera_position, the side "
+                "camera's (x, y) position in mm (or its Camera), to compute distances."
+            )
+        d = np.hypot(*(X[:, 1:3] - _camera_xy(self.camera_position)).T)
+        return np.column_stack([X[:, 0], d])
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y, sample_weight=None):
+        """Fit the polynomial.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            ``[v, x, y]`` per marker detection: the side camera's pixel row and the marker's
+            floor position in mm (more or fewer position columns are allowed with
+            ``distance="floor_position"``).
+        y : array-like of shape (n_samples,)
+            The markers' heights in mm.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Weights of the least-squares fit.
+
+        Returns
+        -------
+        self : HeightCalibrator
+        """
+        X, y = validate_data(self, X, y, y_numeric=True, dtype=np.float64)
+        w = _check_sample_weight(sample_weight, X, dtype=np.float64)
+        n = X.shape[0]
+        if n < 3:
+            raise ValueError(
+                f"HeightCalibrator needs markers at 3 or more heights, got {n} sample(s)."
+            )
+        Z = self._inputs(X)
+        used = w > 0
+        min_heights = 2 if self.degree == 1 else 3
+        n_heights = np.unique(y[used]).size
+        if n_heights < min_heights:
+            raise ValueError(
+                f"HeightCalibrator(degree={self.degree}) needs markers at {min_heights} or more "
+                f"distinct heights to determine the polynomial, got {n_heights} "
+                f"({np.unique(y[used]).tolist()[:5]})."
+            )
+        if not _varies(Z[used, :1]):
+            raise ValueError(
+                "The pixel rows v (first column of X) are all equal; the heights cannot be "
+                "calibrated from them."
+            )
+        if Z.shape[1] > 1 and not _varies(Z[used, 1:]):
+            what = (
+                "distance to the camera"
+                if self.distance == "camera_distance"
+                else "floor position (columns 1 and beyond of X)"
+            )
+            raise ValueError(
+                f"Every marker is at one {what}; the polynomial needs markers at several "
+                "positions over the arena to tell how the height depends on it."
+            )
+        wsum = w.sum()
+        mean = (w @ Z) / wsum
+        scale = np.sqrt((w @ (Z - mean) ** 2) / wsum)
+        scale[~(scale > 0)] = 1.0
+        powers = PolynomialFeatures(self.degree).fit(np.zeros((1, Z.shape[1]))).powers_
+        A = _design((Z - mean) / scale, powers)
+        if A.shape[1] > used.sum():
+            warnings.warn(
+                f"HeightCalibrator(degree={self.degree}) has {A.shape[1]} polynomial terms but "
+                f"only {int(used.sum())} samples; the fit is underdetermined (minimum-norm "
+                "solution). Use more marker positions or a lower degree.",
+                UserWarning,
+                stacklevel=2,
+            )
+        sw = np.sqrt(w)
+        coef, _, rank, _ = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)
+        self.mean_, self.scale_ = mean, scale
+        self.powers_ = powers
+        self.coef_ = coef
+        self.rank_ = int(rank)
+        self.residuals_ = y - A @ coef
+        self.rmse_ = float(np.sqrt(np.mean(self.residuals_[used] ** 2)))
+        return self
+
+    def predict(self, X):
+        """Heights in mm.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            ``[v, x, y]`` rows as in :meth:`fit`.
+
+        Returns
+        -------
+        z : ndarray of shape (n_samples,)
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False, dtype=np.float64)
+        return _design((self._inputs(X) - self.mean_) / self.scale_, self.powers_) @ self.coef_
+
+
+# --------------------------------------------------------------------------------------------
+# Training data and one calibrator per camera
+# --------------------------------------------------------------------------------------------
+
+
+def _check_heights(heights, n_markers=None):
+    h = np.atleast_1d(np.asarray(heights, dtype=float))
+    if h.ndim != 1 or h.size < 1 or not np.isfinite(h).all():
+        raise ValueError(f"heights must be a 1D sequence of marker heights in mm, got {heights!r}.")
+    if n_markers is not None and h.size != n_markers:
+        raise ValueError(f"Got {h.size} heights for {n_markers} marker keypoints.")
+    return h
+
+
+def _calibration_keypoints(keypoints, base, markers, n_heights):
+    if base not in keypoints:
+        raise ValueError(
+            f"The calibration detections have no keypoint {base!r} (the cylinder's base, seen "
+            f"by the bottom camera); keypoints are {keypoints}. Pass base=..."
+        )
+    if markers is None:
+        markers = [k for k in keypoints if k != base]
+    else:
+        markers = [markers] if isinstance(markers, str) else [str(m) for m in markers]
+        unknown = [m for m in markers if m not in keypoints]
+        if unknown:
+            raise ValueError(f"Unknown marker keypoint(s) {unknown}; keypoints are {keypoints}.")
+    if len(markers) != n_heights:
+        raise ValueError(
+            f"Got {n_heights} heights for the {len(markers)} marker keypoints {markers}; give "
+            "one height per marker, in the same order."
+        )
+    return markers
+
+
+def _floor_xy(floor_map, pixels):
+    if not hasattr(floor_map, "transform"):
+        raise ValueError(
+            "floor_map must map bottom-camera pixels to floor mm with a transform method (a "
+            f"FloorHomography from fit_floor_homography), got {type(floor_map).__name__}."
+        )
+    return np.asarray(floor_map.transform(pixels), dtype=float)
+
+
+def height_calibration_data(
+    detections,
+    camera,
+    floor_map,
+    heights,
+    *,
+    bottom="bottom",
+    base="base",
+    markers=None,
+    likelihood_threshold=0.95,
+    return_groups=False,
+):
+    """Training data for one side camera's :class:`HeightCalibrator`.
+
+    Each frame of a calibration recording shows the cylinder at one place; the bottom camera
+    sees its base, which ``floor_map`` places on the floor, and the side camera sees its
+    markers at the known ``heights``.  Every marker detection with a likelihood above
+    ``likelihood_threshold`` in a frame whose base the bottom camera detects above the same
+    threshold gives one row ``[v, x, y]`` and its height.
+
+    Parameters
+    ----------
+    detections : DataFrame or array-like of shape (n_frames, n_cameras, n_keypoints, 3)
+        Multi-view detections of the calibration recording (column MultiIndex ``(camera,
+        keypoint, coord)``), such as ``simulate_calibration_session().detections``.
+    camera : str
+        The side camera.
+    floor_map : FloorHomography
+        Bottom-camera pixels to floor mm (:func:`fit_floor_homography`).
+    heights : array-like of shape (n_markers,)
+        Marker heights in mm, in the order of ``markers``.
+    bottom : str, default="bottom"
+        The bottom camera.
+    base : str, default="base"
+        The keypoint of the cylinder's base.
+    markers : sequence of str, default=None
+        The marker keypoints, in the order of ``heights``; default every keypoint but ``base``,
+        in the detections' order.
+    likelihood_threshold : float, default=0.95
+        Detections at or below it are left out.
+    return_groups : bool, default=False
+        Also return the frame (cylinder position) of each row, for grouped cross-validation.
+
+    Returns
+    -------
+    X : ndarray of shape (n_samples, 3)
+        ``[v, x, y]``: the marker's pixel row in ``camera`` and the cylinder's floor position.
+    y : ndarray of shape (n_samples,)
+        The marker's height in mm.
+    groups : ndarray of shape (n_samples,) of int
+        Only with ``return_groups``: the frame index.
+
+    See Also
+    --------
+    HeightCalibrator : The model.
+    calibrate_heights : Data and fit for every side camera.
+
+    Examples
+    --------
+    >>> from sklift.cameras import fit_floor_homography, height_calibration_data
+    >>> from sklift.datasets import simulate_calibration_session
+    >>> calib = simulate_calibration_session(n_positions=10, random_state=0)
+    >>> floor = fit_floor_homography(calib.floor_pixels, calib.floor_points)
+    >>> X, y = height_calibration_data(calib.detections, "side2", floor, calib.heights)
+    >>> sorted(set(y.tolist()))
+    [10.0, 40.0, 70.0]
+    """
+    values, cameras, keypoints = check_multiview(detections)
+    X, y, groups = _calibration_data(
+        values,
+        cameras,
+        keypoints,
+        camera,
+        floor_map,
+        heights,
+        bottom,
+        base,
+        markers,
+        likelihood_threshold,
+    )
+    if return_groups:
+        return X, y, groups
+    return X, y
+
+
+def _calibration_data(
+    values, cameras, keypoints, camera, floor_map, heights, bottom, base, markers, threshold
+):
+    """:func:`height_calibration_data` on validated detections; returns ``X, y, groups``."""
+    for name, what in ((camera, "side camera"), (bottom, "bottom camera")):
+        if name not in cameras:
+            raise ValueError(
+                f"The {what} {name!r} is not in the calibration detections, which have cameras "
+                f"{cameras}."
+            )
+    if camera == bottom:
+        raise ValueError(f"camera must be a side camera, not the bottom camera {bottom!r}.")
+    h = _check_heights(heights)
+    markers = _calibration_keypoints(keypoints, base, markers, h.size)
+    if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real):
+        raise ValueError(f"likelihood_threshold must be a number, got {threshold!r}.")
+    b = values[:, cameras.index(bottom), keypoints.index(base)]  # (n_frames, 3)
+    s = values[:, cameras.index(camera)][:, [keypoints.index(m) for m in markers]]  # (F, M, 3)
+    xy = _floor_xy(floor_map, b[:, :2])
+    ok = (
+        (b[:, 2] > threshold)[:, None]
+        & np.isfinite(xy).all(axis=1)[:, None]
+        & (s[..., 2] > threshold)
+        & np.isfinite(s[..., 1])
+    )
+    frames, marker = np.nonzero(ok)
+    X = np.column_stack([s[frames, marker, 1], xy[frames]])
+    return X, h[marker], frames
+
+
+def calibrate_heights(
+    calibration_detections,
+    heights,
+    floor_map,
+    *,
+    cameras=None,
+    bottom="bottom",
+    base="base",
+    markers=None,
+    degree=2,
+    distance="floor_position",
+    camera_positions=None,
+    likelihood_threshold=0.95,
+    cv=5,
+):
+    """Fit one :class:`HeightCalibrator` per side camera from a calibration recording.
+
+    Parameters
+    ----------
+    calibration_detections : DataFrame or array-like of shape (n_frames, n_cameras, n_keypoints, 3)
+        Multi-view detections of the cylinder (see :func:`height_calibration_data`).
+    heights : array-like of shape (n_markers,)
+        Marker heights in mm.
+    floor_map : FloorHomography
+        Bottom-camera pixels to floor mm.
+    cameras : sequence of str, default=None
+        Side cameras to calibrate; default every camera but ``bottom``.
+    bottom, base, markers, likelihood_threshold
+        See :func:`height_calibration_data`.
+    degree : int, default=2
+        Polynomial degree.
+    distance : {"floor_position", "camera_distance"}, default="floor_position"
+        See :class:`HeightCalibrator`.
+    camera_positions : dict of str to Camera or array-like of shape (2,) or (3,), default=None
+        Each side camera's position (needed with ``distance="camera_distance"``).
+    cv : int or None, default=5
+        Number of folds of a cross-validation grouped by cylinder position (``GroupKFold``),
+        which measures the error on positions the fit has not seen; None skips it.
+
+    Returns
+    -------
+    result : :class:`~sklearn.utils.Bunch`
+        - ``calibrators``: dict camera -> fitted :class:`HeightCalibrator`, wrapped in
+          :class:`sklearn.frozen.FrozenEstimator` (attributes such as ``residuals_`` reach
+          through), so that clones of a triangulator that holds them keep the calibration.
+        - ``report``: DataFrame indexed by camera, columns ``n_samples``, ``n_positions``,
+          ``rmse_mm``, ``median_abs_mm``, ``p95_abs_mm``, ``max_abs_mm`` (training residuals)
+          and ``cv_rmse_mm``, ``cv_p95_abs_mm`` (held-out positions; NaN without ``cv``).
+
+    See Also
+    --------
+    HeightCalibrator : The model.
+    sklift.triangulation.OrthogonalTriangulator.from_calibration : Calibrate and build the
+        triangulator in one call.
+
+    Examples
+    --------
+    >>> from sklift.cameras import calibrate_heights, fit_floor_homography
+    >>> from sklift.datasets import simulate_calibration_session
+    >>> calib = simulate_calibration_session(random_state=0)
+    >>> floor = fit_floor_homography(calib.floor_pixels, calib.floor_points)
+    >>> result = calibrate_heights(calib.detections, calib.heights, floor)
+    >>> sorted(result.calibrators)
+    ['side1', 'side2', 'side3', 'side4']
+    >>> bool((result.report["cv_rmse_mm"] < 1.5).all())
+    True
+    """
+    values, names, keypoints = check_multiview(calibration_detections)
+    if bottom not in names:
+        raise ValueError(
+            f"The bottom camera {bottom!r} is not in the calibration detections, which have "
+            f"cameras {names}."
+        )
+    if cameras is None:
+        side = [c for c in names if c != bottom]
+    else:
+        side = [cameras] if isinstance(cameras, str) else [str(c) for c in cameras]
+        unknown = [c for c in side if c not in names]
+        if unknown:
+            raise ValueError(
+                f"Camera(s) {unknown} are not in the calibration detections, which have "
+                f"cameras {names}."
+            )
+    if not side:
+        raise ValueError("No side camera to calibrate.")
+    if cv is not None and (isinstance(cv, bool) or not isinstance(cv, numbers.Integral) or cv < 2):
+        raise ValueError(f"cv must be an integer >= 2 or None, got {cv!r}.")
+    if distance == "camera_distance":
+        missing = [c for c in side if camera_positions is None or c not in camera_positions]
+        if missing:
+            raise ValueError(
+                f"distance='camera_distance' needs camera_positions for every side camera; "
+                f"missing {missing}."
+            )
+    calibrators, rows = {}, []
+    for cam in side:  # a loop over the side cameras only
+        X, y, groups = _calibration_data(
+            values,
+            names,
+            keypoints,
+            cam,
+            floor_map,
+            heights,
+            bottom,
+            base,
+            markers,
+            likelihood_threshold,
+        )
+        position = None if camera_positions is None else camera_positions.get(cam)
+        model = HeightCalibrator(degree=degree, distance=distance, camera_position=position)
+        try:
+            model.fit(X, y)
+        except ValueError as err:
+            raise ValueError(f"Height calibration of camera {cam!r} failed: {err}") from err
+        cv_res = np.full(y.shape, np.nan)
+        n_pos = np.unique(groups).size
+        if cv is not None and n_pos >= cv:
+            pred = cross_val_predict(
+                HeightCalibrator(degree=degree, distance=distance, camera_position=position),
+                X,
+                y,
+                groups=groups,
+                cv=GroupKFold(n_splits=cv),
+            )
+            cv_res = y - pred
+        res = np.abs(model.residuals_)
+        rows.append(
+            {
+                "n_samples": y.size,
+                "n_positions": n_pos,
+                "rmse_mm": model.rmse_,
+                "median_abs_mm": float(np.median(res)),
+                "p95_abs_mm": float(np.percentile(res, 95)),
+                "max_abs_mm": float(res.max()),
+                "cv_rmse_mm": float(np.sqrt(np.mean(cv_res**2))),
+                "cv_p95_abs_mm": float(np.percentile(np.abs(cv_res), 95))
+                if np.isfinite(cv_res).all()
+                else np.nan,
+            }
+        )
+        calibrators[cam] = FrozenEstimator(model)
+    report = pd.DataFrame(rows, index=pd.Index(side, name="camera"))
+    return Bunch(calibrators=calibrators, report=report)
