@@ -77,9 +77,10 @@ class FloorHomography:
     ``inverse_transform`` goes back.  With a ``camera``, pixels are undistorted first with its
     intrinsics (``K`` and ``dist``; its pose is not used), so the homography is exact for a
     pinhole camera; without one, the homography alone absorbs the lens distortion as well as it
-    can (with the simulated rig's mild barrel distortion, about 0.1 mm median and 0.4 mm worst
-    error on the floor, measured in ``tests/test_height.py``).  Build it from floor marks with
-    :func:`fit_floor_homography`.
+    can: with the simulated bottom camera's barrel distortion (``k1 = -0.06``) and noise-free
+    marks, that costs 0.18 mm median, 0.32 mm p95 and 0.38 mm at worst over the arena floor
+    (0.5 px of mark noise adds about 0.1 mm either way; ``benchmarks/bench_orthogonal.py``).
+    Build it from floor marks with :func:`fit_floor_homography`.
 
     A point above the floor is seen where its line of sight crosses the floor, so its floor
     position is off by the parallax; :class:`~sklift.triangulation.OrthogonalTriangulator`

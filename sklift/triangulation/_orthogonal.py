@@ -131,15 +131,15 @@ def _orthogonal(
     z_meas, used = _side_heights(v, side_ok, xy, calibrators)
     z = _fill(z_meas, fill, span, max_gap, groups)
     n_iter = 0
-    if center is not None:
-        for n_iter in range(1, _PARALLAX_MAX_ITER + 1):  # noqa: B007 - reported below
-            xy_new = _parallax(floor, z, center)
-            delta = np.nanmax(np.abs(xy_new - xy), initial=0.0)
-            xy = xy_new
-            z_meas, used = _side_heights(v, side_ok, xy, calibrators)
-            z = _fill(z_meas, fill, span, max_gap, groups)
-            if not delta > _PARALLAX_TOL:
-                break
+    while center is not None and n_iter < _PARALLAX_MAX_ITER:
+        xy_new = _parallax(floor, z, center)
+        delta = np.nanmax(np.abs(xy_new - xy), initial=0.0)
+        xy = xy_new
+        z_meas, used = _side_heights(v, side_ok, xy, calibrators)
+        z = _fill(z_meas, fill, span, max_gap, groups)
+        n_iter += 1
+        if not delta > _PARALLAX_TOL:
+            break
     poses = np.concatenate([xy, z[..., None]], axis=-1)
     z_ok = np.isfinite(z_meas)
     measured = xy_ok & z_ok
@@ -325,10 +325,13 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
     bottom_threshold : float in [0, 1], default=0.6
         A bottom-camera detection is used when its likelihood exceeds it; others are filled.
         The paper states none.  With the simulated detector, a low-likelihood bottom detection
-        is mostly an occluded guess about 15 px (7 mm) off, a filled value is better, and
-        reliable detections of fast paws (motion blur, likelihood 0.5 to 0.95, three times the
-        noise) are still better than a fill; 0.6 gave the smallest error of the thresholds
-        measured (0 to 0.95, see the tests).  ``None`` uses ``likelihood_threshold``.
+        is mostly an occluded guess about 15 px (7 mm) off, worse than a fill, while a hard
+        detection (likelihood 0.5 to 0.95, three times the noise, e.g. a fast paw) is still
+        better than a fill.  Over three simulated sessions of 2000 frames (parallax corrected)
+        the mean 3D error over all points was 1.84, 1.48, 1.46, 1.49, 1.59 and 1.64 mm for
+        thresholds 0, 0.5, 0.6, 0.7, 0.8 and 0.95 (p95 9.4, 5.3, 5.1, 5.0, 5.1 and 5.6 mm;
+        ``benchmarks/bench_orthogonal.py``), hence 0.6.  ``None`` uses
+        ``likelihood_threshold``.
     fill : {"ewma", "linear"} or None, default="ewma"
         How points without a reliable view are filled over time; None leaves them NaN.
     span : float, default=5
@@ -548,9 +551,8 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         center = _check_center(self.bottom_camera, self.parallax_correction)
         return side, calibrators, center
 
-    def _validate(self, X, reset):
+    def _validate(self, X, reset, side):
         """Detections -> (values (F, 1 + n_side, K, 3), keypoints); sets n_features_in_."""
-        side = self.side_cameras_
         kp_param = None if self.keypoints is None else [str(k) for k in self.keypoints]
         wanted = [self.bottom, *side]
         names = wanted if self.cameras is None else [str(c) for c in self.cameras]
@@ -613,11 +615,8 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         -------
         self : OrthogonalTriangulator
         """
-        side, calibrators, center = self._check_setup()
-        self.side_cameras_ = side
-        self.camera_names_ = [self.bottom, *side]
-        self.bottom_center_ = center
-        values, self.keypoints_ = self._validate(X, reset=True)
+        side, _, center = self._check_setup()
+        values, keypoints = self._validate(X, reset=True, side=side)
         if not np.isfinite(values[:, 0, :, :2]).any():
             raise ValueError(
                 f"The bottom camera {self.bottom!r} has no detection at all (every x, y is "
@@ -642,6 +641,10 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
                 UserWarning,
                 stacklevel=2,
             )
+        self.side_cameras_ = side
+        self.camera_names_ = [self.bottom, *side]
+        self.bottom_center_ = center
+        self.keypoints_ = keypoints
         return self
 
     def _bottom_threshold(self):
@@ -672,7 +675,7 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
             - ``keypoints``, ``side_cameras``, ``n_parallax_iterations``.
         """
         check_is_fitted(self)
-        values, kps = self._validate(X, reset=False)
+        values, kps = self._validate(X, reset=False, side=self.side_cameras_)
         groups = check_groups(groups, values.shape[0])
         _, calibrators = _check_calibrators(self.height_calibrators, self.bottom)
         result = _orthogonal(
@@ -859,8 +862,15 @@ _ORTHO_COLUMN_CHECKS = (
     "check_transformer_general",
     "check_transformer_preserve_dtypes",
 )
+_ORDER_REASON = (
+    "; besides, a gap is filled from neighbouring frames, so with gaps the output of a row "
+    "depends on the other rows and their order (the checks' data would have gaps)"
+)
 EXPECTED_FAILED_CHECKS_ORTHO = {
-    "OrthogonalTriangulator": dict.fromkeys(_ORTHO_COLUMN_CHECKS, _COLUMNS_REASON)
+    "OrthogonalTriangulator": {
+        check: _COLUMNS_REASON + (_ORDER_REASON if "invariance" in check else "")
+        for check in _ORTHO_COLUMN_CHECKS
+    }
 }
 """Estimator class name -> {scikit-learn check name: why it cannot pass}; for the lead to merge
 into ``sklift.triangulation._common.EXPECTED_FAILED_CHECKS``."""
