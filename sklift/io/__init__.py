@@ -1,5 +1,7 @@
 """File formats: DeepLabCut, SLEAP, anipose calibration, movement."""
 
 from sklift.io._dlc import read_dlc, write_dlc
+from sklift.io._movement import from_movement, to_movement
+from sklift.io._sleap import read_sleap
 
-__all__ = ["read_dlc", "write_dlc"]
+__all__ = ["read_dlc", "write_dlc", "read_sleap", "to_movement", "from_movement"]

@@ -1,0 +1,247 @@
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from sklift.io import from_movement, read_dlc, read_sleap, to_movement
+from sklift.utils import make_feature_names, multiview_to_frame, to_flat
+
+xr = pytest.importorskip("xarray")
+
+DIMS = {"singular": ("keypoint", "individual"), "plural": ("keypoints", "individuals")}
+
+
+@pytest.fixture(scope="module")
+def dlc_frame(shared_data):
+    return read_dlc(shared_data / "dlc_topview_square_arena_deepof.h5").iloc[:60]
+
+
+@pytest.fixture
+def poses3d(rng):
+    kps = ["Nose", "Ear_R", "Ear_L", "Tail_0"]
+    P = rng.normal(size=(25, 4, 3)) * 20
+    P[3, 1] = np.nan
+    cols = pd.MultiIndex.from_product([kps, ["x", "y", "z"]], names=["keypoint", "coord"])
+    return pd.DataFrame(to_flat(P), columns=cols)
+
+
+def detections(rng, individuals=None, n=12):
+    kps = ["nose", "tailbase", "paw"]
+    if individuals is None:
+        cols = pd.MultiIndex.from_product(
+            [kps, ["x", "y", "likelihood"]], names=["keypoint", "coord"]
+        )
+    else:
+        cols = pd.MultiIndex.from_product(
+            [individuals, kps, ["x", "y", "likelihood"]], names=["individual", "keypoint", "coord"]
+        )
+    df = pd.DataFrame(rng.uniform(size=(n, len(cols))), columns=cols)
+    df.iloc[2, :3] = np.nan
+    return df
+
+
+@pytest.mark.parametrize("dims", ["singular", "plural"])
+@pytest.mark.parametrize("fps", [None, 30])
+def test_to_movement_has_movement_structure(rng, dims, fps):
+    kp_dim, ind_dim = DIMS[dims]
+    df = detections(rng)
+    ds = to_movement(df, fps=fps, dims=dims)
+    assert isinstance(ds, xr.Dataset)
+    assert set(ds.data_vars) == {"position", "confidence"}
+    assert ds.position.dims == ("time", "space", kp_dim, ind_dim)
+    assert ds.confidence.dims == ("time", kp_dim, ind_dim)
+    assert ds.position.shape == (12, 2, 3, 1)
+    assert ds.position.dtype == np.float64 and ds.confidence.dtype == np.float64
+    assert ds["space"].values.tolist() == ["x", "y"]
+    assert ds[kp_dim].values.tolist() == ["nose", "tailbase", "paw"]
+    assert ds[ind_dim].values.tolist() == ["id_0"]
+    assert ds.attrs["ds_type"] == "poses"
+    assert ds.attrs["source_software"] == "sklift"
+    if fps is None:
+        assert ds.attrs["time_unit"] == "frames" and "fps" not in ds.attrs
+        assert ds["time"].dtype == np.int64
+        assert_array_equal(ds["time"], np.arange(12))
+    else:
+        assert ds.attrs["time_unit"] == "seconds" and ds.attrs["fps"] == 30.0
+        assert_allclose(ds["time"], np.arange(12) / 30)
+    # values: position[t, space, keypoint, 0] is the DataFrame's x / y
+    assert_array_equal(ds.position.values[:, 0, 1, 0], df["tailbase", "x"])
+    assert_array_equal(ds.confidence.values[:, 2, 0], df["paw", "likelihood"])
+
+
+@pytest.mark.parametrize("dims", ["singular", "plural"])
+def test_round_trip_real_dlc_detections(dlc_frame, dims):
+    ds = to_movement(dlc_frame, dims=dims)
+    assert ds.position.shape == (60, 2, 14, 1)
+    assert ds.attrs["source_file"].endswith("dlc_topview_square_arena_deepof.h5")
+    back = from_movement(ds)
+    pd.testing.assert_frame_equal(back, dlc_frame)
+
+
+@pytest.mark.parametrize("dims", ["singular", "plural"])
+def test_round_trip_3d_poses(poses3d, dims):
+    ds = to_movement(poses3d, fps=100, dims=dims)
+    assert ds["space"].values.tolist() == ["x", "y", "z"]
+    assert np.isnan(ds.confidence.values).all()
+    back = from_movement(ds)
+    pd.testing.assert_frame_equal(back, poses3d)
+    assert back.attrs["fps"] == 100.0
+
+
+def test_round_trip_3d_with_likelihood(rng):
+    cols = pd.MultiIndex.from_product(
+        [["a", "b"], ["x", "y", "z", "likelihood"]], names=["keypoint", "coord"]
+    )
+    df = pd.DataFrame(rng.uniform(size=(5, 8)), columns=cols)
+    pd.testing.assert_frame_equal(from_movement(to_movement(df)), df)
+
+
+@pytest.mark.parametrize("dims", ["singular", "plural"])
+def test_round_trip_several_individuals(rng, dims):
+    df = detections(rng, individuals=["mouse1", "mouse2"])
+    ds = to_movement(df, dims=dims)
+    assert ds[DIMS[dims][1]].values.tolist() == ["mouse1", "mouse2"]
+    pd.testing.assert_frame_equal(from_movement(ds), df)
+    one = from_movement(ds, individual="mouse2")
+    pd.testing.assert_frame_equal(one, df["mouse2"])
+    with pytest.raises(ValueError, match=r"Individual 'mouse3' is not in .*\['mouse1', 'mouse2'\]"):
+        from_movement(ds, individual="mouse3")
+
+
+def test_round_trip_keeps_frame_numbers(rng):
+    df = detections(rng).iloc[4:10]
+    for fps in (None, 25):
+        back = from_movement(to_movement(df, fps=fps))
+        assert back.index.tolist() == list(range(4, 10))
+        pd.testing.assert_frame_equal(back, df)
+
+
+def test_to_movement_from_arrays(rng):
+    P = rng.normal(size=(8, 3, 3))
+    kps = ["nose", "ear", "tail"]
+    flat = to_movement(to_flat(P), keypoints=kps, individual="mouse", source_software="me")
+    assert_array_equal(flat.position.values[..., 0], P.transpose(0, 2, 1))
+    assert flat["individual"].values.tolist() == ["mouse"]
+    assert flat.attrs["source_software"] == "me"
+    xr.testing.assert_identical(
+        to_movement(P, keypoints=kps, individual="mouse", source_software="me"), flat
+    )
+    default = to_movement(P[..., :2])
+    assert default["keypoint"].values.tolist() == ["keypoint_0", "keypoint_1", "keypoint_2"]
+    assert default["space"].values.tolist() == ["x", "y"]
+    # set_output(transform="pandas") columns: nose_x, nose_y, nose_z, ...
+    named = pd.DataFrame(to_flat(P), columns=make_feature_names(kps))
+    back = from_movement(to_movement(named))
+    assert_array_equal(back.to_numpy(), to_flat(P))
+    assert back.columns.tolist()[:3] == [("nose", "x"), ("nose", "y"), ("nose", "z")]
+
+
+def test_to_movement_does_not_share_or_modify_input(rng):
+    df = detections(rng)
+    before = df.copy()
+    ds = to_movement(df)
+    ds.position.values[:] = 0.0
+    pd.testing.assert_frame_equal(df, before)
+    P = rng.normal(size=(4, 2, 3))
+    ds = to_movement(P)
+    ds.position.values[:] = 0.0
+    assert not (P == 0).all()
+
+
+def test_two_d_without_likelihood_gets_nan_confidence(rng):
+    cols = pd.MultiIndex.from_product([["a", "b"], ["x", "y"]], names=["keypoint", "coord"])
+    df = pd.DataFrame(rng.uniform(size=(5, 4)), columns=cols)
+    ds = to_movement(df)
+    assert np.isnan(ds.confidence.values).all()
+    back = from_movement(ds)
+    assert back.xs("likelihood", axis=1, level="coord").isna().all().all()
+    pd.testing.assert_frame_equal(back.drop(columns="likelihood", level="coord"), df)
+
+
+def _movement_style_dataset(rng, dims):
+    """A Dataset laid out as movement's own loaders make it (float32, int frame times)."""
+    kp_dim, ind_dim = DIMS[dims]
+    pos = rng.uniform(size=(10, 2, 3, 2)).astype(np.float32)
+    conf = rng.uniform(size=(10, 3, 2)).astype(np.float32)
+    return xr.Dataset(
+        data_vars={
+            "position": (("time", "space", kp_dim, ind_dim), pos),
+            "confidence": (("time", kp_dim, ind_dim), conf),
+        },
+        coords={
+            "time": np.arange(10),
+            "space": ["x", "y"],
+            kp_dim: ["snout", "centre", "tail_base"],
+            ind_dim: ["Alice", "Bob"],
+        },
+        attrs={"source_software": "SLEAP", "ds_type": "poses", "time_unit": "frames"},
+    )
+
+
+@pytest.mark.parametrize("dims", ["singular", "plural"])
+def test_from_movement_reads_movement_datasets(rng, dims):
+    ds = _movement_style_dataset(rng, dims)
+    df = from_movement(ds)
+    assert df.columns.names == ["individual", "keypoint", "coord"]
+    assert df.dtypes.eq(np.float64).all()
+    assert_array_equal(df["Bob", "centre", "y"], ds.position.values[:, 1, 1, 1])
+    assert_array_equal(df["Alice", "tail_base", "likelihood"], ds.confidence.values[:, 2, 0])
+    assert df.attrs["scorer"] == "SLEAP"
+    # dimension order does not matter, names do
+    pd.testing.assert_frame_equal(from_movement(ds.transpose(*DIMS[dims], "space", "time")), df)
+
+
+def test_sleap_file_to_movement_matches_movements_reading(tmp_path, rng):
+    """movement reads SLEAP's tracks as tracks.transpose(3, 1, 2, 0) and point scores as .T."""
+    h5py = pytest.importorskip("h5py")
+    tracks = rng.uniform(0, 500, size=(2, 2, 4, 15))  # as stored: (tracks, 2, nodes, frames)
+    scores = rng.uniform(size=(2, 4, 15))
+    with h5py.File(tmp_path / "a.analysis.h5", "w") as f:
+        f.create_dataset("tracks", data=tracks)
+        f.create_dataset("point_scores", data=scores)
+        f.create_dataset("node_names", data=[b"a", b"b", b"c", b"d"])
+        f.create_dataset("track_names", data=[b"m1", b"m2"])
+    ds = to_movement(read_sleap(tmp_path / "a.analysis.h5"), source_software="SLEAP")
+    assert_array_equal(ds.position.values, tracks.transpose(3, 1, 2, 0))
+    assert_array_equal(ds.confidence.values, scores.T)
+    assert ds["individual"].values.tolist() == ["m1", "m2"]
+
+
+def test_to_movement_errors_are_clear(rng):
+    views = multiview_to_frame(np.ones((3, 2, 2, 3)), ["bottom", "side1"], ["a", "b"])
+    with pytest.raises(ValueError, match="no camera dimension.*detections\\['bottom'\\]"):
+        to_movement(views)
+    cols = pd.MultiIndex.from_product([["a"], ["x", "y", "score"]])
+    with pytest.raises(ValueError, match="Expected coords 'x', 'y'.*'score'"):
+        to_movement(pd.DataFrame(np.ones((2, 3)), columns=cols))
+    cols = pd.MultiIndex.from_tuples([("a", "x"), ("a", "y"), ("b", "x")])
+    with pytest.raises(ValueError, match=r"missing columns \[\('b', 'y'\)\]"):
+        to_movement(pd.DataFrame(np.ones((2, 3)), columns=cols))
+    with pytest.raises(ValueError, match="needs keypoints="):
+        to_movement(np.ones((4, 6)))
+    with pytest.raises(ValueError, match="does not hold 4 keypoints"):
+        to_movement(np.ones((4, 6)), keypoints=list("abcd"))
+    with pytest.raises(ValueError, match="2D or 3D positions; got 1"):
+        to_movement(np.ones((4, 3, 1)))
+    with pytest.raises(ValueError, match="dims must be 'singular' or 'plural'"):
+        to_movement(np.ones((4, 3, 2)), dims="keypoints")
+    with pytest.raises(ValueError, match="fps must be a positive number"):
+        to_movement(np.ones((4, 3, 2)), fps=-1)
+    with pytest.raises(ValueError, match="unique"):
+        to_movement(np.ones((4, 2, 2)), keypoints=["a", "a"])
+    with pytest.raises(ValueError, match="single-animal input"):
+        to_movement(detections(rng, individuals=["m1", "m2"]), individual="m1")
+
+
+def test_from_movement_errors_are_clear(rng):
+    with pytest.raises(ValueError, match="Expected a movement poses xarray.Dataset, got DataFrame"):
+        from_movement(pd.DataFrame())
+    ds = _movement_style_dataset(rng, "singular")
+    with pytest.raises(ValueError, match="'position' data variable"):
+        from_movement(ds.drop_vars("position"))
+    with pytest.raises(ValueError, match="'individual' .* or 'individuals' .* dimension"):
+        from_movement(ds.isel(individual=0, drop=True))
+    mixed = ds.rename({"keypoint": "keypoints"})
+    assert from_movement(mixed).shape == (10, 2 * 3 * 3)  # either naming, per dimension
+    no_conf = from_movement(ds.drop_vars("confidence"))
+    assert no_conf.xs("likelihood", axis=1, level="coord").isna().all().all()
