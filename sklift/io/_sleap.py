@@ -28,8 +28,8 @@ def _import_h5py():
 
 def _decode(value):
     """A bytes or str scalar as str."""
-    if isinstance(value, np.ndarray) and value.shape == ():
-        value = value[()]
+    if isinstance(value, np.ndarray) and value.size == 1:
+        value = value.reshape(()).item()
     if isinstance(value, (bytes, np.bytes_)):
         return value.decode("utf-8", errors="replace")
     return str(value)
