@@ -1,0 +1,317 @@
+"""What the two lifters share: validation, the skorch net, seeding, threads, prediction."""
+
+from __future__ import annotations
+
+import copy
+from contextlib import contextmanager
+from numbers import Integral, Real
+
+import numpy as np
+import torch
+from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
+from sklearn.metrics import r2_score
+from sklearn.utils import check_random_state
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.validation import check_is_fitted, validate_data
+from skorch import NeuralNetRegressor
+from skorch.callbacks import EarlyStopping, LRScheduler, ProgressBar
+
+from sklift.nn._callbacks import BatchNormMomentumDecay
+from sklift.nn._data import _batch_collate, _HoldOut
+from sklift.nn._modules import MPJPELoss
+from sklift.utils import check_groups, parse_feature_names
+
+__all__ = []
+
+_FLOAT = (np.float64, np.float32)
+
+
+def _silent(*args, **kwargs):
+    """Print nothing: an early-stopping sink that pickles, unlike a lambda."""
+
+
+def _check_finite_frames(X):
+    """Raise a clear error naming the first frames that hold NaN or inf."""
+    bad = ~np.isfinite(X).all(axis=1)
+    if bad.any():
+        rows = np.flatnonzero(bad)
+        raise ValueError(
+            f"X contains NaN or inf in {rows.size} frame(s), first at rows {rows[:5].tolist()}. "
+            "The lifters need complete 2D poses: fill the gaps first (e.g. interpolate over "
+            "time) or drop those frames."
+        )
+
+
+def _resolve_device(device):
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    try:
+        torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(
+            f"device must be 'auto' or a torch device such as 'cpu' or 'cuda:0', got {device!r}."
+        ) from exc
+    return device
+
+
+@contextmanager
+def _torch_threads(num_threads):
+    """Run with ``num_threads`` torch threads (None: leave them), restoring the count after."""
+    if num_threads is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(num_threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@contextmanager
+def _torch_seed(seed, device):
+    """Seed torch's global generators for the block and restore their states after it."""
+    device = torch.device(device)
+    cuda = [device.index or 0] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=cuda):
+        torch.random.default_generator.manual_seed(seed)
+        if cuda:
+            with torch.cuda.device(cuda[0]):
+                torch.cuda.manual_seed(seed)
+        yield
+
+
+class _BaseLifter(RegressorMixin, BaseEstimator):
+    """Common machinery of :class:`LinearLifter` and :class:`TemporalConvLifter`."""
+
+    _parameter_constraints: dict = {
+        "dropout": [Interval(Real, 0, 1, closed="left")],
+        "max_epochs": [Interval(Integral, 1, None, closed="left")],
+        "batch_size": [Interval(Integral, 2, None, closed="left")],
+        "lr": [Interval(Real, 0, None, closed="neither")],
+        "lr_decay": [Interval(Real, 0, 1, closed="right")],
+        "bn_momentum": [tuple, list],
+        "early_stopping": ["boolean"],
+        "validation_fraction": [Interval(Real, 0, 1, closed="neither")],
+        "n_iter_no_change": [Interval(Integral, 1, None, closed="left")],
+        "n_dims_target": [Interval(Integral, 1, None, closed="left"), None],
+        "device": [StrOptions({"auto"}), str],
+        "num_threads": [Interval(Integral, 1, None, closed="left"), None],
+        "callbacks": [list, None],
+        "random_state": ["random_state"],
+        "verbose": ["verbose"],
+    }
+
+    # Subclasses define _module_class, _module_params(n_inputs, n_outputs),
+    # _prepare(X, groups, targets) -> training Dataset, and
+    # _predict_frames(module, X, groups, device) -> float32 ndarray.
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        return tags
+
+    # ------------------------------------------------------------------ fit
+    def _n_dims_from(self, y):
+        if self.n_dims_target is not None:
+            return int(self.n_dims_target)
+        columns = getattr(y, "columns", None)
+        if columns is not None:
+            try:
+                return len(parse_feature_names(list(columns))[1])
+            except ValueError:
+                pass
+        return 1
+
+    def _check_bn_momentum(self):
+        values = tuple(self.bn_momentum)
+        if len(values) != 2 or not all(
+            isinstance(v, Real) and not isinstance(v, bool) and 0 < v <= 1 for v in values
+        ):
+            raise ValueError(
+                "bn_momentum must be (start, end), two momenta in (0, 1], got "
+                f"{self.bn_momentum!r}."
+            )
+        return values
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y, groups=None):
+        """Train the network.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, n_features)
+            Inputs, e.g. 2D keypoints ``(n_frames, n_keypoints * 2)``, rows in time order.
+        y : array-like of shape (n_frames,) or (n_frames, n_targets)
+            Targets, keypoint-major (e.g. depths ``(n_frames, n_keypoints)``).
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row (see the class docstring).
+
+        Returns
+        -------
+        self : object
+            The fitted lifter.
+        """
+        n_dims = self._n_dims_from(y)
+        momentum = self._check_bn_momentum()
+        device = _resolve_device(self.device)
+        X, y = validate_data(
+            self,
+            X,
+            y,
+            multi_output=True,
+            y_numeric=True,
+            dtype=_FLOAT,
+            ensure_all_finite=False,
+            ensure_min_samples=2,
+        )
+        _check_finite_frames(X)
+        self._y_ndim = y.ndim
+        y2 = y.reshape(len(y), -1)
+        if y2.shape[1] % n_dims:
+            raise ValueError(
+                f"y has {y2.shape[1]} column(s), not a multiple of n_dims_target={n_dims} "
+                "(coordinates per keypoint, keypoint-major columns)."
+            )
+        groups = check_groups(groups, X.shape[0])
+        self.n_dims_target_ = n_dims
+        self.n_outputs_ = y2.shape[1]
+        dataset = self._prepare(X, groups, y2)
+
+        n_train = len(dataset)
+        split = None
+        if self.early_stopping:
+            split = _HoldOut(self.validation_fraction, None)
+            n_train -= split.n_valid(n_train)
+            if n_train < 2:
+                raise ValueError(
+                    f"early_stopping keeps {n_train} training frame(s) after the validation "
+                    f"split of {self.validation_fraction}; at least 2 are needed."
+                )
+        # BatchNorm cannot train on a batch of one row: drop the last, partial batch, unless
+        # it is the only one.
+        drop_last = n_train > self.batch_size
+
+        rng = check_random_state(self.random_state)
+        seed = int(rng.randint(0, 2**31 - 1))
+        if split is not None:
+            split.random_state = int(rng.randint(0, 2**31 - 1))
+
+        callbacks = [
+            (
+                "lr_scheduler",
+                LRScheduler(policy=torch.optim.lr_scheduler.ExponentialLR, gamma=self.lr_decay),
+            ),
+            ("bn_momentum", BatchNormMomentumDecay(*momentum)),
+        ]
+        if self.early_stopping:
+            callbacks.append(
+                (
+                    "early_stopping",
+                    EarlyStopping(
+                        monitor="valid_loss",
+                        patience=self.n_iter_no_change,
+                        load_best=True,
+                        sink=print if self.verbose else _silent,
+                    ),
+                )
+            )
+        if self.verbose:
+            n_batches = n_train // self.batch_size if drop_last else 1
+            callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=n_batches)))
+        callbacks += copy.deepcopy(list(self.callbacks or []))
+
+        optimizer_params = {}
+        if torch.device(device).type in ("cpu", "cuda"):
+            optimizer_params["optimizer__fused"] = True
+        module_params = {
+            f"module__{k}": v for k, v in self._module_params(X.shape[1], self.n_outputs_).items()
+        }
+        net = NeuralNetRegressor(
+            module=self._module_class,
+            **module_params,
+            criterion=MPJPELoss,
+            criterion__n_dims=n_dims,
+            optimizer=torch.optim.Adam,
+            **optimizer_params,
+            lr=self.lr,
+            max_epochs=self.max_epochs,
+            batch_size=self.batch_size,
+            iterator_train__shuffle=True,
+            iterator_train__drop_last=drop_last,
+            iterator_train__collate_fn=_batch_collate,
+            iterator_valid__collate_fn=_batch_collate,
+            train_split=split,
+            callbacks=callbacks,
+            device=device,
+            verbose=int(self.verbose),
+        )
+        with _torch_threads(self.num_threads), _torch_seed(seed, device):
+            net.fit(dataset, None)
+        self.net_ = net
+        self.n_params_ = sum(p.numel() for p in net.module_.parameters())
+        return self
+
+    # -------------------------------------------------------------- predict
+    def predict(self, X, groups=None):
+        """Lift poses.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, n_features)
+            Inputs, rows in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row (see the class docstring).
+
+        Returns
+        -------
+        y : ndarray of shape (n_frames,) or (n_frames, n_targets)
+            Predictions, float64; 1-D when the model was fitted on a 1-D ``y``.
+        """
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False, dtype=_FLOAT, ensure_all_finite=False)
+        _check_finite_frames(X)
+        groups = check_groups(groups, X.shape[0])
+        module = self.net_.module_
+        device = self.net_.device
+        was_training = module.training
+        module.eval()
+        try:
+            with _torch_threads(self.num_threads), torch.no_grad():
+                out = self._predict_frames(module, X, groups, device)
+        finally:
+            module.train(was_training)
+        out = out.astype(np.float64)
+        return out.ravel() if self._y_ndim == 1 else out
+
+    def score(self, X, y, sample_weight=None, groups=None):
+        """Coefficient of determination :math:`R^2` of the predictions.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, n_features)
+            Inputs.
+        y : array-like of shape (n_frames,) or (n_frames, n_targets)
+            True targets.
+        sample_weight : array-like of shape (n_frames,), default=None
+            Sample weights.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row, passed to :meth:`predict`.
+
+        Returns
+        -------
+        score : float
+            :math:`R^2` of ``self.predict(X, groups=groups)`` (uniform average over targets).
+        """
+        return r2_score(y, self.predict(X, groups=groups), sample_weight=sample_weight)
+
+
+def _chunks(n, size):
+    """Start and stop of consecutive chunks of at most ``size`` covering ``range(n)``."""
+    size = max(1, int(size))
+    return [(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def _rows_per_chunk(width):
+    """Rows per inference chunk so that one activation stays near 64 MiB."""
+    return max(1024, 2**24 // max(1, int(width)))

@@ -1,0 +1,97 @@
+"""Batched datasets for skorch: whole mini-batches by one index operation, not one row at a time."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+__all__ = []
+
+
+def _batch_collate(batch):
+    """Return the batch as it is: the dataset already gives ``(X, y)`` tensors."""
+    return batch
+
+
+class _RowDataset(torch.utils.data.Dataset):
+    """Rows of ``inputs`` and ``targets``; ``__getitems__`` returns a whole batch at once."""
+
+    def __init__(self, inputs, targets):
+        self.inputs = inputs
+        self.targets = targets
+
+    def __len__(self):
+        return self.targets.shape[0]
+
+    def _inputs(self, idx):
+        return self.inputs[idx]
+
+    def __getitem__(self, i):
+        return self.__getitems__([i])
+
+    def __getitems__(self, indices):
+        idx = torch.as_tensor(indices, dtype=torch.int64)
+        return self._inputs(idx), self.targets[idx]
+
+
+class _WindowDataset(_RowDataset):
+    """Windows of ``window`` padded frames starting at ``starts``, and each window's target.
+
+    ``inputs`` holds the edge-padded sequences concatenated, ``(n_padded, n_features)``; the
+    batch of windows is gathered with one index operation.
+    """
+
+    def __init__(self, inputs, targets, starts, window):
+        super().__init__(inputs, targets)
+        self.starts = starts
+        self.offsets = torch.arange(window, dtype=torch.int64)
+
+    def _inputs(self, idx):
+        return self.inputs[self.starts[idx][:, None] + self.offsets]
+
+
+class _HoldOut:
+    """skorch ``train_split``: a random ``fraction`` of the samples (at least 1) for validation."""
+
+    def __init__(self, fraction, random_state):
+        self.fraction = fraction
+        self.random_state = random_state
+
+    def n_valid(self, n_samples):
+        return max(1, int(np.ceil(self.fraction * n_samples)))
+
+    def __call__(self, dataset, y=None, groups=None):
+        n = len(dataset)
+        perm = np.random.default_rng(self.random_state).permutation(n)
+        n_valid = self.n_valid(n)
+        return (
+            torch.utils.data.Subset(dataset, np.sort(perm[n_valid:]).tolist()),
+            torch.utils.data.Subset(dataset, np.sort(perm[:n_valid]).tolist()),
+        )
+
+
+def padded_index(starts, stops, left, right):
+    """Index of edge-padded, concatenated sequences, and each frame's first row in it.
+
+    Parameters
+    ----------
+    starts, stops : ndarray of int of shape (n_sequences,)
+        Sequence ``i`` is rows ``starts[i]:stops[i]``; the sequences cover all rows in order.
+    left, right : int
+        Frames of padding before and after each sequence (the first or last frame repeated).
+
+    Returns
+    -------
+    source : ndarray of int of shape (n_frames + n_sequences * (left + right),)
+        Row of the input that each padded row repeats.
+    window_starts : ndarray of int of shape (n_frames,)
+        Padded row at which frame ``f``'s window of ``left + 1 + right`` rows begins.
+    """
+    lengths = stops - starts
+    padded = lengths + left + right
+    offsets = np.concatenate([[0], np.cumsum(padded)[:-1]]).astype(np.int64)
+    seq = np.repeat(np.arange(len(lengths)), padded)
+    local = np.arange(padded.sum(), dtype=np.int64) - offsets[seq] - left
+    source = starts[seq] + np.clip(local, 0, lengths[seq] - 1)
+    window_starts = np.repeat(offsets - starts, lengths) + np.arange(lengths.sum())
+    return source, window_starts

@@ -1,0 +1,317 @@
+"""TemporalConvLifter: the temporal convolution model of Pavllo et al. (2019, VideoPose3D)."""
+
+from __future__ import annotations
+
+import math
+from numbers import Integral
+
+import numpy as np
+import torch
+from sklearn.utils._param_validation import Interval
+
+from sklift.nn._base import _BaseLifter, _chunks, _rows_per_chunk
+from sklift.nn._data import _WindowDataset, padded_index
+from sklift.nn._modules import TemporalConvNet
+from sklift.utils import sequence_bounds
+
+__all__ = ["TemporalConvLifter"]
+
+DEFAULT_WINDOW = 135
+_MAX_FACTOR = 7
+
+
+def _widths_for_window(window):
+    """Odd filter widths whose product is ``window``: its prime factors, smallest (3s) first.
+
+    >>> _widths_for_window(135), _widths_for_window(243), _widths_for_window(1)
+    ((3, 3, 3, 5), (3, 3, 3, 3, 3), (1,))
+    """
+    if window % 2 == 0:
+        raise ValueError(
+            f"window must be odd, so that the predicted frame has as many frames of context on "
+            f"each side; got {window}. Use {window - 1} or {window + 1}."
+        )
+    if window == 1:
+        return (1,)
+    factors, rest, f = [], window, 3
+    while f * f <= rest:
+        while rest % f == 0:
+            factors.append(f)
+            rest //= f
+        f += 2
+    if rest > 1:
+        factors.append(rest)
+    if factors[-1] > _MAX_FACTOR:
+        raise ValueError(
+            f"window={window} factorises as {tuple(factors)}; one layer is built per factor, so "
+            f"a factor above {_MAX_FACTOR} makes a wide, shallow layer. Choose a window whose "
+            "prime factors are small, e.g. 27 = 3*3*3, 81, 135 = 3*3*3*5 or 243 = 3**5, or give "
+            "filter_widths."
+        )
+    return tuple(factors)
+
+
+class TemporalConvLifter(_BaseLifter):
+    """Lift every frame from a window of neighbouring frames with temporal convolutions.
+
+    The model of Pavllo et al. (2019, VideoPose3D), which Sarkar et al. (2021) found best for
+    rodents: an expanding 1D convolution over time (batch norm, ReLU, dropout), residual blocks
+    of a convolution of width ``w_i`` and a 1x1 convolution, and a final 1x1 convolution.  Its
+    receptive field, the product of the filter widths, is the ``window`` of frames that one
+    prediction sees.  One set of weights runs two ways: :meth:`fit` trains the strided
+    single-frame model on windows sampled at random from all sequences (VideoPose3D's
+    optimisation, one big matrix product per layer); :meth:`predict` runs the dilated model over
+    whole sequences, which gives the same value at every frame at a fraction of the cost.
+    Trained with the MPJPE loss, Adam, an exponential learning-rate decay per epoch and
+    VideoPose3D's batch-norm momentum decay.  The network is a skorch
+    :class:`~skorch.regressor.NeuralNetRegressor`, built in :meth:`fit` as ``net_``.
+
+    Rows are frames in time order.  ``groups`` gives each row a sequence id; contiguous rows
+    with one id form a sequence, and no window crosses a sequence's ends: each sequence is
+    padded by repeating its first and last frame, so every frame gets a prediction, also in a
+    sequence shorter than the window.  Pass ``groups`` to :meth:`fit` and :meth:`predict`
+    directly or route it with ``set_fit_request(groups=True)`` and
+    ``set_predict_request(groups=True)``.
+
+    Parameters
+    ----------
+    window : int, default=None
+        Receptive field in frames, odd.  The filter widths are its prime factors, 3s first
+        (135 gives (3, 3, 3, 5), 243 gives (3, 3, 3, 3, 3), 27 gives (3, 3, 3), 1 a frame-wise
+        model).  None: the product of ``filter_widths`` if given, else 135, the best window of
+        Sarkar et al. (2021).
+    filter_widths : sequence of int, default=None
+        Odd convolution widths, the first for the expanding layer, one residual block per
+        further width.  Give ``window`` or ``filter_widths``; if both, they must agree.
+    channels : int, default=1024
+        Channels of every hidden layer (VideoPose3D: 1024).
+    causal : bool, default=False
+        Use past frames only (for real time): a frame's window is the ``window - 1`` frames
+        before it and itself, the sequence padded on the left only.
+    dropout : float, default=0.25
+        Dropout probability after every hidden layer (VideoPose3D: 0.25).
+    max_epochs : int, default=150
+        Training epochs (Sarkar et al.: 150).  An epoch draws every frame's window once.
+    batch_size : int, default=1024
+        Windows per mini-batch (VideoPose3D: 1024).  When there is more than one batch, the
+        last, partial one is dropped (batch normalisation cannot train on a single row).
+    lr : float, default=1e-3
+        Initial learning rate of Adam.
+    lr_decay : float, default=0.95
+        Factor applied to the learning rate after every epoch.
+    bn_momentum : tuple of (float, float), default=(0.1, 0.001)
+        Batch-norm momentum in the first epoch and approached in the last; it decays
+        exponentially in between (see :class:`BatchNormMomentumDecay`).
+    early_stopping : bool, default=False
+        Hold out ``validation_fraction`` of the training windows at random and stop when the
+        validation loss has not improved for ``n_iter_no_change`` epochs, restoring the best
+        weights.  Neighbouring windows overlap, so this validation loss is optimistic: use it
+        to stop, not to evaluate.
+    validation_fraction : float, default=0.1
+        Fraction of the windows held out when ``early_stopping``.
+    n_iter_no_change : int, default=10
+        Patience of early stopping, in epochs.
+    n_dims_target : int, default=None
+        Coordinates per keypoint in ``y`` (keypoint-major columns), which the MPJPE loss groups:
+        1 for depth only, 3 for ``x, y, z``.  None: inferred from the column names of a
+        DataFrame ``y`` (``Nose_z, Ear_R_z, ...`` gives 1, ``Nose_x, Nose_y, Nose_z, ...`` gives
+        3), else 1 (every column its own coordinate: the loss is the mean absolute error).
+        Set it when a 3D ``y`` reaches the lifter as an array, e.g. through a
+        :class:`~sklearn.compose.TransformedTargetRegressor`.
+    device : str, default="auto"
+        Torch device: ``"auto"`` takes CUDA when available, else the CPU.  A model fitted on
+        CUDA unpickles on a machine without it, on the CPU (skorch maps the weights).
+    num_threads : int, default=None
+        Torch CPU threads during :meth:`fit` and :meth:`predict` (restored after); None leaves
+        torch's setting.
+    callbacks : list of skorch callbacks, default=None
+        More callbacks (or ``(name, callback)`` pairs) for the skorch net; copies are used.
+    random_state : int, RandomState instance or None, default=None
+        Seeds weight initialisation, window sampling and dropout; torch's global random state
+        is restored after :meth:`fit`.  An int gives identical predictions at every fit (on the
+        same hardware and thread count).
+    verbose : int, default=0
+        0: silent; 1: a progress bar per epoch and a table of the losses.
+
+    Attributes
+    ----------
+    net_ : skorch.regressor.NeuralNetRegressor
+        The trained net; ``net_.module_`` is the :class:`TemporalConvNet`, ``net_.history``
+        holds ``train_loss``, ``event_lr`` and ``bn_momentum`` per epoch (``valid_loss`` with
+        early stopping).
+    filter_widths_ : tuple of int
+        The filter widths used.
+    receptive_field_ : int
+        Frames seen by one prediction, the product of ``filter_widths_``.
+    n_params_ : int
+        Trainable parameters (16.85 million for 8 keypoints, 2D to depth, at 1024 channels and
+        window 243).
+    n_outputs_ : int
+        Target columns.
+    n_dims_target_ : int
+        Coordinates per keypoint used by the loss.
+    n_features_in_ : int
+        Input columns seen in :meth:`fit`.
+    feature_names_in_ : ndarray of shape (n_features_in_,)
+        Input column names, when ``X`` had string column names.
+
+    See Also
+    --------
+    LinearLifter : The frame-wise model of Martinez et al. (2017).
+    TemporalConvNet : The torch module.
+    sklift.utils.sequence_bounds : How ``groups`` splits rows into sequences.
+
+    Notes
+    -----
+    On a CPU one training window costs ``3 * sum_l 2 * positions_l * fan_in_l * channels``
+    floating-point operations, where a layer of width ``w_l`` runs at ``window / (w_0 ... w_l)``
+    positions: at 1024 channels and 8 keypoints about 0.10 GFLOP at window 27, 0.55 at 135 and
+    1.03 at 243.  Torch computes in float32; predictions are float64.  ``X`` must not hold NaN
+    or inf.  VideoPose3D's own code uses Adam with AMSGrad; here Adam is plain, as in the papers.
+
+    References
+    ----------
+    .. [1] D. Pavllo, C. Feichtenhofer, D. Grangier, M. Auli. "3D human pose estimation in
+       video with temporal convolutions and semi-supervised training." CVPR 2019.
+    .. [2] A. Sarkar et al. "Evaluation of deep lift pose models for 3D rodent pose estimation
+       based on geometrically triangulated data." 2021.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.nn import TemporalConvLifter
+    >>> t = np.linspace(0, 20, 300)
+    >>> X = np.stack([np.sin(t), np.cos(t)], axis=1)   # one keypoint (x, y) over time
+    >>> y = np.sin(t + 0.5)                            # its depth
+    >>> groups = np.repeat([0, 1], 150)                # two sequences
+    >>> lifter = TemporalConvLifter(window=9, channels=16, max_epochs=5, batch_size=64,
+    ...                             random_state=0).fit(X, y, groups=groups)
+    >>> lifter.filter_widths_, lifter.receptive_field_
+    ((3, 3), 9)
+    >>> lifter.predict(X, groups=groups).shape
+    (300,)
+    """
+
+    _parameter_constraints: dict = {
+        **_BaseLifter._parameter_constraints,
+        "window": [Interval(Integral, 1, None, closed="left"), None],
+        "filter_widths": [tuple, list, None],
+        "channels": [Interval(Integral, 1, None, closed="left")],
+        "causal": ["boolean"],
+    }
+
+    _module_class = TemporalConvNet
+
+    def __init__(
+        self,
+        window=None,
+        *,
+        filter_widths=None,
+        channels=1024,
+        causal=False,
+        dropout=0.25,
+        max_epochs=150,
+        batch_size=1024,
+        lr=1e-3,
+        lr_decay=0.95,
+        bn_momentum=(0.1, 0.001),
+        early_stopping=False,
+        validation_fraction=0.1,
+        n_iter_no_change=10,
+        n_dims_target=None,
+        device="auto",
+        num_threads=None,
+        callbacks=None,
+        random_state=None,
+        verbose=0,
+    ):
+        self.window = window
+        self.filter_widths = filter_widths
+        self.channels = channels
+        self.causal = causal
+        self.dropout = dropout
+        self.max_epochs = max_epochs
+        self.batch_size = batch_size
+        self.lr = lr
+        self.lr_decay = lr_decay
+        self.bn_momentum = bn_momentum
+        self.early_stopping = early_stopping
+        self.validation_fraction = validation_fraction
+        self.n_iter_no_change = n_iter_no_change
+        self.n_dims_target = n_dims_target
+        self.device = device
+        self.num_threads = num_threads
+        self.callbacks = callbacks
+        self.random_state = random_state
+        self.verbose = verbose
+
+    @classmethod
+    def _test_instance(cls):
+        """Build a small, fast instance for scikit-learn's estimator checks."""
+        return cls(
+            window=3,
+            channels=64,
+            dropout=0.1,
+            max_epochs=30,
+            batch_size=32,
+            num_threads=1,
+            random_state=0,
+        )
+
+    def _resolve_widths(self):
+        if self.filter_widths is None:
+            return _widths_for_window(DEFAULT_WINDOW if self.window is None else self.window)
+        widths = tuple(self.filter_widths)
+        if not widths or not all(
+            isinstance(w, Integral) and not isinstance(w, bool) and w >= 1 and w % 2 for w in widths
+        ):
+            raise ValueError(
+                f"filter_widths must be a non-empty sequence of positive odd integers, got "
+                f"{self.filter_widths!r}."
+            )
+        widths = tuple(int(w) for w in widths)
+        if self.window is not None and math.prod(widths) != self.window:
+            raise ValueError(
+                f"window={self.window} and filter_widths={widths} (receptive field "
+                f"{math.prod(widths)}) disagree; give one of them."
+            )
+        return widths
+
+    def _padding(self):
+        context = self.receptive_field_ - 1
+        return (context, 0) if self.causal else (context // 2, context // 2)
+
+    def _padded_frames(self, X, groups):
+        starts, stops = sequence_bounds(groups, X.shape[0])
+        source, window_starts = padded_index(starts, stops, *self._padding())
+        return torch.from_numpy(X[source].astype(np.float32)), window_starts
+
+    def _module_params(self, n_inputs, n_outputs):
+        return {
+            "n_inputs": n_inputs,
+            "n_outputs": n_outputs,
+            "filter_widths": self.filter_widths_,
+            "channels": self.channels,
+            "dropout": self.dropout,
+            "causal": self.causal,
+        }
+
+    def _prepare(self, X, groups, targets):
+        self.filter_widths_ = self._resolve_widths()
+        self.receptive_field_ = math.prod(self.filter_widths_)
+        frames, window_starts = self._padded_frames(X, groups)
+        return _WindowDataset(
+            frames,
+            torch.from_numpy(targets.astype(np.float32)),
+            torch.from_numpy(window_starts),
+            self.receptive_field_,
+        )
+
+    def _predict_frames(self, module, X, groups, device):
+        frames, window_starts = self._padded_frames(X, groups)
+        n_out = frames.shape[0] - self.receptive_field_ + 1
+        out = np.empty((n_out, self.n_outputs_), dtype=np.float32)
+        context = self.receptive_field_ - 1
+        for a, b in _chunks(n_out, _rows_per_chunk(self.channels)):
+            out[a:b] = module.forward_sequence(frames[a : b + context].to(device)).cpu().numpy()
+        return out[window_starts]
