@@ -182,10 +182,10 @@ def test_lifter_joblib_round_trip_in_fresh_process(make, tmp_path):
     joblib.dump(lifter, path)
     np.save(tmp_path / "X.npy", X)
     code = textwrap.dedent(
-        f"""
+        """
         import joblib, numpy as np
-        lifter = joblib.load({str(path)!r})
-        np.save({str(tmp_path / "pred.npy")!r}, lifter.predict(np.load({str(tmp_path / "X.npy")!r})))
+        lifter = joblib.load("lifter.joblib")
+        np.save("pred.npy", lifter.predict(np.load("X.npy")))
         """
     )
     env = {"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"}

@@ -99,7 +99,7 @@ def _temporal_param_formula(n_in, n_out, widths, c):
 
 
 def test_temporal_net_parameter_count_at_paper_size():
-    # 8 keypoints, (x, y) -> depth, 1024 channels, window 243: about 16.85 M (Sarkar et al.: 16.8 M).
+    # 8 keypoints (x, y) -> depth, 1024 channels, window 243: 16.85 M (Sarkar et al.: 16.8 M).
     net = TemporalConvNet(16, 8, (3, 3, 3, 3, 3), channels=1024)
     n_params = sum(p.numel() for p in net.parameters())
     assert n_params == _temporal_param_formula(16, 8, (3, 3, 3, 3, 3), 1024) == 16_853_000
