@@ -18,45 +18,73 @@ __all__ = ["MPJPELoss", "ResidualMLP", "TemporalConvNet", "relu_dropout"]
 
 
 class _ReluDropout(torch.autograd.Function):
-    """``dropout(relu(x))`` in place, with a boolean mask drawn from 16 random bits per value.
+    """``dropout(relu(x))`` in place, with the mask drawn from 16 random bits per value.
 
-    ``torch.nn.functional.dropout`` draws a float Bernoulli sample per value; on a CPU that
-    costs more than the batch normalisation and the activation together.  Here one 64-bit
-    random word gives four 16-bit draws, and the one mask serves the activation and the
-    dropout: an entry passes if it is positive and kept.
+    ``torch.nn.functional.dropout`` draws a float Bernoulli sample per value, and masking with
+    booleans is slow on a CPU; here one 64-bit random word gives four 16-bit draws, and one
+    float mask (0 or the scale) serves the activation, the dropout and the backward pass.
     """
 
     @staticmethod
     def forward(ctx, x, p):
-        drop = x <= 0
+        keep = x > 0
         # Keep an entry when its 16-bit draw >= threshold: probability 1 - round(p * 2^16) / 2^16.
         n_drop = round(p * 65536)
-        scale = 65536.0 / (65536 - n_drop)
         if n_drop:
             n = x.numel()
             words = torch.empty((n + 3) // 4, dtype=torch.int64, device=x.device)
             words.random_(-(2**63), None)  # the full 64-bit range: every 16-bit part is uniform
-            drop.logical_or_(words.view(torch.int16)[:n].view(x.shape) < (n_drop - 32768))
-        x.masked_fill_(drop, 0.0)
+            keep.logical_and_(words.view(torch.int16)[:n].view(x.shape) >= n_drop - 32768)
+        mask = keep.to(x.dtype)
         if n_drop:
-            x.mul_(scale)
+            mask.mul_(65536.0 / (65536 - n_drop))
+        x.mul_(mask)
         ctx.mark_dirty(x)
-        ctx.save_for_backward(drop)
-        ctx.scale = scale
+        ctx.save_for_backward(mask)
         return x
 
     @staticmethod
     def backward(ctx, grad):
-        (drop,) = ctx.saved_tensors
-        grad = grad.masked_fill(drop, 0.0)
-        return (grad.mul_(ctx.scale) if ctx.scale != 1.0 else grad), None
+        (mask,) = ctx.saved_tensors
+        return grad * mask, None
+
+
+class _GroupedLinearTap(torch.autograd.Function):
+    """A strided convolution as one matrix product, and the residual tap of each group.
+
+    ``h`` ``(rows, c)`` holds groups of ``width`` consecutive rows; returns ``(groups @ W.T,
+    h[tap of each group])``.  The backward pass adds the tap's gradient into the gradient of
+    ``h`` in place, instead of autograd's zero-filled scatter and sum.
+    """
+
+    @staticmethod
+    def forward(ctx, h, weight, width, tap):
+        c = h.shape[1]
+        groups = h.view(-1, width * c)
+        ctx.save_for_backward(groups, weight)
+        ctx.shape = (width, tap, c)
+        return groups @ weight.T, h.view(-1, width, c)[:, tap].clone()
+
+    @staticmethod
+    def backward(ctx, grad_out, grad_tap):
+        groups, weight = ctx.saved_tensors
+        width, tap, c = ctx.shape
+        grad_h = grad_weight = None
+        if ctx.needs_input_grad[0]:
+            grad_h = grad_out @ weight
+            if grad_tap is not None:
+                grad_h.view(-1, width, c)[:, tap] += grad_tap
+            grad_h = grad_h.view(-1, c)
+        if ctx.needs_input_grad[1]:
+            grad_weight = grad_out.T @ groups
+        return grad_h, grad_weight, None, None
 
 
 def relu_dropout(x, p, training):
     """``dropout(relu(x), p)`` computed in place: it overwrites ``x`` and returns it.
 
-    Autograd saves one boolean mask (not the activation), so the result may itself be
-    modified in place afterwards (as the residual connections do).
+    Autograd saves the mask (not the activation), so the result may itself be modified in
+    place afterwards (as the residual connections do).
 
     Parameters
     ----------
@@ -269,13 +297,11 @@ class TemporalConvNet(nn.Module):
                 f"Expected windows of shape (batch, {self.receptive_field}, n_inputs), got "
                 f"{tuple(x.shape)}."
             )
-        c = self.channels
         h = x.reshape(-1, self.filter_widths[0] * x.shape[2])
         h = relu_dropout(self.expand_bn(self.expand(h)), self.dropout, self.training)
         for i, w in enumerate(self.filter_widths[1:]):
-            res = h.view(-1, w, c)[:, self._residual_index(w)]
-            h = h.view(-1, w * c)
-            h = relu_dropout(self.conv_bns[i](self.convs[i](h)), self.dropout, self.training)
+            h, res = _GroupedLinearTap.apply(h, self.convs[i].weight, w, self._residual_index(w))
+            h = relu_dropout(self.conv_bns[i](h), self.dropout, self.training)
             h = relu_dropout(self.point_bns[i](self.points[i](h)), self.dropout, self.training)
             h = h.add_(res)
         return self.shrink(h)

@@ -1,0 +1,276 @@
+"""Training and inference speed of LinearLifter and TemporalConvLifter on the CPU.
+
+Writes ``benchmarks/results/lifters.json``: for each configuration, training and inference
+frames per second, the achieved training FLOP/s (counted per layer position, DESIGN.md
+"Performance facts") as a fraction of this machine's float32 matrix-multiply peak measured in
+the same run, and the peak resident memory.  Each configuration runs in a fresh process, so
+its peak memory is its own.  ``reference_conv1d_*`` is the conventional layout of VideoPose3D's
+strided training model (Conv1d of stride w on (batch, channels, time), BatchNorm1d, ReLU,
+Dropout; written here after the paper), trained with the same optimiser, for comparison.
+
+    python benchmarks/bench_lifters.py              # about 2-3 minutes on 2 cores
+    python benchmarks/bench_lifters.py --threads 1 --only temporal_w27_c128
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+RESULTS = REPO / "benchmarks" / "results" / "lifters.json"
+N_KEYPOINTS = 8  # bottom view: 8 keypoints (x, y) -> 8 depths
+N_IN, N_OUT = 2 * N_KEYPOINTS, N_KEYPOINTS
+
+CONFIGS = {
+    # model and size, windows (frames) per training batch, batches per timed epoch, frames to lift
+    "temporal_w135_c1024": dict(kind="temporal", window=135, channels=1024, batch_size=1024,
+                                n_batches=2, n_infer=8192),
+    "temporal_w243_c1024": dict(kind="temporal", window=243, channels=1024, batch_size=1024,
+                                n_batches=1, n_infer=8192),
+    "temporal_w27_c128": dict(kind="temporal", window=27, channels=128, batch_size=1024,
+                              n_batches=8, n_infer=50_000),
+    "linear_h1024_b64": dict(kind="linear", hidden_size=1024, batch_size=64, n_batches=150,
+                             n_infer=100_000),
+    "linear_h1024_b1024": dict(kind="linear", hidden_size=1024, batch_size=1024, n_batches=10,
+                               n_infer=100_000),
+    "linear_h128_b64": dict(kind="linear", hidden_size=128, batch_size=64, n_batches=300,
+                            n_infer=200_000),
+    "reference_conv1d_w135_c1024": dict(kind="reference", window=135, channels=1024,
+                                        batch_size=1024, n_batches=2),
+}  # fmt: skip
+
+
+# ---------------------------------------------------------------------------- FLOP counts
+def temporal_widths(window):
+    from sklift.nn._temporal import _widths_for_window
+
+    return _widths_for_window(window)
+
+
+def temporal_train_flops(widths, channels, n_in=N_IN, n_out=N_OUT):
+    """Forward + backward (3x forward) FLOPs of one training window of the strided model."""
+    positions = math.prod(widths) // widths[0]
+    flops = 2 * positions * widths[0] * n_in * channels
+    for w in widths[1:]:
+        positions //= w
+        flops += 2 * positions * (w * channels + channels) * channels
+    flops += 2 * channels * n_out
+    return 3 * flops
+
+
+def temporal_infer_flops(widths, channels, n_in=N_IN, n_out=N_OUT):
+    """Forward FLOPs per frame of the dilated model (every layer runs at every frame)."""
+    flops = 2 * widths[0] * n_in * channels
+    for w in widths[1:]:
+        flops += 2 * (w * channels + channels) * channels
+    return flops + 2 * channels * n_out
+
+
+def linear_flops(hidden, n_blocks=2, n_in=N_IN, n_out=N_OUT):
+    """Forward FLOPs per frame of the residual MLP."""
+    return 2 * (n_in * hidden + 2 * n_blocks * hidden * hidden + hidden * n_out)
+
+
+def matmul_peak(threads, n=2048, repeats=5):
+    """Best float32 GFLOP/s of an n x n matrix product at ``threads`` threads."""
+    torch.set_num_threads(threads)
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(2):
+        a @ b
+    best = math.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t)
+    return 2 * n**3 / best / 1e9
+
+
+def _maxrss_mib():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+# ---------------------------------------------------------------------------- one configuration
+def _reference_module(widths, channels, dropout=0.25):
+    """VideoPose3D's strided single-frame model in the (batch, channels, time) Conv1d layout."""
+    from torch import nn
+
+    class Reference(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.expand = nn.Conv1d(N_IN, channels, widths[0], stride=widths[0], bias=False)
+            self.expand_bn = nn.BatchNorm1d(channels)
+            self.convs = nn.ModuleList(
+                [nn.Conv1d(channels, channels, w, stride=w, bias=False) for w in widths[1:]]
+            )
+            self.points = nn.ModuleList(
+                [nn.Conv1d(channels, channels, 1, bias=False) for _ in widths[1:]]
+            )
+            self.bns = nn.ModuleList([nn.BatchNorm1d(channels) for _ in range(2 * len(widths))])
+            self.drop = nn.Dropout(dropout)
+            self.shrink = nn.Conv1d(channels, N_OUT, 1)
+
+        def forward(self, x):  # x: (batch, time, features) as the lifter's windows
+            h = self.drop(torch.relu(self.expand_bn(self.expand(x.permute(0, 2, 1)))))
+            for i, w in enumerate(widths[1:]):
+                res = h[:, :, w // 2 :: w]
+                h = self.drop(torch.relu(self.bns[2 * i](self.convs[i](h))))
+                h = res + self.drop(torch.relu(self.bns[2 * i + 1](self.points[i](h))))
+            return self.shrink(h)[:, :, 0]
+
+    return Reference()
+
+
+def run_config(name, threads):
+    cfg = CONFIGS[name]
+    torch.set_num_threads(threads)
+    rng = np.random.default_rng(0)
+    batch, n_batches = cfg["batch_size"], cfg["n_batches"]
+    n_train = batch * n_batches
+    X = rng.normal(size=(n_train, N_IN))
+    y = rng.normal(size=(n_train, N_OUT))
+    out = {"config": cfg, "threads": threads, "rss_before_mib": _maxrss_mib()}
+
+    if cfg["kind"] == "reference":
+        widths = temporal_widths(cfg["window"])
+        torch.manual_seed(0)
+        module = _reference_module(widths, cfg["channels"])
+        optimizer = torch.optim.Adam(module.parameters(), lr=1e-3, fused=True)
+        windows = torch.randn(batch, cfg["window"], N_IN)
+        target = torch.randn(batch, N_OUT)
+
+        def step():
+            optimizer.zero_grad()
+            loss = (module(windows) - target).abs().mean()
+            loss.backward()
+            optimizer.step()
+
+        step()  # warm-up
+        t = time.perf_counter()
+        for _ in range(n_batches):
+            step()
+        train_s = time.perf_counter() - t
+        flops = temporal_train_flops(widths, cfg["channels"])
+        out.update(train_frames_per_s=n_train / train_s, train_flops_per_frame=flops)
+        out["peak_rss_mib"] = _maxrss_mib()
+        return out
+
+    from sklift.nn import LinearLifter, TemporalConvLifter
+
+    common = dict(max_epochs=2, batch_size=batch, random_state=0, device="cpu")
+    if cfg["kind"] == "temporal":
+        lifter = TemporalConvLifter(window=cfg["window"], channels=cfg["channels"], **common)
+        widths = temporal_widths(cfg["window"])
+        train_flops = temporal_train_flops(widths, cfg["channels"])
+        infer_flops = temporal_infer_flops(widths, cfg["channels"])
+    else:
+        lifter = LinearLifter(hidden_size=cfg["hidden_size"], **common)
+        infer_flops = linear_flops(cfg["hidden_size"])
+        train_flops = 3 * infer_flops
+    # The first epoch warms up (allocations, first touches); the second is timed.
+    lifter.fit(X, y)
+    train_s = lifter.net_.history[-1, "dur"]
+    out.update(
+        train_frames_per_s=n_train / train_s,
+        train_flops_per_frame=train_flops,
+        train_epoch_s=train_s,
+        n_params=lifter.n_params_,
+    )
+    X_infer = rng.normal(size=(cfg["n_infer"], N_IN))
+    lifter.predict(X_infer[:2048])  # warm-up
+    t = time.perf_counter()
+    lifter.predict(X_infer)
+    infer_s = time.perf_counter() - t
+    out.update(
+        infer_frames_per_s=cfg["n_infer"] / infer_s,
+        infer_flops_per_frame=infer_flops,
+        infer_gflops_per_s=infer_flops * cfg["n_infer"] / infer_s / 1e9,
+    )
+    out["peak_rss_mib"] = _maxrss_mib()
+    return out
+
+
+# ---------------------------------------------------------------------------- driver
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--only", nargs="*", default=None, help="configuration names")
+    parser.add_argument("--run", default=None, help=argparse.SUPPRESS)  # child process
+    parser.add_argument("--output", type=Path, default=RESULTS)
+    args = parser.parse_args(argv)
+
+    if args.run is not None:
+        print(json.dumps(run_config(args.run, args.threads)))
+        return
+
+    names = args.only or list(CONFIGS)
+    started = time.perf_counter()
+    load_start = os.getloadavg()
+    peak_before = matmul_peak(args.threads)
+    print(f"float32 matmul peak at {args.threads} threads: {peak_before:.1f} GFLOP/s", flush=True)
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    results = {}
+    for name in names:
+        proc = subprocess.run(
+            [sys.executable, __file__, "--run", name, "--threads", str(args.threads)],
+            capture_output=True,
+            text=True,
+            env=env,
+            check=False,
+        )
+        if proc.returncode:
+            print(proc.stderr, file=sys.stderr)
+            raise SystemExit(f"{name} failed")
+        results[name] = json.loads(proc.stdout.strip().splitlines()[-1])
+    peak_after = matmul_peak(args.threads)
+    peak = max(peak_before, peak_after)
+    for name, r in results.items():
+        gflops = r["train_flops_per_frame"] * r["train_frames_per_s"] / 1e9
+        r["train_gflops_per_s"] = gflops
+        r["train_fraction_of_matmul_peak"] = gflops / peak
+        line = (
+            f"{name:30s} train {r['train_frames_per_s']:9.1f} frames/s "
+            f"({gflops:6.1f} GFLOP/s, {gflops / peak:4.2f} of peak)"
+        )
+        if "infer_frames_per_s" in r:
+            line += f"  predict {r['infer_frames_per_s']:9.0f} frames/s"
+        line += f"  peak RSS {r['peak_rss_mib']:6.0f} MiB"
+        print(line)
+    report = {
+        "benchmark": "bench_lifters",
+        "command": "python benchmarks/bench_lifters.py " + " ".join(argv or sys.argv[1:]),
+        "machine": {
+            "processor": platform.processor() or platform.machine(),
+            "cpu_count": os.cpu_count(),
+            "threads": args.threads,
+            "torch": torch.__version__,
+            "load_average_start": load_start,
+            "load_average_end": os.getloadavg(),
+        },
+        "matmul_peak_gflops": {"before": peak_before, "after": peak_after, "used": peak},
+        "flop_counting": (
+            "training: 3x the forward FLOPs of the strided single-frame model, each layer counted "
+            "at its positions (window / product of the widths up to it); inference: the dilated "
+            "model, every layer at every frame; linear: 3x forward for training"
+        ),
+        "results": results,
+        "wall_s": time.perf_counter() - started,
+    }
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"wrote {args.output} in {report['wall_s']:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
