@@ -1,7 +1,16 @@
-"""File formats: DeepLabCut, SLEAP, anipose calibration, movement."""
+"""File formats: DeepLabCut, SLEAP, anipose calibration, movement, sklift's calibration file."""
 
+from sklift.io._calibration_file import read_orthogonal_calibration, write_orthogonal_calibration
 from sklift.io._dlc import read_dlc, write_dlc
 from sklift.io._movement import from_movement, to_movement
 from sklift.io._sleap import read_sleap
 
-__all__ = ["read_dlc", "write_dlc", "read_sleap", "to_movement", "from_movement"]
+__all__ = [
+    "read_dlc",
+    "write_dlc",
+    "read_sleap",
+    "to_movement",
+    "from_movement",
+    "read_orthogonal_calibration",
+    "write_orthogonal_calibration",
+]

@@ -1,0 +1,1 @@
+"""The subcommands of the ``sklift`` command, one module each (private; see :mod:`sklift.cli`)."""

@@ -1,0 +1,325 @@
+"""What the subcommands share: argument parsing, file checks, safe writes, progress lines."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "CommandError",
+    "Progress",
+    "atomic_path",
+    "check_output",
+    "comma_floats",
+    "comma_list",
+    "format_table",
+    "parse_camera_files",
+    "read_poses3d",
+]
+
+DLC_SUFFIXES = (".h5", ".hdf5", ".csv")
+
+
+class CommandError(Exception):
+    """An error reported to the user as one line, with a non-zero exit status."""
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the line breaks of descriptions and examples; shows defaults."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (
+            "%(default)" not in text
+            and action.default not in (None, False, argparse.SUPPRESS)
+            and action.option_strings
+        ):
+            text += " (default: %(default)s)"
+        return text
+
+
+# ----------------------------------------------------------------------------------------------
+# Arguments
+# ----------------------------------------------------------------------------------------------
+
+
+def comma_list(text):
+    """``"a,b , c"`` -> ``["a", "b", "c"]`` (an argparse type)."""
+    items = [t.strip() for t in str(text).split(",")]
+    if not all(items):
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+    return items
+
+
+def comma_floats(text):
+    """``"10,40,70"`` -> ``[10.0, 40.0, 70.0]`` (an argparse type)."""
+    try:
+        return [float(t) for t in comma_list(text)]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+
+
+def parse_camera_files(items, *, what="file", must_be="file"):
+    """``["bottom=b.h5", "side1=s1.h5"]`` -> ``{"bottom": Path("b.h5"), ...}``.
+
+    Every item must be ``camera=path``; cameras must be unique and every path must exist
+    (a file, or a folder with ``must_be="dir"``).
+    """
+    out = {}
+    for item in items:
+        camera, sep, path = str(item).partition("=")
+        camera = camera.strip()
+        if not sep or not camera or not path:
+            raise CommandError(
+                f"expected camera={what} pairs such as bottom=bottom.h5, got {item!r}"
+            )
+        if camera in out:
+            raise CommandError(f"camera {camera!r} is given twice")
+        p = Path(path)
+        if must_be == "dir":
+            if not p.is_dir():
+                raise CommandError(f"camera {camera!r}: folder not found: {path}")
+        elif not p.is_file():
+            raise CommandError(f"camera {camera!r}: file not found: {path}")
+        out[camera] = p
+    if not out:
+        raise CommandError(f"no camera={what} pairs given")
+    return out
+
+
+def check_input(path, what="file"):
+    """The path of an existing, readable file."""
+    p = Path(path)
+    if not p.is_file():
+        raise CommandError(f"{what} not found: {path}")
+    if not os.access(p, os.R_OK):
+        raise CommandError(f"{what} is not readable: {path}")
+    return p
+
+
+def check_output(path, *, force, suffixes=None, what="output"):
+    """Check an output path before any long work: suffix, existing file, writable folder."""
+    p = Path(path)
+    if suffixes is not None and p.suffix.lower() not in suffixes:
+        raise CommandError(
+            f"{what} {str(p)!r} must end in {' or '.join(suffixes)}, got "
+            f"{p.suffix or 'no extension'!r}"
+        )
+    if p.exists() and not force:
+        raise CommandError(f"{what} {str(p)!r} exists; pass --force to overwrite it")
+    if p.is_dir() and suffixes is not None:
+        raise CommandError(f"{what} {str(p)!r} is a folder")
+    parent = p.parent if str(p.parent) else Path(".")
+    probe = parent
+    while not probe.exists():  # the folder will be created: check its first existing parent
+        probe = probe.parent
+    if not os.access(probe, os.W_OK):
+        raise CommandError(f"cannot write {what} {str(p)!r}: {probe} is not writable")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """A temporary path beside ``path`` that becomes ``path`` only if the block succeeds."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent
+    )
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+@contextlib.contextmanager
+def atomic_folder(path, *, force):
+    """A temporary folder beside ``path`` that replaces ``path`` only if the block succeeds."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=parent))
+    try:
+        yield tmp
+        if path.exists():
+            if not force:
+                raise CommandError(f"output folder {str(path)!r} exists; pass --force")
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=parent))
+            os.replace(path, old / path.name)
+            os.replace(tmp, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ----------------------------------------------------------------------------------------------
+# Progress and tables
+# ----------------------------------------------------------------------------------------------
+
+
+class Progress:
+    """Numbered progress lines with timings, on stderr (results go to stdout)."""
+
+    def __init__(self, n_steps, *, stream=None, quiet=False):
+        self.n_steps = n_steps
+        self.i = 0
+        self.stream = sys.stderr if stream is None else stream
+        self.quiet = quiet
+        self.start = time.perf_counter()
+
+    def write(self, text):
+        if not self.quiet:
+            print(text, file=self.stream, flush=True)
+
+    @contextlib.contextmanager
+    def step(self, text):
+        self.i += 1
+        t0 = time.perf_counter()
+        self.write(f"[{self.i}/{self.n_steps}] {text} ...")
+        yield self
+        self.write(f"      done in {time.perf_counter() - t0:.1f} s")
+
+    def bar(self, done, total, label=""):
+        """A one-line progress bar, redrawn in place on a terminal, else one line per call."""
+        if self.quiet:
+            return
+        width = 24
+        filled = int(round(width * done / max(total, 1)))
+        text = f"      [{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label}"
+        if getattr(self.stream, "isatty", lambda: False)():
+            end = "\n" if done >= total else ""
+            print("\r" + text, end=end, file=self.stream, flush=True)
+        else:
+            print(text, file=self.stream, flush=True)
+
+    @property
+    def elapsed(self):
+        return time.perf_counter() - self.start
+
+
+def format_table(df, *, floatfmt="{:.2f}", index=True):
+    """A pandas DataFrame as a plain-text table (no extra dependency); ints stay ints."""
+    import pandas as pd
+
+    def cell(v, is_int):
+        if isinstance(v, (float, np.floating)):
+            if not np.isfinite(v):
+                return "nan"
+            return str(int(v)) if is_int else floatfmt.format(v)
+        return str(v)
+
+    columns = []
+    for col in df.columns:
+        values = df[col]
+        is_int = pd.api.types.is_integer_dtype(values)
+        columns.append([cell(v, is_int) for v in values.to_numpy()])
+    header = [str(c) for c in df.columns]
+    if index:
+        header = [str(df.index.name or ""), *header]
+        columns = [[str(i) for i in df.index], *columns]
+    widths = [max([len(h), *map(len, col)]) for h, col in zip(header, columns, strict=True)]
+
+    def line(cells):
+        return "  ".join(
+            c.ljust(w) if (index and k == 0) else c.rjust(w)
+            for k, (c, w) in enumerate(zip(cells, widths, strict=True))
+        ).rstrip()
+
+    rows = [line(header), "  ".join("-" * w for w in widths)]
+    rows += [line([col[r] for col in columns]) for r in range(len(df))]
+    return "\n".join(rows)
+
+
+# ----------------------------------------------------------------------------------------------
+# 3D files
+# ----------------------------------------------------------------------------------------------
+
+
+def read_poses3d(paths, *, keypoints=None):
+    """Read DeepLabCut-style 3D files (coords x, y, z and maybe more): one sequence per file.
+
+    Returns
+    -------
+    poses : ndarray of shape (n_frames, n_keypoints, 3)
+        All files stacked in time.
+    keypoints : list of str
+    groups : ndarray of shape (n_frames,) of int
+        The file index of each frame.
+    """
+    from sklift.io import read_dlc
+
+    arrays, names = [], None
+    for path in paths:
+        p = check_input(path, "3D pose file")
+        try:
+            df = read_dlc(p)
+        except (ValueError, OSError) as exc:
+            raise CommandError(str(exc)) from exc
+        if df.columns.nlevels != 2:
+            raise CommandError(f"{str(p)!r} holds several individuals; give one 3D file per animal")
+        coords = list(dict.fromkeys(df.columns.get_level_values(1)))
+        if not {"x", "y", "z"} <= set(coords):
+            raise CommandError(
+                f"{str(p)!r} is not a 3D pose file: expected coords x, y, z (as sklift "
+                f"triangulate writes), got {coords}"
+            )
+        kps = list(dict.fromkeys(df.columns.get_level_values(0)))
+        if keypoints is not None:
+            unknown = [k for k in keypoints if k not in kps]
+            if unknown:
+                raise CommandError(f"{str(p)!r} has no keypoint(s) {unknown}; it has {kps}")
+            kps = list(keypoints)
+        if names is None:
+            names = kps
+        elif set(kps) != set(names):
+            raise CommandError(f"{str(p)!r} has keypoints {kps}, unlike the first file's {names}")
+        cols = [(k, c) for k in names for c in ("x", "y", "z")]
+        values = df.loc[:, cols].to_numpy(dtype=float).reshape(len(df), len(names), 3)
+        if values.shape[0] == 0:
+            raise CommandError(f"{str(p)!r} has no frames")
+        arrays.append(values)
+    poses = np.concatenate(arrays, axis=0)
+    groups = np.repeat(np.arange(len(arrays)), [a.shape[0] for a in arrays])
+    return poses, names, groups
+
+
+def poses_frame(poses, keypoints, extra=None):
+    """3D poses (and per-point extras such as ``error``) as a DeepLabCut-style DataFrame.
+
+    Parameters
+    ----------
+    poses : ndarray of shape (n_frames, n_keypoints, 3)
+    keypoints : list of str
+    extra : dict of str to ndarray of shape (n_frames, n_keypoints), default=None
+        More coords per keypoint, after ``x, y, z``.
+    """
+    import pandas as pd
+
+    extra = {} if extra is None else extra
+    coords = ["x", "y", "z", *extra]
+    parts = [
+        poses[..., 0],
+        poses[..., 1],
+        poses[..., 2],
+        *(np.asarray(v, float) for v in extra.values()),
+    ]
+    values = np.stack(parts, axis=-1).reshape(poses.shape[0], -1)
+    columns = pd.MultiIndex.from_product([list(keypoints), coords], names=["keypoint", "coord"])
+    return pd.DataFrame(values, columns=columns)

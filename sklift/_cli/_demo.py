@@ -1,0 +1,542 @@
+"""``sklift demo``: the whole method on the bundled real mouse, in a few minutes, with figures."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+
+import numpy as np
+
+from sklift._cli._common import (
+    CommandError,
+    HelpFormatter,
+    Progress,
+    atomic_folder,
+    check_output,
+    format_table,
+)
+
+DEFAULT_OUT = "sklift-demo-output"
+ORIGIN = (
+    "Real mouse: github.com/talmolab/stac-mjx, tests/data/test_mouse_mocap_3600_frames.h5 "
+    "(BSD-3-Clause)"
+)
+
+DESCRIPTION = f"""\
+Run the paper's whole method on the bundled real mouse motion (and on synthetic motion),
+with no download, and write the results and figures into a folder:
+
+  1. simulate the paper's rig (a bottom camera under a glass floor, four side cameras) and
+     a calibration recording: a cylinder with markers at 10, 40, 70 mm moved over the arena;
+  2. calibrate: a floor homography for the bottom camera, a height polynomial per side camera;
+  3. film the real mouse (and a synthetic one) with DeepLabCut-like detection noise,
+     occlusions and outliers;
+  4. triangulate with the orthogonal method, and measure its error against the truth (mm);
+  5. align the poses egocentrically, take the bottom view (x, y) -> z, and evaluate both
+     lifters (linear and temporal) on repeated chunked 80/20 splits: a table like the
+     paper's Table 1;
+  6. train the temporal lifter, lift the held-out frames, save the model;
+  7. write the 3D poses, the detections, the calibration and figures.
+
+{ORIGIN}.
+About 3 to 5 minutes on 2 CPU cores; --quick: under a minute (fewer frames, tiny lifters)."""
+
+EXAMPLE = """\
+examples:
+  sklift demo
+  sklift demo --quick --out /tmp/demo --force"""
+
+
+def add_parser(sub):
+    p = sub.add_parser(
+        "demo",
+        help="run the whole method on the bundled real mouse, with figures",
+        description=DESCRIPTION,
+        epilog=EXAMPLE,
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a short run: fewer frames, tiny lifters (under a minute)",
+    )
+    p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help="the output folder")
+    p.add_argument("--force", action="store_true", help="replace the output folder")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.set_defaults(func=run)
+    return p
+
+
+# Sizes.  "full": every frame of the real mouse, lifters a bit smaller than the "quick" preset
+# (3 splits, 2 models, 2 data sets = 12 fits plus the final model, about 3 minutes on 2 cores).
+SETTINGS = {
+    "full": {
+        "n_real": None,
+        "n_synthetic": 3600,
+        "n_splits": 3,
+        "temporal": {"window": 27, "channels": 128, "max_epochs": 12, "batch_size": 128},
+        "linear": {"hidden_size": 256, "n_blocks": 2, "max_epochs": 12, "batch_size": 128},
+        "final_epochs": 20,
+    },
+    "quick": {
+        "n_real": 900,
+        "n_synthetic": 900,
+        "n_splits": 2,
+        "temporal": {"window": 9, "channels": 32, "max_epochs": 4, "batch_size": 64},
+        "linear": {"hidden_size": 64, "n_blocks": 1, "max_epochs": 4, "batch_size": 64},
+        "final_epochs": 6,
+    },
+}
+
+
+def _errors(estimate, truth, mask=None):
+    err = np.linalg.norm(estimate - truth, axis=-1)
+    err = err[mask] if mask is not None else err[np.isfinite(err)]
+    return {
+        "median": float(np.median(err)),
+        "mean": float(np.mean(err)),
+        "p95": float(np.percentile(err, 95)),
+    }
+
+
+def run(args):
+    out = check_output(args.out, force=args.force, what="output folder")
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"output {str(out)!r} exists and is not a folder")
+    size = "quick" if args.quick else "full"
+    settings = SETTINGS[size]
+    progress = Progress(7)
+    progress.write(f"sklift demo ({size}): writing into {out}/")
+    with atomic_folder(out, force=args.force) as tmp:
+        summary = _run(tmp, settings, progress, figures=not args.no_figures, quick=args.quick)
+        summary["wall_time_s"] = round(progress.elapsed, 1)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        (tmp / "README.txt").write_text(_readme(summary, out))
+    print(f"\nWrote {out}/ in {progress.elapsed:.0f} s:")
+    for p in sorted(out.rglob("*")):
+        if p.is_file():
+            print(f"  {p.relative_to(out)}")
+    print(f"\n{ORIGIN}.")
+    return 0
+
+
+def _run(folder, s, progress, *, figures, quick):
+    from sklift._cli._calibrate import write_floor_marks
+    from sklift._cli._common import poses_frame
+    from sklift.cameras import calibrate_heights, fit_floor_homography
+    from sklift.datasets import (
+        coverage_report,
+        load_mouse3d,
+        make_rig,
+        simulate_calibration_session,
+        simulate_session,
+    )
+    from sklift.io import write_dlc, write_orthogonal_calibration
+    from sklift.triangulation import OrthogonalTriangulator
+
+    summary = {"size": "quick" if quick else "full", "origin": ORIGIN}
+
+    # 1. The rig and the calibration recording ------------------------------------------------
+    with progress.step("simulating the 5-camera rig and the calibration cylinder"):
+        rig = make_rig(random_state=0)  # a hand-built rig: every camera a little off nominal
+        calib = simulate_calibration_session(rig, n_positions=60, random_state=1)
+        cal_dir = folder / "calibration"
+        cal_dir.mkdir()
+        write_floor_marks(calib.floor_pixels, calib.floor_points, cal_dir / "floor_marks.csv")
+        write_dlc(calib.detections, {c: cal_dir / f"cylinder_{c}.h5" for c in calib.camera_names})
+
+    # 2. Calibration ----------------------------------------------------------------------------
+    with progress.step("calibrating: floor homography + a height polynomial per side camera"):
+        floor = fit_floor_homography(calib.floor_pixels, calib.floor_points)
+        heights = calibrate_heights(calib.detections, calib.heights, floor)
+        center = rig["bottom"].center  # measured once with a ruler: it turns on the parallax fix
+        tri = OrthogonalTriangulator(
+            floor, heights.calibrators, parallax_correction=True, bottom_camera=center
+        )
+        write_orthogonal_calibration(
+            tri,
+            cal_dir / "calibration.json",
+            metadata={"heights_mm": calib.heights.tolist(), "source": "sklift demo"},
+        )
+    print(f"Floor map: RMS error {floor.rmse:.3f} mm on {len(calib.floor_points)} floor marks")
+    print("Height calibration, residuals per side camera (mm; cv_: cylinder positions left out):")
+    print(
+        format_table(
+            heights.report[["n_positions", "rmse_mm", "p95_abs_mm", "cv_rmse_mm", "cv_p95_abs_mm"]],
+            floatfmt="{:.3f}",
+        )
+    )
+    summary["calibration"] = {
+        "floor_rmse_mm": floor.rmse,
+        "height_cv_rmse_mm": heights.report["cv_rmse_mm"].round(4).to_dict(),
+    }
+
+    # 3. Film the mice ---------------------------------------------------------------------------
+    mouse = load_mouse3d()
+    n_real = s["n_real"] or mouse.poses.shape[0]
+    with progress.step(
+        f"filming the real mouse ({n_real} frames, {len(mouse.keypoints)} "
+        f"keypoints) and a synthetic one ({s['n_synthetic']} frames)"
+    ):
+        sessions = {
+            "real mouse": simulate_session(
+                mouse.poses[:n_real], keypoints=mouse.keypoints, rig=rig, random_state=2
+            ),
+            "synthetic": simulate_session(n_frames=s["n_synthetic"], rig=rig, random_state=3),
+        }
+        det_dir = folder / "detections"
+        det_dir.mkdir()
+        real = sessions["real mouse"]
+        write_dlc(real.detections, {c: det_dir / f"{c}.h5" for c in real.camera_names})
+
+    # 4. Triangulate -------------------------------------------------------------------------------
+    triangulated, rows = {}, []
+    with progress.step("triangulating with the orthogonal method"):
+        for name, session in sessions.items():
+            result = tri.fit(session.detections).triangulate(session.detections)
+            triangulated[name] = result
+            measured = _errors(result.poses, session.poses, result.measured)
+            every = _errors(result.poses, session.poses)
+            rows.append(
+                {
+                    "data": name,
+                    "frames": len(result.poses),
+                    "keypoints": len(result.keypoints),
+                    "measured %": 100 * float(result.measured.mean()),
+                    "frames w/o side view %": 100
+                    * (1 - float(coverage_report(session).loc["(all)", "any_side"])),
+                    "median (measured)": measured["median"],
+                    "p95 (measured)": measured["p95"],
+                    "mean (all)": every["mean"],
+                    "p95 (all)": every["p95"],
+                }
+            )
+            frame = poses_frame(
+                result.poses,
+                result.keypoints,
+                {
+                    "n_side_cameras": result.n_side_cameras.astype(float),
+                    "filled": result.filled.astype(float),
+                },
+            )
+            stem = name.replace(" ", "_")
+            write_dlc(frame, folder / f"poses3d_{stem}.h5")
+    import pandas as pd
+
+    table = pd.DataFrame(rows).set_index("data")
+    print(
+        "\nOrthogonal triangulation: 3D error against the truth (mm); 'measured': x, y from "
+        "a reliable bottom view and z from a reliable side view, the rest filled over time"
+    )
+    print(format_table(table, floatfmt="{:.2f}"))
+    summary["triangulation"] = table.round(4).to_dict(orient="index")
+
+    # 5. The lifting table -----------------------------------------------------------------------
+    results = _evaluate(triangulated, s, progress)
+    print(
+        "\nLifting from the bottom view, (x,y)->z: MPJPE of the depth, train / test, mean ± "
+        f"std over {s['n_splits']} chunked 80/20 splits"
+    )
+    print(
+        "(train: the last epoch's training loss, in z-units as in the paper; test in z-units "
+        "and mm)"
+    )
+    lifting_table = _lifting_table(results)
+    print(format_table(lifting_table))
+    print(
+        "Paper (Sarkar et al. 2021, Table 1, (x,y)->z, z-units, 60 min of real data, window "
+        "135, 150 epochs): linear train 4.17 ± 1.519, test 1.47 ± 0.031; temporal train "
+        "0.72 ± 0.008, test 0.46 ± 0.006"
+    )
+    summary["lifting"] = {name: r.to_dict()["summary"] for name, r in results.items()}
+
+    # 6. The final model ---------------------------------------------------------------------------
+    with progress.step(
+        "training the temporal lifter on 80% of the real mouse and lifting the other 20%"
+    ):
+        final = _final_model(triangulated["real mouse"], sessions["real mouse"], s, folder)
+    print(
+        f"\nHeld-out frames of the real mouse ({final['n_test']} frames), lifted by the saved "
+        "model (3D error, mm):"
+    )
+    print(format_table(pd.DataFrame(final["errors"]).T, floatfmt="{:.2f}"))
+    summary["final_model"] = {k: v for k, v in final.items() if k not in ("figure_data",)}
+
+    # 7. Figures ---------------------------------------------------------------------------------
+    if figures:
+        with progress.step("drawing the figures"):
+            _figures(
+                folder / "figures",
+                rig,
+                calib,
+                floor,
+                heights,
+                real,
+                triangulated["real mouse"],
+                final["figure_data"],
+                results,
+            )
+    with (folder / "results.md").open("w") as f:
+        f.write("# sklift demo results\n\n")
+        f.write(f"{ORIGIN}.\n\n## Orthogonal triangulation (3D error against the truth, mm)\n\n")
+        f.write(_markdown(table))
+        f.write("\n\n## Lifting, bottom view (x,y)->z (MPJPE of the depth)\n\n")
+        f.write(_markdown(lifting_table))
+        f.write("\n")
+    summary["final_model"].pop("errors_table", None)
+    return summary
+
+
+def _evaluate(triangulated, s, progress):
+    from sklift._cli._compat import evaluate_scenarios
+    from sklift._cli._progress import EpochProgress, FitCounter
+
+    n_fits = 2 * s["n_splits"] * len(triangulated)
+    counter = FitCounter(n_fits)
+    results = {}
+    with progress.step(f"evaluating both lifters on the bottom view: {n_fits} fits"):
+        for name, result in triangulated.items():
+            params = {
+                model: {
+                    **s[model],
+                    "callbacks": [EpochProgress(f"{name}, {model}", counter=counter)],
+                }
+                for model in ("linear", "temporal")
+            }
+            results[name] = evaluate_scenarios(
+                result.poses,
+                result.keypoints,
+                scenarios=("xy",),
+                models=("linear", "temporal"),
+                preset="quick",
+                n_splits=s["n_splits"],
+                random_state=0,
+                lifter_params=params,
+            )
+    return results
+
+
+def _lifting_table(results):
+    import pandas as pd
+
+    rows = {}
+    for name, result in results.items():
+        summ = result.summary
+        row = {}
+        for model in ("linear", "temporal"):
+            key = ("xy", model)
+            if key not in summ.index:
+                continue
+            r = summ.loc[key]
+            label = model.capitalize()
+
+            def cell(col, r=r, digits=3):
+                return f"{r[(col, 'mean')]:.{digits}f} ± {r[(col, 'std')]:.{digits}f}"
+
+            row[f"{label} train (z)"] = cell("train_loss_z")
+            row[f"{label} test (z)"] = cell("test_error_z")
+            row[f"{label} test (mm)"] = cell("test_error", digits=2)
+        rows[f"(x,y)->z {name}"] = row
+    table = pd.DataFrame(rows).T
+    table.index.name = "scenario"
+    return table
+
+
+def _final_model(result, session, s, folder):
+    """Fit the temporal lifter on the train chunks of one split, lift the test chunks."""
+    from sklift._cli._compat import make_lifting_data
+    from sklift._cli._lifting import _predict_per_sequence, save_model, train_lifter
+    from sklift.model_selection import ChunkShuffleSplit
+    from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
+
+    params = dict(s["temporal"], max_epochs=s["final_epochs"])
+    window = params["window"]
+    poses, keypoints = result.poses, result.keypoints
+    cv = ChunkShuffleSplit(chunk_size=window, n_splits=1, test_size=0.2, random_state=0)
+    train, test = next(cv.split(poses[:, 0]))
+    chunks = cv.chunk_ids(poses[:, 0])
+    estimator, _, _, bundle = train_lifter(
+        poses[train],
+        keypoints,
+        chunks[train],
+        view="xy",
+        model="temporal",
+        preset="quick",
+        params=params,
+        random_state=0,
+        progress_label="final model",
+    )
+    bundle["sources"] = ["sklift demo: triangulated real mouse, train chunks of split 0"]
+    save_model(folder / "bottom_lifter.joblib", bundle)
+
+    nose, tail = bundle["alignment"]["nose"], bundle["alignment"]["tail"]
+    X, _ = make_lifting_data(poses[test], keypoints, scenario="xy", nose=nose, tail=tail)
+    y = _predict_per_sequence(estimator, X, chunks[test])
+    _, heading, offset = align_egocentric(poses[test], nose=nose, tail=tail, keypoints=keypoints)
+    lifted = unalign_egocentric(merge_view(X.to_numpy(), y, "xy"), heading, offset, n_dims=3)
+    lifted = lifted.reshape(len(test), -1, 3)
+    truth = session.poses[test]
+    tri = poses[test]
+    per_kp = {
+        "lifted vs triangulated (its target)": np.linalg.norm(lifted - tri, axis=-1).mean(0),
+        "lifted vs truth": np.linalg.norm(lifted - truth, axis=-1).mean(0),
+        "triangulated vs truth": np.linalg.norm(tri - truth, axis=-1).mean(0),
+    }
+    errors = {
+        name: _errors(est, ref)
+        for name, (est, ref) in {
+            "lifted vs triangulated (its target)": (lifted, tri),
+            "lifted vs truth": (lifted, truth),
+            "triangulated vs truth": (tri, truth),
+        }.items()
+    }
+    # the held-out frame with the highest nose: a rearing, the hardest height to lift
+    head = keypoints.index(nose)
+    frame = int(np.argmax(truth[:, head, 2]))
+    return {
+        "n_train": int(len(train)),
+        "n_test": int(len(test)),
+        "window": window,
+        "epochs": params["max_epochs"],
+        "errors": errors,
+        "figure_data": {
+            "keypoints": keypoints,
+            "per_keypoint": per_kp,
+            "truth": truth[frame],
+            "lifted": lifted[frame],
+            "frame": int(test[frame]),
+        },
+    }
+
+
+def _figures(fig_dir, rig, calib, floor, heights, session, result, final, results):
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    from sklift.cameras import height_calibration_data
+    from sklift.datasets import coverage_report
+    from sklift.plotting import (
+        plot_coverage,
+        plot_error_per_keypoint,
+        plot_evaluation,
+        plot_height_calibration,
+        plot_pose_comparison,
+        plot_rig,
+    )
+
+    fig_dir.mkdir()
+
+    # Calibration: marker rows against heights, per side camera (the paper's Fig. 3).
+    side = list(heights.calibrators)
+    fig = Figure(figsize=(10, 8), layout="constrained")
+    for i, cam in enumerate(side):
+        ax = fig.add_subplot(2, (len(side) + 1) // 2, i + 1)
+        X, y = height_calibration_data(calib.detections, cam, floor, calib.heights)
+        plot_height_calibration(heights.calibrators[cam], X, y, camera=rig[cam], ax=ax)
+        cv = heights.report.loc[cam, "cv_rmse_mm"]
+        ax.set_title(f"{cam}: held-out RMS error {cv:.2f} mm")
+    fig.suptitle("Height calibration: marker pixel row -> height, by distance to the camera")
+    fig.savefig(fig_dir / "calibration.png", dpi=110)
+
+    # The rig with a pose of the real mouse.
+    fig = Figure(figsize=(7, 6), layout="constrained")
+    ax = fig.add_subplot(projection="3d")
+    plot_rig(rig, ax=ax, pose=session.poses[final["frame"]], keypoints=session.keypoints)
+    ax.set_title("The simulated rig: bottom camera under the glass floor, 4 side cameras")
+    fig.savefig(fig_dir / "rig.png", dpi=110)
+
+    # A held-out 3D pose and its lifted estimate.
+    fig = Figure(figsize=(7, 6), layout="constrained")
+    ax = fig.add_subplot(projection="3d")
+    plot_pose_comparison(
+        final["truth"],
+        final["lifted"],
+        final["keypoints"],
+        ax=ax,
+        labels=("truth", "lifted from the bottom view"),
+    )
+    ax.set_title(f"Real mouse, held-out frame {final['frame']} (highest nose): truth vs lifted")
+    fig.savefig(fig_dir / "pose_lifted.png", dpi=110)
+
+    # Error per keypoint.
+    fig = Figure(figsize=(8, 11), layout="constrained")
+    ax = fig.add_subplot()
+    import pandas as pd
+
+    errors = pd.DataFrame(final["per_keypoint"], index=final["keypoints"])
+    plot_error_per_keypoint(errors, ax=ax)
+    ax.set_title("Real mouse, held-out frames: mean 3D error per keypoint")
+    fig.savefig(fig_dir / "error_per_keypoint.png", dpi=110)
+
+    # Coverage: which camera sees what, and what the triangulation measured or filled.
+    report = coverage_report(session)
+    fig = Figure(figsize=(13, 10), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    plot_coverage(report, ax=ax1)
+    ax1.set_title("Reliable detections (p > 0.95) per camera")
+    plot_coverage(result.coverage[["measured", "filled", "missing"]], ax=ax2)
+    ax2.set_title("Orthogonal triangulation: measured / filled")
+    fig.savefig(fig_dir / "coverage.png", dpi=110)
+
+    # The lifting table as bars.
+    fig = Figure(figsize=(8, 5), layout="constrained")
+    ax = fig.add_subplot()
+    bars = {}
+    for name, r in results.items():
+        for model in ("linear", "temporal"):
+            rows = r.splits[r.splits["model"] == model]
+            bars[(name, model)] = pd.DataFrame(
+                {"train_error": rows["train_loss_z"], "test_error": rows["test_error_z"]}
+            )
+    plot_evaluation(bars, ax=ax, unit="z-units")
+    ax.set_title("Lifting (x,y)->z: train loss and test MPJPE (z-units)")
+    fig.savefig(fig_dir / "lifting.png", dpi=110)
+
+
+def _markdown(df):
+    cols = [df.index.name or "", *map(str, df.columns)]
+    lines = ["| " + " | ".join(cols) + " |", "|" + " --- |" * len(cols)]
+    for idx, row in df.iterrows():
+        cells = [f"{v:.2f}" if isinstance(v, float) else str(v) for v in row.to_numpy()]
+        lines.append("| " + " | ".join([str(idx), *cells]) + " |")
+    return "\n".join(lines)
+
+
+def _readme(summary, out):
+    return textwrap.dedent(f"""\
+        sklift demo output ({summary["size"]} run, {summary["wall_time_s"]} s)
+        =================================================================
+
+        {ORIGIN}.
+
+        The demo simulated the paper's 5-camera rig around the bundled real mouse (and a
+        synthetic mouse), calibrated it with a marked cylinder, triangulated with the
+        orthogonal method and trained lifting models for the bottom view.
+
+        results.md                 the tables printed by the demo
+        summary.json               the same numbers, machine-readable
+        calibration/               the calibration recording and its result:
+          cylinder_<camera>.h5       DeepLabCut files of the cylinder, one per camera
+          floor_marks.csv            floor marks (u, v bottom-camera px; x, y floor mm)
+          calibration.json           sklift's calibration file (orthogonal method)
+        detections/<camera>.h5     the real mouse filmed by each camera (DeepLabCut files)
+        poses3d_real_mouse.h5      triangulated 3D poses (x, y, z mm, n_side_cameras, filled)
+        poses3d_synthetic.h5       the same for the synthetic mouse
+        bottom_lifter.joblib       the temporal lifter for the bottom view, trained on 80 %
+                                   of the real mouse's frames (chunks); `sklift lift` reads it
+        figures/                   calibration, rig, pose_lifted, error_per_keypoint,
+                                   coverage, lifting (PNG)
+
+        Run the steps yourself on these files:
+
+          sklift calibrate cylinder {out}/calibration/cylinder_bottom.h5 ... (camera=file)
+          sklift triangulate bottom={out}/detections/bottom.h5 side1={out}/detections/side1.h5 \\
+              side2={out}/detections/side2.h5 side3={out}/detections/side3.h5 \\
+              side4={out}/detections/side4.h5 \\
+              --calibration {out}/calibration/calibration.json --out poses3d.h5
+          sklift fit {out}/poses3d_real_mouse.h5 --view xy --out lifter.joblib
+          sklift lift {out}/bottom_lifter.joblib {out}/poses3d_real_mouse.h5 --out lifted.h5
+          sklift evaluate {out}/poses3d_real_mouse.h5 --scenarios xy,xz45
+        """)

@@ -1,0 +1,189 @@
+"""``sklift evaluate``: the paper's protocol (Table 1) on the user's 3D files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from sklift._cli._common import (
+    CommandError,
+    HelpFormatter,
+    Progress,
+    atomic_path,
+    check_output,
+    comma_list,
+    read_poses3d,
+)
+
+SCENARIOS = ("xy", "xz", "xz45", "zy")
+
+DESCRIPTION = """\
+Evaluate both lifters on your 3D poses with the paper's protocol (Sarkar et al. 2021,
+Table 1): for each viewing scenario, align the poses egocentrically, split them into the
+view's two coordinates and the depth, z-score, and fit and test each model on repeated
+shuffled 80/20 splits (chunks of the temporal window for the temporal model, single frames
+for the linear one). Prints the train loss and test MPJPE (mean ± std over the splits) in
+z-units, the paper's unit, and the test MPJPE of the depth in mm.
+
+Scenarios: xy (x,y)->z bottom view; xz (x,z)->y side view; xz45 (x,z)->y rotated 45
+degrees about x, a diagonal view from above; zy (z,y)->x view along the body.
+
+POSES3D are DeepLabCut-style 3D files (x, y, z per keypoint), one recording each; chunks and
+windows never cross from one file to the next. --preset quick takes minutes on a CPU;
+--preset paper is the paper's setting (a GPU job)."""
+
+EXAMPLE = """\
+example:
+  sklift evaluate poses3d.h5 --scenarios xy,xz45 --preset quick --out table.md"""
+
+
+def add_parser(sub):
+    p = sub.add_parser(
+        "evaluate",
+        help="the paper's protocol on your 3D files: the lifting table",
+        description=DESCRIPTION,
+        epilog=EXAMPLE,
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "poses3d", nargs="+", metavar="POSES3D", help="3D pose files, one recording each"
+    )
+    p.add_argument(
+        "--scenarios",
+        type=comma_list,
+        default=list(SCENARIOS),
+        metavar="S1,S2,...",
+        help=f"scenarios among {','.join(SCENARIOS)} (default: all)",
+    )
+    p.add_argument(
+        "--models",
+        type=comma_list,
+        default=["linear", "temporal"],
+        metavar="M1,M2",
+        help="models among linear,temporal (default: both)",
+    )
+    p.add_argument(
+        "--preset",
+        choices=("quick", "paper", "small"),
+        default="quick",
+        help="lifter size and training length",
+    )
+    p.add_argument(
+        "--splits",
+        type=int,
+        default=None,
+        help="repeated splits (default: the preset's; paper 10, quick 3)",
+    )
+    p.add_argument("--epochs", type=int, default=None, help="training epochs (override)")
+    p.add_argument(
+        "--keypoints",
+        type=comma_list,
+        default=None,
+        metavar="K1,K2,...",
+        help="keypoints to lift (default all)",
+    )
+    p.add_argument("--nose", default=None, help="nose keypoint (default: found by name)")
+    p.add_argument("--tail", default=None, help="tail-base keypoint (default: found by name)")
+    p.add_argument("--paper", action="store_true", help="show the paper's numbers beside ours")
+    p.add_argument("--random-state", type=int, default=0, help="seed of splits and networks")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="FILE.md|.csv|.json",
+        help="also write the table (Markdown), every split (CSV) or everything (JSON)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite the output")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args):
+    from sklift._cli._compat import evaluate_scenarios
+    from sklift._cli._lifting import alignment_keypoints, fill_missing
+    from sklift._cli._progress import EpochProgress, FitCounter
+
+    out = None
+    if args.out is not None:
+        out = check_output(args.out, force=args.force, suffixes=(".md", ".csv", ".json"))
+    bad = [s for s in args.scenarios if s not in SCENARIOS]
+    if bad:
+        raise CommandError(f"unknown scenario(s) {bad}; choose among {list(SCENARIOS)}")
+    bad = [m for m in args.models if m not in ("linear", "temporal")]
+    if bad:
+        raise CommandError(f"unknown model(s) {bad}; choose among ['linear', 'temporal']")
+    if args.splits is not None and args.splits < 1:
+        raise CommandError(f"--splits must be at least 1, got {args.splits}")
+    progress = Progress(2)
+    with progress.step(f"reading {len(args.poses3d)} 3D file(s)"):
+        poses, keypoints, groups = read_poses3d(args.poses3d)
+        poses, n_filled = fill_missing(poses, groups)
+        if np.isnan(poses).any():
+            raise CommandError(
+                "some keypoints have no value at all in a file; drop them with --keypoints"
+            )
+        nose, tail = alignment_keypoints(keypoints, args.nose, args.tail)
+        for k in args.keypoints or []:
+            if k not in keypoints:
+                raise CommandError(f"unknown keypoint {k!r}; the files have {keypoints}")
+    if n_filled:
+        progress.write(f"      filled {n_filled} missing points over time")
+    n_splits = args.splits
+    presets = _presets()
+    n_fits = len(args.scenarios) * len(args.models) * (n_splits or presets[args.preset]["n_splits"])
+    counter = FitCounter(n_fits)
+    params = {}
+    for model in args.models:
+        params[model] = {"callbacks": [EpochProgress(model, counter=counter)]}
+        if args.epochs is not None:
+            params[model]["max_epochs"] = args.epochs
+    with progress.step(
+        f"evaluating {len(args.models)} model(s) on {len(args.scenarios)} "
+        f"scenario(s), {len(poses)} frames: {n_fits} fits"
+    ):
+        try:
+            result = evaluate_scenarios(
+                poses,
+                keypoints,
+                scenarios=args.scenarios,
+                models=args.models,
+                preset=args.preset,
+                n_splits=n_splits,
+                random_state=args.random_state,
+                groups=groups if len(args.poses3d) > 1 else None,
+                nose=nose,
+                tail=tail,
+                select=args.keypoints,
+                lifter_params=params,
+            )
+        except ValueError as exc:
+            raise CommandError(str(exc)) from exc
+    reference = _paper_table() if args.paper else None
+    markdown = result.to_markdown(units=("z", "mm"), reference=reference)
+    print(markdown)
+    if out is not None:
+        with atomic_path(out) as tmp:
+            if out.suffix.lower() == ".md":
+                tmp.write_text(markdown + "\n")
+            elif out.suffix.lower() == ".csv":
+                result.splits.to_csv(tmp, index=False)
+            else:
+                tmp.write_text(json.dumps(result.to_dict(), indent=1, default=str) + "\n")
+        print(f"Wrote {out}")
+    return 0
+
+
+def _presets():
+    try:
+        from sklift.model_selection import PRESETS
+    except ImportError:  # pragma: no cover - development only
+        from sklift.model_selection._protocol import PRESETS
+    return PRESETS
+
+
+def _paper_table():
+    try:
+        from sklift.model_selection import PAPER_TABLE
+    except ImportError:  # pragma: no cover - development only
+        from sklift.model_selection._protocol import PAPER_TABLE
+    return PAPER_TABLE
