@@ -67,23 +67,49 @@ def add_parser(sub):
     return p
 
 
-# Sizes.  "full": every frame of the real mouse, lifters a bit smaller than the "quick" preset
-# (3 splits, 2 models, 2 data sets = 12 fits plus the final model, about 3 minutes on 2 cores).
+# Sizes.  "full": every frame of the real mouse and as many synthetic ones, lifters of the
+# "quick" preset's size (3 splits x 2 models x 2 data sets = 12 fits, plus the final model).
+# The networks are small, so they train on one thread: as fast as two for them, and never
+# slowed down by threads waiting on a busy machine.
 SETTINGS = {
     "full": {
         "n_real": None,
         "n_synthetic": 3600,
         "n_splits": 3,
-        "temporal": {"window": 27, "channels": 128, "max_epochs": 12, "batch_size": 128},
-        "linear": {"hidden_size": 256, "n_blocks": 2, "max_epochs": 12, "batch_size": 128},
-        "final_epochs": 20,
+        "temporal": {
+            "window": 27,
+            "channels": 128,
+            "max_epochs": 20,
+            "batch_size": 128,
+            "num_threads": 1,
+        },
+        "linear": {
+            "hidden_size": 256,
+            "n_blocks": 2,
+            "max_epochs": 20,
+            "batch_size": 128,
+            "num_threads": 1,
+        },
+        "final_epochs": 30,
     },
     "quick": {
-        "n_real": 900,
-        "n_synthetic": 900,
+        "n_real": 600,
+        "n_synthetic": 600,
         "n_splits": 2,
-        "temporal": {"window": 9, "channels": 32, "max_epochs": 4, "batch_size": 64},
-        "linear": {"hidden_size": 64, "n_blocks": 1, "max_epochs": 4, "batch_size": 64},
+        "temporal": {
+            "window": 9,
+            "channels": 32,
+            "max_epochs": 4,
+            "batch_size": 64,
+            "num_threads": 1,
+        },
+        "linear": {
+            "hidden_size": 64,
+            "n_blocks": 1,
+            "max_epochs": 4,
+            "batch_size": 64,
+            "num_threads": 1,
+        },
         "final_epochs": 6,
     },
 }
@@ -477,7 +503,7 @@ def _figures(fig_dir, rig, calib, floor, heights, session, result, final, result
     plot_coverage(report, ax=ax1)
     ax1.set_title("Reliable detections (p > 0.95) per camera")
     plot_coverage(result.coverage[["measured", "filled", "missing"]], ax=ax2)
-    ax2.set_title("Orthogonal triangulation: measured / filled")
+    ax2.set_title("Orthogonal triangulation: measured / filled over time", pad=22)
     fig.savefig(fig_dir / "coverage.png", dpi=110)
 
     # The lifting table as bars.
@@ -505,6 +531,9 @@ def _markdown(df):
 
 
 def _readme(summary, out):
+    cams = ("bottom", "side1", "side2", "side3", "side4")
+    cal = " ".join(f"{c}={out}/calibration/cylinder_{c}.h5" for c in cams)
+    det = " ".join(f"{c}={out}/detections/{c}.h5" for c in cams)
     return textwrap.dedent(f"""\
         sklift demo output ({summary["size"]} run, {summary["wall_time_s"]} s)
         =================================================================
@@ -531,12 +560,15 @@ def _readme(summary, out):
 
         Run the steps yourself on these files:
 
-          sklift calibrate cylinder {out}/calibration/cylinder_bottom.h5 ... (camera=file)
-          sklift triangulate bottom={out}/detections/bottom.h5 side1={out}/detections/side1.h5 \\
-              side2={out}/detections/side2.h5 side3={out}/detections/side3.h5 \\
-              side4={out}/detections/side4.h5 \\
-              --calibration {out}/calibration/calibration.json --out poses3d.h5
-          sklift fit {out}/poses3d_real_mouse.h5 --view xy --out lifter.joblib
-          sklift lift {out}/bottom_lifter.joblib {out}/poses3d_real_mouse.h5 --out lifted.h5
-          sklift evaluate {out}/poses3d_real_mouse.h5 --scenarios xy,xz45
-        """)
+        """) + "\n".join(
+        [
+            f"  sklift calibrate cylinder {cal} --heights 10,40,70 "
+            f"--floor-marks {out}/calibration/floor_marks.csv --out calibration.json",
+            f"  sklift triangulate {det} --calibration {out}/calibration/calibration.json "
+            "--out poses3d.h5",
+            f"  sklift fit {out}/poses3d_real_mouse.h5 --view xy --out lifter.joblib",
+            f"  sklift lift {out}/bottom_lifter.joblib {out}/poses3d_real_mouse.h5 --out lifted.h5",
+            f"  sklift evaluate {out}/poses3d_real_mouse.h5 --scenarios xy,xz45",
+            "",
+        ]
+    )

@@ -76,6 +76,7 @@ def add_parser(sub):
         help="repeated splits (default: the preset's; paper 10, quick 3)",
     )
     p.add_argument("--epochs", type=int, default=None, help="training epochs (override)")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
     p.add_argument(
         "--keypoints",
         type=comma_list,
@@ -112,6 +113,8 @@ def run(args):
     bad = [m for m in args.models if m not in ("linear", "temporal")]
     if bad:
         raise CommandError(f"unknown model(s) {bad}; choose among ['linear', 'temporal']")
+    if args.threads is not None and args.threads < 1:
+        raise CommandError(f"--threads must be at least 1, got {args.threads}")
     if args.splits is not None and args.splits < 1:
         raise CommandError(f"--splits must be at least 1, got {args.splits}")
     progress = Progress(2)
@@ -137,6 +140,8 @@ def run(args):
         params[model] = {"callbacks": [EpochProgress(model, counter=counter)]}
         if args.epochs is not None:
             params[model]["max_epochs"] = args.epochs
+        if args.threads is not None:
+            params[model]["num_threads"] = args.threads
     with progress.step(
         f"evaluating {len(args.models)} model(s) on {len(args.scenarios)} "
         f"scenario(s), {len(poses)} frames: {n_fits} fits"

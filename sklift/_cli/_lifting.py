@@ -130,6 +130,12 @@ def add_parsers(sub):
         "--tail", default=None, help="tail-base keypoint for the alignment (default: found by name)"
     )
     f.add_argument("--device", default="auto", help="torch device: auto, cpu, cuda")
+    f.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch CPU threads (default: torch's; 1 is best for small models on a busy machine)",
+    )
     f.add_argument("--random-state", type=int, default=0, help="seed of the training")
     f.add_argument("--out", required=True, metavar="MODEL.joblib", help="the model to write")
     f.add_argument("--force", action="store_true", help="overwrite the output")
@@ -230,6 +236,10 @@ def _lifter_overrides(args):
         if args.hidden is not None:
             params["hidden_size"] = args.hidden
     params["device"] = args.device
+    if args.threads is not None:
+        if args.threads < 1:
+            raise CommandError(f"--threads must be at least 1, got {args.threads}")
+        params["num_threads"] = args.threads
     return params
 
 

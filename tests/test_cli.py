@@ -1,0 +1,483 @@
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import joblib
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from sklift.cli import main
+from sklift.datasets import simulate_calibration_session, simulate_session
+from sklift.io import read_dlc, read_orthogonal_calibration, write_dlc
+from sklift.triangulation import OrthogonalTriangulator
+
+REPO = Path(__file__).resolve().parents[1]
+CAMERAS = ("bottom", "side1", "side2", "side3", "side4")
+# Tiny lifters, one thread: seconds per fit, and the same numbers in and out of the command.
+TINY = ["--preset", "small", "--epochs", "2", "--threads", "1", "--random-state", "0"]
+
+
+def _pairs(folder, prefix, cameras=CAMERAS):
+    return [f"{c}={folder / f'{prefix}{c}.h5'}" for c in cameras]
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """A calibration recording, a session and its truth, written as the command's inputs."""
+    root = tmp_path_factory.mktemp("cli")
+    calib = simulate_calibration_session(random_state=0)
+    write_dlc(calib.detections, {c: root / f"cal_{c}.h5" for c in CAMERAS})
+    pd.DataFrame(
+        np.column_stack([calib.floor_pixels, calib.floor_points[:, :2]]),
+        columns=["u", "v", "x", "y"],
+    ).to_csv(root / "marks.csv", index=False)
+    session = simulate_session(n_frames=240, random_state=1)
+    write_dlc(session.detections, {c: root / f"det_{c}.h5" for c in CAMERAS})
+    # The truth as a 3D file, and its x, y alone as a 2D bottom-view file in mm.
+    truth = pd.DataFrame(
+        session.poses.reshape(len(session.poses), -1),
+        columns=pd.MultiIndex.from_product([session.keypoints, ["x", "y", "z"]]),
+    )
+    write_dlc(truth, root / "truth3d.h5")
+    write_dlc(truth.drop(columns="z", level=1), root / "truth_xy.csv")
+    return {"root": root, "calib": calib, "session": session}
+
+
+@pytest.fixture(scope="module")
+def calibration(files):
+    root = files["root"]
+    out = root / "calibration.json"
+    args = ["calibrate", "cylinder", *_pairs(root, "cal_"), "--heights", "10,40,70"]
+    args += ["--floor-marks", str(root / "marks.csv"), "--out", str(out)]
+    assert main(args) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def model(files):
+    out = files["root"] / "model.joblib"
+    args = ["fit", str(files["root"] / "truth3d.h5"), "--view", "xy", "--out", str(out), *TINY]
+    assert main(args) == 0
+    return out
+
+
+def _error_line(capsys, command):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err, "expected an error message on stderr"
+    assert err[-1].startswith(f"sklift {command}: error: "), err[-1]
+    return err[-1]
+
+
+# ----------------------------------------------------------------------------------------------
+# Help
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        [],
+        ["demo"],
+        ["calibrate"],
+        ["calibrate", "cylinder"],
+        ["calibrate", "board"],
+        ["triangulate"],
+        ["fit"],
+        ["lift"],
+        ["evaluate"],
+    ],
+)
+def test_cli_help_describes_and_shows_an_example(command, capsys):
+    assert main([*command, "--help"]) == 0
+    out = capsys.readouterr().out
+    assert "example" in out
+    assert out.count("sklift ") >= 2  # the usage line and at least one example
+
+
+def test_cli_usage_error_exits_2(capsys):
+    assert main(["triangulate", "--bogus"]) == 2
+    assert "sklift triangulate: error:" in capsys.readouterr().err
+    assert main([]) == 2
+
+
+def test_cli_entry_point_runs_as_a_program(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sklift.cli",
+            "lift",
+            str(tmp_path / "none.joblib"),
+            "x.h5",
+            "--out",
+            str(tmp_path / "o.h5"),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert proc.returncode == 1
+    assert (
+        proc.stderr.strip() == f"sklift lift: error: model file not found: {tmp_path}/none.joblib"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "sklift.cli", "--version"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert proc.returncode == 0 and proc.stdout.startswith("sklift ")
+
+
+# ----------------------------------------------------------------------------------------------
+# calibrate cylinder
+# ----------------------------------------------------------------------------------------------
+
+
+def test_calibrate_cylinder_matches_the_python_api(files, calibration, capsys):
+    tri = read_orthogonal_calibration(calibration)
+    reference = OrthogonalTriangulator.from_calibration(files["calib"])
+    detections = files["session"].detections
+    assert_allclose(
+        tri.fit_transform(detections), reference.fit_transform(detections), rtol=0, atol=1e-9
+    )
+    data = json.loads(calibration.read_text())
+    assert data["metadata"]["heights_mm"] == [10.0, 40.0, 70.0]
+    assert set(data["metadata"]["report"]) == {"side1", "side2", "side3", "side4"}
+
+
+def test_calibrate_cylinder_prints_residuals(files, tmp_path, capsys):
+    root = files["root"]
+    out = tmp_path / "cal.json"
+    args = ["calibrate", "cylinder", *_pairs(root, "cal_"), "--heights", "10,40,70"]
+    args += ["--floor-marks", str(root / "marks.csv"), "--out", str(out)]
+    args += ["--bottom-center", "0,0,-600"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "Floor map: 45 marks, RMS error" in text
+    for cam in ("side1", "side2", "side3", "side4"):
+        assert cam in text
+    assert "cv_rmse_mm" in text
+    tri = read_orthogonal_calibration(out)
+    assert tri.parallax_correction
+    assert_array_equal(tri.bottom_camera, [0.0, 0.0, -600.0])
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"heights": "10,40"}, "Got 2 heights for the 3 marker keypoints"),
+        ({"marks": "missing.csv"}, "floor marks file not found"),
+        ({"marks": "bad_marks.csv"}, "needs columns u,v,x,y"),
+        ({"bottom": "under"}, "no detections for the bottom camera 'under'"),
+        ({"pair": "side1"}, "expected camera=file pairs"),
+    ],
+)
+def test_calibrate_cylinder_bad_input(files, tmp_path, capsys, change, message):
+    root = files["root"]
+    (tmp_path / "bad_marks.csv").write_text("a,b\n1,2\n")
+    pairs = _pairs(root, "cal_")
+    if "pair" in change:
+        pairs[1] = change["pair"]
+    marks = tmp_path / change["marks"] if "marks" in change else root / "marks.csv"
+    out = tmp_path / "cal.json"
+    args = ["calibrate", "cylinder", *pairs, "--heights", change.get("heights", "10,40,70")]
+    args += ["--floor-marks", str(marks), "--out", str(out)]
+    args += ["--bottom", change.get("bottom", "bottom")]
+    assert main(args) == 1
+    assert message in _error_line(capsys, "calibrate cylinder")
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == [tmp_path / "bad_marks.csv"]  # nothing partial
+
+
+# ----------------------------------------------------------------------------------------------
+# triangulate
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("suffix", [".h5", ".csv"])
+def test_triangulate_orthogonal_matches_the_python_api(
+    files, calibration, tmp_path, capsys, suffix
+):
+    out = tmp_path / f"poses{suffix}"
+    args = ["triangulate", *_pairs(files["root"], "det_"), "--calibration", str(calibration)]
+    assert main([*args, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Coverage (orthogonal" in text and "(all)" in text and "z_from_side1" in text
+    df = read_dlc(out)
+    session = files["session"]
+    assert list(dict.fromkeys(df.columns.get_level_values(1))) == [
+        "x",
+        "y",
+        "z",
+        "n_side_cameras",
+        "filled",
+    ]
+    poses = df.xs("z", axis=1, level=1)  # keypoint order kept
+    assert list(poses.columns) == session.keypoints
+    tri = read_orthogonal_calibration(calibration)
+    result = tri.fit(session.detections).triangulate(session.detections)
+    xyz = df.loc[:, [(k, c) for k in session.keypoints for c in "xyz"]].to_numpy()
+    assert_allclose(xyz.reshape(result.poses.shape), result.poses)
+    assert_array_equal(df.xs("filled", axis=1, level=1).to_numpy(), result.filled)
+    err = np.linalg.norm(result.poses - session.poses, axis=-1)
+    assert np.median(err[result.measured]) < 2.0
+
+
+def test_triangulate_refuses_to_overwrite(files, calibration, tmp_path, capsys):
+    out = tmp_path / "poses.h5"
+    out.write_text("keep me")
+    args = ["triangulate", *_pairs(files["root"], "det_"), "--calibration", str(calibration)]
+    assert main([*args, "--out", str(out)]) == 1
+    assert "exists; pass --force" in _error_line(capsys, "triangulate")
+    assert out.read_text() == "keep me"
+    assert main([*args, "--out", str(out), "--force"]) == 0
+    assert read_dlc(out).shape[0] == 240
+
+
+def _short_file(files, tmp_path):
+    df = read_dlc(files["root"] / "det_side2.h5").iloc[:100]
+    write_dlc(df, tmp_path / "short.h5")
+    return tmp_path / "short.h5"
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("missing_file", "camera 'side1': file not found"),
+        ("missing_camera", "camera(s) ['side4'] of the calibration"),
+        ("frame_count", "Cameras differ in frame count"),
+        ("not_dlc", "is not a DeepLabCut"),
+        ("bad_calibration", "is not an sklift calibration file (JSON)"),
+        ("missing_calibration", "calibration file not found"),
+        ("bad_suffix", "must end in .h5 or .hdf5 or .csv"),
+        ("twice", "camera 'side1' is given twice"),
+    ],
+)
+def test_triangulate_bad_input(files, calibration, tmp_path, capsys, case, message):
+    pairs = _pairs(files["root"], "det_")
+    cal = calibration
+    out = tmp_path / "poses.h5"
+    if case == "missing_file":
+        pairs[1] = f"side1={tmp_path / 'nope.h5'}"
+    elif case == "missing_camera":
+        pairs = pairs[:-1]
+    elif case == "frame_count":
+        pairs[2] = f"side2={_short_file(files, tmp_path)}"
+    elif case == "not_dlc":
+        (tmp_path / "junk.csv").write_text("not,a,dlc\n1,2,3\n")
+        pairs[0] = f"bottom={tmp_path / 'junk.csv'}"
+    elif case == "bad_calibration":
+        cal = tmp_path / "cal.json"
+        cal.write_text("{not json")
+    elif case == "missing_calibration":
+        cal = tmp_path / "none.json"
+    elif case == "bad_suffix":
+        out = tmp_path / "poses.txt"
+    elif case == "twice":
+        pairs.append(pairs[1])
+    before = set(tmp_path.iterdir())
+    assert main(["triangulate", *pairs, "--calibration", str(cal), "--out", str(out)]) == 1
+    assert message in _error_line(capsys, "triangulate")
+    assert set(tmp_path.iterdir()) == before  # nothing written, not even a partial file
+
+
+# ----------------------------------------------------------------------------------------------
+# fit and lift
+# ----------------------------------------------------------------------------------------------
+
+
+def _python_lifted(files, bundle):
+    """The same model trained and applied with the Python API."""
+    from sklift._cli._compat import make_lifter, make_lifting_data  # TODO main
+    from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
+
+    session = files["session"]
+    poses, kps = session.poses, session.keypoints
+    X, y = make_lifting_data(poses, kps, scenario="xy")
+    est = make_lifter("temporal", preset="small", random_state=0, max_epochs=2, num_threads=1)
+    est.fit(X, y)
+    _, heading, offset = align_egocentric(poses, nose="nose", tail="tailbase", keypoints=kps)
+    aligned = merge_view(X.to_numpy(), est.predict(X), "xy")
+    return unalign_egocentric(aligned, heading, offset, n_dims=3).reshape(poses.shape), est
+
+
+def test_fit_then_lift_gives_the_python_api_numbers(files, model, tmp_path, capsys):
+    bundle = joblib.load(model)
+    assert bundle["format"] == "sklift.lifter"
+    assert bundle["view"] == "xy" and bundle["keypoints"] == files["session"].keypoints
+    assert bundle["alignment"] == {"nose": "nose", "tail": "tailbase", "center": "midpoint"}
+    expected, est = _python_lifted(files, bundle)
+    assert_allclose(
+        bundle["estimator"].regressor_[-1].net_.history[-1, "train_loss"],
+        est.regressor_[-1].net_.history[-1, "train_loss"],
+    )
+    session = files["session"]
+    # From the 3D file (x, y of the view kept, z lifted) and from the 2D file of x, y in mm.
+    for name in ("truth3d.h5", "truth_xy.csv"):
+        out = tmp_path / f"lifted_{name}.h5"
+        assert main(["lift", str(model), str(files["root"] / name), "--out", str(out)]) == 0
+        df = read_dlc(out)
+        lifted = df.to_numpy().reshape(session.poses.shape)
+        assert_allclose(lifted, expected, atol=1e-6)
+        assert_allclose(lifted[..., :2], session.poses[..., :2], atol=1e-9)
+    assert "depth error against the file's own 3D" in capsys.readouterr().out
+
+
+def test_lift_bottom_pixels_with_calibration(files, model, calibration, tmp_path):
+    out = tmp_path / "lifted.csv"
+    args = [
+        "lift",
+        str(model),
+        str(files["root"] / "det_bottom.h5"),
+        "--calibration",
+        str(calibration),
+        "--out",
+        str(out),
+    ]
+    assert main(args) == 0
+    lifted = read_dlc(out).to_numpy().reshape(files["session"].poses.shape)
+    err_xy = np.linalg.norm(lifted[..., :2] - files["session"].poses[..., :2], axis=-1)
+    assert np.median(err_xy) < 5.0  # floor map + fills, no side camera at all
+
+
+def test_lift_several_inputs_need_a_stem(files, model, tmp_path, capsys):
+    inputs = [str(files["root"] / "truth3d.h5"), str(files["root"] / "truth_xy.csv")]
+    assert main(["lift", str(model), *inputs, "--out", str(tmp_path / "o.h5")]) == 1
+    assert "put '{stem}' in --out" in _error_line(capsys, "lift")
+    assert main(["lift", str(model), *inputs, "--out", str(tmp_path / "l_{stem}.h5")]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["l_truth3d.h5", "l_truth_xy.h5"]
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("text", "is not an sklift model"),
+        ("other_pickle", "is not an sklift model"),
+        ("missing", "model file not found"),
+        ("missing_keypoint", "lacks keypoint(s) ['tailbase']"),
+        ("exists", "exists; pass --force"),
+    ],
+)
+def test_lift_bad_input(files, model, tmp_path, capsys, case, message):
+    model_path, data = model, files["root"] / "truth3d.h5"
+    out = tmp_path / "out.h5"
+    if case == "text":
+        model_path = tmp_path / "m.joblib"
+        model_path.write_text("hello")
+    elif case == "other_pickle":
+        model_path = tmp_path / "m.joblib"
+        joblib.dump({"estimator": None}, model_path)
+    elif case == "missing":
+        model_path = tmp_path / "none.joblib"
+    elif case == "missing_keypoint":
+        data = tmp_path / "no_tail.h5"
+        write_dlc(read_dlc(files["root"] / "truth3d.h5").drop(columns="tailbase", level=0), data)
+    elif case == "exists":
+        out.write_text("keep me")
+    before = {p: p.stat().st_mtime for p in tmp_path.iterdir()}
+    assert main(["lift", str(model_path), str(data), "--out", str(out)]) == 1
+    assert message in _error_line(capsys, "lift")
+    assert {p: p.stat().st_mtime for p in tmp_path.iterdir()} == before
+
+
+def test_lift_refuses_2d_input_for_a_side_view_model(files, tmp_path, capsys):
+    model = tmp_path / "side.joblib"
+    args = ["fit", str(files["root"] / "truth3d.h5"), "--view", "xz45", "--model", "linear"]
+    assert main([*args, "--out", str(model), *TINY]) == 0
+    out = tmp_path / "o.h5"
+    assert main(["lift", str(model), str(files["root"] / "truth_xy.csv"), "--out", str(out)]) == 1
+    assert "pass a 3D file" in _error_line(capsys, "lift")
+    assert main(["lift", str(model), str(files["root"] / "truth3d.h5"), "--out", str(out)]) == 0
+    lifted = read_dlc(out).to_numpy().reshape(files["session"].poses.shape)
+    assert np.isfinite(lifted).all()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--view", "xy", "--nose", "snout"], "--nose 'snout' is not a keypoint"),
+        (["--model", "linear", "--window", "9"], "--channels and --window are for --model"),
+        (["--keypoints", "nose,wing"], "unknown keypoint 'wing'"),
+    ],
+)
+def test_fit_bad_input(files, tmp_path, capsys, args, message):
+    out = tmp_path / "m.joblib"
+    assert main(["fit", str(files["root"] / "truth3d.h5"), *args, "--out", str(out), *TINY]) == 1
+    assert message in _error_line(capsys, "fit")
+    assert not out.exists()
+
+
+def test_fit_refuses_a_2d_file(files, tmp_path, capsys):
+    out = tmp_path / "m.joblib"
+    assert main(["fit", str(files["root"] / "truth_xy.csv"), "--out", str(out), *TINY]) == 1
+    assert "is not a 3D pose file" in _error_line(capsys, "fit")
+
+
+# ----------------------------------------------------------------------------------------------
+# evaluate and demo
+# ----------------------------------------------------------------------------------------------
+
+
+def test_evaluate_prints_and_writes_the_table(files, tmp_path, capsys):
+    out = tmp_path / "table.md"
+    args = ["evaluate", str(files["root"] / "truth3d.h5"), "--scenarios", "xy,xz45"]
+    args += ["--preset", "small", "--splits", "2", "--threads", "1", "--paper", "--out", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "(x,y)->z" in text and "(x,z)->y 45deg" in text
+    assert "Temporal test (mm)" in text and "paper" in text
+    assert out.read_text().startswith("| Scenario |")
+
+
+def test_evaluate_bad_scenario(files, capsys):
+    assert main(["evaluate", str(files["root"] / "truth3d.h5"), "--scenarios", "xy,top"]) == 1
+    assert "unknown scenario(s) ['top']" in _error_line(capsys, "evaluate")
+
+
+def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Orthogonal triangulation" in text and "(x,y)->z real mouse" in text
+    assert "github.com/talmolab/stac-mjx" in text
+    for name in (
+        "bottom_lifter.joblib",
+        "poses3d_real_mouse.h5",
+        "calibration/calibration.json",
+        "results.md",
+        "README.txt",
+        "summary.json",
+    ):
+        assert (out / name).is_file(), name
+    for fig in ("calibration", "pose_lifted", "error_per_keypoint", "coverage"):
+        assert (out / "figures" / f"{fig}.png").stat().st_size > 10_000
+    poses = read_dlc(out / "poses3d_real_mouse.h5")
+    assert poses.shape == (600, 34 * 5)
+    # The saved model is an sklift model: `sklift lift` applies it to the 3D file.
+    lifted = tmp_path / "lifted.h5"
+    assert (
+        main(
+            [
+                "lift",
+                str(out / "bottom_lifter.joblib"),
+                str(out / "poses3d_real_mouse.h5"),
+                "--out",
+                str(lifted),
+            ]
+        )
+        == 0
+    )
+    # A second run refuses the existing folder, and --force replaces it.
+    assert main(["demo", "--quick", "--out", str(out)]) == 1
+    assert "exists; pass --force" in _error_line(capsys, "demo")
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".demo")]
