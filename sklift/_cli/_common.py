@@ -37,11 +37,9 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if (
-            "%(default)" not in text
-            and action.default not in (None, False, argparse.SUPPRESS)
-            and action.option_strings
-        ):
+        default = action.default
+        shown = default is not None and default is not False and default is not argparse.SUPPRESS
+        if shown and action.option_strings and "default" not in text:
             text += " (default: %(default)s)"
         return text
 
@@ -130,7 +128,11 @@ def check_output(path, *, force, suffixes=None, what="output"):
 
 @contextlib.contextmanager
 def atomic_path(path):
-    """A temporary path beside ``path`` that becomes ``path`` only if the block succeeds."""
+    """A temporary path beside ``path`` that becomes ``path`` only if the block succeeds.
+
+    The temporary name keeps the suffix (``.x.h5`` -> ``..x.h5.<random>.part.h5``), so writers
+    that look at it (DeepLabCut's ``.h5`` / ``.csv``) pick the right format.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(
@@ -142,8 +144,9 @@ def atomic_path(path):
         yield tmp
         os.replace(tmp, path)
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        for leftover in (tmp, tmp.with_name(tmp.name + ".part")):
+            if leftover.exists():
+                leftover.unlink()
 
 
 @contextlib.contextmanager

@@ -560,7 +560,8 @@ def run_lift(args):
             results.append((lifted, err))
     with progress.step(f"writing {len(outs)} file(s)"):
         for (lifted, _), out in zip(results, outs, strict=True):
-            write_dlc(poses_frame(lifted, bundle["keypoints"]), out, force=True)
+            with atomic_path(out) as tmp:
+                write_dlc(poses_frame(lifted, bundle["keypoints"]), tmp)
     for (lifted, err), path, out in zip(results, args.detections, outs, strict=True):
         msg = f"{path}: {len(lifted)} frames lifted -> {out}"
         if err is not None:

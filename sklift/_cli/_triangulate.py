@@ -11,6 +11,7 @@ from sklift._cli._common import (
     CommandError,
     HelpFormatter,
     Progress,
+    atomic_path,
     check_input,
     check_output,
     format_table,
@@ -202,7 +203,8 @@ def run(args):
     with progress.step(f"writing {out}"):
         from sklift.io import write_dlc
 
-        write_dlc(frame, out, force=True)
+        with atomic_path(out) as tmp:
+            write_dlc(frame, tmp)
     if extra:
         print(f"Cameras not in the calibration, not used: {extra}")
     print(f"Coverage ({method}, fractions of frames per keypoint):")
