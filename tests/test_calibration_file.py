@@ -1,0 +1,127 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+from sklearn.base import clone
+from sklearn.frozen import FrozenEstimator
+from sklearn.linear_model import LinearRegression
+
+from sklift.cameras import calibrate_heights, fit_floor_homography
+from sklift.datasets import make_rig, simulate_calibration_session, simulate_session
+from sklift.io import read_orthogonal_calibration, write_orthogonal_calibration
+from sklift.triangulation import OrthogonalTriangulator
+
+
+@pytest.fixture(scope="module")
+def calib():
+    return simulate_calibration_session(make_rig(random_state=0), random_state=0)
+
+
+@pytest.fixture(scope="module")
+def detections(calib):
+    return simulate_session(n_frames=120, rig=calib.rig, random_state=1).detections
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"parallax_correction": True, "bottom_camera": "camera"},
+        {"parallax_correction": True, "bottom_camera": "center", "fill": None, "span": 3},
+        {"distance": "camera_distance", "degree": 3, "likelihood_threshold": 0.9},
+        {"undistort": True},
+    ],
+)
+def test_calibration_file_round_trip_gives_the_same_poses(calib, detections, tmp_path, options):
+    options = dict(options)
+    bottom = options.pop("bottom_camera", None)
+    bottom = {"camera": calib.rig["bottom"], "center": calib.rig["bottom"].center}.get(bottom)
+    camera = calib.rig["bottom"] if options.pop("undistort", False) else None
+    floor = fit_floor_homography(calib.floor_pixels, calib.floor_points, camera=camera)
+    distance = options.pop("distance", "floor_position")
+    degree = options.pop("degree", 2)
+    positions = {c: calib.rig[c] for c in calib.camera_names[1:]}
+    heights = calibrate_heights(
+        calib.detections,
+        calib.heights,
+        floor,
+        degree=degree,
+        distance=distance,
+        camera_positions=positions if distance == "camera_distance" else None,
+        cv=None,
+    )
+    tri = OrthogonalTriangulator(floor, heights.calibrators, bottom_camera=bottom, **options)
+    path = tmp_path / "calibration.json"
+    write_orthogonal_calibration(tri, path, metadata={"note": "test"})
+    back, metadata = read_orthogonal_calibration(path, return_metadata=True)
+    assert metadata == {"note": "test"}
+    for key in ("likelihood_threshold", "fill", "span", "parallax_correction", "bottom"):
+        assert back.get_params()[key] == tri.get_params()[key]
+    assert_array_equal(back.floor_map.H, tri.floor_map.H)
+    assert_array_equal(back.fit_transform(detections), tri.fit_transform(detections))
+    assert_array_equal(clone(back).fit_transform(detections), tri.fit_transform(detections))
+    for cam, cal in back.height_calibrators.items():
+        assert isinstance(cal, FrozenEstimator)
+        assert_allclose(cal.residuals_, tri.height_calibrators[cam].residuals_)
+
+
+def test_calibration_file_is_plain_json(calib, tmp_path):
+    tri = OrthogonalTriangulator.from_calibration(calib)
+    path = write_orthogonal_calibration(tri, tmp_path / "c.json")
+    data = json.loads(Path(path).read_text())
+    assert data["format"] == "sklift.orthogonal_calibration" and data["version"] == 1
+    assert sorted(data["height_calibrators"]) == ["side1", "side2", "side3", "side4"]
+    side1 = data["height_calibrators"]["side1"]
+    assert len(side1["coef"]) == len(side1["powers"]) == 10  # degree 2 in (v, x, y)
+    # The documented formula gives the heights without sklift.
+    X = np.array([[500.0, 10.0, -20.0]])
+    Z = (X - np.array(side1["mean"])) / np.array(side1["scale"])
+    z = sum(
+        c * np.prod(Z[0] ** np.array(p))
+        for c, p in zip(side1["coef"], side1["powers"], strict=True)
+    )
+    assert_allclose(z, tri.height_calibrators["side1"].predict(X)[0])
+
+
+def test_write_calibration_refuses_what_it_cannot_hold(calib, tmp_path):
+    tri = OrthogonalTriangulator.from_calibration(calib)
+    other = {"side1": FrozenEstimator(LinearRegression().fit(np.eye(3), [1.0, 2.0, 3.0]))}
+    with pytest.raises(ValueError, match="HeightCalibrator polynomials only"):
+        write_orthogonal_calibration(tri.set_params(height_calibrators=other), tmp_path / "a.json")
+    with pytest.raises(ValueError, match="expects an OrthogonalTriangulator"):
+        write_orthogonal_calibration({"floor": None}, tmp_path / "a.json")
+    tri = OrthogonalTriangulator.from_calibration(calib)
+    with pytest.raises(ValueError, match="not JSON-serialisable"):
+        write_orthogonal_calibration(tri, tmp_path / "a.json", metadata={"x": object()})
+    (tmp_path / "b.json").write_text("old")
+    with pytest.raises(FileExistsError, match="pass force=True"):
+        write_orthogonal_calibration(tri, tmp_path / "b.json", force=False)
+    assert (tmp_path / "b.json").read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.json"]
+
+
+@pytest.mark.parametrize(
+    ("text", "error", "message"),
+    [
+        (None, FileNotFoundError, "Calibration file not found"),
+        ("{oops", ValueError, "is not an sklift calibration file"),
+        ('{"format": "other"}', ValueError, "is not an sklift orthogonal calibration"),
+        ('{"format": "sklift.orthogonal_calibration", "version": 9}', ValueError, "Upgrade"),
+        ('{"format": "sklift.orthogonal_calibration", "version": 1}', ValueError, "lacks"),
+    ],
+)
+def test_read_calibration_bad_files(tmp_path, text, error, message):
+    path = tmp_path / "c.json"
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(error, match=message):
+        read_orthogonal_calibration(path)
+
+
+def test_read_calibration_overrides_parameters(calib, tmp_path):
+    tri = OrthogonalTriangulator.from_calibration(calib)
+    path = write_orthogonal_calibration(tri, tmp_path / "c.json")
+    back = read_orthogonal_calibration(path, likelihood_threshold=0.5, fill=None)
+    assert back.likelihood_threshold == 0.5 and back.fill is None
