@@ -477,7 +477,13 @@ def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
         )
         == 0
     )
-    # A second run refuses the existing folder, and --force replaces it.
-    assert main(["demo", "--quick", "--out", str(out)]) == 1
+    # A folder of an earlier demo is replaced; any other existing path needs --force.
+    (out / "stale.txt").write_text("from an earlier run")
+    assert main(["demo", "--quick", "--no-figures", "--out", str(out)]) == 0
+    assert not (out / "stale.txt").exists() and not (out / "figures").exists()
+    other = tmp_path / "mine"
+    other.mkdir()
+    assert main(["demo", "--quick", "--out", str(other)]) == 1
     assert "exists; pass --force" in _error_line(capsys, "demo")
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".demo")]
+    assert list(other.iterdir()) == []
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]

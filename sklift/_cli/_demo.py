@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import textwrap
+from pathlib import Path
 
 import numpy as np
 
@@ -61,7 +62,12 @@ def add_parser(sub):
         help="a short run: fewer frames, tiny lifters (under a minute)",
     )
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help="the output folder")
-    p.add_argument("--force", action="store_true", help="replace the output folder")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the output folder even if an earlier demo did not write it (a demo's "
+        "own folder is replaced without it)",
+    )
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.set_defaults(func=run)
     return p
@@ -125,22 +131,31 @@ def _errors(estimate, truth, mask=None):
     }
 
 
+MARKER = ".sklift-demo"
+
+
 def run(args):
-    out = check_output(args.out, force=args.force, what="output folder")
+    out = Path(args.out)
+    # A folder that an earlier demo wrote (it holds the marker file) is replaced, so that
+    # `make demo` can run again; anything else that exists needs --force.
+    previous = out.is_dir() and (out / MARKER).is_file()
+    force = args.force or previous
+    out = check_output(out, force=force, what="output folder")
     if out.exists() and not out.is_dir():
         raise CommandError(f"output {str(out)!r} exists and is not a folder")
     size = "quick" if args.quick else "full"
     settings = SETTINGS[size]
     progress = Progress(7)
     progress.write(f"sklift demo ({size}): writing into {out}/")
-    with atomic_folder(out, force=args.force) as tmp:
+    with atomic_folder(out, force=force) as tmp:
+        (tmp / MARKER).write_text("written by `sklift demo`; it replaces this folder\n")
         summary = _run(tmp, settings, progress, figures=not args.no_figures, quick=args.quick)
         summary["wall_time_s"] = round(progress.elapsed, 1)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
         (tmp / "README.txt").write_text(_readme(summary, out))
     print(f"\nWrote {out}/ in {progress.elapsed:.0f} s:")
     for p in sorted(out.rglob("*")):
-        if p.is_file():
+        if p.is_file() and p.name != MARKER:
             print(f"  {p.relative_to(out)}")
     print(f"\n{ORIGIN}.")
     return 0
