@@ -217,8 +217,8 @@ class Progress:
         return time.perf_counter() - self.start
 
 
-def format_table(df, *, floatfmt="{:.2f}", index=True):
-    """A pandas DataFrame as a plain-text table (no extra dependency); ints stay ints."""
+def _cells(df, floatfmt, index):
+    """Header and rows of strings of a DataFrame; floats formatted, ints kept as ints."""
     import pandas as pd
 
     def cell(v, is_int):
@@ -230,14 +230,20 @@ def format_table(df, *, floatfmt="{:.2f}", index=True):
 
     columns = []
     for col in df.columns:
-        values = df[col]
-        is_int = pd.api.types.is_integer_dtype(values)
-        columns.append([cell(v, is_int) for v in values.to_numpy()])
+        is_int = pd.api.types.is_integer_dtype(df[col])
+        columns.append([cell(v, is_int) for v in df[col].to_numpy()])
     header = [str(c) for c in df.columns]
     if index:
         header = [str(df.index.name or ""), *header]
         columns = [[str(i) for i in df.index], *columns]
-    widths = [max([len(h), *map(len, col)]) for h, col in zip(header, columns, strict=True)]
+    rows = [[col[r] for col in columns] for r in range(len(df))]
+    return header, rows
+
+
+def format_table(df, *, floatfmt="{:.2f}", index=True):
+    """A pandas DataFrame as a plain-text table (no extra dependency); ints stay ints."""
+    header, rows = _cells(df, floatfmt, index)
+    widths = [max([len(h), *(len(r[k]) for r in rows)]) for k, h in enumerate(header)]
 
     def line(cells):
         return "  ".join(
@@ -245,9 +251,14 @@ def format_table(df, *, floatfmt="{:.2f}", index=True):
             for k, (c, w) in enumerate(zip(cells, widths, strict=True))
         ).rstrip()
 
-    rows = [line(header), "  ".join("-" * w for w in widths)]
-    rows += [line([col[r] for col in columns]) for r in range(len(df))]
-    return "\n".join(rows)
+    return "\n".join([line(header), "  ".join("-" * w for w in widths), *map(line, rows)])
+
+
+def markdown_table(df, *, floatfmt="{:.2f}", index=True):
+    """A pandas DataFrame as a Markdown table; ints stay ints."""
+    header, rows = _cells(df, floatfmt, index)
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
 
 
 # ----------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ from sklift._cli._common import (
     atomic_folder,
     check_output,
     format_table,
+    markdown_table,
 )
 
 DEFAULT_OUT = "sklift-demo-output"
@@ -320,9 +321,9 @@ def _run(folder, s, progress, *, figures, quick):
     with (folder / "results.md").open("w") as f:
         f.write("# sklift demo results\n\n")
         f.write(f"{ORIGIN}.\n\n## Orthogonal triangulation (3D error against the truth, mm)\n\n")
-        f.write(_markdown(table))
+        f.write(markdown_table(table))
         f.write("\n\n## Lifting, bottom view (x,y)->z (MPJPE of the depth)\n\n")
-        f.write(_markdown(lifting_table))
+        f.write(markdown_table(lifting_table))
         f.write("\n")
     summary["final_model"].pop("errors_table", None)
     return summary
@@ -534,15 +535,6 @@ def _figures(fig_dir, rig, calib, floor, heights, session, result, final, result
     plot_evaluation(bars, ax=ax, unit="z-units")
     ax.set_title("Lifting (x,y)->z: train loss and test MPJPE (z-units)")
     fig.savefig(fig_dir / "lifting.png", dpi=110)
-
-
-def _markdown(df):
-    cols = [df.index.name or "", *map(str, df.columns)]
-    lines = ["| " + " | ".join(cols) + " |", "|" + " --- |" * len(cols)]
-    for idx, row in df.iterrows():
-        cells = [f"{v:.2f}" if isinstance(v, float) else str(v) for v in row.to_numpy()]
-        lines.append("| " + " | ".join([str(idx), *cells]) + " |")
-    return "\n".join(lines)
 
 
 def _readme(summary, out):
