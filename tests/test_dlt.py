@@ -1,0 +1,367 @@
+import pickle
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+from sklearn.base import clone
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import FunctionTransformer
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from sklift.cameras import Camera, cameras_from_projection_matrices
+from sklift.io import write_anipose_calibration
+from sklift.triangulation import DLTTriangulator, triangulate_dlt
+from sklift.triangulation._common import EXPECTED_FAILED_CHECKS
+from sklift.triangulation._dlt import _project
+from sklift.utils import multiview_to_frame
+
+# ../shared/data beside the repository (or beside the folder of worktrees).
+_ROOT = Path(__file__).resolve().parents[1]
+DATA = next(
+    (
+        p / "shared" / "data"
+        for p in (_ROOT.parent, _ROOT.parent.parent)
+        if (p / "shared" / "data").is_dir()
+    ),
+    _ROOT.parent / "shared" / "data",
+)
+DANNCE = DATA / "dannce_mouse2_calibration_labels.npz"
+
+
+def look_at(name, center, target=(0.0, 0.0, 0.0), f=1000.0, dist=None, size=(1280, 1024)):
+    center = np.asarray(center, float)
+    fwd = np.asarray(target, float) - center
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(fwd, right)
+    R = np.stack([right, down, fwd])
+    K = [[f, 0, size[0] / 2], [0, f * 1.01, size[1] / 2], [0, 0, 1]]
+    return Camera(name, K, dist, R, -R @ center, size=size)
+
+
+def ring_rig(n=5, radius=400.0, height=150.0, distortion=True):
+    cams = []
+    for i, a in enumerate(np.linspace(0, 2 * np.pi, n, endpoint=False)):
+        dist = [-0.2 + 0.02 * i, 0.1, 0.001, -0.001, 0.0] if distortion else None
+        cams.append(look_at(f"cam{i}", [radius * np.cos(a), radius * np.sin(a), height], dist=dist))
+    return cams
+
+
+def project_all(cams, points):
+    """points (F, K, 3) -> detections (F, C, K, 3) with likelihood 1."""
+    px = np.stack([c.project(points) for c in cams], axis=1)
+    return np.concatenate([px, np.ones(px.shape[:-1] + (1,))], axis=-1)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(0)
+
+
+@pytest.fixture
+def synthetic(rng):
+    cams = ring_rig()
+    points = rng.uniform(-40, 40, size=(60, 8, 3))
+    return cams, points, project_all(cams, points)
+
+
+@pytest.fixture(scope="module")
+def dannce():
+    if not DANNCE.is_file():
+        pytest.skip(f"real data file {DANNCE} is not present")
+    d = np.load(DANNCE)
+    cams = [
+        Camera(f"Camera{i + 1}", d["K"][i], d["dist"][i], d["R"][i], d["t"][i]) for i in range(6)
+    ]
+    return cams, d["labels3d"], d["labels2d"], [str(k) for k in d["keypoints"]]
+
+
+# ---------------------------------------------------------------- real 6-camera rig (DANNCE)
+
+
+@pytest.mark.parametrize("solver", ["linear", "eigh", "svd"])
+def test_triangulate_dlt_dannce_labels_exact(dannce, solver):
+    cams, labels3d, labels2d, _ = dannce
+    result = triangulate_dlt(labels2d, cams, solver=solver)
+    labelled = np.isfinite(labels3d).all(axis=-1)
+    assert_allclose(result.points[labelled], labels3d[labelled], atol=1e-6)
+    assert np.isnan(result.points[~labelled]).all()
+    assert (result.n_cameras[~labelled] == 0).all()
+    assert (result.n_cameras[labelled] == 6).all()
+    assert np.nanmax(result.reprojection_error) < 1e-6
+
+
+def test_triangulate_dlt_dannce_noise_sub_mm_and_refine_not_worse(dannce, rng):
+    cams, labels3d, labels2d, _ = dannce
+    noisy = labels2d + rng.normal(size=labels2d.shape)
+    errors = {}
+    for name, kw in {
+        "dlt": {},
+        "refine_linear": {"refine": True, "loss": "linear"},
+        "refine_soft_l1": {"refine": True},
+    }.items():
+        r = triangulate_dlt(noisy, cams, **kw)
+        errors[name] = np.nanmean(np.linalg.norm(r.points - labels3d, axis=-1))
+    assert errors["dlt"] < 0.5
+    # The reweighted linear solution is already close to the maximum-likelihood one.
+    assert errors["refine_linear"] <= errors["dlt"] * 1.001
+    # The robust loss gives up a little on pure Gaussian noise.
+    assert errors["refine_soft_l1"] <= errors["dlt"] * 1.03
+
+
+def test_triangulate_dlt_dannce_refine_rejects_outliers(dannce, rng):
+    cams, labels3d, labels2d, _ = dannce
+    noisy = labels2d + rng.normal(size=labels2d.shape)
+    wrong = rng.random(labels2d.shape[:3]) < 0.1
+    noisy[wrong] += 30 * rng.normal(size=(wrong.sum(), 2))
+    plain = triangulate_dlt(noisy, cams)
+    robust = triangulate_dlt(noisy, cams, refine=True)
+    e_plain = np.nanmean(np.linalg.norm(plain.points - labels3d, axis=-1))
+    e_robust = np.nanmean(np.linalg.norm(robust.points - labels3d, axis=-1))
+    assert e_robust < 0.5 * e_plain
+
+
+def test_dlt_triangulator_dannce_dataframe(dannce):
+    cams, labels3d, labels2d, keypoints = dannce
+    det = np.concatenate([labels2d, np.ones(labels2d.shape[:-1] + (1,))], axis=-1)
+    frame = multiview_to_frame(det, [c.name for c in cams], keypoints)
+    # Cameras in another order in the DataFrame: matched by name.
+    frame = frame[[c.name for c in cams[::-1]]]
+    tri = DLTTriangulator(cams).fit(frame)
+    assert tri.keypoints_ == keypoints
+    poses = tri.set_output(transform="pandas").transform(frame)
+    assert list(poses.columns[:3]) == ["EarL_x", "EarL_y", "EarL_z"]
+    labelled = np.isfinite(labels3d).all(axis=-1)
+    got = poses.to_numpy().reshape(labels3d.shape)
+    assert_allclose(got[labelled], labels3d[labelled], atol=1e-6)
+
+
+# ---------------------------------------------------------------- synthetic rigs
+
+
+def test_triangulate_dlt_synthetic_exact_and_sub_mm(synthetic, rng):
+    cams, points, det = synthetic
+    assert_allclose(triangulate_dlt(det, cams).points, points, atol=1e-6)
+    noisy = det.copy()
+    noisy[..., :2] += rng.normal(size=noisy[..., :2].shape)
+    for refine in (False, True):
+        r = triangulate_dlt(noisy, cams, refine=refine)
+        assert np.linalg.norm(r.points - points, axis=-1).mean() < 1.0
+        assert 0.5 < np.nanmean(r.reprojection_error) < 1.5
+
+
+def test_triangulate_dlt_likelihood_below_threshold_excluded(synthetic):
+    cams, points, det = synthetic
+    bad = det.copy()
+    bad[:, 0, :, :2] += 200.0  # camera 0 is badly wrong ...
+    bad[:, 0, :, 2] = 0.3  # ... and says so
+    with pytest.warns(UserWarning, match="cam0"):
+        r = triangulate_dlt(bad, cams, likelihood_threshold=0.5)
+    assert_allclose(r.points, points, atol=1e-6)
+    assert (r.n_cameras == 4).all()
+    # Below the threshold of 0.2 it counts again, and spoils the points.
+    r = triangulate_dlt(bad, cams, likelihood_threshold=0.2)
+    assert (r.n_cameras == 5).all()
+    assert np.abs(r.points - points).max() > 1.0
+
+
+def test_triangulate_dlt_weights_replace_likelihood(synthetic):
+    cams, points, det = synthetic
+    bad = det.copy()
+    bad[:, 1, :, :2] += 50.0
+    weights = np.ones(det.shape[:-1])
+    weights[:, 1] = 0.0
+    with pytest.warns(UserWarning, match="cam1"):
+        r = triangulate_dlt(bad, cams, weights=weights)
+    assert_allclose(r.points, points, atol=1e-6)
+    with pytest.raises(ValueError, match="weights must have shape"):
+        triangulate_dlt(bad, cams, weights=weights[:, :2])
+
+
+def test_triangulate_dlt_min_cameras_and_nan(synthetic):
+    cams, points, det = synthetic
+    partial = det.copy()
+    partial[:10, :3, 0, :2] = np.nan  # keypoint 0 of frames 0-9 seen by 2 cameras only
+    partial[10:20, :4, 0, 2] = 0.0  # ... of frames 10-19 by 1 camera only
+    r = triangulate_dlt(partial, cams, min_cameras=3)
+    assert np.isnan(r.points[:20, 0]).all()
+    assert (r.n_cameras[:10, 0] == 2).all() and (r.n_cameras[10:20, 0] == 1).all()
+    assert np.isnan(r.reprojection_error[:20, 0]).all()
+    assert_allclose(r.points[20:], points[20:], atol=1e-6)
+    r = triangulate_dlt(partial, cams, min_cameras=2)
+    assert_allclose(r.points[:10, 0], points[:10, 0], atol=1e-6)
+    assert np.isnan(r.points[10:20, 0]).all()
+
+
+def test_triangulate_dlt_projection_matrices_and_toml(tmp_path, rng):
+    cams = ring_rig(4, distortion=False)
+    points = rng.uniform(-30, 30, size=(5, 3, 3))
+    det = project_all(cams, points)
+    Ps = [c.P * (i + 1.0) for i, c in enumerate(cams)]  # any scale
+    assert_allclose(triangulate_dlt(det, Ps).points, points, atol=1e-6)
+    named = cameras_from_projection_matrices(Ps, names=[c.name for c in cams])
+    assert [c.name for c in named] == [c.name for c in cams]
+    path = tmp_path / "calibration.toml"
+    write_anipose_calibration(ring_rig(4), path)
+    distorted = project_all(ring_rig(4), points)
+    tri = DLTTriangulator(str(path)).fit(distorted)
+    assert_allclose(tri.transform(distorted).reshape(points.shape), points, atol=1e-6)
+    assert tri.camera_names_ == ["cam0", "cam1", "cam2", "cam3"]
+
+
+def test_triangulate_dlt_shared_centre_is_degenerate(rng):
+    a = look_at("a", [400, 0, 100])
+    b = look_at("b", [400, 0, 100], target=[0, 20, 0])  # same centre, other direction
+    c = look_at("c", [0, 400, 100])
+    points = rng.uniform(-20, 20, size=(4, 2, 3))
+    det = project_all([a, b, c], points)
+    det[:2, 2, :, 2] = 0.0  # the first frames seen by a and b only
+    with pytest.warns(UserWarning, match="share an optical centre"):
+        r = triangulate_dlt(det, [a, b, c])
+    assert r.degenerate[:2].all() and np.isnan(r.points[:2]).all()
+    assert (r.n_cameras[:2] == 2).all()
+    assert not r.degenerate[2:].any()
+    assert_allclose(r.points[2:], points[2:], atol=1e-6)
+    with pytest.raises(ValueError, match="share one optical centre"):
+        triangulate_dlt(det[:, :2], [a, b])
+
+
+def test_triangulate_dlt_camera_without_detections_warns(synthetic):
+    cams, points, det = synthetic
+    det = det.copy()
+    det[:, 2, :, 2] = 0.0
+    with pytest.warns(UserWarning, match=r"\['cam2'\] have no detection"):
+        r = triangulate_dlt(det, cams)
+    assert r.cameras_without_detections == ["cam2"]
+    assert_allclose(r.points, points, atol=1e-6)
+
+
+def test_triangulate_dlt_bad_arguments(synthetic):
+    cams, _, det = synthetic
+    with pytest.raises(ValueError, match="min_cameras must be >= 2"):
+        triangulate_dlt(det, cams, min_cameras=1)
+    with pytest.raises(ValueError, match="loss must be one of"):
+        triangulate_dlt(det, cams, loss="l2")
+    with pytest.raises(ValueError, match="at least 2 cameras"):
+        triangulate_dlt(det[:, :1], cams[:1])
+    with pytest.raises(ValueError, match="single Camera"):
+        triangulate_dlt(det, cams[0])
+    with pytest.raises(ValueError, match="5 camera names for an array with 4 cameras"):
+        triangulate_dlt(det[:, :4], cams)
+
+
+def test_project_jacobian_matches_finite_differences(rng):
+    cam = ring_rig()[1]
+    X = rng.uniform(-40, 40, size=(20, 3))
+    uv, depth, J = _project(cam, X, jacobian=True)
+    assert_allclose(uv, cam.project(X), atol=1e-9)
+    assert_allclose(depth, cam.to_camera_frame(X)[:, 2])
+    h = 1e-5
+    for i in range(3):
+        d = np.zeros(3)
+        d[i] = h
+        numeric = (_project(cam, X + d)[0] - _project(cam, X - d)[0]) / (2 * h)
+        assert_allclose(J[:, :, i], numeric, rtol=1e-6, atol=1e-6)
+
+
+# ---------------------------------------------------------------- the transformer
+
+
+def test_dlt_triangulator_input_layouts_agree(synthetic):
+    cams, points, det = synthetic
+    names = [c.name for c in cams]
+    kps = [f"k{i}" for i in range(points.shape[1])]
+    flat = det.reshape(det.shape[0], -1)
+    frame = multiview_to_frame(det, names, kps)
+    out = []
+    for X in (det, flat, frame, pd.DataFrame(flat)):
+        tri = DLTTriangulator(cams).fit(X)
+        out.append(tri.transform(X))
+    for o in out[1:]:
+        assert_allclose(o, out[0])
+    assert_allclose(out[0].reshape(points.shape), points, atol=1e-6)
+    tri = DLTTriangulator(cams, keypoints=kps).fit(flat)
+    assert tri.get_feature_names_out()[:3].tolist() == ["k0_x", "k0_y", "k0_z"]
+    with pytest.raises(ValueError, match="not a multiple of 15"):
+        DLTTriangulator(cams).fit(flat[:, :-1])
+    with pytest.raises(ValueError, match="3 keypoint names for X with 8 keypoints"):
+        DLTTriangulator(cams, keypoints=["a", "b", "c"]).fit(flat)
+
+
+def test_dlt_triangulator_checks_camera_names(synthetic):
+    cams, points, det = synthetic
+    kps = [f"k{i}" for i in range(points.shape[1])]
+    names = [c.name for c in cams]
+    frame = multiview_to_frame(det, names[:4] + ["side9"], kps)
+    with pytest.raises(
+        ValueError,
+        match=r"missing from the detections: \['cam4'\]; not in the calibration: \['side9'\]",
+    ):
+        DLTTriangulator(cams).fit(frame)
+    frame = multiview_to_frame(det, names, kps)
+    tri = DLTTriangulator(cams).fit(frame)
+    with pytest.raises(ValueError, match="missing from the detections"):
+        tri.transform(frame.drop(columns="cam3", level=0))
+    extra = pd.concat([frame, multiview_to_frame(det[:, :, :1], names, ["tail"])], axis=1)
+    with pytest.raises(ValueError, match=r"keypoint\(s\) \['tail'\] that were not seen in fit"):
+        tri.transform(extra)
+    sub = DLTTriangulator(cams, keypoints=["k3", "k1"]).fit(frame)
+    assert_allclose(sub.transform(frame).reshape(-1, 2, 3), points[:, [3, 1]], atol=1e-6)
+
+
+def test_dlt_triangulator_report_and_no_mutation(synthetic):
+    cams, points, det = synthetic
+    tri = DLTTriangulator(cams).fit(det)
+    before = pickle.dumps(tri)
+    result = tri.triangulate(det)
+    assert result.points.shape == points.shape
+    assert result.reprojection_error.shape == points.shape[:2]
+    assert result.n_cameras.shape == points.shape[:2]
+    assert np.nanmax(result.reprojection_error) < 1e-6
+    assert result.keypoints == tri.keypoints_
+    tri.transform(det)
+    assert pickle.dumps(tri) == before
+    copy = det.copy()
+    tri.transform(det)
+    assert_allclose(det, copy)
+
+
+def test_dlt_triangulator_clone_pickle_pipeline(synthetic):
+    cams, points, det = synthetic
+    tri = DLTTriangulator(cams, refine=True, loss="huber")
+    assert clone(tri).get_params()["loss"] == "huber"
+    flat = det.reshape(det.shape[0], -1)
+    fitted = tri.fit(flat)
+    again = pickle.loads(pickle.dumps(fitted))
+    assert_allclose(again.transform(flat), fitted.transform(flat))
+    # Sample order, subsets and a second fit change nothing.
+    order = np.random.default_rng(1).permutation(flat.shape[0])
+    assert_allclose(fitted.transform(flat[order]), fitted.transform(flat)[order])
+    assert_allclose(fitted.transform(flat[:7]), fitted.transform(flat)[:7])
+    assert_allclose(clone(tri).fit(flat).fit(flat).transform(flat), fitted.transform(flat))
+    pipe = make_pipeline(DLTTriangulator(cams), FunctionTransformer(lambda p: p - p.mean(0)))
+    assert pipe.fit_transform(flat).shape == (flat.shape[0], points.shape[1] * 3)
+
+
+def test_dlt_triangulator_parameter_validation(synthetic):
+    cams, _, det = synthetic
+    with pytest.raises(ValueError, match="min_cameras"):
+        DLTTriangulator(cams, min_cameras=1).fit(det)
+    with pytest.raises(ValueError, match="likelihood_threshold"):
+        DLTTriangulator(cams, likelihood_threshold=2.0).fit(det)
+    with pytest.raises(ValueError, match="cameras mixes Camera objects"):
+        DLTTriangulator([cams[0], np.eye(3, 4)]).fit(det)
+
+
+@parametrize_with_checks(
+    [DLTTriangulator._test_instance()],
+    expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS.get(type(est).__name__, {}),
+)
+def test_sklearn_compatible_dlt_triangulator(estimator, check):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        check(estimator)
