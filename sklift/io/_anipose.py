@@ -159,7 +159,8 @@ def _numeric(value, shape, key, where):
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where} {key} must be numbers, got {value!r}.") from exc
+        expected = "numbers" if shape is None else f"numbers of shape {shape}"
+        raise ValueError(f"{where} {key} must be {expected}, got {value!r}.") from exc
     if shape is not None and arr.shape != shape:
         raise ValueError(f"{where} {key} must have shape {shape}, got {arr.shape}.")
     if not np.isfinite(arr).all():
@@ -187,6 +188,8 @@ def write_anipose_calibration(cameras, path, metadata=None):
     -----
     A camera without an image size is written without ``size``; :func:`read_anipose_calibration`
     reads such a file, but aniposelib needs the size: set it with ``camera.replace(size=(w, h))``.
+    aniposelib projects with ``cv2.projectPoints``, which ignores a skew ``K[0, 1]``; a camera
+    with skew projects differently there than in sklift (by about ``skew * y / fy`` px).
     aniposelib sorts sections as strings when it loads a file, so with more than 10 cameras it
     reads ``cam_10`` before ``cam_2``; sklift reads them in numeric order.
 

@@ -1,0 +1,173 @@
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from sklift.cameras import Camera
+from sklift.io import read_anipose_calibration, write_anipose_calibration
+
+
+def make_cameras(n, rng):
+    cams = []
+    for i in range(n):
+        K = [[1000 + 10 * i, 0.0, 640.5], [0, 1001 + 10 * i, 512.25], [0, 0, 1]]
+        dist = rng.normal(scale=0.05, size=5)
+        cams.append(
+            Camera(
+                f"cam{i:03d}",
+                K,
+                dist,
+                rng.normal(size=3),
+                rng.normal(size=3) * 300,
+                size=(1280, 1024),
+            )
+        )
+    return cams
+
+
+def assert_same_cameras(got, expected):
+    assert [c.name for c in got] == [c.name for c in expected]
+    for g, e in zip(got, expected, strict=True):
+        assert g.size == e.size
+        assert_allclose(g.K, e.K, rtol=0, atol=0)
+        assert_allclose(g.dist, e.dist, rtol=0, atol=0)
+        assert_allclose(g.t, e.t, rtol=0, atol=0)
+        assert_allclose(g.R, e.R, atol=1e-12)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(0)
+
+
+def test_anipose_round_trip(tmp_path, rng):
+    cams = make_cameras(3, rng)
+    path = tmp_path / "calibration.toml"
+    meta = {"adjusted": False, "error": 0.3247, "note": 'say "hi"\n', "n": 3, "list": [1, 2.5]}
+    write_anipose_calibration(cams, path, metadata=meta)
+    back, got_meta = read_anipose_calibration(path, return_metadata=True)
+    assert_same_cameras(back, cams)
+    assert got_meta == meta
+    # Written twice, the file is the same: nothing is lost on the way.
+    path2 = tmp_path / "again.toml"
+    write_anipose_calibration(back, path2, metadata=got_meta)
+    assert_same_cameras(read_anipose_calibration(path2), cams)
+
+
+def test_anipose_file_layout(tmp_path, rng):
+    cams = make_cameras(2, rng)
+    path = tmp_path / "calibration.toml"
+    write_anipose_calibration(cams, path)
+    text = path.read_text()
+    assert text.startswith('[cam_0]\nname = "cam000"\nsize = [1280, 1024]\nmatrix = [[')
+    for key in ("distortions = [", "rotation = [", "translation = [", "[cam_1]", "[metadata]"):
+        assert key in text
+
+
+def _section(i, name, rvec, tvec, f=1811.4):
+    return (
+        f"[cam_{i}]\n"
+        f'name = "{name}"\n'
+        "size = [ 1440, 1080,]\n"
+        f"matrix = [ [ {f}, 0.0, 719.5,], [ 0.0, {f}, 539.5,], [ 0.0, 0.0, 1.0,],]\n"
+        "distortions = [ -0.099, 0.0, 0.0, 0.0, 0.0,]\n"
+        f"rotation = [ {rvec[0]}, {rvec[1]}, {rvec[2]},]\n"
+        f"translation = [ {tvec[0]}, {tvec[1]}, {tvec[2]},]\n\n"
+    )
+
+
+def test_anipose_reads_aniposelib_style_with_11_cameras_in_numeric_order(tmp_path):
+    # aniposelib's toml.dump style (trailing commas, spaces), sections shuffled on purpose.
+    order = [10, 2, 0, 1, 9, 3, 4, 5, 6, 7, 8]
+    text = "".join(
+        _section(i, f"cam{i:03d}", [0.01 * i, -0.2, 0.3], [5.0 * i, 5.4, 1000.0 + i]) for i in order
+    )
+    text += "[metadata]\nadjusted = false\nerror = 0.324714341039969\n"
+    path = tmp_path / "calibration.toml"
+    path.write_text(text)
+    cams, meta = read_anipose_calibration(path, return_metadata=True)
+    assert [c.name for c in cams] == [f"cam{i:03d}" for i in range(11)]
+    assert cams[10].t.tolist() == [50.0, 5.4, 1010.0]
+    assert_allclose(cams[2].rvec, [0.02, -0.2, 0.3], atol=1e-12)
+    assert cams[0].size == (1440, 1080)
+    assert meta == {"adjusted": False, "error": 0.324714341039969}
+
+
+def test_anipose_four_distortion_coefficients_and_no_size(tmp_path):
+    text = _section(0, "a", [0, 0, 0], [0, 0, 500]).replace(
+        "[ -0.099, 0.0, 0.0, 0.0, 0.0,]", "[ -0.099, 0.01, 0.0, 0.0]"
+    )
+    text = text.replace("size = [ 1440, 1080,]\n", "")
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    (cam,) = read_anipose_calibration(path)
+    assert cam.dist.tolist() == [-0.099, 0.01, 0.0, 0.0, 0.0]
+    assert cam.size is None
+    write_anipose_calibration([cam], tmp_path / "out.toml")
+    assert "size" not in (tmp_path / "out.toml").read_text()
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        (
+            "[cam_0]\nname = 'a'\n",
+            r"lacks key\(s\) \['matrix', 'distortions', 'rotation', 'translation'\]",
+        ),
+        (
+            "title = 'config'\n[pipeline]\nvideos = 'x'\n",
+            r"not an anipose calibration.*\['pipeline', 'title'\]",
+        ),
+        ("[cam_0\nname = 'a'", "not a valid TOML file"),
+        (
+            _section(0, "a", [0, 0, 0], [0, 0, 1]).replace("0.0, 719.5,], ", "0.0,], "),
+            r"matrix must .*shape \(3, 3\)",
+        ),
+        (_section(0, "a", [0, 0, 0], [0, 0, 1]) + "fisheye = true\n", "fisheye"),
+        (
+            _section(0, "a", [0, 0, 0], [0, 0, 1]) + _section(1, "a", [0, 0, 0], [0, 0, 2]),
+            r"\['a'\] appear in more than one",
+        ),
+        (_section(0, "a", [0, 0, 0], [0, 0, "nan"]), "NaN or inf"),
+    ],
+    ids=[
+        "missing-keys",
+        "not-calibration",
+        "bad-toml",
+        "bad-matrix",
+        "fisheye",
+        "duplicate-names",
+        "nan",
+    ],
+)
+def test_anipose_read_errors(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        read_anipose_calibration(path)
+
+
+def test_anipose_read_binary_file_is_clear_error(tmp_path):
+    path = tmp_path / "video.avi"
+    path.write_bytes(bytes(range(256)))
+    with pytest.raises(ValueError, match="not a text"):
+        read_anipose_calibration(path)
+
+
+def test_anipose_write_errors(tmp_path, rng):
+    cams = make_cameras(1, rng)
+    with pytest.raises(ValueError, match="at least one Camera"):
+        write_anipose_calibration([], tmp_path / "x.toml")
+    with pytest.raises(ValueError, match="sklift.cameras.Camera objects"):
+        write_anipose_calibration([np.eye(3)], tmp_path / "x.toml")
+    with pytest.raises(ValueError, match="Cannot write 'when'"):
+        write_anipose_calibration(cams, tmp_path / "x.toml", metadata={"when": object()})
+    with pytest.raises(ValueError, match="metadata must be a dict"):
+        write_anipose_calibration(cams, tmp_path / "x.toml", metadata=[1])
+
+
+def test_anipose_nested_metadata_round_trip(tmp_path, rng):
+    cams = make_cameras(1, rng)
+    meta = {"error": 1.5, "board": {"type": "charuco", "square mm": 20.0}}
+    write_anipose_calibration(cams, tmp_path / "x.toml", metadata=meta)
+    _, back = read_anipose_calibration(tmp_path / "x.toml", return_metadata=True)
+    assert back == meta
