@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import numbers
+
+import cv2
 import numpy as np
+import pandas as pd
 
 from sklift.cameras._camera import Camera
 
-__all__ = ["cameras_from_projection_matrices"]
+__all__ = ["calibrate_cameras", "cameras_from_projection_matrices"]
 
 
 def cameras_from_projection_matrices(Ps, names=None, sizes=None):
@@ -58,3 +62,523 @@ def cameras_from_projection_matrices(Ps, names=None, sizes=None):
         except ValueError as exc:
             raise ValueError(f"Projection matrix of camera {name!r}: {exc}") from exc
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# Multi-camera calibration from board views.
+# --------------------------------------------------------------------------------------------
+
+_LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+_ORIGINS = ("camera", "board")
+_N_INTRINSICS = 9  # fx, fy, cx, cy, k1, k2, p1, p2, k3
+
+
+def _rodrigues(r):
+    """Rotation matrices of Rodrigues vectors ``r`` (m, 3) -> (m, 3, 3), vectorised."""
+    r = np.asarray(r, dtype=float)
+    theta = np.linalg.norm(r, axis=1)
+    small = theta < 1e-12
+    safe = np.where(small, 1.0, theta)
+    k = r / safe[:, None]
+    Kx = np.zeros((r.shape[0], 3, 3))
+    Kx[:, 0, 1], Kx[:, 0, 2], Kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    Kx[:, 1, 0], Kx[:, 2, 0], Kx[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    s = np.where(small, 1.0, np.sin(theta) / safe)[:, None, None] * safe[:, None, None]
+    c = np.where(small, 0.0, 1 - np.cos(theta))[:, None, None]
+    s = np.where(small[:, None, None], 0.0, s)
+    R = np.eye(3) + s * Kx + c * (Kx @ Kx)
+    # First order for tiny angles: I + [r]x.
+    Rsmall = np.eye(3) + np.cross(np.eye(3)[None], r[:, None, :]).transpose(0, 2, 1)
+    return np.where(small[:, None, None], Rsmall, R)
+
+
+def _rvec(R):
+    return cv2.Rodrigues(np.asarray(R, dtype=float))[0].ravel()
+
+
+def _mean_rotation(Rs):
+    """Chordal L2 mean of rotation matrices (m, 3, 3)."""
+    U, _, Vt = np.linalg.svd(np.sum(Rs, axis=0))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    return U @ D @ Vt
+
+
+def _distort_project(xc, intr):
+    """Pixels of camera-frame points ``xc`` (n, 3) with intrinsics ``fx fy cx cy k1 k2 p1 p2 k3``."""
+    fx, fy, cx, cy, k1, k2, p1, p2, k3 = intr
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = xc[:, 0] / xc[:, 2]
+        y = xc[:, 1] / xc[:, 2]
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return np.column_stack([fx * xd + cx, fy * yd + cy])
+
+
+def _collect_views(views, board, camera_names, image_sizes):
+    """Corners (n_cameras, n_views, n_corners, 2) with NaN, camera names and image sizes."""
+    if isinstance(views, dict):
+        if camera_names is None:
+            camera_names = list(views)
+        missing = [c for c in camera_names if c not in views]
+        if missing:
+            raise ValueError(f"camera_names {missing} are not keys of views {list(views)}.")
+        views = [views[c] for c in camera_names]
+    else:
+        views = list(views)
+    n_cams = len(views)
+    if n_cams == 0:
+        raise ValueError("Expected board views of at least one camera, got none.")
+    names = [f"cam{i}" for i in range(n_cams)] if camera_names is None else list(camera_names)
+    names = [str(n) for n in names]
+    if len(names) != n_cams:
+        raise ValueError(f"Got {len(names)} camera names for the views of {n_cams} cameras.")
+    if len(set(names)) != n_cams:
+        raise ValueError(f"Camera names must be unique, got {names}.")
+    if image_sizes is not None:
+        image_sizes = list(image_sizes)
+        if len(image_sizes) == 2 and all(isinstance(s, numbers.Integral) for s in image_sizes):
+            image_sizes = [tuple(image_sizes)] * n_cams
+        if len(image_sizes) != n_cams:
+            raise ValueError(f"Got {len(image_sizes)} image sizes for {n_cams} cameras.")
+    corners, sizes = [], []
+    n_corners = board.n_corners
+    for i, entry in enumerate(views):
+        arr = None
+        if isinstance(entry, np.ndarray) and entry.dtype.kind in "fiu" and entry.ndim == 3:
+            arr = entry
+        if arr is not None and arr.shape[1:] == (n_corners, 2):
+            corners.append(np.asarray(arr, dtype=float))
+            sizes.append(None if image_sizes is None else image_sizes[i])
+            continue
+        if arr is not None and arr.shape[-1] == 2:
+            raise ValueError(
+                f"Corners of camera {names[i]!r} must have shape (n_views, {n_corners}, 2) for "
+                f"{board!r}, got {arr.shape}."
+            )
+        from sklift.cameras._board import _as_gray
+
+        # One image at a time: a calibration video need not fit in memory.
+        rows, shape = [], None
+        for image in entry:
+            gray = _as_gray(image)
+            if shape is not None and gray.shape != shape:
+                raise ValueError(
+                    f"Images of camera {names[i]!r} differ in size: {shape} and {gray.shape}."
+                )
+            shape = gray.shape
+            row = np.full((n_corners, 2), np.nan)
+            found, ids = board.detect(gray)
+            row[ids] = found
+            rows.append(row)
+        corners.append(np.stack(rows) if rows else np.zeros((0, n_corners, 2)))
+        h, w = shape if shape is not None else (0, 0)
+        sizes.append((w, h) if image_sizes is None else tuple(image_sizes[i]))
+    n_views = {c.shape[0] for c in corners}
+    if len(n_views) > 1:
+        raise ValueError(
+            "Every camera needs the same number of synchronised views (view i of every camera "
+            f"shows the same board pose); got {[c.shape[0] for c in corners]} views."
+        )
+    missing = [names[i] for i, s in enumerate(sizes) if s is None]
+    if missing:
+        raise ValueError(
+            f"Image sizes of camera(s) {missing} are unknown: pass image_sizes=(width, height) "
+            "(or one per camera) with corner arrays."
+        )
+    return np.stack(corners), names, [tuple(int(v) for v in s) for s in sizes]
+
+
+def _usable(obj, corners_ok, min_corners):
+    """Whether one view has enough, non-collinear corners for a pose."""
+    if corners_ok.sum() < max(min_corners, 4):
+        return False
+    p = obj[corners_ok, :2]
+    sv = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
+    return bool(sv[-1] > 1e-6 * max(sv[0], 1e-12))
+
+
+def _intrinsics(obs_c, obj, size, min_corners, flags, name):
+    """cv2.calibrateCamera on the usable views of one camera."""
+    ok = np.isfinite(obs_c).all(axis=-1)  # (V, N)
+    use = [v for v in range(obs_c.shape[0]) if _usable(obj, ok[v], min_corners)]
+    if len(use) < 3:
+        raise ValueError(
+            f"Camera {name!r} sees the board fully enough (>= {min_corners} corners) in "
+            f"{len(use)} view(s); intrinsic calibration needs at least 3 views at different "
+            "angles."
+        )
+    obj_pts = [obj[ok[v]].astype(np.float32) for v in use]
+    img_pts = [obs_c[v][ok[v]].astype(np.float32) for v in use]
+    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(
+        obj_pts, img_pts, size, None, None, flags=flags
+    )
+    poses = {}
+    for v, rv, tv in zip(use, rvecs, tvecs, strict=True):
+        poses[v] = (cv2.Rodrigues(rv)[0], np.asarray(tv, dtype=float).ravel())
+    dist = np.pad(np.ravel(dist)[:5], (0, max(0, 5 - np.ravel(dist).size)))
+    return float(rms), K, dist, poses
+
+
+def _initial_extrinsics(poses, ref, names):
+    """World (= reference camera) poses of all cameras by chaining shared board views."""
+    n = len(poses)
+    known = {ref: (np.eye(3), np.zeros(3))}
+    while len(known) < n:
+        best = None
+        for c in range(n):
+            if c in known:
+                continue
+            for k in known:
+                shared = sorted(set(poses[c]) & set(poses[k]))
+                if shared and (best is None or len(shared) > len(best[2])):
+                    best = (c, k, shared)
+        if best is None:
+            lonely = [names[c] for c in range(n) if c not in known]
+            raise ValueError(
+                f"Camera(s) {lonely} share no board view with camera(s) "
+                f"{[names[k] for k in known]}: the extrinsics cannot be chained. Record views "
+                "where the board is seen by both."
+            )
+        c, k, shared = best
+        Rs, ts = [], []
+        for v in shared:
+            Rc, tc = poses[c][v]
+            Rk, tk = poses[k][v]
+            R = Rc @ Rk.T
+            Rs.append(R)
+            ts.append(tc - R @ tk)
+        R_ck = _mean_rotation(np.stack(Rs))
+        t_ck = np.median(np.stack(ts), axis=0)
+        Rk, tk = known[k]
+        known[c] = (R_ck @ Rk, R_ck @ tk + t_ck)
+    return [known[c] for c in range(n)]
+
+
+def _initial_board_poses(poses, extrinsics, obs):
+    """World poses of every view seen by some camera: from the camera with most corners."""
+    n_views = obs.shape[1]
+    counts = np.isfinite(obs).all(axis=-1).sum(axis=-1)  # (C, V)
+    out = {}
+    for v in range(n_views):
+        cams = [c for c in range(len(poses)) if v in poses[c]]
+        if not cams:
+            continue
+        c = max(cams, key=lambda i: counts[i, v])
+        R_cv, t_cv = poses[c][v]
+        R_c, t_c = extrinsics[c]
+        out[v] = (R_c.T @ R_cv, R_c.T @ (t_cv - t_c))
+    return out
+
+
+def _bundle_adjust(
+    obs, obj, intrinsics, extrinsics, board_poses, *, ref, free_intrinsics, loss, f_scale, max_nfev
+):
+    """Refine all cameras and board poses together on the reprojection error (px)."""
+    from scipy.optimize import least_squares
+    from scipy.sparse import coo_matrix
+
+    n_cams = obs.shape[0]
+    view_ids = sorted(board_poses)
+    view_rank = {v: i for i, v in enumerate(view_ids)}
+    found = np.isfinite(obs).all(axis=-1)
+    c_idx, v_idx, n_idx = np.nonzero(found)
+    keep = np.isin(v_idx, view_ids)
+    c_idx, v_idx, n_idx = c_idx[keep], v_idx[keep], n_idx[keep]
+    measured = obs[c_idx, v_idx, n_idx]
+    vr_idx = np.array([view_rank[v] for v in v_idx], dtype=int)
+    by_cam = [np.flatnonzero(c_idx == c) for c in range(n_cams)]
+
+    cam_ext = np.array([np.concatenate([_rvec(R), t]) for R, t in extrinsics])  # (C, 6)
+    cam_int = np.array(intrinsics, dtype=float)  # (C, 9)
+    views = np.array(
+        [np.concatenate([_rvec(board_poses[v][0]), board_poses[v][1]]) for v in view_ids]
+    )
+
+    ext_free = np.ones((n_cams, 6), dtype=bool)
+    ext_free[ref] = False
+    int_free = np.tile(np.asarray(free_intrinsics, dtype=bool), (n_cams, 1))
+    # Column index of every free parameter, -1 where fixed.
+    n_ext, n_int = int(ext_free.sum()), int(int_free.sum())
+    ext_col = np.full((n_cams, 6), -1)
+    ext_col[ext_free] = np.arange(n_ext)
+    int_col = np.full((n_cams, _N_INTRINSICS), -1)
+    int_col[int_free] = n_ext + np.arange(n_int)
+    view_col = n_ext + n_int + np.arange(views.size).reshape(views.shape)
+    x0 = np.concatenate([cam_ext[ext_free], cam_int[int_free], views.ravel()])
+
+    def unpack(x):
+        e, i = cam_ext.copy(), cam_int.copy()
+        e[ext_free] = x[:n_ext]
+        i[int_free] = x[n_ext : n_ext + n_int]
+        return e, i, x[n_ext + n_int :].reshape(views.shape)
+
+    def residuals(x):
+        e, i, vw = unpack(x)
+        Rv = _rodrigues(vw[:, :3])
+        world = np.einsum("vij,nj->vni", Rv, obj) + vw[:, None, 3:]
+        Xw = world[vr_idx, n_idx]
+        Rc = _rodrigues(e[:, :3])
+        out = np.empty_like(measured)
+        for c in range(n_cams):
+            sel = by_cam[c]
+            xc = Xw[sel] @ Rc[c].T + e[c, 3:]
+            out[sel] = _distort_project(xc, i[c]) - measured[sel]
+        return out.ravel()
+
+    # Jacobian by forward differences, one residual evaluation per parameter *kind*: the two
+    # residuals of an observation depend only on its camera and its view, so moving parameter
+    # k of every camera (or every view) at once gives column k of all of them together.
+    n_obs = c_idx.size
+    cam_col = np.concatenate([ext_col, int_col], axis=1)  # (C, 15)
+    step = np.sqrt(np.finfo(float).eps)
+
+    def jacobian(x):
+        r0 = residuals(x).reshape(n_obs, 2)
+        rows, cols, vals = [], [], []
+        for table, owner in ((cam_col, c_idx), (view_col, vr_idx)):
+            for k in range(table.shape[1]):
+                col = table[:, k]
+                free_owner = col >= 0
+                if not free_owner.any():
+                    continue
+                h = np.zeros(table.shape[0])
+                h[free_owner] = step * np.maximum(1.0, np.abs(x[col[free_owner]]))
+                x1 = x.copy()
+                x1[col[free_owner]] += h[free_owner]
+                d = (residuals(x1).reshape(n_obs, 2) - r0) / np.where(h > 0, h, 1.0)[owner, None]
+                sel = free_owner[owner]
+                obs = np.flatnonzero(sel)
+                rows.append(np.concatenate([2 * obs, 2 * obs + 1]))
+                cols.append(np.tile(col[owner[obs]], 2))
+                vals.append(np.concatenate([d[obs, 0], d[obs, 1]]))
+        J = coo_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(2 * n_obs, x.size),
+        )
+        # Dense and exact while it fits in memory (fast convergence); sparse with LSMR beyond.
+        return J.toarray() if dense else J.tocsr()
+
+    dense = 2 * n_obs * x0.size <= 2.5e7
+    result = least_squares(
+        residuals,
+        x0,
+        jac=jacobian,
+        method="trf",
+        tr_solver="exact" if dense else "lsmr",
+        x_scale="jac",
+        loss=loss,
+        f_scale=f_scale,
+        max_nfev=max_nfev,
+    )
+    e, i, vw = unpack(result.x)
+    err = np.linalg.norm(result.fun.reshape(-1, 2), axis=1)
+    adjusted_views = {v: vw[view_rank[v]] for v in view_ids}
+    return e, i, adjusted_views, err, c_idx, result
+
+
+def calibrate_cameras(
+    views,
+    board,
+    camera_names=None,
+    *,
+    image_sizes=None,
+    reference_camera=0,
+    origin="camera",
+    fix_k3=True,
+    zero_tangent_dist=False,
+    fix_intrinsics=False,
+    min_corners=None,
+    loss="linear",
+    f_scale=1.0,
+    max_nfev=None,
+):
+    """Calibrate several cameras from synchronised views of a calibration board.
+
+    1. Intrinsics of each camera with ``cv2.calibrateCamera`` on the views where it sees the
+       board (at least 3, at different angles), which also gives the board's pose in them.
+    2. Initial extrinsics by chaining the board poses of views that two cameras share, from the
+       reference camera outwards (rotations averaged over the shared views).
+    3. A bundle adjustment of every camera (extrinsics and, unless ``fix_intrinsics``,
+       intrinsics with distortion) and every board pose on the reprojection error in px, by
+       :func:`scipy.optimize.least_squares` with a sparse Jacobian (``jac_sparsity``) and an
+       optional robust loss.
+
+    The metric scale comes from the board's ``square_size``: positions are in mm.
+
+    Parameters
+    ----------
+    views : list or dict
+        One entry per camera (a dict maps camera names to entries): a sequence of images
+        (grayscale or BGR arrays, or image paths), or the corners already detected, an array
+        of shape (n_views, n_corners, 2) with NaN for corners not found (as
+        :meth:`Checkerboard.detect_many` returns). View ``i`` of every camera must show the
+        same board pose (synchronised frames); every camera has the same number of views.
+    board : Checkerboard or CharucoBoard
+        The board. For several cameras a checkerboard must be asymmetric
+        (``n_cols + n_rows`` odd) so that every camera numbers its corners alike.
+    camera_names : sequence of str, default=None
+        Names (default the dict's keys, or ``cam0, cam1, ...``).
+    image_sizes : (int, int) or sequence of (int, int), default=None
+        ``(width, height)`` per camera (or one for all); required with corner arrays, taken
+        from the images otherwise.
+    reference_camera : int or str, default=0
+        The camera whose frame is the world frame when ``origin="camera"``.
+    origin : {"camera", "board"}, default="camera"
+        World frame: the reference camera's (it gets ``R = I, t = 0``), or the board's in the
+        first view in which the reference camera sees it (x, y on the board, z into it).
+    fix_k3 : bool, default=True
+        Keep the 6th-order radial term k3 at zero (it over-fits with few views).
+    zero_tangent_dist : bool, default=False
+        Keep the tangential terms p1, p2 at zero.
+    fix_intrinsics : bool, default=False
+        Bundle-adjust the extrinsics only, keeping cv2's intrinsics.
+    min_corners : int, default=None
+        Fewest corners for a view to count in the intrinsic calibration; default all corners
+        for a checkerboard and 6 for a ChArUco board.
+    loss : {"linear", "soft_l1", "huber", "cauchy", "arctan"}, default="linear"
+        Loss of the bundle adjustment (robust to wrong corners when not "linear").
+    f_scale : float, default=1.0
+        Residual (px) where a robust loss starts to down-weight.
+    max_nfev : int, default=None
+        Most residual evaluations of the bundle adjustment (scipy's default when None).
+
+    Returns
+    -------
+    cameras : list of Camera
+        Calibrated cameras with names and image sizes.
+    report : DataFrame
+        One row per camera: ``n_views`` (views with the board detected), ``n_points``
+        (corners in the bundle adjustment), ``intrinsic_rms_px`` (cv2.calibrateCamera's RMS
+        on its own views, before the bundle adjustment), ``reprojection_error_px`` (mean
+        distance after it), ``rms_px`` and ``max_px``. ``report.attrs`` holds ``origin``,
+        ``reference_camera``, ``success``, ``message``, ``cost`` and ``nfev``.
+
+    Raises
+    ------
+    ValueError
+        If a camera sees the board in fewer than 3 usable views, shares no view with the
+        others, or the inputs disagree in shape.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.cameras import Camera, Checkerboard, calibrate_cameras
+    >>> board = Checkerboard(6, 5, square_size=25.0)
+    >>> K = [[700, 0, 319.5], [0, 700, 239.5], [0, 0, 1]]
+    >>> rig = [Camera("left", K, None, [0, 0.25, 0], [-60, 0, 0]),
+    ...        Camera("right", K, None, [0, -0.25, 0], [60, 0, 0])]
+    >>> rng = np.random.default_rng(0)
+    >>> poses = [(rng.normal(0, 0.3, 3), [-60 + rng.normal(0, 20), -60, 500 + rng.normal(0, 40)])
+    ...          for _ in range(8)]                      # board-to-world poses
+    >>> corners = [np.stack([board.project(cam, r, t) for r, t in poses]) for cam in rig]
+    >>> cams, report = calibrate_cameras(corners, board, ["left", "right"], image_sizes=(640, 480))
+    >>> cams[0].center.round(6).tolist()                  # the world is the first camera's frame
+    [0.0, 0.0, 0.0]
+    >>> def baseline(a, b):
+    ...     return round(float(np.linalg.norm(b.center - a.center)), 3)
+    >>> baseline(*cams), baseline(*rig)                   # mm, from the 25 mm squares
+    (116.269, 116.269)
+    >>> bool(report["reprojection_error_px"].max() < 1e-3)
+    True
+    """
+    from sklift.cameras._board import _check_board
+
+    board = _check_board(board)
+    if loss not in _LOSSES:
+        raise ValueError(f"loss must be one of {list(_LOSSES)}, got {loss!r}.")
+    if origin not in _ORIGINS:
+        raise ValueError(f"origin must be one of {list(_ORIGINS)}, got {origin!r}.")
+    if not isinstance(f_scale, numbers.Real) or not f_scale > 0:
+        raise ValueError(f"f_scale must be a positive number (px), got {f_scale!r}.")
+    obs, names, sizes = _collect_views(views, board, camera_names, image_sizes)
+    if isinstance(reference_camera, str):
+        if reference_camera not in names:
+            raise ValueError(f"reference_camera {reference_camera!r} is not one of {names}.")
+        ref = names.index(reference_camera)
+    else:
+        ref = int(reference_camera)
+        if not 0 <= ref < len(names):
+            raise ValueError(
+                f"reference_camera {reference_camera} is out of range for {len(names)} cameras."
+            )
+    obj = board.object_points()
+    if min_corners is None:
+        from sklift.cameras._board import Checkerboard
+
+        min_corners = board.n_corners if isinstance(board, Checkerboard) else 6
+    flags = (cv2.CALIB_FIX_K3 if fix_k3 else 0) | (
+        cv2.CALIB_ZERO_TANGENT_DIST if zero_tangent_dist else 0
+    )
+
+    rms, Ks, dists, poses = [], [], [], []
+    for c, name in enumerate(names):
+        r, K, d, p = _intrinsics(obs[c], obj, sizes[c], min_corners, flags, name)
+        rms.append(r)
+        Ks.append(K)
+        dists.append(d)
+        poses.append(p)
+    extrinsics = _initial_extrinsics(poses, ref, names)
+    board_poses = _initial_board_poses(poses, extrinsics, obs)
+
+    free = np.ones(_N_INTRINSICS, dtype=bool)
+    if fix_intrinsics:
+        free[:] = False
+    if fix_k3:
+        free[8] = False
+    if zero_tangent_dist:
+        free[6:8] = False
+    intr = [[K[0, 0], K[1, 1], K[0, 2], K[1, 2], *d] for K, d in zip(Ks, dists, strict=True)]
+    ext, intr, adjusted_views, err, c_obs, result = _bundle_adjust(
+        obs,
+        obj,
+        intr,
+        extrinsics,
+        board_poses,
+        ref=ref,
+        free_intrinsics=free,
+        loss=loss,
+        f_scale=f_scale,
+        max_nfev=max_nfev,
+    )
+    R_all = _rodrigues(ext[:, :3])
+    t_all = ext[:, 3:]
+    if origin == "board":
+        # The adjusted board pose of the first view the reference camera saw, in the old world
+        # (the reference camera's frame), becomes the world: X_old = Rw X_new + tw.
+        v0 = min(poses[ref])
+        Rw = _rodrigues(adjusted_views[v0][None, :3])[0]
+        tw = adjusted_views[v0][3:]
+        t_all = np.einsum("cij,j->ci", R_all, tw) + t_all
+        R_all = R_all @ Rw
+    cameras = []
+    for c, name in enumerate(names):
+        fx, fy, cx, cy, *d = intr[c]
+        K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+        cameras.append(Camera(name, K, d, R_all[c], t_all[c], size=sizes[c]))
+
+    counts = np.isfinite(obs).all(axis=-1)
+    rows = []
+    for c in range(len(names)):
+        e = err[c_obs == c]
+        rows.append(
+            {
+                "n_views": int(counts[c].any(axis=1).sum()),
+                "n_points": int(e.size),
+                "intrinsic_rms_px": rms[c],
+                "reprojection_error_px": float(e.mean()) if e.size else np.nan,
+                "rms_px": float(np.sqrt(np.mean(e**2))) if e.size else np.nan,
+                "max_px": float(e.max()) if e.size else np.nan,
+            }
+        )
+    report = pd.DataFrame(rows, index=pd.Index(names, name="camera"))
+    report.attrs.update(
+        origin=origin,
+        reference_camera=names[ref],
+        success=bool(result.success),
+        message=str(result.message),
+        cost=float(result.cost),
+        nfev=int(result.nfev),
+    )
+    return cameras, report
