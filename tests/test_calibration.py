@@ -226,18 +226,18 @@ def test_bundle_adjustment_recovers_distorted_rig(rig, rng):
 
 def test_bundle_adjustment_robust_loss_resists_bad_corners(rig, rng):
     board = Checkerboard(9, 6, square_size=40.0)
-    poses = random_board_poses(board, 20, rng)
-    corners = synthetic_corners(rig, board, poses, rng, noise=0.2)
+    pair = [rig[0], rig[2]]
+    poses = random_board_poses(board, 12, rng)
+    corners = synthetic_corners(pair, board, poses, rng, noise=0.2)
     found = np.isfinite(corners[..., 0])
     bad = found & (rng.random(found.shape) < 0.03)
     corners[bad] += rng.choice([-1, 1], size=(bad.sum(), 2)) * 8.0
     errors = {}
     for loss in ("linear", "soft_l1"):
         est, _ = calibrate_cameras(corners, board, image_sizes=(1280, 1024), loss=loss, f_scale=0.5)
-        R_est, t_est = relative(est[0], est[2])
-        errors[loss] = np.linalg.norm(t_est - relative(rig[0], rig[2])[1])
-    assert errors["soft_l1"] < errors["linear"]
-    assert errors["soft_l1"] < 1.5
+        errors[loss] = np.linalg.norm(relative(*est)[1] - relative(*pair)[1])
+    assert errors["soft_l1"] < 0.5 * errors["linear"]
+    assert errors["soft_l1"] < 1.0
 
 
 def test_calibrate_cameras_board_origin_and_reference(rig, rng):

@@ -7,6 +7,7 @@ import numbers
 import cv2
 import numpy as np
 import pandas as pd
+from threadpoolctl import threadpool_limits
 
 from sklift.cameras._camera import Camera
 
@@ -361,17 +362,20 @@ def _bundle_adjust(
         return J.toarray() if dense else J.tocsr()
 
     dense = 2 * n_obs * x0.size <= 2.5e7
-    result = least_squares(
-        residuals,
-        x0,
-        jac=jacobian,
-        method="trf",
-        tr_solver="exact" if dense else "lsmr",
-        x_scale="jac",
-        loss=loss,
-        f_scale=f_scale,
-        max_nfev=max_nfev,
-    )
+    # The trust-region steps factor a tall, narrow matrix: BLAS threads gain little there and
+    # cost ten times the time when the cores are shared, so BLAS runs on one thread here.
+    with threadpool_limits(limits=1, user_api="blas"):
+        result = least_squares(
+            residuals,
+            x0,
+            jac=jacobian,
+            method="trf",
+            tr_solver="exact" if dense else "lsmr",
+            x_scale="jac",
+            loss=loss,
+            f_scale=f_scale,
+            max_nfev=max_nfev,
+        )
     e, i, vw = unpack(result.x)
     err = np.linalg.norm(result.fun.reshape(-1, 2), axis=1)
     adjusted_views = {v: vw[view_rank[v]] for v in view_ids}
