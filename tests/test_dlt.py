@@ -365,3 +365,16 @@ def test_sklearn_compatible_dlt_triangulator(estimator, check):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         check(estimator)
+
+
+def test_triangulate_dlt_threads_give_same_points(synthetic, monkeypatch):
+    import sklift.triangulation._dlt as dlt
+
+    cams, points, det = synthetic
+    monkeypatch.setattr(dlt, "_CHUNK", 64)  # several blocks for the threads to share
+    one = triangulate_dlt(det, cams, refine=True)
+    two = triangulate_dlt(det, cams, refine=True, n_jobs=2)
+    assert_allclose(two.points, one.points)
+    assert_allclose(two.reprojection_error, one.reprojection_error)
+    with pytest.raises(ValueError, match="n_jobs must be None or a non-zero integer"):
+        triangulate_dlt(det, cams, n_jobs=0)

@@ -5,13 +5,16 @@ from __future__ import annotations
 import numbers
 import os
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pandas as pd
+from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils import Bunch
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
+from threadpoolctl import threadpool_limits
 
 from sklift.triangulation._common import check_cameras
 from sklift.utils._validation import check_multiview, make_feature_names, to_flat
@@ -20,7 +23,7 @@ __all__ = ["DLTTriangulator", "triangulate_dlt"]
 
 _LOSSES = ("linear", "soft_l1", "huber", "cauchy")
 _SOLVERS = ("linear", "eigh", "svd")
-_CHUNK = 1 << 16  # points per block: bounds memory at a few tens of MB
+_CHUNK = 1 << 14  # points per block: small temporaries (a few MB), and work to share
 _DEGENERATE_TOL = 1e-10
 
 
@@ -70,20 +73,29 @@ def _normal_basis(P, full):
     return basis[:, [0, 1, 2, 5, 6, 10, 3, 7, 11]]
 
 
-def _normal_entries(xn, w, basis):
-    """Normal-matrix entries of every point: ``(n_points, n_cameras)`` views -> ``(n_points, m)``."""
-    x, y = xn[..., 0], xn[..., 1]
-    coef = np.concatenate([w, w * x, w * y, w * (x * x + y * y)], axis=1)
-    return coef @ basis
+def _normal_entries(x, y, w, basis):
+    """Normal-matrix entries of every point, ``(m, n_points)``, from camera-major views.
+
+    ``x, y, w`` have shape ``(n_cameras, n_points)``; the result's rows are the entries kept in
+    ``basis`` (9 or 16), each a contiguous row over the points.
+    """
+    n_cams, n = w.shape
+    coef = np.empty((4 * n_cams, n))
+    coef[:n_cams] = w
+    np.multiply(w, x, out=coef[n_cams : 2 * n_cams])
+    np.multiply(w, y, out=coef[2 * n_cams : 3 * n_cams])
+    np.multiply(coef[n_cams : 2 * n_cams], x, out=coef[3 * n_cams :])
+    coef[3 * n_cams :] += coef[2 * n_cams : 3 * n_cams] * y
+    return basis.T @ coef
 
 
 def _solve_sym3(entries):
     """Solve ``H x = -g`` for symmetric 3x3 ``H``, in closed form for every row at once.
 
-    ``entries`` holds ``H00, H01, H02, H11, H12, H22, g0, g1, g2`` per row; returns the
-    solutions and a mask of (numerically) singular ``H``.
+    ``entries`` (9, n) holds the rows ``H00, H01, H02, H11, H12, H22, g0, g1, g2``; returns the
+    solutions (3, n) and a mask of (numerically) singular ``H``.
     """
-    a, b, c, d, e, f, g0, g1, g2 = entries.T
+    a, b, c, d, e, f, g0, g1, g2 = entries
     # Cofactors of [[a, b, c], [b, d, e], [c, e, f]].
     caa = d * f - e * e
     cab = c * e - b * f
@@ -98,7 +110,7 @@ def _solve_sym3(entries):
         x = -(caa * g0 + cab * g1 + cac * g2) / det
         y = -(cab * g0 + cbb * g1 + cbc * g2) / det
         z = -(cac * g0 + cbc * g1 + ccc * g2) / det
-    return np.stack([x, y, z], axis=1), singular
+    return np.stack([x, y, z]), singular
 
 
 def _solve_homogeneous(M, solver):
@@ -120,26 +132,30 @@ def _solve_homogeneous(M, solver):
 
 
 def _depths(Xn, P):
-    """Depth of normalized points in each camera, shape (n_points, n_cameras)."""
-    return Xn @ P[:, 2, :3].T + P[:, 2, 3]
+    """Depth (n_cameras, n_points) of normalized points ``Xn`` (3, n_points) in each camera."""
+    return P[:, 2, :3] @ Xn + P[:, 2, 3:4]
 
 
-def _dlt_block(xn, w, P, basis, focal, solver):
-    """Triangulate one block of points in the normalized world frame."""
+def _dlt_block(x, y, w, P, basis, focal, solver):
+    """Triangulate one block of points in the normalized world frame.
+
+    ``x, y, w`` (n_cameras, n) are the normalized image coordinates and weights (zero for
+    unused views, whose ``x, y`` must be finite); returns points (n, 3) and a degenerate mask.
+    """
     # Scale each camera's rows by its focal length so residuals are in px (times depth).
-    wf = w * focal**2
+    wf = w * (focal**2)[:, None]
     if solver == "linear":
-        Xn, degenerate = _solve_sym3(_normal_entries(xn, wf, basis))
+        Xn, degenerate = _solve_sym3(_normal_entries(x, y, wf, basis))
         # One reweighting by 1 / depth^2 turns the algebraic residuals into px (Hartley & Sturm's
         # iterative linear method): far cameras no longer dominate.
-        depth = _depths(np.where(degenerate[:, None], 0.0, Xn), P)
-        ok = np.all((depth > 0) | (w == 0), axis=1) & ~degenerate
-        wd = np.where(ok[:, None], wf / np.where(depth > 0, depth, 1.0) ** 2, wf)
-        Xn2, degenerate2 = _solve_sym3(_normal_entries(xn, wd, basis))
-        Xn = np.where(ok[:, None], Xn2, Xn)
+        depth = _depths(np.where(degenerate, 0.0, Xn), P)
+        ok = np.all((depth > 0) | (w == 0), axis=0) & ~degenerate
+        wd = np.where(ok, wf / np.where(depth > 0, depth, 1.0) ** 2, wf)
+        Xn2, degenerate2 = _solve_sym3(_normal_entries(x, y, wd, basis))
+        Xn = np.where(ok, Xn2, Xn).T
         degenerate = degenerate | (ok & degenerate2)
     else:
-        M = _normal_entries(xn, wf, basis).reshape(-1, 4, 4)
+        M = _normal_entries(x, y, wf, basis).T.reshape(-1, 4, 4)
         # Scale the matrix so that the eigenvalue tolerance is relative.
         scale = np.trace(M, axis1=1, axis2=2)
         M = M / np.where(scale > 0, scale, 1.0)[:, None, None]
@@ -268,7 +284,8 @@ def _refine(X, obs, w, cameras, loss, f_scale, max_iter, xtol):
                 g,
             ]
         )
-        step, singular = _solve_sym3(entries)
+        step, singular = _solve_sym3(entries.T)
+        step = step.T
         step[singular | ~np.isfinite(step).all(axis=1)] = 0.0
         Xn = Xa + step
         new_cost = _cost(Xn, oa, wa, cameras, loss, f_scale)
@@ -302,7 +319,7 @@ def _reprojection_error(X, obs, w, cameras):
 # --------------------------------------------------------------------------------------------
 
 
-def _check_options(likelihood_threshold, min_cameras, solver, loss, f_scale, max_iter):
+def _check_options(likelihood_threshold, min_cameras, solver, loss, f_scale, max_iter, n_jobs):
     if not isinstance(likelihood_threshold, numbers.Real) or not 0 <= likelihood_threshold <= 1:
         raise ValueError(
             f"likelihood_threshold must be a number in [0, 1], got {likelihood_threshold!r}."
@@ -319,6 +336,10 @@ def _check_options(likelihood_threshold, min_cameras, solver, loss, f_scale, max
         raise ValueError(f"f_scale must be a positive number (px), got {f_scale!r}.")
     if isinstance(max_iter, bool) or not isinstance(max_iter, numbers.Integral) or max_iter < 1:
         raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}.")
+    if n_jobs is not None and (
+        isinstance(n_jobs, bool) or not isinstance(n_jobs, numbers.Integral) or n_jobs == 0
+    ):
+        raise ValueError(f"n_jobs must be None or a non-zero integer, got {n_jobs!r}.")
 
 
 def _check_camera_names(detection_cameras, names):
@@ -360,7 +381,18 @@ def _weights(values, weights, likelihood_threshold):
 
 
 def _triangulate(
-    values, w, cameras, *, min_cameras, solver, refine, loss, f_scale, max_iter, report=True
+    values,
+    w,
+    cameras,
+    *,
+    min_cameras,
+    solver,
+    refine,
+    loss,
+    f_scale,
+    max_iter,
+    report=True,
+    n_jobs=None,
 ):
     """Core on arrays: values (F, C, K, 3) and weights (F, C, K) -> Bunch of (F, K, ...) arrays.
 
@@ -368,36 +400,58 @@ def _triangulate(
     the temporaries stay small; ``report=False`` skips the reprojection errors.
     """
     n_frames, n_cams, n_kps, _ = values.shape
-    # Flatten to points (F * K, C, ...); frame-major so results reshape back to (F, K).
-    obs = values[..., :2].transpose(0, 2, 1, 3).reshape(-1, n_cams, 2)
-    w = w.transpose(0, 2, 1).reshape(-1, n_cams)
-    n_points = obs.shape[0]
+    # Camera-major views (C, F * K): each camera's pixels are contiguous, and the points are
+    # frame-major so that results reshape back to (F, K).
+    obs = values[..., :2].transpose(1, 0, 2, 3).reshape(n_cams, -1, 2)
+    w = w.transpose(1, 0, 2).reshape(n_cams, -1)
+    n_points = obs.shape[1]
     c0, s = _world_normalization(cameras)
     P = _normalized_projections(cameras, c0, s)
     focal = np.array([np.sqrt(c.K[0, 0] * c.K[1, 1]) for c in cameras])
     basis = _normal_basis(P, full=solver != "linear")
 
-    n_used = np.count_nonzero(w > 0, axis=1)
+    used = w > 0
+    n_used = np.count_nonzero(used, axis=0)
     points = np.full((n_points, 3), np.nan)
     degenerate = np.zeros(n_points, dtype=bool)
     err = np.full(n_points, np.nan)
     todo = np.flatnonzero(n_used >= min_cameras)
-    for start in range(0, todo.size, _CHUNK):
-        idx = todo[start : start + _CHUNK]
-        ob, wb = obs[idx], w[idx]
-        xn = np.empty_like(ob)
+    # BLAS on one thread: its only work here is thin products, which more threads do not
+    # speed up but which stall when the cores are shared.
+
+    def block(idx):
+        ob, wb = obs[:, idx], w[:, idx]
+        x = np.empty(wb.shape)
+        y = np.empty(wb.shape)
         for c, cam in enumerate(cameras):
-            xn[:, c] = cam.normalize(ob[:, c])
-        xn[wb == 0] = 0.0
-        Xn, deg = _dlt_block(xn, wb, P, basis, focal, solver)
+            xn = cam.normalize(ob[c])
+            x[c], y[c] = xn[:, 0], xn[:, 1]
+        unused = wb == 0
+        x[unused] = 0.0
+        y[unused] = 0.0
+        Xn, deg = _dlt_block(x, y, wb, P, basis, focal, solver)
         X = Xn * s + c0
         X[deg] = np.nan
+        ob_pts, wb_pts = ob.transpose(1, 0, 2), wb.T
         if refine:
-            X = _refine(X, ob, wb, cameras, loss, f_scale, max_iter, 1e-7 * s)
+            X = _refine(X, ob_pts, wb_pts, cameras, loss, f_scale, max_iter, 1e-7 * s)
         points[idx] = X
         degenerate[idx] = deg
         if report:
-            err[idx] = _reprojection_error(X, ob, wb, cameras)
+            err[idx] = _reprojection_error(X, ob_pts, wb_pts, cameras)
+
+    # Blocks are independent and numpy releases the GIL inside its loops, so threads share
+    # them. BLAS stays on one thread: its only work here is thin products, which more threads
+    # do not speed up but which stall when the cores are shared.
+    blocks = [todo[i : i + _CHUNK] for i in range(0, todo.size, _CHUNK)]
+    n_threads = min(effective_n_jobs(n_jobs), len(blocks))
+    with threadpool_limits(limits=1, user_api="blas"):
+        if n_threads <= 1:
+            for idx in blocks:
+                block(idx)
+        else:
+            with ThreadPoolExecutor(max_workers=n_threads) as pool:
+                list(pool.map(block, blocks))
     return Bunch(
         points=points.reshape(n_frames, n_kps, 3),
         reprojection_error=err.reshape(n_frames, n_kps),
@@ -430,6 +484,7 @@ def triangulate_dlt(
     loss="soft_l1",
     f_scale=2.0,
     max_iter=20,
+    n_jobs=None,
 ):
     """Triangulate multi-view detections by likelihood-weighted DLT.
 
@@ -468,6 +523,9 @@ def triangulate_dlt(
         Residual (px) where the robust loss starts to down-weight a view.
     max_iter : int, default=20
         Most Levenberg-Marquardt iterations.
+    n_jobs : int, default=None
+        Threads that share the blocks of points (numpy releases the GIL); None means 1
+        (unless in a :func:`joblib.parallel_config` context), -1 all cores.
 
     Returns
     -------
@@ -502,7 +560,7 @@ def triangulate_dlt(
     >>> result.n_cameras
     array([[2]])
     """
-    _check_options(likelihood_threshold, min_cameras, solver, loss, f_scale, max_iter)
+    _check_options(likelihood_threshold, min_cameras, solver, loss, f_scale, max_iter, n_jobs)
     cameras = check_cameras(cameras)
     names = [c.name for c in cameras]
     values, _, keypoints = _detections_array(pixels, names)
@@ -518,6 +576,7 @@ def triangulate_dlt(
         loss=loss,
         f_scale=f_scale,
         max_iter=max_iter,
+        n_jobs=n_jobs,
     )
     out.cameras = names
     out.keypoints = keypoints
@@ -552,6 +611,8 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         Most refinement iterations.
     solver : {"linear", "eigh", "svd"}, default="linear"
         Linear solver, see :func:`triangulate_dlt`.
+    n_jobs : int, default=None
+        Threads that share the blocks of points; None means 1, -1 all cores.
     keypoints : sequence of str, default=None
         Keypoint names for an array ``X`` (default ``kp0, kp1, ...``), or the keypoints to use
         from a DataFrame, in this order (default all, in its order; then a DataFrame given to
@@ -594,7 +655,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
     >>> px = np.stack([c.project(poses) for c in cams], axis=1)  # (1, 2, 2, 2)
     >>> X = np.concatenate([px, np.ones(px.shape[:-1] + (1,))], axis=-1)
     >>> tri = DLTTriangulator(cams, keypoints=["nose", "tail"]).fit(X)
-    >>> tri.transform(X).round(6)
+    >>> tri.transform(X).round(6) + 0.0                    # + 0.0: no "-0."
     array([[ 0.,  0.,  0., 10., 20., 30.]])
     >>> tri.get_feature_names_out().tolist()
     ['nose_x', 'nose_y', 'nose_z', 'tail_x', 'tail_y', 'tail_z']
@@ -609,6 +670,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         "f_scale": [Interval(numbers.Real, 0, None, closed="neither")],
         "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
         "solver": [StrOptions(set(_SOLVERS))],
+        "n_jobs": [numbers.Integral, None],
         "keypoints": ["array-like", None],
     }
 
@@ -623,6 +685,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         f_scale=2.0,
         max_iter=20,
         solver="linear",
+        n_jobs=None,
         keypoints=None,
     ):
         self.cameras = cameras
@@ -633,6 +696,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         self.f_scale = f_scale
         self.max_iter = max_iter
         self.solver = solver
+        self.n_jobs = n_jobs
         self.keypoints = keypoints
 
     @classmethod
@@ -753,6 +817,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
             f_scale=self.f_scale,
             max_iter=self.max_iter,
             report=report,
+            n_jobs=self.n_jobs,
         )
         out.cameras = list(self.camera_names_)
         out.keypoints = list(kps)
