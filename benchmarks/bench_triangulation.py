@@ -1,0 +1,292 @@
+"""Triangulation speed and accuracy: sklift's DLT against aniposelib's CameraGroup.triangulate.
+
+The rig is the real 6-camera DANNCE rig (``../shared/data/dannce_mouse2_calibration_labels.npz``,
+github.com/spoonsso/dannce, MIT): its cameras, with their lens distortion, see 100 000 synthetic
+points scattered (10 mm) around the hand-labelled mouse poses, projected with distortion plus
+1 px Gaussian noise per coordinate. Every method triangulates the same detections on the same
+machine in the same run; the error is the mean distance (mm) to the true points. The cameras'
+small skew ``K[0, 1]`` is set to 0 so that both libraries use the same camera model
+(aniposelib goes through cv2.projectPoints / undistortPoints, which ignore skew).
+
+aniposelib is not a dependency of sklift (it wants opencv-contrib-python, which clashes with
+opencv-python-headless). It is timed when it imports in this interpreter, and in any other
+interpreter given with ``--aniposelib-python`` (run as a worker on the same points); otherwise
+the results say "aniposelib not installed" and hold the sklift figures only.
+
+aniposelib 0.8 triangulates with JAX (compiled on the first call of each shape, then run on all
+cores); aniposelib 0.7 with a numba function called once per point. Both are timed on their
+first call and on the best of the repeated calls.
+
+Install (a separate environment: aniposelib's opencv-contrib-python clashes with sklift's
+opencv-python-headless; aniposelib imports with the headless build)::
+
+    python3 -m venv .venv-bench
+    .venv-bench/bin/pip install numpy scipy pandas scikit-learn opencv-python-headless
+    .venv-bench/bin/pip install --no-deps aniposelib==0.8.0
+    .venv-bench/bin/pip install numba toml tqdm jax
+    # optional, the numba version as a second interpreter:
+    python3 -m venv .venv-bench07
+    .venv-bench07/bin/pip install numpy scipy pandas opencv-python-headless numba toml tqdm
+    .venv-bench07/bin/pip install --no-deps aniposelib==0.7.2
+
+Run from the repository root::
+
+    PYTHONPATH=. .venv-bench/bin/python benchmarks/bench_triangulation.py \
+        [--points 100000] [--repeats 3] [--aniposelib-python .venv-bench07/bin/python]
+
+It writes ``benchmarks/results/triangulation.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results" / "triangulation.json"
+_CANDIDATES = [ROOT.parent / "shared" / "data", ROOT.parent.parent / "shared" / "data"]
+DANNCE = next((p for p in _CANDIDATES if p.is_dir()), _CANDIDATES[0])
+DANNCE = DANNCE / "dannce_mouse2_calibration_labels.npz"
+N_KEYPOINTS = 20  # points are laid out as (n_frames, n_cameras, 20 keypoints)
+
+
+def make_points(n_points, seed=0):
+    """True 3D points, their noisy distorted detections (C, N, 2) and the camera parameters."""
+    d = np.load(DANNCE)
+    labels = d["labels3d"].reshape(-1, 3)
+    labels = labels[np.isfinite(labels).all(axis=1)]
+    rng = np.random.default_rng(seed)
+    points = labels[rng.integers(len(labels), size=n_points)] + rng.normal(
+        scale=10.0, size=(n_points, 3)
+    )
+    cams = {k: np.array(d[k]) for k in ("K", "dist", "R", "t")}
+    cams["K"][:, 0, 1] = 0.0  # the model both libraries share
+    pixels = np.stack(
+        [_project(points, *(cams[k][c] for k in ("K", "dist", "R", "t"))) for c in range(6)]
+    )
+    pixels += rng.normal(scale=1.0, size=pixels.shape)
+    return points, pixels, cams
+
+
+def _project(X, K, dist, R, t):
+    # OpenCV's model written out, so that the worker needs numpy only.
+    xc = X @ R.T + t
+    x, y = xc[:, 0] / xc[:, 2], xc[:, 1] / xc[:, 2]
+    k1, k2, p1, p2, k3 = dist
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return np.column_stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]])
+
+
+def _timed(fn, repeats):
+    """Best wall time of ``repeats`` calls after one warm-up call, and the warm-up's own time."""
+    t0 = time.perf_counter()
+    out = fn()
+    first = time.perf_counter() - t0
+    best = first
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return out, best, first
+
+
+def _errors(estimate, truth):
+    e = np.linalg.norm(estimate - truth, axis=-1)
+    return {
+        "mean_error_mm": float(np.nanmean(e)),
+        "median_error_mm": float(np.nanmedian(e)),
+        "p95_error_mm": float(np.nanpercentile(e, 95)),
+        "n_nan": int(np.isnan(e).sum()),
+    }
+
+
+# ---------------------------------------------------------------- aniposelib
+
+
+def bench_aniposelib(points, pixels, cams, repeats):
+    """Time aniposelib in this interpreter; None when it does not import."""
+    try:
+        import aniposelib
+        import cv2
+        from aniposelib.cameras import Camera as ACamera
+        from aniposelib.cameras import CameraGroup
+    except ImportError as exc:
+        return {"available": False, "reason": f"aniposelib not installed ({exc})"}
+    group = CameraGroup(
+        [
+            ACamera(
+                matrix=cams["K"][c],
+                dist=cams["dist"][c],
+                rvec=cv2.Rodrigues(cams["R"][c])[0].ravel(),
+                tvec=cams["t"][c],
+                name=f"Camera{c + 1}",
+                size=(1152, 1024),
+            )
+            for c in range(6)
+        ]
+    )
+    n = points.shape[0]
+    out, best, first = _timed(lambda: group.triangulate(pixels, progress=False), repeats)
+    return {
+        "available": True,
+        "version": getattr(aniposelib, "__version__", "unknown"),
+        "python": sys.executable,
+        "method": "CameraGroup.triangulate(points, undistort=True)",
+        "first_call_s": first,
+        "first_call_points_per_s": n / first,
+        "best_s": best,
+        "points_per_s": n / best,
+        **_errors(out, points),
+    }
+
+
+def _worker(data_path, out_path, repeats):
+    data = np.load(data_path)
+    cams = {k: data[k] for k in ("K", "dist", "R", "t")}
+    result = bench_aniposelib(data["points"], data["pixels"], cams, repeats)
+    Path(out_path).write_text(json.dumps(result))
+
+
+def bench_aniposelib_elsewhere(python, points, pixels, cams, repeats):
+    with tempfile.TemporaryDirectory() as tmp:
+        data_path = Path(tmp) / "points.npz"
+        out_path = Path(tmp) / "out.json"
+        np.savez(data_path, points=points, pixels=pixels, **cams)
+        cmd = [python, str(Path(__file__).resolve()), "--worker", str(data_path), str(out_path)]
+        cmd += ["--repeats", str(repeats)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if proc.returncode != 0 or not out_path.exists():
+            return {"available": False, "python": python, "reason": proc.stderr[-2000:]}
+        return json.loads(out_path.read_text())
+
+
+# ---------------------------------------------------------------- sklift
+
+
+def bench_sklift(points, pixels, cams, repeats):
+    from sklift.cameras import Camera
+    from sklift.triangulation import DLTTriangulator, triangulate_dlt
+
+    cameras = [
+        Camera(
+            f"Camera{c + 1}",
+            cams["K"][c],
+            cams["dist"][c],
+            cams["R"][c],
+            cams["t"][c],
+            size=(1152, 1024),
+        )
+        for c in range(6)
+    ]
+    n = points.shape[0]
+    # (C, N, 2) -> detections (n_frames, n_cameras, n_keypoints, 3) with likelihood 1.
+    n_frames = n // N_KEYPOINTS
+    det = pixels.reshape(6, n_frames, N_KEYPOINTS, 2).transpose(1, 0, 2, 3)
+    det = np.concatenate([det, np.ones(det.shape[:-1] + (1,))], axis=-1)
+    flat = det.reshape(n_frames, -1)
+    truth = points.reshape(n_frames, N_KEYPOINTS, 3)
+    out = {}
+    runs = {
+        "triangulate_dlt": dict(solver="linear"),
+        "triangulate_dlt_eigh": dict(solver="eigh"),
+        "triangulate_dlt_svd": dict(solver="svd"),
+        "triangulate_dlt_refine": dict(solver="linear", refine=True),
+    }
+    for name, kw in runs.items():
+        res, best, first = _timed(lambda kw=kw: triangulate_dlt(det, cameras, **kw), repeats)
+        out[name] = {
+            "options": kw,
+            "best_s": best,
+            "points_per_s": n / best,
+            **_errors(res.points, truth),
+        }
+        out[name]["mean_reprojection_error_px"] = float(np.nanmean(res.reprojection_error))
+    for name, kw in {
+        "DLTTriangulator.transform": {},
+        "DLTTriangulator.transform_all_cores": {"n_jobs": -1},
+        "DLTTriangulator.transform_refine": {"refine": True},
+        "DLTTriangulator.transform_refine_all_cores": {"refine": True, "n_jobs": -1},
+    }.items():
+        tri = DLTTriangulator(cameras, **kw).fit(flat[:10])
+        res, best, first = _timed(lambda tri=tri: tri.transform(flat), repeats)
+        out[name] = {
+            "options": {**kw, "input": "flat array (n_frames, 6 cameras * 20 keypoints * 3)"},
+            "best_s": best,
+            "points_per_s": n / best,
+            **_errors(res.reshape(truth.shape), truth),
+        }
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=100_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--aniposelib-python", action="append", default=[])
+    parser.add_argument("--output", default=str(RESULTS))
+    parser.add_argument("--worker", nargs=2, metavar=("DATA", "OUT"))
+    args = parser.parse_args(argv)
+    if args.worker:
+        _worker(*args.worker, args.repeats)
+        return
+    if not DANNCE.is_file():
+        sys.exit(f"{DANNCE} is missing: the benchmark needs the shared DANNCE rig.")
+    n = args.points - args.points % N_KEYPOINTS
+    points, pixels, cams = make_points(n)
+    result = {
+        "benchmark": "triangulation, DANNCE 6-camera rig with distortion (skew set to 0), 1 px noise",
+        "n_points": n,
+        "n_cameras": 6,
+        "repeats": args.repeats,
+        "timing": "best wall time of `repeats` calls after a warm-up call",
+        "machine": {
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "cpu_count": os.cpu_count(),
+            "load_average_before": os.getloadavg(),
+            "platform": platform.platform(),
+        },
+    }
+    result["sklift"] = bench_sklift(points, pixels, cams, args.repeats)
+    anipose = [bench_aniposelib(points, pixels, cams, args.repeats)]
+    for python in args.aniposelib_python:
+        anipose.append(bench_aniposelib_elsewhere(python, points, pixels, cams, args.repeats))
+    available = [a for a in anipose if a.get("available")]
+    result["aniposelib"] = available if available else "aniposelib not installed"
+    result["aniposelib_attempts"] = anipose
+    ratios = {}
+    for a in available:
+        for name in (
+            "triangulate_dlt",
+            "triangulate_dlt_refine",
+            "DLTTriangulator.transform",
+            "DLTTriangulator.transform_all_cores",
+        ):
+            sk = result["sklift"][name]
+            ratios[f"{name} / aniposelib {a['version']}"] = {
+                "speed_ratio_warm": sk["points_per_s"] / a["points_per_s"],
+                "speed_ratio_vs_first_call": sk["points_per_s"] / a["first_call_points_per_s"],
+                "mean_error_mm": [sk["mean_error_mm"], a["mean_error_mm"]],
+            }
+    result["ratios"] = ratios
+    result["machine"]["load_average_after"] = os.getloadavg()
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: v for k, v in result.items() if k != "aniposelib_attempts"}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
