@@ -89,17 +89,23 @@ def _project(X, K, dist, R, t):
     return np.column_stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]])
 
 
-def _timed(fn, repeats):
-    """Best wall time of ``repeats`` calls after one warm-up call, and the warm-up's own time."""
-    t0 = time.perf_counter()
-    out = fn()
-    first = time.perf_counter() - t0
-    best = first
-    for _ in range(repeats):
+def _interleaved(methods, repeats):
+    """Time every method ``repeats`` times, in turns, after one first (warm-up) call each.
+
+    Taking turns gives every method the same share of a machine whose load changes during the
+    run; the best time of each is kept. Returns ``{name: (output, best_s, first_s)}``.
+    """
+    out, best, first = {}, {}, {}
+    for name, fn in methods.items():
         t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return out, best, first
+        out[name] = fn()
+        first[name] = best[name] = time.perf_counter() - t0
+    for _ in range(repeats):
+        for name, fn in methods.items():
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return {name: (out[name], best[name], first[name]) for name in methods}
 
 
 def _errors(estimate, truth):
@@ -115,15 +121,15 @@ def _errors(estimate, truth):
 # ---------------------------------------------------------------- aniposelib
 
 
-def bench_aniposelib(points, pixels, cams, repeats):
-    """Time aniposelib in this interpreter; None when it does not import."""
+def aniposelib_method(pixels, cams):
+    """``(callable, info)`` for aniposelib in this interpreter, or ``(None, reason)``."""
     try:
         import aniposelib
         import cv2
         from aniposelib.cameras import Camera as ACamera
         from aniposelib.cameras import CameraGroup
     except ImportError as exc:
-        return {"available": False, "reason": f"aniposelib not installed ({exc})"}
+        return None, {"available": False, "reason": f"aniposelib not installed ({exc})"}
     group = CameraGroup(
         [
             ACamera(
@@ -137,13 +143,20 @@ def bench_aniposelib(points, pixels, cams, repeats):
             for c in range(6)
         ]
     )
-    n = points.shape[0]
-    out, best, first = _timed(lambda: group.triangulate(pixels, progress=False), repeats)
-    return {
+    info = {
         "available": True,
         "version": getattr(aniposelib, "__version__", "unknown"),
         "python": sys.executable,
         "method": "CameraGroup.triangulate(points, undistort=True)",
+    }
+    return (lambda: group.triangulate(pixels, progress=False)), info
+
+
+def _aniposelib_result(info, timed, points):
+    out, best, first = timed
+    n = points.shape[0]
+    return {
+        **info,
         "first_call_s": first,
         "first_call_points_per_s": n / first,
         "best_s": best,
@@ -155,8 +168,10 @@ def bench_aniposelib(points, pixels, cams, repeats):
 def _worker(data_path, out_path, repeats):
     data = np.load(data_path)
     cams = {k: data[k] for k in ("K", "dist", "R", "t")}
-    result = bench_aniposelib(data["points"], data["pixels"], cams, repeats)
-    Path(out_path).write_text(json.dumps(result))
+    fn, info = aniposelib_method(data["pixels"], cams)
+    if fn is not None:
+        info = _aniposelib_result(info, _interleaved({"a": fn}, repeats)["a"], data["points"])
+    Path(out_path).write_text(json.dumps(info))
 
 
 def bench_aniposelib_elsewhere(python, points, pixels, cams, repeats):
@@ -169,65 +184,45 @@ def bench_aniposelib_elsewhere(python, points, pixels, cams, repeats):
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if proc.returncode != 0 or not out_path.exists():
             return {"available": False, "python": python, "reason": proc.stderr[-2000:]}
-        return json.loads(out_path.read_text())
+        result = json.loads(out_path.read_text())
+        result["timed"] = "in its own process, after the in-process methods"
+        return result
 
 
 # ---------------------------------------------------------------- sklift
 
 
-def bench_sklift(points, pixels, cams, repeats):
+def sklift_methods(pixels, cams):
+    """``{name: (callable returning (n_frames, 20, 3) points, options)}``."""
     from sklift.cameras import Camera
     from sklift.triangulation import DLTTriangulator, triangulate_dlt
 
     cameras = [
-        Camera(
-            f"Camera{c + 1}",
-            cams["K"][c],
-            cams["dist"][c],
-            cams["R"][c],
-            cams["t"][c],
-            size=(1152, 1024),
-        )
+        Camera(f"Camera{c + 1}", cams["K"][c], cams["dist"][c], cams["R"][c], cams["t"][c])
         for c in range(6)
     ]
-    n = points.shape[0]
     # (C, N, 2) -> detections (n_frames, n_cameras, n_keypoints, 3) with likelihood 1.
-    n_frames = n // N_KEYPOINTS
+    n_frames = pixels.shape[1] // N_KEYPOINTS
     det = pixels.reshape(6, n_frames, N_KEYPOINTS, 2).transpose(1, 0, 2, 3)
     det = np.concatenate([det, np.ones(det.shape[:-1] + (1,))], axis=-1)
     flat = det.reshape(n_frames, -1)
-    truth = points.reshape(n_frames, N_KEYPOINTS, 3)
-    out = {}
-    runs = {
-        "triangulate_dlt": dict(solver="linear"),
-        "triangulate_dlt_eigh": dict(solver="eigh"),
-        "triangulate_dlt_svd": dict(solver="svd"),
-        "triangulate_dlt_refine": dict(solver="linear", refine=True),
-    }
-    for name, kw in runs.items():
-        res, best, first = _timed(lambda kw=kw: triangulate_dlt(det, cameras, **kw), repeats)
-        out[name] = {
-            "options": kw,
-            "best_s": best,
-            "points_per_s": n / best,
-            **_errors(res.points, truth),
-        }
-        out[name]["mean_reprojection_error_px"] = float(np.nanmean(res.reprojection_error))
+    methods = {}
+    for name, kw in {
+        "triangulate_dlt": {"solver": "linear"},
+        "triangulate_dlt_eigh": {"solver": "eigh"},
+        "triangulate_dlt_svd": {"solver": "svd"},
+        "triangulate_dlt_refine": {"solver": "linear", "refine": True},
+    }.items():
+        methods[name] = (lambda kw=kw: triangulate_dlt(det, cameras, **kw).points, kw)
     for name, kw in {
         "DLTTriangulator.transform": {},
         "DLTTriangulator.transform_all_cores": {"n_jobs": -1},
         "DLTTriangulator.transform_refine": {"refine": True},
-        "DLTTriangulator.transform_refine_all_cores": {"refine": True, "n_jobs": -1},
     }.items():
         tri = DLTTriangulator(cameras, **kw).fit(flat[:10])
-        res, best, first = _timed(lambda tri=tri: tri.transform(flat), repeats)
-        out[name] = {
-            "options": {**kw, "input": "flat array (n_frames, 6 cameras * 20 keypoints * 3)"},
-            "best_s": best,
-            "points_per_s": n / best,
-            **_errors(res.reshape(truth.shape), truth),
-        }
-    return out
+        opts = {**kw, "input": "flat array (n_frames, 6 cameras * 20 keypoints * 3)"}
+        methods[name] = (lambda tri=tri: tri.transform(flat).reshape(n_frames, -1, 3), opts)
+    return methods
 
 
 def main(argv=None):
@@ -250,7 +245,10 @@ def main(argv=None):
         "n_points": n,
         "n_cameras": 6,
         "repeats": args.repeats,
-        "timing": "best wall time of `repeats` calls after a warm-up call",
+        "timing": (
+            "best wall time of `repeats` calls after a first (warm-up) call; the in-process "
+            "methods take turns so that each sees the same machine load"
+        ),
         "machine": {
             "python": platform.python_version(),
             "numpy": np.__version__,
@@ -259,8 +257,27 @@ def main(argv=None):
             "platform": platform.platform(),
         },
     }
-    result["sklift"] = bench_sklift(points, pixels, cams, args.repeats)
-    anipose = [bench_aniposelib(points, pixels, cams, args.repeats)]
+    methods = sklift_methods(pixels, cams)
+    anipose_fn, anipose_info = aniposelib_method(pixels, cams)
+    calls = {name: fn for name, (fn, _) in methods.items()}
+    if anipose_fn is not None:
+        calls["aniposelib"] = anipose_fn
+    timed = _interleaved(calls, args.repeats)
+    truth = points.reshape(-1, N_KEYPOINTS, 3)
+    result["sklift"] = {}
+    for name, (_, opts) in methods.items():
+        out, best, first = timed[name]
+        result["sklift"][name] = {
+            "options": opts,
+            "best_s": best,
+            "first_call_s": first,
+            "points_per_s": n / best,
+            **_errors(out, truth),
+        }
+    if anipose_fn is not None:
+        anipose_info = _aniposelib_result(anipose_info, timed["aniposelib"], points)
+        anipose_info["timed"] = "in turns with the sklift methods, same process"
+    anipose = [anipose_info]
     for python in args.aniposelib_python:
         anipose.append(bench_aniposelib_elsewhere(python, points, pixels, cams, args.repeats))
     available = [a for a in anipose if a.get("available")]
