@@ -1,5 +1,7 @@
 """Camera model and calibration."""
 
+from sklift.cameras._board import CharucoBoard, Checkerboard
+from sklift.cameras._calibration import calibrate_cameras, cameras_from_projection_matrices
 from sklift.cameras._camera import Camera
 from sklift.cameras._height import (
     FloorHomography,
@@ -11,9 +13,13 @@ from sklift.cameras._height import (
 
 __all__ = [
     "Camera",
+    "CharucoBoard",
+    "Checkerboard",
     "FloorHomography",
     "HeightCalibrator",
+    "calibrate_cameras",
     "calibrate_heights",
+    "cameras_from_projection_matrices",
     "fit_floor_homography",
     "height_calibration_data",
 ]
