@@ -298,7 +298,7 @@ def test_triangulate_bad_input(files, calibration, tmp_path, capsys, case, messa
 
 def _python_lifted(files, bundle):
     """The same model trained and applied with the Python API."""
-    from sklift._cli._compat import make_lifter, make_lifting_data  # TODO main
+    from sklift.model_selection import make_lifter, make_lifting_data
     from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
 
     session = files["session"]
@@ -487,3 +487,142 @@ def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
     assert "exists; pass --force" in _error_line(capsys, "demo")
     assert list(other.iterdir()) == []
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+# ----------------------------------------------------------------------------------------------
+# The DLT method and the OpenCV board calibration
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def anipose_toml(files):
+    from sklift.io import write_anipose_calibration
+
+    path = files["root"] / "calibration.toml"
+    write_anipose_calibration(list(files["session"].rig), path)
+    return path
+
+
+def test_triangulate_dlt_matches_the_python_api(files, anipose_toml, tmp_path, capsys):
+    from sklift.io import read_anipose_calibration
+    from sklift.triangulation import DLTTriangulator
+
+    out = tmp_path / "poses.h5"
+    args = ["triangulate", *_pairs(files["root"], "det_"), "--calibration", str(anipose_toml)]
+    assert main([*args, "--out", str(out)]) == 0  # the method follows the .toml
+    text = capsys.readouterr().out
+    assert "Coverage (dlt" in text and "median_error_px" in text
+    df = read_dlc(out)
+    assert list(dict.fromkeys(df.columns.get_level_values(1))) == ["x", "y", "z", "error", "ncams"]
+    session = files["session"]
+    tri = DLTTriangulator(read_anipose_calibration(anipose_toml)).fit(session.detections)
+    result = tri.triangulate(session.detections)
+    xyz = df.loc[:, [(k, c) for k in session.keypoints for c in "xyz"]].to_numpy()
+    assert_allclose(xyz.reshape(result.points.shape), result.points, equal_nan=True)
+    assert_allclose(
+        df.xs("error", axis=1, level=1).to_numpy(), result.reprojection_error, equal_nan=True
+    )
+    ok = np.isfinite(result.points).all(axis=-1)
+    assert np.median(np.linalg.norm(result.points - session.poses, axis=-1)[ok]) < 2.0
+
+
+def test_triangulate_dlt_needs_every_calibrated_camera(files, anipose_toml, tmp_path, capsys):
+    pairs = _pairs(files["root"], "det_", cameras=CAMERAS[:3])
+    out = tmp_path / "poses.h5"
+    assert main(["triangulate", *pairs, "--calibration", str(anipose_toml), "--out", str(out)]) == 1
+    assert "camera(s) ['side3', 'side4'] of the calibration" in _error_line(capsys, "triangulate")
+    assert not out.exists()
+    # --method orthogonal on an anipose file: a clear error, not a traceback.
+    assert (
+        main(
+            [
+                "triangulate",
+                *_pairs(files["root"], "det_"),
+                "--calibration",
+                str(anipose_toml),
+                "--method",
+                "orthogonal",
+                "--out",
+                str(out),
+            ]
+        )
+        == 1
+    )
+    assert "is not an sklift calibration file (JSON)" in _error_line(capsys, "triangulate")
+
+
+@pytest.fixture(scope="module")
+def board_images(tmp_path_factory):
+    """Rendered checkerboard views of two cameras 180 mm apart, as PNG folders."""
+    import cv2
+
+    from sklift.cameras import Camera, Checkerboard
+
+    root = tmp_path_factory.mktemp("board")
+    board = Checkerboard(7, 6, square_size=25.0)
+    K = [[700.0, 0, 319.5], [0, 700.0, 239.5], [0, 0, 1]]
+    cams = []
+    for name, x, yaw in (("left", -90.0, 0.15), ("right", 90.0, -0.15)):
+        R = cv2.Rodrigues(np.array([0.0, yaw, 0.0]))[0]
+        cams.append(Camera(name, K, None, R, -R @ np.array([x, 0.0, 0.0]), size=(640, 480)))
+    rng = np.random.default_rng(0)
+    for cam in cams:
+        (root / cam.name).mkdir()
+    for i in range(10):
+        rvec = rng.normal(0.0, 0.25, 3)
+        tvec = np.array([-75.0, -62.0, 600.0]) + rng.normal(0.0, [30.0, 20.0, 40.0])
+        for cam in cams:
+            cv2.imwrite(str(root / cam.name / f"view{i:02d}.png"), board.render(cam, rvec, tvec))
+    return root, cams
+
+
+def test_calibrate_board_writes_an_anipose_file(board_images, tmp_path, capsys):
+    from sklift.io import read_anipose_calibration
+
+    root, cams = board_images
+    out = tmp_path / "cal.toml"
+    args = ["calibrate", "board", f"left={root / 'left'}", f"right={root / 'right'}"]
+    assert main([*args, "--board", "7x6", "--square", "25", "--out", str(out)]) == 0
+    assert "reprojection_error_px" in capsys.readouterr().out
+    est = read_anipose_calibration(out)
+    assert [c.name for c in est] == ["left", "right"]
+    baseline = np.linalg.norm(est[1].center - est[0].center)
+    assert abs(baseline - 180.0) < 2.0  # mm, from the 25 mm squares
+
+
+@pytest.mark.parametrize(
+    ("case", "message"),
+    [
+        ("missing_folder", "camera 'right': folder not found"),
+        ("empty_folder", "no images"),
+        ("counts", "cameras have different numbers of images"),
+        ("board", "expected COLSxROWS"),
+    ],
+)
+def test_calibrate_board_bad_input(board_images, tmp_path, capsys, case, message):
+    import shutil
+
+    root, _ = board_images
+    left, right = root / "left", root / "right"
+    board = "7x6"
+    if case == "missing_folder":
+        right = tmp_path / "nope"
+    elif case == "empty_folder":
+        right = tmp_path / "empty"
+        right.mkdir()
+    elif case == "counts":
+        right = tmp_path / "few"
+        right.mkdir()
+        for p in sorted((root / "right").iterdir())[:4]:
+            shutil.copy(p, right / p.name)
+    elif case == "board":
+        board = "7by6"
+    out = tmp_path / "cal.toml"
+    args = ["calibrate", "board", f"left={left}", f"right={right}", "--board", board]
+    code = main([*args, "--square", "25", "--out", str(out)])
+    if case == "board":
+        assert code == 2 and message in capsys.readouterr().err
+    else:
+        assert code == 1
+        assert message in _error_line(capsys, "calibrate board")
+    assert not out.exists()

@@ -274,7 +274,7 @@ def _run(folder, s, progress, *, figures, quick):
     summary["triangulation"] = table.round(4).to_dict(orient="index")
 
     # 5. The lifting table -----------------------------------------------------------------------
-    results = _evaluate(triangulated, s, progress)
+    results = _evaluate(triangulated, sessions, s, progress)
     print(
         "\nLifting from the bottom view, (x,y)->z: MPJPE of the depth, train / test, mean ± "
         f"std over {s['n_splits']} chunked 80/20 splits"
@@ -329,9 +329,9 @@ def _run(folder, s, progress, *, figures, quick):
     return summary
 
 
-def _evaluate(triangulated, s, progress):
-    from sklift._cli._compat import evaluate_scenarios
+def _evaluate(triangulated, sessions, s, progress):
     from sklift._cli._progress import EpochProgress, FitCounter
+    from sklift.model_selection import evaluate_scenarios
 
     n_fits = 2 * s["n_splits"] * len(triangulated)
     counter = FitCounter(n_fits)
@@ -353,6 +353,7 @@ def _evaluate(triangulated, s, progress):
                 preset="quick",
                 n_splits=s["n_splits"],
                 random_state=0,
+                truth=sessions[name].poses,
                 lifter_params=params,
             )
     return results
@@ -378,6 +379,8 @@ def _lifting_table(results):
             row[f"{label} train (z)"] = cell("train_loss_z")
             row[f"{label} test (z)"] = cell("test_error_z")
             row[f"{label} test (mm)"] = cell("test_error", digits=2)
+            if ("test_error_truth", "mean") in r.index:
+                row[f"{label} vs truth (mm)"] = cell("test_error_truth", digits=2)
         rows[f"(x,y)->z {name}"] = row
     table = pd.DataFrame(rows).T
     table.index.name = "scenario"
@@ -386,9 +389,8 @@ def _lifting_table(results):
 
 def _final_model(result, session, s, folder):
     """Fit the temporal lifter on the train chunks of one split, lift the test chunks."""
-    from sklift._cli._compat import make_lifting_data
     from sklift._cli._lifting import _predict_per_sequence, save_model, train_lifter
-    from sklift.model_selection import ChunkShuffleSplit
+    from sklift.model_selection import ChunkShuffleSplit, make_lifting_data
     from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
 
     params = dict(s["temporal"], max_epochs=s["final_epochs"])

@@ -100,9 +100,9 @@ def add_parser(sub):
 
 
 def run(args):
-    from sklift._cli._compat import evaluate_scenarios
     from sklift._cli._lifting import alignment_keypoints, fill_missing
     from sklift._cli._progress import EpochProgress, FitCounter
+    from sklift.model_selection import evaluate_scenarios
 
     out = None
     if args.out is not None:
@@ -132,8 +132,9 @@ def run(args):
     if n_filled:
         progress.write(f"      filled {n_filled} missing points over time")
     n_splits = args.splits
-    presets = _presets()
-    n_fits = len(args.scenarios) * len(args.models) * (n_splits or presets[args.preset]["n_splits"])
+    from sklift.model_selection import PAPER_TABLE, PRESETS
+
+    n_fits = len(args.scenarios) * len(args.models) * (n_splits or PRESETS[args.preset]["n_splits"])
     counter = FitCounter(n_fits)
     params = {}
     for model in args.models:
@@ -163,7 +164,7 @@ def run(args):
             )
         except ValueError as exc:
             raise CommandError(str(exc)) from exc
-    reference = _paper_table() if args.paper else None
+    reference = PAPER_TABLE if args.paper else None
     markdown = result.to_markdown(units=("z", "mm"), reference=reference)
     print(markdown)
     if out is not None:
@@ -176,19 +177,3 @@ def run(args):
                 tmp.write_text(json.dumps(result.to_dict(), indent=1, default=str) + "\n")
         print(f"Wrote {out}")
     return 0
-
-
-def _presets():
-    try:
-        from sklift.model_selection import PRESETS
-    except ImportError:  # pragma: no cover - development only
-        from sklift.model_selection._protocol import PRESETS
-    return PRESETS
-
-
-def _paper_table():
-    try:
-        from sklift.model_selection import PAPER_TABLE
-    except ImportError:  # pragma: no cover - development only
-        from sklift.model_selection._protocol import PAPER_TABLE
-    return PAPER_TABLE

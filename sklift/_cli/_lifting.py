@@ -284,8 +284,8 @@ def train_lifter(
 ):
     """Align, split, fit; returns ``(estimator, X, y, bundle)`` (the bundle without sources)."""
     import sklift
-    from sklift._cli._compat import make_lifter, make_lifting_data
     from sklift._cli._progress import EpochProgress
+    from sklift.model_selection import make_lifter, make_lifting_data
 
     nose_name, tail_name = alignment_keypoints(keypoints, nose, tail)
     X, y = make_lifting_data(
@@ -455,7 +455,7 @@ def _read_input(path, bundle, *, likelihood_threshold):
 
 def lift_poses3d(bundle, poses, keypoints):
     """Lift from the view's coordinates of 3D poses; returns arena-frame 3D poses."""
-    from sklift._cli._compat import make_lifting_data
+    from sklift.model_selection import make_lifting_data
     from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
 
     align = bundle["alignment"]
@@ -479,21 +479,13 @@ def lift_poses3d(bundle, poses, keypoints):
 
 
 def lift_xy(bundle, xy, keypoints):
-    """Lift the bottom view from floor positions (mm) ``(n_frames, n_keypoints, 2)``."""
-    import pandas as pd
+    """Lift the bottom view from floor positions (mm) ``(n_frames, n_keypoints, 2)``.
 
-    from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
-    from sklift.utils import to_flat
-
-    align = bundle["alignment"]
-    aligned, heading, offset = align_egocentric(
-        xy, nose=align["nose"], tail=align["tail"], center=align["center"], keypoints=keypoints
-    )
-    idx = [keypoints.index(k) for k in bundle["keypoints"]]
-    X = pd.DataFrame(to_flat(aligned[:, idx]), columns=bundle["input_columns"])
-    y = np.asarray(bundle["estimator"].predict(X), dtype=float).reshape(len(X), -1)
-    lifted = unalign_egocentric(merge_view(X.to_numpy(), y, "xy"), heading, offset, n_dims=3)
-    return lifted.reshape(len(X), -1, 3)
+    The floor positions get a zero height and go the way of 3D input: the bottom view's
+    coordinates (and the alignment) do not depend on the height.
+    """
+    poses = np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1)
+    return lift_poses3d(bundle, poses, keypoints)[0]
 
 
 def _out_paths(template, inputs, *, force):
