@@ -281,10 +281,14 @@ def _run(folder, s, progress, *, figures, quick):
     )
     print(
         "(train: the last epoch's training loss, in z-units as in the paper; test in z-units "
-        "and mm)"
+        "and mm; vs truth: the same test predictions against the simulator's ground truth)"
     )
     lifting_table = _lifting_table(results)
     print(format_table(lifting_table))
+    print(
+        "Linear: frames shuffled one by one, as in the paper (a test frame lies between train "
+        "frames 20 ms away, which flatters it); temporal: chunks of its window."
+    )
     print(
         "Paper (Sarkar et al. 2021, Table 1, (x,y)->z, z-units, 60 min of real data, window "
         "135, 150 epochs): linear train 4.17 ± 1.519, test 1.47 ± 0.031; temporal train "
