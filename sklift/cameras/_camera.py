@@ -233,24 +233,25 @@ class Camera:
         # Newton's method on the distortion polynomial, all points at once.
         k1, k2, p1, p2, k3 = self.dist
         x, y = xd.copy(), yd.copy()
+        # The Jacobian of the distortion map is symmetric: one off-diagonal term.
         for _ in range(20):
-            r2 = x * x + y * y
+            xx, yy, xy = x * x, y * y, x * y
+            r2 = xx + yy
             radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)  # d radial / d r2
-            fx = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x) - xd
-            fy = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y - yd
-            a = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
-            b = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
-            c = 2 * x * y * dradial + 2 * p1 * x + 2 * p2 * y
-            d = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
-            det = a * d - b * c
+            dradial = 2 * (k1 + r2 * (2 * k2 + 3 * k3 * r2))  # 2 d radial / d r2
+            fx = x * radial + 2 * p1 * xy + p2 * (r2 + 2 * xx) - xd
+            fy = y * radial + p1 * (r2 + 2 * yy) + 2 * p2 * xy - yd
+            a = radial + xx * dradial + 2 * p1 * y + 6 * p2 * x
+            b = xy * dradial + 2 * (p1 * x + p2 * y)
+            d = radial + yy * dradial + 6 * p1 * y + 2 * p2 * x
             with np.errstate(divide="ignore", invalid="ignore"):
-                dx = (d * fx - b * fy) / det
-                dy = (a * fy - c * fx) / det
-            x, y = x - dx, y - dy
-            if not (
-                np.nanmax(np.abs(dx), initial=0) > 1e-14 or np.nanmax(np.abs(dy), initial=0) > 1e-14
-            ):
+                inv_det = 1.0 / (a * d - b * b)
+                dx = (d * fx - b * fy) * inv_det
+                dy = (a * fy - b * fx) * inv_det
+            x -= dx
+            y -= dy
+            # Normalized coordinates: 1e-13 is far below a thousandth of a pixel.
+            if not np.nanmax(np.abs(dx) + np.abs(dy), initial=0.0) > 1e-13:
                 break
         return np.stack([x, y], axis=-1)
 
