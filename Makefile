@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.sklift-installed
 TORCH := torch==2.13.0
 
-.PHONY: install test lint demo docs
+.PHONY: install test lint demo docs bench paper
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -28,3 +28,26 @@ demo: $(STAMP)
 docs: $(STAMP)
 	$(PY) -m pip install -q -e ".[docs]"
 	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
+
+# Benchmarks write JSON under benchmarks/results/. aniposelib (the peer library the triangulation
+# benchmark compares against) is not a dependency of sklift: it lives in a separate environment,
+# since it wants opencv-contrib-python, which clashes with sklift's opencv-python-headless.
+BENCH_VENV := .venv-bench
+BENCH_STAMP := $(BENCH_VENV)/.installed
+
+$(BENCH_STAMP):
+	test -x $(BENCH_VENV)/bin/python || python3 -m venv $(BENCH_VENV)
+	$(BENCH_VENV)/bin/python -m pip install -q numpy scipy pandas scikit-learn opencv-python-headless
+	$(BENCH_VENV)/bin/python -m pip install -q --no-deps aniposelib==0.8.0
+	$(BENCH_VENV)/bin/python -m pip install -q numba toml tqdm jax
+	touch $(BENCH_STAMP)
+
+bench: $(STAMP) $(BENCH_STAMP)
+	PYTHONPATH=. $(BENCH_VENV)/bin/python benchmarks/bench_triangulation.py
+	$(PY) benchmarks/bench_orthogonal.py
+	$(PY) benchmarks/bench_lifters.py
+
+# The paper's table and window sweep on 2 CPU cores (about 15 minutes); --full is a GPU job.
+paper: $(STAMP)
+	$(PY) benchmarks/paper.py --quick
+	$(PY) benchmarks/window_sweep.py --quick
