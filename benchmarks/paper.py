@@ -132,7 +132,7 @@ def run_data(name, settings, args):
     common = dict(
         scenarios=SCENARIOS,
         preset=settings["preset"],
-        n_splits=args.n_splits or settings["n_splits"],
+        n_splits=settings["n_splits"],
         random_state=args.seed,
         groups=groups,
         truth=truth,
@@ -161,42 +161,66 @@ def run_data(name, settings, args):
 
 
 def verdict(result, label):
-    """Per scenario: which model has the lower mean test error (z-units)."""
-    s = result.summary[("test_error_z", "mean")]
+    """Per scenario: which model has the lower test error (z-units), and by how much."""
+    summary = result.summary
+    splits = result.splits.set_index(["scenario", "model", "split"])["test_error_z"].sort_index()
     lines = []
     for scenario in SCENARIOS:
-        lin, tem = s[(scenario, "linear")], s[(scenario, "temporal")]
-        fair = s.get((scenario, label), np.nan)
-        lines.append(
-            f"- {scenario}: temporal {tem:.3f} vs linear {lin:.3f} (per-frame shuffle) -> "
-            f"{'temporal' if tem < lin else 'LINEAR'} ahead by {abs(lin - tem) / lin:.0%}; "
-            f"linear on the same chunks {fair:.3f} -> "
-            f"{'temporal' if tem < fair else 'LINEAR'} ahead"
+        (tem, tem_sd), (lin, lin_sd) = (
+            summary.loc[(scenario, m), [("test_error_z", "mean"), ("test_error_z", "std")]]
+            for m in ("temporal", "linear")
         )
+        ahead = "temporal" if tem < lin else "LINEAR"
+        within = " (within one std of the splits)" if abs(lin - tem) < max(tem_sd, lin_sd) else ""
+        line = (
+            f"- {scenario}: temporal {tem:.3f} vs linear {lin:.3f} (per-frame shuffle): "
+            f"{ahead} ahead by {abs(lin - tem) / lin:.0%}{within}"
+        )
+        if (scenario, label) in summary.index:
+            diff = splits.loc[(scenario, label)] - splits.loc[(scenario, "temporal")]
+            line += (
+                f"; linear on the same chunks {summary.loc[(scenario, label), ('test_error_z', 'mean')]:.3f}"
+                f": temporal lower in {int((diff > 0).sum())} of {len(diff)} paired splits, "
+                f"by {diff.mean():.3f} on average"
+            )
+        lines.append(line)
     return lines
 
 
-def markdown(results, args, settings, elapsed):
+def machine_info():
+    return {
+        "cpu_count": os.cpu_count(),
+        "platform": platform.platform(),
+        "torch": torch.__version__,
+        "cuda": torch.cuda.is_available(),
+        "load_average_at_end": os.getloadavg(),
+    }
+
+
+def markdown(results, command, settings, n_jobs, machine, elapsed):
     preset = settings["preset"]
     lifters = PRESETS[preset]
+    load = ", ".join(f"{v:.1f}" for v in machine["load_average_at_end"])
     lines = [
-        f"# The paper's Table 1 with sklift (`{args.mode}` preset)",
+        f"# The paper's Table 1 with sklift (`{preset}` lifter preset)",
         "",
-        f"Command: `PYTHONPATH=$PWD python benchmarks/paper.py --{args.mode} --data {args.data}`"
-        + (f" (n_jobs={args.n_jobs})" if args.n_jobs else ""),
+        f"Command: `PYTHONPATH=$PWD python {command}` (n_jobs={n_jobs}, one torch thread per "
+        "job when n_jobs > 1)",
         "",
-        f"Machine: {platform.machine()}, {os.cpu_count()} CPU core(s) "
-        "(shared with other jobs while this ran), "
-        f"torch {torch.__version__} on {'CUDA' if torch.cuda.is_available() else 'CPU'}; "
-        f"total wall time {elapsed / 60:.1f} min.",
+        f"Machine: {machine['platform']}, {machine['cpu_count']} CPU core(s), shared with other "
+        f"jobs while this ran (load average at the end: {load}); torch {machine['torch']} on "
+        f"{'CUDA' if machine['cuda'] else 'the CPU'}; total wall time {elapsed / 60:.1f} min.",
         "",
         "Protocol (`sklift.model_selection.evaluate_scenarios`): egocentric alignment (tail base "
         "-> nose along +x), the scenario's view split, inputs and targets z-scored per feature "
         "(`PoseScaler`, targets through `TransformedTargetRegressor`), "
-        f"{settings['n_splits'] if not args.n_splits else args.n_splits} shuffled 80/20 splits "
+        f"{settings['n_splits']} shuffled 80/20 splits "
         "(`ChunkShuffleSplit`: chunks of the temporal window for the temporal model, single "
         "frames for the linear one), each repeat from new initial weights, MPJPE of the depth "
-        "(mean absolute error per keypoint) in z-units (the paper's) and mm.",
+        "(mean absolute error per keypoint) in z-units (the paper's) and mm.  The nose's and "
+        "tail base's lateral y, which the alignment makes zero, are exactly zero (not rounding "
+        "noise that the z-scoring would blow up), so in (x,z)->y two of the eight targets are "
+        "constant.",
         "",
         f"Lifters (`make_lifter(preset={preset!r})`): linear {lifters['linear']}; "
         f"temporal {lifters['temporal']}."
@@ -204,12 +228,22 @@ def markdown(results, args, settings, elapsed):
             " The paper: 1024 wide, window 135, 150 epochs, 10 repeats (the `--full` preset)."
             if preset != "paper"
             else ""
+        )
+        + (
+            " The quick window (9) is the best of 1, 3, 9, 27, 81 in the quick window sweep "
+            "with fixed chunks of 81 (`benchmarks/results/window_sweep_quick.json`: lower than 27 "
+            "in 5 of 6 paired splits and than 1, 3 and 81 in all 6, by 0.01 to 0.03 z).  With the paper's chunks-of-the-window protocol a smaller "
+            "window also gets smaller test chunks, whose frames sit closer to train frames."
+            if preset == "quick"
+            else ""
         ),
         "",
         "**Train** is the last epoch's training loss (dropout and batch norm in training mode), "
         "as the paper's \"Train\"; that is why the paper's train error is above its test error. "
         "The train rows predicted in evaluation mode (`train_error_z` in the JSON) are below the "
-        "test error.  The paper's numbers (z-units of its own data, a 60-minute recording) are "
+        'test error.  "Linear, chunks of w" is the linear model on the temporal model\'s splits '
+        "(chunks of its window), a like-for-like comparison: the paper's per-frame shuffle puts "
+        "every linear test frame one frame (20 ms) from train frames.  The paper's numbers (z-units of its own data, a 60-minute recording) are "
         "beside ours for reference; z-units depend on the spread of each data set's depths, so "
         "compare the ranking, not the values.",
         "",
@@ -251,6 +285,27 @@ def markdown(results, args, settings, elapsed):
     return "\n".join(lines)
 
 
+def rerender(path, out):
+    """Write the Markdown of a JSON written by this script again (after a change of layout)."""
+    payload = json.loads(Path(path).read_text())
+    results = {}
+    for name, data in payload["data"].items():
+        result = ScenarioResult(pd.DataFrame(data["splits"]), protocol=data["protocol"])
+        results[name] = (result, data["notes"], data["linear_on_chunks_label"])
+    text = markdown(
+        results,
+        payload["command"],
+        payload["settings"],
+        payload["n_jobs"],
+        payload["machine"],
+        payload["total_wall_time_s"],
+    )
+    Path(out).mkdir(parents=True, exist_ok=True)
+    target = Path(out) / (Path(path).stem + ".md")
+    target.write_text(text + "\n")
+    print(f"wrote {target}", file=sys.stderr)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     mode = parser.add_mutually_exclusive_group()
@@ -275,6 +330,12 @@ def main(argv=None):
         help="override the lifter preset (e.g. 'small' for a smoke test)",
     )
     parser.add_argument("--sim-frames", type=int, default=None, help="override the frames")
+    parser.add_argument(
+        "--from-json",
+        type=Path,
+        default=None,
+        help="write the Markdown again from a JSON this script wrote, no fits",
+    )
     args = parser.parse_args(argv)
     if args.n_jobs is None:
         args.n_jobs = 2 if args.mode == "quick" else 1
@@ -283,6 +344,11 @@ def main(argv=None):
         settings["preset"] = args.preset
     if args.sim_frames:
         settings["sim_frames"] = args.sim_frames
+    if args.n_splits:
+        settings["n_splits"] = args.n_splits
+    if args.from_json:
+        rerender(args.from_json, args.out)
+        return
     names = ("mouse3d", "simulated") if args.data == "both" else (args.data,)
 
     t0 = time.perf_counter()
@@ -296,18 +362,14 @@ def main(argv=None):
 
     args.out.mkdir(parents=True, exist_ok=True)
     stem = f"paper_{args.mode}" if not args.preset else f"paper_{args.mode}_{args.preset}"
+    command = " ".join(["benchmarks/paper.py", *(argv if argv is not None else sys.argv[1:])])
+    machine = machine_info()
     payload = {
-        "command": " ".join(["benchmarks/paper.py", *(argv or sys.argv[1:])]),
+        "command": command,
         "mode": args.mode,
         "settings": settings,
         "n_jobs": args.n_jobs,
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "platform": platform.platform(),
-            "torch": torch.__version__,
-            "cuda": torch.cuda.is_available(),
-            "load_average_at_end": os.getloadavg(),
-        },
+        "machine": machine,
         "total_wall_time_s": round(elapsed, 1),
         "paper_table_z": PAPER_TABLE.reset_index().to_dict(orient="records"),
         "data": {
@@ -316,7 +378,8 @@ def main(argv=None):
         },
     }
     (args.out / f"{stem}.json").write_text(json.dumps(payload, indent=1, default=float) + "\n")
-    (args.out / f"{stem}.md").write_text(markdown(results, args, settings, elapsed) + "\n")
+    text = markdown(results, command, settings, args.n_jobs, machine, elapsed)
+    (args.out / f"{stem}.md").write_text(text + "\n")
     print(f"wrote {args.out / stem}.json and .md ({elapsed / 60:.1f} min)", file=sys.stderr)
 
 

@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from sklift.datasets import load_mouse3d
@@ -33,8 +34,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from paper import MOUSE3D_KEYPOINTS  # noqa: E402
 
 SETTINGS = {
-    "quick": {"preset": "quick", "windows": (1, 3, 9, 27, 81), "n_splits": 3},
-    "full": {"preset": "paper", "windows": (1, 3, 9, 27, 81, 135, 243), "n_splits": 10},
+    # The quick sweep narrows the quick preset to 128 channels, so that window 81 fits the
+    # 5-minute budget; the full sweep is the paper's (1024 channels, 150 epochs, 10 splits).
+    "quick": {
+        "preset": "quick",
+        "windows": (1, 3, 9, 27, 81),
+        "n_splits": 6,
+        "params": {"channels": 128},
+    },
+    "full": {
+        "preset": "paper",
+        "windows": (1, 3, 9, 27, 81, 135, 243),
+        "n_splits": 10,
+        "params": {},
+    },
 }
 
 
@@ -77,7 +90,7 @@ def main(argv=None):
     if args.n_splits:
         settings["n_splits"] = args.n_splits
     n_jobs = args.n_jobs or (2 if args.mode == "quick" else 1)
-    params = {"device": args.device}
+    params = {**settings.pop("params"), "device": args.device}
     if n_jobs > 1:
         params["num_threads"] = 1
 
@@ -101,11 +114,28 @@ def main(argv=None):
     table = sweep.drop(columns=["chunk_size", "n_splits"])
     print(table.round(4).to_string())
     best = int(sweep["test_error_z_mean"].idxmin())
+    # Every window is scored on the same splits: compare them split by split too.
+    res = sweep.attrs["cv_results"]
+    per_split = {
+        int(next(iter(p.values()))): [
+            -float(res[f"split{i}_test_z"][k]) for i in range(settings["n_splits"])
+        ]
+        for k, p in enumerate(res["params"])
+    }
+    paired = {
+        w: {
+            "mean_minus_best": round(float(np.mean(np.subtract(v, per_split[best]))), 4),
+            "splits_worse_than_best": int(np.sum(np.subtract(v, per_split[best]) > 0)),
+        }
+        for w, v in per_split.items()
+        if w != best
+    }
+    print(f"paired against window {best}: {paired}")
     print(f"best window {best}; {elapsed:.0f} s", file=sys.stderr)
 
     args.out.mkdir(parents=True, exist_ok=True)
     stem = f"window_sweep_{args.mode}" + (f"_{args.preset}" if args.preset else "")
-    lifter = dict(PRESETS[settings["preset"]]["temporal"])
+    lifter = {**PRESETS[settings["preset"]]["temporal"], **params}
     lifter.pop("window")
     payload = {
         "command": " ".join(["benchmarks/window_sweep.py", *(argv or sys.argv[1:])]),
@@ -130,6 +160,8 @@ def main(argv=None):
             "load_average_at_end": os.getloadavg(),
         },
         "sweep": table.reset_index().to_dict(orient="records"),
+        "test_error_z_per_split": per_split,
+        "paired_against_best": paired,
     }
     (args.out / f"{stem}.json").write_text(json.dumps(payload, indent=1, default=float) + "\n")
 
@@ -145,7 +177,7 @@ def main(argv=None):
         sweep["test_error_z_mean"].to_numpy(),
         sweep["test_error_z_std"].to_numpy(),
         unit="z-units",
-        label=f"temporal, {settings['preset']} preset",
+        label=f"temporal, {settings['preset']} preset, {lifter['channels']} channels",
     )
     ax.set_title(
         f"Real mouse, {args.scenario}: test MPJPE vs window "

@@ -76,13 +76,13 @@ PRESETS = {
             "n_blocks": 2,
             "dropout": 0.25,
             "max_epochs": 20,
-            "batch_size": 128,
+            "batch_size": 64,
             "lr": 1e-3,
             "lr_decay": 0.95,
         },
         "temporal": {
-            "window": 27,
-            "channels": 128,
+            "window": 9,
+            "channels": 256,
             "dropout": 0.25,
             "max_epochs": 20,
             "batch_size": 64,
@@ -332,18 +332,21 @@ def make_lifter(model="temporal", *, preset="quick", window=None, random_state=N
     ======================== =========== ============= ============ ===========
     ``"paper"`` linear       1024, 2 bl. (1 frame)     150          64
     ``"paper"`` temporal     1024        135 (3,3,3,5) 150          1024
-    ``"quick"`` linear       256, 2 bl.  (1 frame)     20           128
-    ``"quick"`` temporal     128         27 (3,3,3)    20           64
+    ``"quick"`` linear       256, 2 bl.  (1 frame)     20           64
+    ``"quick"`` temporal     256         9 (3,3)       20           64
     ``"small"`` linear       16, 1 bl.   (1 frame)     2            32
     ``"small"`` temporal     16          9 (3,3)       2            32
     ======================== =========== ============= ============ ===========
 
     All use Adam at lr 1e-3 decayed 0.95 per epoch, the MPJPE loss and batch-norm momentum
-    decay; dropout 0.25 (0.1 for ``"small"``).  ``"paper"`` is a GPU job (16.8 million
-    parameters at window 243; hours for the whole table); its batch of 1024 windows suits the
+    decay; dropout 0.25 (0.1 for ``"small"``).  ``"paper"`` is a GPU job (about 15 million
+    parameters at window 135; hours for the whole table); its batch of 1024 windows suits the
     paper's hour-long recording, for a few thousand frames pass a smaller ``batch_size``.
-    ``"quick"`` runs on 2 CPU cores: a fit on 3000 frames takes a few seconds.  ``"small"``
-    is for tests and doctests: seconds, no accuracy.  ``PRESETS`` holds the numbers.
+    ``"quick"`` runs on 2 CPU cores: one width (256) for both models, 20 epochs, and the window
+    that ``benchmarks/window_sweep.py --quick`` finds best on the bundled mouse with fixed
+    chunks (9: lower than 27 in 5 of 6 paired splits, than 81 in 6 of 6); a fit on 3000 frames
+    takes 5 to 15 s on one core.  ``"small"`` is for tests and doctests: one torch thread, well
+    under a second per fit, no accuracy.  ``PRESETS`` holds the numbers.
 
     Parameters
     ----------
