@@ -114,3 +114,12 @@ def test_pose_scaler_as_target_transformer(X, y_2d):
     )
     axis.fit(X, y)
     assert np.unique(axis.transformer_.scale_).size == 1
+
+
+def test_pose_scaler_keeps_rounding_noise_columns_unscaled(rng):
+    # After egocentric alignment the nose's lateral coordinate is rounding noise around 0.
+    X = rng.normal(scale=20.0, size=(500, 6))
+    X[:, 1] = rng.normal(scale=1e-14, size=500)
+    scaler = PoseScaler(n_dims=3).fit(X)
+    assert scaler.scale_[1] == 1.0
+    assert np.abs(scaler.transform(X)[:, 1]).max() < 1e-12

@@ -33,8 +33,13 @@ def _nan_moments(X, per, n_dims):
 
 def _scale_from_var(var, mean):
     scale = np.sqrt(var)
-    # A constant (or all-NaN) feature keeps its values instead of dividing by ~0.
-    tiny = 10 * np.finfo(np.float64).eps * np.maximum(1.0, np.abs(mean))
+    # A constant (or all-NaN) feature keeps its values instead of dividing by ~0. "Constant" is
+    # relative to the data's own scale too: egocentric alignment leaves the nose's lateral y as
+    # rounding noise (~1e-14 mm), which must not be blown up to unit variance.
+    data_scale = max(float(np.max(scale, initial=0.0)), float(np.max(np.abs(mean), initial=0.0)))
+    tiny = np.maximum(
+        10 * np.finfo(np.float64).eps * np.maximum(1.0, np.abs(mean)), 1e-9 * data_scale
+    )
     return np.where(scale > tiny, scale, 1.0)
 
 
