@@ -1,5 +1,6 @@
 """Bundled real mouse data and the multi-camera rig simulator."""
 
+from sklift.datasets._dannce import load_dannce_rig
 from sklift.datasets._motion import make_rodent_motion
 from sklift.datasets._mouse3d import load_mouse3d
 from sklift.datasets._rig import Rig, make_rig
@@ -12,6 +13,7 @@ from sklift.datasets._simulate import (
 __all__ = [
     "Rig",
     "coverage_report",
+    "load_dannce_rig",
     "load_mouse3d",
     "make_rig",
     "make_rodent_motion",
