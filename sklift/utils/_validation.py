@@ -37,7 +37,28 @@ DETECTION_COORDS = ("x", "y", "likelihood")
 
 
 def check_n_dims(n_dims):
-    """Check that ``n_dims`` is a positive integer and return it as ``int``."""
+    """Check that ``n_dims`` is a positive integer and return it as ``int``.
+
+    Parameters
+    ----------
+    n_dims : int
+        Coordinates per keypoint (2 for image points, 3 for 3D poses, 1 for a depth).
+
+    Returns
+    -------
+    n_dims : int
+
+    Raises
+    ------
+    ValueError
+        If ``n_dims`` is not an integer of at least 1 (a bool is refused too).
+
+    Examples
+    --------
+    >>> from sklift.utils import check_n_dims
+    >>> check_n_dims(3)
+    3
+    """
     if isinstance(n_dims, bool) or not isinstance(n_dims, numbers.Integral) or n_dims < 1:
         raise ValueError(f"n_dims must be a positive integer, got {n_dims!r}.")
     return int(n_dims)
@@ -263,6 +284,24 @@ def check_groups(groups, n_samples):
     Returns
     -------
     groups : ndarray of shape (n_samples,)
+        The ids (zeros for None).
+
+    Raises
+    ------
+    ValueError
+        If ``groups`` does not hold one id per row or holds NaN.
+
+    See Also
+    --------
+    sequence_bounds : The sequences the ids form.
+
+    Examples
+    --------
+    >>> from sklift.utils import check_groups
+    >>> check_groups(None, 3)
+    array([0, 0, 0])
+    >>> check_groups(["a", "a", "b"], 3)
+    array(['a', 'a', 'b'], dtype='<U1')
     """
     if groups is None:
         return np.zeros(n_samples, dtype=int)
@@ -344,6 +383,22 @@ def check_multiview(detections, *, cameras=None, keypoints=None, require_likelih
         x, y in px and likelihood; a new array, never a view of the input.
     cameras : list of str
     keypoints : list of str
+
+    See Also
+    --------
+    multiview_to_frame : The inverse: an array to the DataFrame.
+    sklift.io.read_dlc : Reads one DeepLabCut file per camera into this DataFrame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.utils import check_multiview, multiview_to_frame
+    >>> df = multiview_to_frame(np.ones((5, 2, 3, 3)), ["bottom", "side1"], ["a", "b", "c"])
+    >>> values, cameras, keypoints = check_multiview(df)
+    >>> values.shape, cameras, keypoints
+    ((5, 2, 3, 3), ['bottom', 'side1'], ['a', 'b', 'c'])
+    >>> check_multiview(df, cameras=["side1"])[0].shape
+    (5, 1, 3, 3)
     """
     if isinstance(detections, pd.DataFrame):
         cols = detections.columns

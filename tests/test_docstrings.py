@@ -1,0 +1,155 @@
+"""Every public name of sklift has a numpydoc docstring a user can learn from.
+
+For each name in a public subpackage's ``__all__``: a class documents its constructor's
+``Parameters`` and has an ``Examples`` section; a function documents its ``Parameters``, its
+``Returns`` (or ``Yields``) and has ``Examples``.  Documented parameters must be the
+signature's, in name.  The doctests themselves run with ``--doctest-modules``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import re
+
+import pytest
+
+SUBPACKAGES = [
+    "sklift.datasets",
+    "sklift.io",
+    "sklift.cameras",
+    "sklift.triangulation",
+    "sklift.preprocessing",
+    "sklift.nn",
+    "sklift.metrics",
+    "sklift.model_selection",
+    "sklift.plotting",
+    "sklift.utils",
+]
+
+# Public names whose docstrings are still being written by another branch: name -> reason.
+# The lead fixes them and removes the entry; an entry that passes fails the suite (strict).
+PENDING = {}
+
+_HEADING = re.compile(r"^(?P<title>[A-Z][A-Za-z ]+)\n-{3,}\s*$", re.MULTILINE)
+_PARAM = re.compile(r"^(?P<names>\*{0,2}[A-Za-z_][\w, *\\]*?)(?:\s*:.*)?$")
+
+
+def _public_objects():
+    for modname in SUBPACKAGES:
+        module = importlib.import_module(modname)
+        for name in module.__all__:
+            obj = getattr(module, name)
+            if inspect.isclass(obj) or inspect.isfunction(obj):
+                yield f"{modname}.{name}", obj
+
+
+def _sections(doc):
+    """``{title: body}`` of a numpydoc docstring (bodies dedented)."""
+    doc = inspect.cleandoc(doc)
+    heads = list(_HEADING.finditer(doc))
+    out = {}
+    for head, nxt in zip(heads, [*heads[1:], None], strict=True):
+        body = doc[head.end() : nxt.start() if nxt is not None else len(doc)]
+        out[head.group("title").strip()] = body.strip("\n")
+    return out
+
+
+def _documented_params(body):
+    """Parameter names of a Parameters section: its unindented lines, split on commas."""
+    names = []
+    text = body.replace("\\\n", "")  # a type line continued with a backslash
+    for line in text.splitlines():
+        if not line.strip() or line.startswith((" ", "\t")):
+            continue
+        match = _PARAM.match(line.strip())
+        if match is None:
+            continue
+        for name in match.group("names").split(","):
+            name = name.strip().lstrip("*").replace("\\", "")
+            if name:
+                names.append(name)
+    return names
+
+
+def _signature_params(obj):
+    target = obj.__init__ if inspect.isclass(obj) else obj
+    if inspect.isclass(obj) and target is object.__init__:
+        return []
+    try:
+        sig = inspect.signature(target)
+    except (TypeError, ValueError):
+        return []
+    return [p.name for p in sig.parameters.values() if p.name not in ("self", "cls")]
+
+
+def _problems(obj):
+    doc = inspect.getdoc(obj) if inspect.isclass(obj) else obj.__doc__
+    if not doc or not doc.strip():
+        return ["no docstring"]
+    sections = _sections(doc)
+    problems = []
+    params = _signature_params(obj)
+    if params:
+        if "Parameters" not in sections:
+            problems.append(f"no Parameters section (takes {params})")
+        else:
+            documented = _documented_params(sections["Parameters"])
+            missing = [p for p in params if p not in documented]
+            extra = [p for p in documented if p not in params]
+            if missing:
+                problems.append(f"parameters not documented: {missing}")
+            if extra:
+                problems.append(f"documented parameters not in the signature: {extra}")
+    if inspect.isfunction(obj) and not ({"Returns", "Yields"} & set(sections)):
+        problems.append("no Returns section")
+    if "Examples" not in sections:
+        problems.append("no Examples section")
+    elif ">>>" not in sections["Examples"]:
+        problems.append("the Examples section has no doctest")
+    return problems
+
+
+_OBJECTS = sorted(_public_objects())
+
+
+def _params():
+    out = []
+    for name, obj in _OBJECTS:
+        marks = []
+        if name in PENDING:
+            marks.append(pytest.mark.xfail(reason=PENDING[name], strict=True))
+        out.append(pytest.param(obj, id=name, marks=marks))
+    return out
+
+
+@pytest.mark.parametrize("obj", _params())
+def test_public_name_has_numpydoc_docstring(obj):
+    problems = _problems(obj)
+    assert not problems, f"{obj.__module__}.{obj.__qualname__}: " + "; ".join(problems)
+
+
+def test_every_subpackage_exports_documented_names():
+    assert _OBJECTS, "no public names found"
+    for modname in SUBPACKAGES:
+        module = importlib.import_module(modname)
+        assert module.__doc__, f"{modname} has no module docstring"
+        missing = [n for n in module.__all__ if not hasattr(module, n)]
+        assert not missing, f"{modname}.__all__ names missing attributes {missing}"
+
+
+@pytest.mark.parametrize(
+    ("doc", "expected"),
+    [
+        (
+            "Sum.\n\nParameters\n----------\na, b : int\n    Terms.\n*args\n    More.\n",
+            ["a", "b", "args"],
+        ),
+        (
+            "F.\n\nParameters\n----------\nX : array-like of shape (n, \\\nm)\n    Data.\n",
+            ["X"],
+        ),
+    ],
+)
+def test_documented_params_parser(doc, expected):
+    assert _documented_params(_sections(doc)["Parameters"]) == expected
