@@ -2,6 +2,7 @@
 
 import importlib
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -96,3 +97,22 @@ def _write_api_reference():
 
 
 _write_api_reference()
+
+
+# A type line such as ``ndarray of shape (n_features_in_,)`` names an attribute; docutils would
+# read ``n_features_in_`` as a reference to a target.  Make such names literal before numpydoc
+# (priority 500) renders the docstring.
+_ATTRIBUTE = re.compile(r"(?<![\w`])([A-Za-z]\w*_)(?=[,)\s]|$)")
+_SHAPE = re.compile(r"shape \(([^)]*)\)")
+
+
+def _literal_attributes_in_shapes(app, what, name, obj, options, lines):
+    for i, line in enumerate(lines):
+        if "shape (" in line:
+            lines[i] = _SHAPE.sub(
+                lambda m: "shape (" + _ATTRIBUTE.sub(r"``\1``", m.group(1)) + ")", line
+            )
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _literal_attributes_in_shapes, priority=400)
