@@ -6,6 +6,8 @@ import re
 import sys
 from pathlib import Path
 
+from sphinx.pycode import ModuleAnalyzer
+
 import sklift
 
 HERE = Path(__file__).resolve().parent
@@ -114,5 +116,27 @@ def _literal_attributes_in_shapes(app, what, name, obj, options, lines):
             )
 
 
+# A constant exported by a package ``__init__`` (``SCENARIOS``, ``PAPER_TABLE``) is documented by
+# the docstring under its assignment in the private module that defines it.  autodoc looks for
+# that docstring in the package only, and falls back to the docstring of the object's type (a
+# dict's, a DataFrame's): take the private module's instead.
+def _constant_docstring(app, what, name, obj, options, lines):
+    if what != "data":
+        return
+    package, _, attr = name.rpartition(".")
+    for modname, module in sorted(sys.modules.items()):
+        if not modname.startswith(package + "._") or module is None:
+            continue
+        try:
+            docs = ModuleAnalyzer.for_module(modname).find_attr_docs()
+        except Exception:  # modules without source
+            continue
+        if ("", attr) in docs:
+            lines[:] = list(docs[("", attr)])
+            return
+    lines[:] = []
+
+
 def setup(app):
+    app.connect("autodoc-process-docstring", _constant_docstring, priority=300)
     app.connect("autodoc-process-docstring", _literal_attributes_in_shapes, priority=400)

@@ -12,12 +12,14 @@ keypoints in mm (origin: github.com/talmolab/stac-mjx,
 """
 
 # %%
-# Load the poses and align them
-# -----------------------------
-# Each frame is aligned egocentrically: the body centre moves to ``x = y = 0`` and the tail
-# base -> nose vector turns to ``+x``.  The model then learns the shape of the body, not where
-# the mouse is in the arena.  ``split_view(..., "xy")`` gives the bottom view's coordinates
-# ``X2d`` and the height ``depth`` that the model must infer.
+# Load the poses and make the lifting data
+# ----------------------------------------
+# :func:`~sklift.model_selection.make_lifting_data` aligns each frame egocentrically (the body
+# centre at ``x = y = 0``, the tail base -> nose vector along ``+x``; the model then learns the
+# shape of the body, not where the mouse is in the arena) and splits it into the bottom view's
+# coordinates ``X2d`` and the height ``depth`` that the model must infer.  It is
+# :class:`~sklift.preprocessing.EgocentricAligner` followed by
+# :func:`~sklift.preprocessing.split_view`.
 import matplotlib.pyplot as plt
 import numpy as np
 from sklearn.compose import TransformedTargetRegressor
@@ -25,14 +27,13 @@ from sklearn.pipeline import make_pipeline
 
 from sklift.datasets import load_mouse3d
 from sklift.metrics import mpjpe
+from sklift.model_selection import make_lifting_data
 from sklift.nn import TemporalConvLifter
 from sklift.plotting import plot_pose_comparison, plot_trajectories
-from sklift.preprocessing import EgocentricAligner, PoseScaler, merge_view, split_view
+from sklift.preprocessing import PoseScaler, merge_view
 
-mouse = load_mouse3d(return_X=True)
-aligner = EgocentricAligner(nose="Nose", tail="Tail_0", keypoints=mouse.keypoints)
-aligned = aligner.fit_transform(mouse.X)
-X2d, depth = split_view(aligned, "xy", keypoints=mouse.keypoints)
+mouse = load_mouse3d()
+X2d, depth = make_lifting_data(mouse.poses, mouse.keypoints, scenario="xy")
 print(X2d.shape, depth.shape)
 print(list(X2d.columns[:4]), list(depth.columns[:2]))
 
@@ -42,9 +43,10 @@ print(list(X2d.columns[:4]), list(depth.columns[:2]))
 # The recording is one continuous sequence; holding out its last fifth keeps train and test
 # frames apart in time (see the user guide on evaluation for repeated, chunked splits).
 # The model is a scikit-learn Pipeline: inputs are z-scored, the target is z-scored by the
-# ``TransformedTargetRegressor``, so predictions come back in mm.  The network is small and
-# trained briefly, to run in seconds on a laptop CPU; the paper's settings are
-# ``TemporalConvLifter(window=135)`` with 1024 channels and 150 epochs, on a GPU.
+# ``TransformedTargetRegressor``, so predictions come back in mm
+# (:func:`~sklift.model_selection.make_lifter` builds the same pipeline from presets).  The
+# network is small and trained briefly, to run in seconds on a laptop CPU; the paper's
+# settings are ``TemporalConvLifter(window=135)`` with 1024 channels and 150 epochs, on a GPU.
 n_train = int(0.8 * len(X2d))
 X_train, X_test = X2d[:n_train], X2d[n_train:]
 y_train, y_test = depth[:n_train], depth[n_train:]
@@ -70,15 +72,13 @@ print(f"mean-height baseline:     {mpjpe(y_test, z_mean, n_dims=1):.2f} mm")
 # ``merge_view`` puts the bottom view and the lifted height back together into a 3D pose.  The
 # frame shown is the test frame where the nose is highest (the mouse rears), where the height
 # matters most.
-lifted = merge_view(X_test, z_pred, "xy", keypoints=mouse.keypoints)
-truth = aligned[n_train:]
+lifted = merge_view(X_test, z_pred, "xy")
+truth = merge_view(X_test, y_test, "xy")
 frame = int(np.argmax(y_test["Nose_z"].to_numpy()))
 
 fig = plt.figure(figsize=(6.5, 5))
 ax = fig.add_subplot(projection="3d")
-plot_pose_comparison(
-    truth[frame], lifted.to_numpy()[frame], mouse.keypoints, ax=ax, labels=("true", "lifted")
-)
+plot_pose_comparison(truth.to_numpy()[frame], lifted.to_numpy()[frame], mouse.keypoints, ax=ax)
 ax.set_title(f"Test frame {n_train + frame}: true and lifted pose (mm)")
 ax.view_init(elev=15, azim=-70)
 

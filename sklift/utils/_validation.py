@@ -32,8 +32,13 @@ __all__ = [
 ]
 
 COORDS_3D = ("x", "y", "z")
+"""Coordinate names of 3D poses, in column order: ``nose_x, nose_y, nose_z``; ``z`` is up."""
+
 COORDS_2D = ("x", "y")
+"""Coordinate names of 2D poses (image points or a view), in column order."""
+
 DETECTION_COORDS = ("x", "y", "likelihood")
+"""Coordinate names of 2D detections, as DeepLabCut writes them."""
 
 
 def check_n_dims(n_dims):
