@@ -55,6 +55,8 @@ sphinx_gallery_conf = {
     "remove_config_comments": True,
     "show_memory": False,
     "matplotlib_animations": False,
+    # Examples print what they show; a cell ending in ``ax.set_title(...)`` prints nothing.
+    "capture_repr": (),
 }
 
 # The API reference lists every public name of every public subpackage (their ``__all__``), so a

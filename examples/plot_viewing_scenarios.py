@@ -54,8 +54,10 @@ print(result.table())
 
 # %%
 # "Train" is the last epoch's training loss, with dropout and batch normalisation in training
-# mode, as the paper reports it; it is therefore above the test error.  The paper's numbers,
-# for comparison:
+# mode, as the paper reports it; it is therefore often above the test error.  With these small
+# networks the diagonal view ``(x,z)->y 45deg`` is the easiest for the temporal model, as in
+# the paper; that the linear model looks as good or better in some views is an effect of its
+# per-frame shuffle (see below).  The paper's numbers, for comparison:
 print(PAPER_TABLE)
 
 # %%

@@ -2,15 +2,18 @@
 
 For each name in a public subpackage's ``__all__``: a class documents its constructor's
 ``Parameters`` and has an ``Examples`` section; a function documents its ``Parameters``, its
-``Returns`` (or ``Yields``) and has ``Examples``.  Documented parameters must be the
+``Returns`` (or ``Yields``; not needed when it returns nothing, as numpydoc's RT01) and has
+``Examples``.  Documented parameters must be the
 signature's, in name.  The doctests themselves run with ``--doctest-modules``.
 """
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
 import re
+import textwrap
 
 import pytest
 
@@ -83,6 +86,29 @@ def _signature_params(obj):
     return [p.name for p in sig.parameters.values() if p.name not in ("self", "cls")]
 
 
+def _returns_something(func):
+    """Whether ``func``'s source has a ``return <value>`` or a ``yield`` (numpydoc's RT01)."""
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(func)))
+    except (OSError, TypeError, SyntaxError):
+        return True
+
+    def visit(node):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+                continue  # a nested function's returns are not the function's
+            if isinstance(child, (ast.Yield, ast.YieldFrom)):
+                return True
+            value = getattr(child, "value", None) if isinstance(child, ast.Return) else None
+            if value is not None and not (isinstance(value, ast.Constant) and value.value is None):
+                return True
+            if visit(child):
+                return True
+        return False
+
+    return visit(tree.body[0])
+
+
 def _problems(obj):
     doc = inspect.getdoc(obj) if inspect.isclass(obj) else obj.__doc__
     if not doc or not doc.strip():
@@ -101,7 +127,11 @@ def _problems(obj):
                 problems.append(f"parameters not documented: {missing}")
             if extra:
                 problems.append(f"documented parameters not in the signature: {extra}")
-    if inspect.isfunction(obj) and not ({"Returns", "Yields"} & set(sections)):
+    if (
+        inspect.isfunction(obj)
+        and _returns_something(obj)
+        and not ({"Returns", "Yields"} & set(sections))
+    ):
         problems.append("no Returns section")
     if "Examples" not in sections:
         problems.append("no Examples section")
@@ -153,3 +183,21 @@ def test_every_subpackage_exports_documented_names():
 )
 def test_documented_params_parser(doc, expected):
     assert _documented_params(_sections(doc)["Parameters"]) == expected
+
+
+def _writes(path):
+    def inner():
+        return path
+
+    inner()
+
+
+def _gives(path):
+    if path:
+        return None
+    return [path]
+
+
+@pytest.mark.parametrize(("func", "expected"), [(_writes, False), (_gives, True)])
+def test_returns_something(func, expected):
+    assert _returns_something(func) is expected
