@@ -45,8 +45,9 @@ print(list(X2d.columns[:4]), list(depth.columns[:2]))
 # The model is a scikit-learn Pipeline: inputs are z-scored, the target is z-scored by the
 # ``TransformedTargetRegressor``, so predictions come back in mm
 # (:func:`~sklift.model_selection.make_lifter` builds the same pipeline from presets).  The
-# network is small and trained briefly, to run in seconds on a laptop CPU; the paper's
-# settings are ``TemporalConvLifter(window=135)`` with 1024 channels and 150 epochs, on a GPU.
+# network is small and trained briefly, to run in well under a minute on a laptop CPU; the
+# paper's settings are ``TemporalConvLifter(window=135)`` with 1024 channels and 150 epochs,
+# on a GPU.
 n_train = int(0.8 * len(X2d))
 X_train, X_test = X2d[:n_train], X2d[n_train:]
 y_train, y_test = depth[:n_train], depth[n_train:]
