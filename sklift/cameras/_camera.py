@@ -116,7 +116,26 @@ class Camera:
         return (Camera, (self.name, self.K, self.dist, self.R, self.t, self.size))
 
     def replace(self, **changes):
-        """Return a copy with some of ``name, K, dist, R, t, size`` replaced."""
+        """Return a copy with some of ``name, K, dist, R, t, size`` replaced.
+
+        Parameters
+        ----------
+        **changes
+            New values of any of ``name, K, dist, R, t, size``.
+
+        Returns
+        -------
+        camera : Camera
+            A new camera; this one is unchanged.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklift.cameras import Camera
+        >>> cam = Camera("c", np.eye(3), None, np.eye(3), [0, 0, 500])
+        >>> cam.replace(size=(640, 480)).size
+        (640, 480)
+        """
         kw = {a: getattr(self, a) for a in self.__slots__}
         unknown = set(changes) - set(kw)
         if unknown:
@@ -178,7 +197,18 @@ class Camera:
         return cls(name, K / scale, None, R, t / 1.0, size=size)
 
     def to_camera_frame(self, points):
-        """World points ``(..., 3)`` in camera coordinates ``R @ X + t``."""
+        """World points in camera coordinates ``R @ X + t``.
+
+        Parameters
+        ----------
+        points : array-like of shape (..., 3)
+            World points in mm.
+
+        Returns
+        -------
+        points : ndarray of shape (..., 3)
+            In mm; the third coordinate is the depth along the optical axis.
+        """
         points = _check_points(points, 3)
         return points @ self.R.T + self.t
 
@@ -223,6 +253,7 @@ class Camera:
         Returns
         -------
         xn : ndarray of shape (..., 2)
+            ``(x / z, y / z)`` of the camera-frame rays through the pixels.
         """
         pixels = _check_points(pixels, 2)
         K = self.K
@@ -266,6 +297,7 @@ class Camera:
         Returns
         -------
         pixels : ndarray of shape (..., 2)
+            Undistorted pixel coordinates.
         """
         xn = self.normalize(pixels)
         K = self.K
@@ -279,6 +311,7 @@ class Camera:
         Parameters
         ----------
         pixels : array-like of shape (..., 2)
+            Distorted pixel coordinates.
 
         Returns
         -------
@@ -290,7 +323,13 @@ class Camera:
         return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
     def to_dict(self):
-        """The camera as plain Python types (for JSON or TOML)."""
+        """The camera as plain Python types (for JSON or TOML).
+
+        Returns
+        -------
+        d : dict
+            ``name``, ``K``, ``dist``, ``R``, ``t`` (nested lists) and ``size`` (a list or None).
+        """
         return {
             "name": self.name,
             "K": self.K.tolist(),
@@ -302,7 +341,25 @@ class Camera:
 
     @classmethod
     def from_dict(cls, d):
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            With ``name``, ``K``, ``R``, ``t`` and optionally ``dist`` and ``size``.
+
+        Returns
+        -------
+        camera : Camera
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklift.cameras import Camera
+        >>> cam = Camera("c", np.eye(3), None, np.eye(3), [0, 0, 500])
+        >>> Camera.from_dict(cam.to_dict()) == cam
+        True
+        """
         return cls(d["name"], d["K"], d.get("dist"), d["R"], d["t"], size=d.get("size"))
 
 

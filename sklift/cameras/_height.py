@@ -435,6 +435,7 @@ class HeightCalibrator(RegressorMixin, BaseEstimator):
         Returns
         -------
         self : HeightCalibrator
+            The fitted estimator.
         """
         X, y = validate_data(self, X, y, y_numeric=True, dtype=np.float64)
         w = _check_sample_weight(sample_weight, X, dtype=np.float64)
@@ -503,6 +504,7 @@ class HeightCalibrator(RegressorMixin, BaseEstimator):
         Returns
         -------
         z : ndarray of shape (n_samples,)
+            Heights in mm.
         """
         check_is_fitted(self)
         X = validate_data(self, X, reset=False, dtype=np.float64)

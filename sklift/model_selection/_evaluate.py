@@ -331,7 +331,7 @@ def evaluate_lifter(
     return_estimator : bool, default=False
         Keep each split's fitted estimator in the result.
     verbose : int, default=0
-        joblib's verbosity.
+        Verbosity of joblib.
 
     Returns
     -------

@@ -156,6 +156,7 @@ class ChunkShuffleSplit(BaseShuffleSplit):
         Returns
         -------
         n_splits : int
+            The ``n_splits`` parameter.
 
         Examples
         --------

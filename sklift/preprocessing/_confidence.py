@@ -217,6 +217,7 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
         Returns
         -------
         self : ConfidenceFilter
+            The fitted estimator.
         """
         values = self._values(X, reset=True)
         if _is_multiview_frame(X):
@@ -262,6 +263,7 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
         Returns
         -------
         feature_names_out : ndarray of str
+            Output feature names.
         """
         check_is_fitted(self)
         names = _check_feature_names_in(self, input_features, generate_names=False)

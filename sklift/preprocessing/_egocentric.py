@@ -405,6 +405,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         Returns
         -------
         self : EgocentricAligner
+            The fitted estimator.
         """
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
         self.keypoints_ = resolve_keypoints(
@@ -494,6 +495,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         Returns
         -------
         X_aligned : ndarray of shape (n_frames, n_keypoints * n_dims)
+            The aligned poses.
         """
         return self.fit(X).transform(X, groups=groups)
 
@@ -533,6 +535,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         Returns
         -------
         feature_names_out : ndarray of str
+            Output feature names.
         """
         return pose_feature_names_out(self, input_features, COORDS_3D[: self.n_dims])
 

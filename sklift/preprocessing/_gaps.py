@@ -141,6 +141,7 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         self : GapFiller
+            The fitted estimator.
         """
         validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
         return self
@@ -158,6 +159,7 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         X_filled : ndarray of shape (n_frames, n_features)
+            The input with its gaps filled; observed values unchanged.
         """
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
@@ -178,6 +180,7 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         X_filled : ndarray of shape (n_frames, n_features)
+            The input with its gaps filled; observed values unchanged.
         """
         return self.fit(X).transform(X, groups=groups)
 

@@ -176,6 +176,7 @@ class ViewRotator(TransformerMixin, BaseEstimator):
         Returns
         -------
         self : ViewRotator
+            The fitted estimator.
         """
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
         self.keypoints_ = resolve_keypoints(
@@ -195,6 +196,7 @@ class ViewRotator(TransformerMixin, BaseEstimator):
         Returns
         -------
         X_rotated : ndarray of shape (n_frames, n_keypoints * 3)
+            The poses, each keypoint rotated.
         """
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
@@ -211,6 +213,7 @@ class ViewRotator(TransformerMixin, BaseEstimator):
         Returns
         -------
         X_original : ndarray of shape (n_frames, n_keypoints * 3)
+            The poses before the transform.
         """
         X = check_inverse_input(self, X)
         return to_flat(to_pose_array(X, 3) @ self.rotation_)
@@ -226,6 +229,7 @@ class ViewRotator(TransformerMixin, BaseEstimator):
         Returns
         -------
         feature_names_out : ndarray of str
+            Output feature names.
         """
         return pose_feature_names_out(self, input_features, COORDS_3D)
 

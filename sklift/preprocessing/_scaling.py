@@ -59,6 +59,7 @@ def scale_poses(X, *, per="feature", n_dims=3, with_mean=True, with_std=True):
     Returns
     -------
     X_scaled : ndarray of shape (n_frames, n_features)
+        The z-scored poses; NaN stays NaN.
 
     See Also
     --------
@@ -162,6 +163,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         self : PoseScaler
+            The fitted estimator.
         """
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
         if self.per == "axis":
@@ -183,6 +185,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         X_scaled : ndarray of shape (n_frames, n_features)
+            The z-scored poses; NaN stays NaN.
         """
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
@@ -199,6 +202,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         X_original : ndarray of shape (n_frames, n_features)
+            The poses before the transform.
         """
         X = check_inverse_input(self, X)
         return X * self.scale_ + self.mean_

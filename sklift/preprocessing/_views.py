@@ -244,6 +244,7 @@ class ViewSelector(TransformerMixin, BaseEstimator):
         Returns
         -------
         self : ViewSelector
+            The fitted estimator.
         """
         rotation, inputs, _ = _parse_view(self.view)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
@@ -270,6 +271,7 @@ class ViewSelector(TransformerMixin, BaseEstimator):
         Returns
         -------
         X2d : ndarray of shape (n_frames, n_keypoints * 2)
+            The view's two coordinates per keypoint.
         """
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
@@ -288,6 +290,7 @@ class ViewSelector(TransformerMixin, BaseEstimator):
         Returns
         -------
         feature_names_out : ndarray of str
+            Output feature names.
         """
         check_is_fitted(self)
         names = _check_feature_names_in(self, input_features, generate_names=False)

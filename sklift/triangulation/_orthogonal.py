@@ -504,6 +504,21 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         -------
         triangulator : OrthogonalTriangulator
             Not fitted yet (``fit`` checks the detections against the calibration).
+
+        See Also
+        --------
+        sklift.io.write_orthogonal_calibration : Save the calibration as a JSON file.
+
+        Examples
+        --------
+        >>> from sklift.datasets import simulate_calibration_session
+        >>> from sklift.triangulation import OrthogonalTriangulator
+        >>> calib = simulate_calibration_session(n_positions=30, random_state=0)
+        >>> tri = OrthogonalTriangulator.from_calibration(calib, heights=calib.heights)
+        >>> sorted(tri.height_calibrators)
+        ['side1', 'side2', 'side3', 'side4']
+        >>> bool(tri.floor_map.rmse < 1.0)   # mm, on the floor marks
+        True
         """
         if isinstance(calibration_detections, dict) and "detections" in calibration_detections:
             calib = calibration_detections
@@ -614,6 +629,7 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         Returns
         -------
         self : OrthogonalTriangulator
+            The fitted estimator.
         """
         side, _, center = self._check_setup()
         values, keypoints = self._validate(X, reset=True, side=side)
@@ -730,6 +746,7 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         Returns
         -------
         poses : ndarray of shape (n_frames, n_keypoints * 3)
+            The triangulated poses in mm.
         """
         return self.fit(X).transform(X, groups=groups)
 
@@ -744,6 +761,7 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         Returns
         -------
         names : ndarray of str of shape (n_keypoints * 3,)
+            Output feature names.
         """
         check_is_fitted(self)
         _check_feature_names_in(self, input_features, generate_names=False)

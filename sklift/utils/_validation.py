@@ -52,6 +52,7 @@ def check_n_dims(n_dims):
     Returns
     -------
     n_dims : int
+        The same number, as a Python int.
 
     Raises
     ------
@@ -174,6 +175,7 @@ def make_feature_names(keypoints, coords=COORDS_3D):
     Returns
     -------
     names : ndarray of str of shape (n_keypoints * n_coords,)
+        ``f"{keypoint}_{coord}"``, keypoint-major.
 
     Examples
     --------
@@ -387,7 +389,9 @@ def check_multiview(detections, *, cameras=None, keypoints=None, require_likelih
     values : ndarray of shape (n_frames, n_cameras, n_keypoints, 3), float64
         x, y in px and likelihood; a new array, never a view of the input.
     cameras : list of str
+        Camera names, in the order of the camera axis.
     keypoints : list of str
+        Keypoint names, in the order of the keypoint axis.
 
     See Also
     --------
