@@ -2,8 +2,11 @@
 
 import importlib
 import os
+import re
 import sys
 from pathlib import Path
+
+from sphinx.pycode import ModuleAnalyzer
 
 import sklift
 
@@ -52,6 +55,8 @@ sphinx_gallery_conf = {
     "remove_config_comments": True,
     "show_memory": False,
     "matplotlib_animations": False,
+    # Examples print what they show; a cell ending in ``ax.set_title(...)`` prints nothing.
+    "capture_repr": (),
 }
 
 # The API reference lists every public name of every public subpackage (their ``__all__``), so a
@@ -96,3 +101,44 @@ def _write_api_reference():
 
 
 _write_api_reference()
+
+
+# A type line such as ``ndarray of shape (n_features_in_,)`` names an attribute; docutils would
+# read ``n_features_in_`` as a reference to a target.  Make such names literal before numpydoc
+# (priority 500) renders the docstring.
+_ATTRIBUTE = re.compile(r"(?<![\w`])([A-Za-z]\w*_)(?=[,)\s]|$)")
+_SHAPE = re.compile(r"shape \(([^)]*)\)")
+
+
+def _literal_attributes_in_shapes(app, what, name, obj, options, lines):
+    for i, line in enumerate(lines):
+        if "shape (" in line:
+            lines[i] = _SHAPE.sub(
+                lambda m: "shape (" + _ATTRIBUTE.sub(r"``\1``", m.group(1)) + ")", line
+            )
+
+
+# A constant exported by a package ``__init__`` (``SCENARIOS``, ``PAPER_TABLE``) is documented by
+# the docstring under its assignment in the private module that defines it.  autodoc looks for
+# that docstring in the package only, and falls back to the docstring of the object's type (a
+# dict's, a DataFrame's): take the private module's instead.
+def _constant_docstring(app, what, name, obj, options, lines):
+    if what != "data":
+        return
+    package, _, attr = name.rpartition(".")
+    for modname, module in sorted(sys.modules.items()):
+        if not modname.startswith(package + "._") or module is None:
+            continue
+        try:
+            docs = ModuleAnalyzer.for_module(modname).find_attr_docs()
+        except Exception:  # modules without source
+            continue
+        if ("", attr) in docs:
+            lines[:] = list(docs[("", attr)])
+            return
+    lines[:] = []
+
+
+def setup(app):
+    app.connect("autodoc-process-docstring", _constant_docstring, priority=300)
+    app.connect("autodoc-process-docstring", _literal_attributes_in_shapes, priority=400)

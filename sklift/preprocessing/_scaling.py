@@ -64,6 +64,7 @@ def scale_poses(X, *, per="feature", n_dims=3, with_mean=True, with_std=True):
     Returns
     -------
     X_scaled : ndarray of shape (n_frames, n_features)
+        The z-scored poses; NaN stays NaN.
 
     See Also
     --------
@@ -167,6 +168,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         self : PoseScaler
+            The fitted estimator.
         """
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
         if self.per == "axis":
@@ -188,6 +190,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         X_scaled : ndarray of shape (n_frames, n_features)
+            The z-scored poses; NaN stays NaN.
         """
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
@@ -204,6 +207,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Returns
         -------
         X_original : ndarray of shape (n_frames, n_features)
+            The poses before the transform.
         """
         X = check_inverse_input(self, X)
         return X * self.scale_ + self.mean_
