@@ -8,7 +8,7 @@ its peak memory is its own.  ``reference_conv1d_*`` is the conventional layout o
 strided training model (Conv1d of stride w on (batch, channels, time), BatchNorm1d, ReLU,
 Dropout; written here after the paper), trained with the same optimiser, for comparison.
 
-    python benchmarks/bench_lifters.py              # about 2-3 minutes on 2 cores
+    python benchmarks/bench_lifters.py              # about 3-4 minutes on 2 cores
     python benchmarks/bench_lifters.py --threads 1 --only temporal_w27_c128
 """
 
@@ -34,21 +34,22 @@ N_KEYPOINTS = 8  # bottom view: 8 keypoints (x, y) -> 8 depths
 N_IN, N_OUT = 2 * N_KEYPOINTS, N_KEYPOINTS
 
 CONFIGS = {
-    # model and size, windows (frames) per training batch, batches per timed epoch, frames to lift
+    # model and size, windows (frames) per training batch, batches per epoch, timed epochs (after
+    # one warm-up epoch; the fastest counts), frames to lift
     "temporal_w135_c1024": dict(kind="temporal", window=135, channels=1024, batch_size=1024,
-                                n_batches=2, n_infer=8192),
+                                n_batches=1, n_epochs=3, n_infer=8192),
     "temporal_w243_c1024": dict(kind="temporal", window=243, channels=1024, batch_size=1024,
-                                n_batches=1, n_infer=8192),
+                                n_batches=1, n_epochs=2, n_infer=8192),
     "temporal_w27_c128": dict(kind="temporal", window=27, channels=128, batch_size=1024,
-                              n_batches=8, n_infer=50_000),
-    "linear_h1024_b64": dict(kind="linear", hidden_size=1024, batch_size=64, n_batches=150,
-                             n_infer=100_000),
-    "linear_h1024_b1024": dict(kind="linear", hidden_size=1024, batch_size=1024, n_batches=10,
-                               n_infer=100_000),
-    "linear_h128_b64": dict(kind="linear", hidden_size=128, batch_size=64, n_batches=300,
-                            n_infer=200_000),
+                              n_batches=8, n_epochs=5, n_infer=50_000),
+    "linear_h1024_b64": dict(kind="linear", hidden_size=1024, batch_size=64, n_batches=100,
+                             n_epochs=3, n_infer=100_000),
+    "linear_h1024_b1024": dict(kind="linear", hidden_size=1024, batch_size=1024, n_batches=8,
+                               n_epochs=3, n_infer=100_000),
+    "linear_h128_b64": dict(kind="linear", hidden_size=128, batch_size=64, n_batches=100,
+                            n_epochs=5, n_infer=200_000),
     "reference_conv1d_w135_c1024": dict(kind="reference", window=135, channels=1024,
-                                        batch_size=1024, n_batches=2),
+                                        batch_size=1024, n_batches=1, n_epochs=3),
 }  # fmt: skip
 
 
@@ -157,10 +158,12 @@ def run_config(name, threads):
             optimizer.step()
 
         step()  # warm-up
-        t = time.perf_counter()
-        for _ in range(n_batches):
-            step()
-        train_s = time.perf_counter() - t
+        train_s = math.inf
+        for _ in range(cfg["n_epochs"]):
+            t = time.perf_counter()
+            for _ in range(n_batches):
+                step()
+            train_s = min(train_s, time.perf_counter() - t)
         flops = temporal_train_flops(widths, cfg["channels"])
         out.update(train_frames_per_s=n_train / train_s, train_flops_per_frame=flops)
         out["peak_rss_mib"] = _maxrss_mib()
@@ -168,7 +171,7 @@ def run_config(name, threads):
 
     from sklift.nn import LinearLifter, TemporalConvLifter
 
-    common = dict(max_epochs=2, batch_size=batch, random_state=0, device="cpu")
+    common = dict(max_epochs=1 + cfg["n_epochs"], batch_size=batch, random_state=0, device="cpu")
     if cfg["kind"] == "temporal":
         lifter = TemporalConvLifter(window=cfg["window"], channels=cfg["channels"], **common)
         widths = temporal_widths(cfg["window"])
@@ -178,9 +181,9 @@ def run_config(name, threads):
         lifter = LinearLifter(hidden_size=cfg["hidden_size"], **common)
         infer_flops = linear_flops(cfg["hidden_size"])
         train_flops = 3 * infer_flops
-    # The first epoch warms up (allocations, first touches); the second is timed.
+    # The first epoch warms up (allocations, first touches); the fastest later epoch counts.
     lifter.fit(X, y)
-    train_s = lifter.net_.history[-1, "dur"]
+    train_s = min(lifter.net_.history[1:, "dur"])
     out.update(
         train_frames_per_s=n_train / train_s,
         train_flops_per_frame=train_flops,
@@ -189,9 +192,11 @@ def run_config(name, threads):
     )
     X_infer = rng.normal(size=(cfg["n_infer"], N_IN))
     lifter.predict(X_infer[:2048])  # warm-up
-    t = time.perf_counter()
-    lifter.predict(X_infer)
-    infer_s = time.perf_counter() - t
+    infer_s = math.inf
+    for _ in range(2):
+        t = time.perf_counter()
+        lifter.predict(X_infer)
+        infer_s = min(infer_s, time.perf_counter() - t)
     out.update(
         infer_frames_per_s=cfg["n_infer"] / infer_s,
         infer_flops_per_frame=infer_flops,

@@ -178,10 +178,12 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         self.n_outputs_ = y2.shape[1]
         dataset = self._prepare(X, groups, y2)
 
+        rng = check_random_state(self.random_state)
+        seed = int(rng.randint(0, 2**31 - 1))
         n_train = len(dataset)
         split = None
         if self.early_stopping:
-            split = _HoldOut(self.validation_fraction, None)
+            split = _HoldOut(self.validation_fraction, int(rng.randint(0, 2**31 - 1)))
             n_train -= split.n_valid(n_train)
             if n_train < 2:
                 raise ValueError(
@@ -191,11 +193,6 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         # BatchNorm cannot train on a batch of one row: drop the last, partial batch, unless
         # it is the only one.
         drop_last = n_train > self.batch_size
-
-        rng = check_random_state(self.random_state)
-        seed = int(rng.randint(0, 2**31 - 1))
-        if split is not None:
-            split.random_state = int(rng.randint(0, 2**31 - 1))
 
         callbacks = [
             (

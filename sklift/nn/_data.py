@@ -27,7 +27,8 @@ class _RowDataset(torch.utils.data.Dataset):
         return self.inputs[idx]
 
     def __getitem__(self, i):
-        return self.__getitems__([i])
+        inputs, targets = self.__getitems__([i])
+        return inputs[0], targets[0]
 
     def __getitems__(self, indices):
         idx = torch.as_tensor(indices, dtype=torch.int64)
