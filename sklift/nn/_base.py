@@ -134,6 +134,27 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             )
         return values
 
+    def _callbacks(self, momentum, batches_per_epoch):
+        """Return the skorch callbacks: schedules, early stopping, progress, the user's own."""
+        callbacks = [
+            (
+                "lr_scheduler",
+                LRScheduler(policy=torch.optim.lr_scheduler.ExponentialLR, gamma=self.lr_decay),
+            ),
+            ("bn_momentum", BatchNormMomentumDecay(*momentum)),
+        ]
+        if self.early_stopping:
+            stopper = EarlyStopping(
+                monitor="valid_loss",
+                patience=self.n_iter_no_change,
+                load_best=True,
+                sink=print if self.verbose else _silent,
+            )
+            callbacks.append(("early_stopping", stopper))
+        if self.verbose:
+            callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=batches_per_epoch)))
+        return callbacks + copy.deepcopy(list(self.callbacks or []))
+
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y, groups=None):
         """Train the network.
@@ -194,30 +215,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         # it is the only one.
         drop_last = n_train > self.batch_size
 
-        callbacks = [
-            (
-                "lr_scheduler",
-                LRScheduler(policy=torch.optim.lr_scheduler.ExponentialLR, gamma=self.lr_decay),
-            ),
-            ("bn_momentum", BatchNormMomentumDecay(*momentum)),
-        ]
-        if self.early_stopping:
-            callbacks.append(
-                (
-                    "early_stopping",
-                    EarlyStopping(
-                        monitor="valid_loss",
-                        patience=self.n_iter_no_change,
-                        load_best=True,
-                        sink=print if self.verbose else _silent,
-                    ),
-                )
-            )
-        if self.verbose:
-            n_batches = n_train // self.batch_size if drop_last else 1
-            callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=n_batches)))
-        callbacks += copy.deepcopy(list(self.callbacks or []))
-
+        callbacks = self._callbacks(momentum, n_train // self.batch_size if drop_last else 1)
         optimizer_params = {}
         if torch.device(device).type in ("cpu", "cuda"):
             optimizer_params["optimizer__fused"] = True
