@@ -142,6 +142,7 @@ def run_config(name, threads):
     X = rng.normal(size=(n_train, N_IN))
     y = rng.normal(size=(n_train, N_OUT))
     out = {"config": cfg, "threads": threads, "rss_before_mib": _maxrss_mib()}
+    out["load_average_1min"] = os.getloadavg()[0]
 
     if cfg["kind"] == "reference":
         widths = temporal_widths(cfg["window"])
@@ -250,7 +251,7 @@ def main(argv=None):
         )
         if "infer_frames_per_s" in r:
             line += f"  predict {r['infer_frames_per_s']:9.0f} frames/s"
-        line += f"  peak RSS {r['peak_rss_mib']:6.0f} MiB"
+        line += f"  peak RSS {r['peak_rss_mib']:6.0f} MiB  (load {r['load_average_1min']:.1f})"
         print(line)
     report = {
         "benchmark": "bench_lifters",
