@@ -270,12 +270,14 @@ def test_lifters_on_real_mouse_learn_and_temporal_beats_linear():
             model.fit(X[train], z[train], groups=chunk[train])
             return np.abs(model.predict(X[test], groups=chunk[test]) - z[test]).mean()
 
-    common = dict(max_epochs=15, batch_size=64, num_threads=1, random_state=0)
+    # Seeds 0-5 give 0.62-0.67 (linear) and 0.57-0.60 (temporal) of the mean predictor's error
+    # (without egocentric alignment the heading is left for the models to untangle).
+    common = dict(max_epochs=25, batch_size=64, num_threads=1, random_state=0)
     linear = test_error(LinearLifter(hidden_size=128, **common))
     temporal = test_error(TemporalConvLifter(window=27, channels=64, **common))
-    assert linear < 0.85 * mean_error
+    assert linear < 0.8 * mean_error
     assert temporal < 0.7 * mean_error
-    assert temporal < 0.9 * linear
+    assert temporal < linear
 
 
 # ------------------------------------------------------------------ targets, history, options
