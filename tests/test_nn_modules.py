@@ -205,3 +205,35 @@ def test_set_bn_momentum_reaches_every_batchnorm():
         net.set_bn_momentum(0.02)
         moments = [m.momentum for m in net.modules() if isinstance(m, torch.nn.BatchNorm1d)]
         assert moments and all(m == 0.02 for m in moments)
+
+
+def _strided_autograd_reference(net, x):
+    """The strided training forward (no dropout) written with plain autograd operations."""
+
+    def bn_relu(bn, h):
+        return F.relu(F.batch_norm(h, None, None, bn.weight, bn.bias, training=True))
+
+    c = net.channels
+    h = bn_relu(
+        net.expand_bn, x.reshape(-1, net.filter_widths[0] * x.shape[2]) @ net.expand.weight.T
+    )
+    for i, w in enumerate(net.filter_widths[1:]):
+        res = h.view(-1, w, c)[:, w - 1 if net.causal else w // 2]
+        h = bn_relu(net.conv_bns[i], h.reshape(-1, w * c) @ net.convs[i].weight.T)
+        h = res + bn_relu(net.point_bns[i], h @ net.points[i].weight.T)
+    return net.shrink(h)
+
+
+@pytest.mark.parametrize("causal", [False, True])
+def test_temporal_net_training_gradients_match_autograd_reference(causal):
+    torch.manual_seed(0)
+    net = TemporalConvNet(5, 3, (3, 3, 5), channels=12, dropout=0.0, causal=causal).train()
+    x, target = torch.randn(16, 45, 5), torch.randn(16, 3)
+    grads = []
+    for forward in (net, lambda v: _strided_autograd_reference(net, v)):
+        net.zero_grad()
+        loss = (forward(x) - target).square().mean()
+        loss.backward()
+        grads.append([p.grad.clone() for p in net.parameters()])
+    for ours, reference in zip(*grads, strict=True):
+        assert_allclose(ours.numpy(), reference.numpy(), rtol=1e-4, atol=1e-6)
