@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from skorch.callbacks import Callback
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results" / "lifters.json"
@@ -84,18 +85,34 @@ def linear_flops(hidden, n_blocks=2, n_in=N_IN, n_out=N_OUT):
     return 2 * (n_in * hidden + 2 * n_blocks * hidden * hidden + hidden * n_out)
 
 
+class _Clock:
+    """Wall-clock and process CPU seconds of a block (CPU time is robust to a shared machine)."""
+
+    def __enter__(self):
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.wall = time.perf_counter() - self.wall
+        self.cpu = time.process_time() - self.cpu
+
+
 def matmul_peak(threads, n=2048, repeats=5):
-    """Best float32 GFLOP/s of an n x n matrix product at ``threads`` threads."""
+    """Best float32 GFLOP/s of an n x n matrix product at ``threads`` threads: (wall, CPU).
+
+    The CPU-time figure divides the process CPU time by the thread count: what the threads
+    achieve while they run, whatever else shares the machine.
+    """
     torch.set_num_threads(threads)
     a, b = torch.randn(n, n), torch.randn(n, n)
     for _ in range(2):
         a @ b
-    best = math.inf
+    wall = cpu = math.inf
     for _ in range(repeats):
-        t = time.perf_counter()
-        a @ b
-        best = min(best, time.perf_counter() - t)
-    return 2 * n**3 / best / 1e9
+        with _Clock() as c:
+            a @ b
+        wall, cpu = min(wall, c.wall), min(cpu, c.cpu / threads)
+    return 2 * n**3 / wall / 1e9, 2 * n**3 / cpu / 1e9
 
 
 def _maxrss_mib():
@@ -133,6 +150,16 @@ def _reference_module(widths, channels, dropout=0.25):
     return Reference()
 
 
+class _EpochCPUClock(Callback):
+    """skorch callback: the process CPU seconds of each epoch, as ``cpu_s`` in the history."""
+
+    def on_epoch_begin(self, net, **kwargs):
+        self.start_ = time.process_time()
+
+    def on_epoch_end(self, net, **kwargs):
+        net.history.record("cpu_s", time.process_time() - self.start_)
+
+
 def run_config(name, threads):
     cfg = CONFIGS[name]
     torch.set_num_threads(threads)
@@ -159,14 +186,18 @@ def run_config(name, threads):
             optimizer.step()
 
         step()  # warm-up
-        train_s = math.inf
+        train_s = train_cpu_s = math.inf
         for _ in range(cfg["n_epochs"]):
-            t = time.perf_counter()
-            for _ in range(n_batches):
-                step()
-            train_s = min(train_s, time.perf_counter() - t)
+            with _Clock() as c:
+                for _ in range(n_batches):
+                    step()
+            train_s, train_cpu_s = min(train_s, c.wall), min(train_cpu_s, c.cpu / threads)
         flops = temporal_train_flops(widths, cfg["channels"])
-        out.update(train_frames_per_s=n_train / train_s, train_flops_per_frame=flops)
+        out.update(
+            train_frames_per_s=n_train / train_s,
+            train_frames_per_s_cpu=n_train / train_cpu_s,
+            train_flops_per_frame=flops,
+        )
         out["peak_rss_mib"] = _maxrss_mib()
         return out
 
@@ -183,25 +214,27 @@ def run_config(name, threads):
         infer_flops = linear_flops(cfg["hidden_size"])
         train_flops = 3 * infer_flops
     # The first epoch warms up (allocations, first touches); the fastest later epoch counts.
-    lifter.fit(X, y)
+    lifter.set_params(callbacks=[("cpu_clock", _EpochCPUClock())]).fit(X, y)
     train_s = min(lifter.net_.history[1:, "dur"])
+    train_cpu_s = min(lifter.net_.history[1:, "cpu_s"]) / threads
     out.update(
         train_frames_per_s=n_train / train_s,
+        train_frames_per_s_cpu=n_train / train_cpu_s,
         train_flops_per_frame=train_flops,
         train_epoch_s=train_s,
         n_params=lifter.n_params_,
     )
     X_infer = rng.normal(size=(cfg["n_infer"], N_IN))
     lifter.predict(X_infer[:2048])  # warm-up
-    infer_s = math.inf
+    infer_s = infer_cpu_s = math.inf
     for _ in range(2):
-        t = time.perf_counter()
-        lifter.predict(X_infer)
-        infer_s = min(infer_s, time.perf_counter() - t)
+        with _Clock() as c:
+            lifter.predict(X_infer)
+        infer_s, infer_cpu_s = min(infer_s, c.wall), min(infer_cpu_s, c.cpu / threads)
     out.update(
         infer_frames_per_s=cfg["n_infer"] / infer_s,
+        infer_frames_per_s_cpu=cfg["n_infer"] / infer_cpu_s,
         infer_flops_per_frame=infer_flops,
-        infer_gflops_per_s=infer_flops * cfg["n_infer"] / infer_s / 1e9,
     )
     out["peak_rss_mib"] = _maxrss_mib()
     return out
@@ -224,7 +257,11 @@ def main(argv=None):
     started = time.perf_counter()
     load_start = os.getloadavg()
     peak_before = matmul_peak(args.threads)
-    print(f"float32 matmul peak at {args.threads} threads: {peak_before:.1f} GFLOP/s", flush=True)
+    print(
+        f"float32 matmul peak at {args.threads} threads: {peak_before[0]:.1f} GFLOP/s "
+        f"(CPU time: {peak_before[1]:.1f}); load {load_start[0]:.1f}",
+        flush=True,
+    )
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     results = {}
     for name in names:
@@ -240,19 +277,29 @@ def main(argv=None):
             raise SystemExit(f"{name} failed")
         results[name] = json.loads(proc.stdout.strip().splitlines()[-1])
     peak_after = matmul_peak(args.threads)
-    peak = max(peak_before, peak_after)
+    peak = max(peak_before[0], peak_after[0])
+    peak_cpu = max(peak_before[1], peak_after[1])
     for name, r in results.items():
         gflops = r["train_flops_per_frame"] * r["train_frames_per_s"] / 1e9
-        r["train_gflops_per_s"] = gflops
-        r["train_fraction_of_matmul_peak"] = gflops / peak
+        gflops_cpu = r["train_flops_per_frame"] * r["train_frames_per_s_cpu"] / 1e9
+        r.update(
+            train_gflops_per_s=gflops,
+            train_fraction_of_matmul_peak=gflops / peak,
+            train_gflops_per_s_cpu=gflops_cpu,
+            train_fraction_of_matmul_peak_cpu=gflops_cpu / peak_cpu,
+        )
         line = (
-            f"{name:30s} train {r['train_frames_per_s']:9.1f} frames/s "
-            f"({gflops:6.1f} GFLOP/s, {gflops / peak:4.2f} of peak)"
+            f"{name:28s} train {r['train_frames_per_s']:8.1f} frames/s "
+            f"({gflops / peak:4.2f} of peak; CPU time {r['train_frames_per_s_cpu']:8.1f}, "
+            f"{gflops_cpu / peak_cpu:4.2f})"
         )
         if "infer_frames_per_s" in r:
-            line += f"  predict {r['infer_frames_per_s']:9.0f} frames/s"
-        line += f"  peak RSS {r['peak_rss_mib']:6.0f} MiB  (load {r['load_average_1min']:.1f})"
-        print(line)
+            line += (
+                f"  predict {r['infer_frames_per_s']:7.0f} frames/s "
+                f"(CPU time {r['infer_frames_per_s_cpu']:7.0f})"
+            )
+        line += f"  peak RSS {r['peak_rss_mib']:5.0f} MiB  load {r['load_average_1min']:.1f}"
+        print(line, flush=True)
     report = {
         "benchmark": "bench_lifters",
         "command": "python benchmarks/bench_lifters.py " + " ".join(argv or sys.argv[1:]),
@@ -264,7 +311,15 @@ def main(argv=None):
             "load_average_start": load_start,
             "load_average_end": os.getloadavg(),
         },
-        "matmul_peak_gflops": {"before": peak_before, "after": peak_after, "used": peak},
+        "matmul_peak_gflops": {
+            "wall": {"before": peak_before[0], "after": peak_after[0], "used": peak},
+            "cpu_time": {"before": peak_before[1], "after": peak_after[1], "used": peak_cpu},
+        },
+        "timing": (
+            "wall: best epoch (after a warm-up epoch) by the clock; cpu_time: the process CPU "
+            "time of that epoch divided by the thread count, robust to other jobs on the machine "
+            "(spin-waiting threads make it conservative)"
+        ),
         "flop_counting": (
             "training: 3x the forward FLOPs of the strided single-frame model, each layer counted "
             "at its positions (window / product of the widths up to it); inference: the dilated "
