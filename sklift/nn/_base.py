@@ -134,6 +134,27 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             )
         return values
 
+    def _callbacks(self, momentum, batches_per_epoch):
+        """Return the skorch callbacks: schedules, early stopping, progress, the user's own."""
+        callbacks = [
+            (
+                "lr_scheduler",
+                LRScheduler(policy=torch.optim.lr_scheduler.ExponentialLR, gamma=self.lr_decay),
+            ),
+            ("bn_momentum", BatchNormMomentumDecay(*momentum)),
+        ]
+        if self.early_stopping:
+            stopper = EarlyStopping(
+                monitor="valid_loss",
+                patience=self.n_iter_no_change,
+                load_best=True,
+                sink=print if self.verbose else _silent,
+            )
+            callbacks.append(("early_stopping", stopper))
+        if self.verbose:
+            callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=batches_per_epoch)))
+        return callbacks + copy.deepcopy(list(self.callbacks or []))
+
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y, groups=None):
         """Train the network.
@@ -178,10 +199,12 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         self.n_outputs_ = y2.shape[1]
         dataset = self._prepare(X, groups, y2)
 
+        rng = check_random_state(self.random_state)
+        seed = int(rng.randint(0, 2**31 - 1))
         n_train = len(dataset)
         split = None
         if self.early_stopping:
-            split = _HoldOut(self.validation_fraction, None)
+            split = _HoldOut(self.validation_fraction, int(rng.randint(0, 2**31 - 1)))
             n_train -= split.n_valid(n_train)
             if n_train < 2:
                 raise ValueError(
@@ -192,35 +215,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         # it is the only one.
         drop_last = n_train > self.batch_size
 
-        rng = check_random_state(self.random_state)
-        seed = int(rng.randint(0, 2**31 - 1))
-        if split is not None:
-            split.random_state = int(rng.randint(0, 2**31 - 1))
-
-        callbacks = [
-            (
-                "lr_scheduler",
-                LRScheduler(policy=torch.optim.lr_scheduler.ExponentialLR, gamma=self.lr_decay),
-            ),
-            ("bn_momentum", BatchNormMomentumDecay(*momentum)),
-        ]
-        if self.early_stopping:
-            callbacks.append(
-                (
-                    "early_stopping",
-                    EarlyStopping(
-                        monitor="valid_loss",
-                        patience=self.n_iter_no_change,
-                        load_best=True,
-                        sink=print if self.verbose else _silent,
-                    ),
-                )
-            )
-        if self.verbose:
-            n_batches = n_train // self.batch_size if drop_last else 1
-            callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=n_batches)))
-        callbacks += copy.deepcopy(list(self.callbacks or []))
-
+        callbacks = self._callbacks(momentum, n_train // self.batch_size if drop_last else 1)
         optimizer_params = {}
         if torch.device(device).type in ("cpu", "cuda"):
             optimizer_params["optimizer__fused"] = True
