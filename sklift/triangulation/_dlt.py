@@ -777,6 +777,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         Returns
         -------
         self : DLTTriangulator
+            The fitted triangulator.
         """
         self.cameras_ = check_cameras(self.cameras)
         self.camera_names_ = [c.name for c in self.cameras_]
@@ -850,6 +851,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         Returns
         -------
         names : ndarray of str of shape (n_keypoints * 3,)
+            ``f"{keypoint}_{coord}"`` for coord in x, y, z.
         """
         check_is_fitted(self)
         _check_feature_names_in(self, input_features, generate_names=False)
