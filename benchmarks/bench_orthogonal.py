@@ -6,10 +6,14 @@ Run from the repository root::
 
 Prints the floor-map error, the height-calibration residuals, the 3D error of measured and
 filled points with and without the parallax correction (all frames and rearing frames), a sweep
-of the bottom camera's likelihood threshold, and the error on the real mouse's poses.
+of the bottom camera's likelihood threshold, and the error on the real mouse's poses, and writes
+the same figures to ``benchmarks/results/orthogonal.json``.
 """
 
+import json
+import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -21,6 +25,26 @@ from sklift.datasets import (
     simulate_session,
 )
 from sklift.triangulation import OrthogonalTriangulator
+
+RESULTS_PATH = Path(__file__).resolve().parent / "results" / "orthogonal.json"
+RESULTS = {}
+
+
+def record(section, key, e):
+    """Keep the median, p95 and max of the finite errors ``e`` (mm) under RESULTS[section][key]."""
+    e = np.asarray(e, dtype=float)
+    e = e[np.isfinite(e)]
+    RESULTS.setdefault(section, {})[key] = (
+        {"n": 0}
+        if e.size == 0
+        else {
+            "n": int(e.size),
+            "median_mm": float(np.median(e)),
+            "mean_mm": float(e.mean()),
+            "p95_mm": float(np.percentile(e, 95)),
+            "max_mm": float(e.max()),
+        }
+    )
 
 
 def stats(e):
@@ -42,6 +66,7 @@ def floor_error(calib):
         err = np.linalg.norm(floor.transform(px) - pts[:, :2], axis=1)
         name = "undistorted first" if cam is not None else "pure homography  "
         print(f"  {name}: {stats(err)}  (rmse on the marks {floor.rmse:.2f} mm)")
+        record("floor_map", name.strip(), err)
 
 
 def height_residuals(calib):
@@ -58,6 +83,11 @@ def height_residuals(calib):
                 distance=distance,
                 camera_positions=positions,
             ).report
+            RESULTS.setdefault("height_calibration", {})[f"degree{degree}_{distance}"] = {
+                "rmse_mm": float(rep["rmse_mm"].mean()),
+                "cv_rmse_mm": float(rep["cv_rmse_mm"].mean()),
+                "cv_p95_abs_mm": float(rep["cv_p95_abs_mm"].mean()),
+            }
             print(
                 f"  degree {degree} {distance:15s}: rmse {rep['rmse_mm'].mean():.2f}  "
                 f"cv rmse {rep['cv_rmse_mm'].mean():.2f}  cv p95 {rep['cv_p95_abs_mm'].mean():.2f}"
@@ -82,6 +112,14 @@ def triangulation(calib, session, label, **params):
         ez = np.abs(r.poses[..., 2] - session.poses[..., 2])
         m = r.measured
         print(f"  parallax_correction={parallax} ({dt:.2f} s)")
+        section = f"{label} | parallax_correction={parallax}"
+        record(section, "measured", err[m])
+        record(section, "measured_z", ez[m])
+        record(section, "filled", err[r.filled])
+        record(section, "all", err)
+        if rear is not None:
+            record(section, "measured_rearing", err[m & rear])
+        RESULTS[section]["seconds"] = dt
         print(f"    measured      {stats(err[m])}")
         print(f"    measured, z   {stats(ez[m])}")
         if rear is not None:
@@ -115,6 +153,7 @@ def threshold_sweep(calib):
                 for s in sessions
             ]
         )
+        record("bottom_threshold_sweep", f"{bt:.2f}", err)
         print(
             f"  {bt:4.2f}: median {np.median(err):.2f}  mean {err.mean():.2f}  "
             f"p95 {np.percentile(err, 95):.2f}  p99 {np.percentile(err, 99):.2f} mm"
@@ -145,6 +184,10 @@ def main():
     mouse = load_mouse3d()
     real = simulate_session(mouse.poses, keypoints=mouse.keypoints, random_state=0)
     triangulation(calib, real, "Real mouse (load_mouse3d, 3600 frames, 34 keypoints)")
+    RESULTS["machine"] = {"python": platform.python_version(), "numpy": np.__version__}
+    RESULTS_PATH.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS_PATH.write_text(json.dumps(RESULTS, indent=2))
+    print(f"wrote {RESULTS_PATH}")
 
 
 if __name__ == "__main__":
