@@ -4,9 +4,10 @@ Writes ``benchmarks/results/lifters.json``: for each configuration, training and
 frames per second, the achieved training FLOP/s (counted per layer position, DESIGN.md
 "Performance facts") as a fraction of this machine's float32 matrix-multiply peak measured in
 the same run, and the peak resident memory.  Each configuration runs in a fresh process, so
-its peak memory is its own.  ``reference_conv1d_*`` is the conventional layout of VideoPose3D's
-strided training model (Conv1d of stride w on (batch, channels, time), BatchNorm1d, ReLU,
-Dropout; written here after the paper), trained with the same optimiser, for comparison.
+its peak memory is its own.  ``ab_*`` alternates training steps of sklift's module and of the
+conventional layout of VideoPose3D's strided training model (Conv1d of stride w on (batch,
+channels, time), BatchNorm1d, ReLU, Dropout; written here after the paper, not copied) with the
+same optimiser in one process, so that both see the same load.
 
     python benchmarks/bench_lifters.py              # about 3-4 minutes on 2 cores
     python benchmarks/bench_lifters.py --threads 1 --only temporal_w27_c128
@@ -49,8 +50,9 @@ CONFIGS = {
                                n_epochs=3, n_infer=100_000),
     "linear_h128_b64": dict(kind="linear", hidden_size=128, batch_size=64, n_batches=100,
                             n_epochs=5, n_infer=200_000),
-    "reference_conv1d_w135_c1024": dict(kind="reference", window=135, channels=1024,
-                                        batch_size=1024, n_batches=1, n_epochs=3),
+    # sklift's module and the Conv1d layout, training steps alternating in one process
+    "ab_w135_c1024_sklift_vs_conv1d": dict(kind="ab", window=135, channels=1024,
+                                           batch_size=1024, n_batches=1, n_epochs=3),
 }  # fmt: skip
 
 
@@ -171,31 +173,42 @@ def run_config(name, threads):
     out = {"config": cfg, "threads": threads, "rss_before_mib": _maxrss_mib()}
     out["load_average_1min"] = os.getloadavg()[0]
 
-    if cfg["kind"] == "reference":
+    if cfg["kind"] == "ab":
+        from sklift.nn import MPJPELoss, TemporalConvNet
+
         widths = temporal_widths(cfg["window"])
         torch.manual_seed(0)
-        module = _reference_module(widths, cfg["channels"])
-        optimizer = torch.optim.Adam(module.parameters(), lr=1e-3, fused=True)
+        modules = {
+            "sklift": TemporalConvNet(N_IN, N_OUT, widths, cfg["channels"]),
+            "conv1d": _reference_module(widths, cfg["channels"]),
+        }
+        optimizers = {
+            k: torch.optim.Adam(m.parameters(), lr=1e-3, fused=True) for k, m in modules.items()
+        }
         windows = torch.randn(batch, cfg["window"], N_IN)
         target = torch.randn(batch, N_OUT)
+        loss_fn = MPJPELoss()
 
-        def step():
-            optimizer.zero_grad()
-            loss = (module(windows) - target).abs().mean()
-            loss.backward()
-            optimizer.step()
+        def step(k):
+            optimizers[k].zero_grad()
+            loss_fn(modules[k](windows), target).backward()
+            optimizers[k].step()
 
-        step()  # warm-up
-        train_s = train_cpu_s = math.inf
+        best = {k: [math.inf, math.inf] for k in modules}
+        for k in modules:
+            step(k)  # warm-up
         for _ in range(cfg["n_epochs"]):
-            with _Clock() as c:
-                for _ in range(n_batches):
-                    step()
-            train_s, train_cpu_s = min(train_s, c.wall), min(train_cpu_s, c.cpu / threads)
+            for k in modules:  # alternate, so that both see the same load
+                with _Clock() as c:
+                    step(k)
+                best[k] = [min(best[k][0], c.wall), min(best[k][1], c.cpu / threads)]
         flops = temporal_train_flops(widths, cfg["channels"])
         out.update(
-            train_frames_per_s=n_train / train_s,
-            train_frames_per_s_cpu=n_train / train_cpu_s,
+            train_frames_per_s=batch / best["sklift"][0],
+            train_frames_per_s_cpu=batch / best["sklift"][1],
+            conv1d_train_frames_per_s=batch / best["conv1d"][0],
+            conv1d_train_frames_per_s_cpu=batch / best["conv1d"][1],
+            speedup_over_conv1d=best["conv1d"][0] / best["sklift"][0],
             train_flops_per_frame=flops,
         )
         out["peak_rss_mib"] = _maxrss_mib()
@@ -293,6 +306,11 @@ def main(argv=None):
             f"({gflops / peak:4.2f} of peak; CPU time {r['train_frames_per_s_cpu']:8.1f}, "
             f"{gflops_cpu / peak_cpu:4.2f})"
         )
+        if "speedup_over_conv1d" in r:
+            line += (
+                f"  Conv1d layout {r['conv1d_train_frames_per_s']:6.1f} frames/s: "
+                f"x{r['speedup_over_conv1d']:.2f}"
+            )
         if "infer_frames_per_s" in r:
             line += (
                 f"  predict {r['infer_frames_per_s']:7.0f} frames/s "
