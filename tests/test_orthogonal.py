@@ -18,7 +18,7 @@ from sklift.datasets import (
     simulate_session,
 )
 from sklift.triangulation import OrthogonalTriangulator, triangulate_orthogonal
-from sklift.triangulation._orthogonal import EXPECTED_FAILED_CHECKS_ORTHO
+from sklift.triangulation._common import EXPECTED_FAILED_CHECKS
 from sklift.utils import to_flat
 
 
@@ -312,7 +312,7 @@ def test_orthogonal_fit_errors(calib, session):
 
 @parametrize_with_checks(
     [OrthogonalTriangulator._test_instance()],
-    expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS_ORTHO.get(type(est).__name__, {}),
+    expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS.get(type(est).__name__, {}),
 )
 def test_orthogonal_sklearn_compatible(estimator, check):
     with warnings.catch_warnings():

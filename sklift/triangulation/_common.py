@@ -8,7 +8,6 @@ import warnings
 import numpy as np
 
 from sklift.cameras._camera import Camera
-from sklift.triangulation._orthogonal import EXPECTED_FAILED_CHECKS_ORTHO
 
 __all__ = ["EXPECTED_FAILED_CHECKS", "check_cameras"]
 
@@ -23,7 +22,7 @@ _COLUMNS = (
     "X must have n_cameras * n_keypoints * 3 columns; the check's X has a number of columns "
     "that is not a multiple of 3 * n_cameras, which fit rejects with a ValueError"
 )
-_DLT_CHECKS = [
+_COLUMN_CHECKS = [
     "check_dict_unchanged",
     "check_dont_overwrite_parameters",
     "check_dtype_object",
@@ -50,10 +49,17 @@ _DLT_CHECKS = [
     "check_transformer_preserve_dtypes",
 ]
 
+_ORDER = (
+    "; besides, the orthogonal method fills a gap from neighbouring frames, so with gaps the "
+    "output of a row depends on the other rows and their order"
+)
+
 EXPECTED_FAILED_CHECKS = {
-    **EXPECTED_FAILED_CHECKS_ORTHO,
+    "OrthogonalTriangulator": {
+        check: _COLUMNS + (_ORDER if "invariance" in check else "") for check in _COLUMN_CHECKS
+    },
     "DLTTriangulator": {
-        **dict.fromkeys(_DLT_CHECKS, _COLUMNS),
+        **dict.fromkeys(_COLUMN_CHECKS, _COLUMNS),
         "check_transformer_n_iter": (
             _COLUMNS + "; besides, max_iter bounds the refinement in transform, fit does no "
             "iterations and sets no n_iter_"

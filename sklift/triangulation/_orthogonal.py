@@ -23,7 +23,7 @@ from sklift.cameras._height import (
 from sklift.preprocessing import fill_gaps
 from sklift.utils import check_groups, check_multiview, make_feature_names, to_flat
 
-__all__ = ["EXPECTED_FAILED_CHECKS_ORTHO", "OrthogonalTriangulator", "triangulate_orthogonal"]
+__all__ = ["OrthogonalTriangulator", "triangulate_orthogonal"]
 
 # The parallax correction iterates x, y <- ray(z), z <- heights(x, y).  Each round shrinks the
 # change by about |dz/dxy| * |dxy/dz| ~ 0.06 * 0.3 with the simulated rig, so a few rounds reach
@@ -840,55 +840,3 @@ bottom_threshold, fill, span, max_gap, parallax_correction, bottom_camera
         bottom_camera=bottom_camera,
     )
     return tri.fit(detections).triangulate(detections, groups=groups)
-
-
-# scikit-learn's checks feed numeric X with 1 to 10 columns.  The triangulator reads its columns
-# as ``n_cameras * n_keypoints * 3`` detections (camera-major, then keypoint, then x, y,
-# likelihood); with the bottom and the one side camera of ``_test_instance`` any X whose number of
-# columns is not a multiple of 6 is refused at ``fit`` with a clear ValueError, and every check
-# below needs a successful fit on such an X.  tests/test_orthogonal.py runs the same contracts
-# (clone, pickle, idempotent fit, n_features_in_, set_output, pipelines, read-only input) on
-# valid detections.
-_COLUMNS_REASON = (
-    "X must have n_cameras * n_keypoints * 3 columns; the check's X has a number of columns "
-    "that is not a multiple of 3 * n_cameras (6 for the test instance), which fit rejects with "
-    "a ValueError"
-)
-_ORTHO_COLUMN_CHECKS = (
-    "check_dict_unchanged",
-    "check_dont_overwrite_parameters",
-    "check_dtype_object",
-    "check_estimators_dtypes",
-    "check_estimators_fit_returns_self",
-    "check_estimators_overwrite_params",
-    "check_estimators_pickle",
-    "check_f_contiguous_array_estimator",
-    "check_fit2d_1feature",
-    "check_fit2d_1sample",
-    "check_fit2d_predict1d",
-    "check_fit_check_is_fitted",
-    "check_fit_idempotent",
-    "check_fit_score_takes_y",
-    "check_methods_sample_order_invariance",
-    "check_methods_subset_invariance",
-    "check_n_features_in",
-    "check_n_features_in_after_fitting",
-    "check_pipeline_consistency",
-    "check_positive_only_tag_during_fit",
-    "check_readonly_memmap_input",
-    "check_transformer_data_not_an_array",
-    "check_transformer_general",
-    "check_transformer_preserve_dtypes",
-)
-_ORDER_REASON = (
-    "; besides, a gap is filled from neighbouring frames, so with gaps the output of a row "
-    "depends on the other rows and their order (the checks' data would have gaps)"
-)
-EXPECTED_FAILED_CHECKS_ORTHO = {
-    "OrthogonalTriangulator": {
-        check: _COLUMNS_REASON + (_ORDER_REASON if "invariance" in check else "")
-        for check in _ORTHO_COLUMN_CHECKS
-    }
-}
-"""Estimator class name -> {scikit-learn check name: why it cannot pass}; for the lead to merge
-into ``sklift.triangulation._common.EXPECTED_FAILED_CHECKS``."""
