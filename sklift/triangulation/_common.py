@@ -9,7 +9,7 @@ import numpy as np
 
 from sklift.cameras._camera import Camera
 
-__all__ = ["EXPECTED_FAILED_CHECKS", "check_cameras"]
+__all__ = ["EXPECTED_FAILED_CHECKS", "check_cameras", "flat_to_multiview", "resolve_keypoints"]
 
 
 # scikit-learn's checks feed arbitrary numeric X with 1 to 10 columns. A triangulator reads its
@@ -143,3 +143,70 @@ def check_cameras(cameras, *, min_cameras=2, what="cameras"):
             stacklevel=3,
         )
     return out
+
+
+def flat_to_multiview(flat, camera_names):
+    """Flat camera-major detections ``(n_frames, n_cameras * n_keypoints * 3)`` -> 4D values.
+
+    Parameters
+    ----------
+    flat : ndarray of shape (n_frames, n_cameras * n_keypoints * 3)
+        x, y, likelihood per camera and keypoint, camera-major.
+    camera_names : list of str
+        The cameras, in the column order.
+
+    Returns
+    -------
+    values : ndarray of shape (n_frames, n_cameras, n_keypoints, 3)
+    """
+    from sklift.utils import check_multiview
+
+    n_cams, n_cols = len(camera_names), flat.shape[1]
+    if n_cols % (3 * n_cams):
+        raise ValueError(
+            f"X must have n_cameras * n_keypoints * 3 columns (x, y, likelihood per camera and "
+            f"keypoint, camera-major) for the {n_cams} cameras {camera_names}; got {n_cols} "
+            f"column(s), not a multiple of {3 * n_cams}."
+        )
+    values, _, _ = check_multiview(flat.reshape(flat.shape[0], n_cams, -1, 3))
+    return values
+
+
+def resolve_keypoints(estimator, X, n_keypoints, reset, frame_keypoints=None):
+    """The keypoint names of a triangulator's input, checked against ``fit``'s.
+
+    Parameters
+    ----------
+    estimator : triangulator
+        Has a ``keypoints`` parameter and, once fitted, ``keypoints_``.
+    X : DataFrame or array-like
+        The detections as the user passed them.
+    n_keypoints : int
+        Keypoints in the validated values.
+    reset : bool
+        True in ``fit``.
+    frame_keypoints : list of str, default=None
+        The keypoints read from a (camera, keypoint, coord) DataFrame; None for arrays.
+
+    Returns
+    -------
+    keypoints : list of str
+    """
+    if not reset:
+        if frame_keypoints is not None and estimator.keypoints is None:
+            in_frame = list(dict.fromkeys(X.columns.remove_unused_levels().get_level_values(1)))
+            extra = [k for k in in_frame if k not in estimator.keypoints_]
+            if extra:
+                raise ValueError(
+                    f"X has keypoint(s) {extra} that were not seen in fit, which had "
+                    f"{list(estimator.keypoints_)}."
+                )
+        return list(estimator.keypoints_)
+    if frame_keypoints is not None:
+        return list(frame_keypoints)
+    if estimator.keypoints is None:
+        return [f"kp{i}" for i in range(n_keypoints)]
+    names = [str(k) for k in estimator.keypoints]
+    if len(names) != n_keypoints:
+        raise ValueError(f"Got {len(names)} keypoint names for X with {n_keypoints} keypoints.")
+    return names

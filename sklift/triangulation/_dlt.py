@@ -16,7 +16,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
 from threadpoolctl import threadpool_limits
 
-from sklift.triangulation._common import check_cameras
+from sklift.triangulation._common import check_cameras, flat_to_multiview, resolve_keypoints
 from sklift.utils._validation import check_multiview, make_feature_names, to_flat
 
 __all__ = ["DLTTriangulator", "triangulate_dlt"]
@@ -715,22 +715,13 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
     def _validate(self, X, reset):
         """Detections -> (values (F, C, K, 3), keypoints); sets / checks n_features_in_."""
         names = [c.name for c in self.cameras_]
-        n_cams = len(names)
-        kp_param = None if self.keypoints is None else [str(k) for k in self.keypoints]
         if isinstance(X, pd.DataFrame) and isinstance(X.columns, pd.MultiIndex):
-            kps = kp_param if reset else self.keypoints_
+            kps = self.keypoints if reset else self.keypoints_
+            kps = None if kps is None else [str(k) for k in kps]
             values, _, kps = _detections_array(X, names, keypoints=kps)
-            if not reset and self.keypoints is None:
-                in_frame = list(dict.fromkeys(X.columns.remove_unused_levels().get_level_values(1)))
-                extra = [k for k in in_frame if k not in kps]
-                if extra:
-                    raise ValueError(
-                        f"X has keypoint(s) {extra} that were not seen in fit, which had "
-                        f"{list(kps)}."
-                    )
             flat = values.reshape(values.shape[0], -1)
             validate_data(self, flat, reset=reset, ensure_all_finite="allow-nan")
-            return values, list(kps)
+            return values, resolve_keypoints(self, X, values.shape[2], reset, kps)
         if isinstance(X, pd.DataFrame):
             ndim = 2
         else:
@@ -743,24 +734,8 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
             flat = validate_data(
                 self, X, reset=reset, ensure_all_finite="allow-nan", dtype=np.float64
             )
-            n_cols = flat.shape[1]
-            if n_cols % (3 * n_cams):
-                raise ValueError(
-                    f"X must have n_cameras * n_keypoints * 3 columns (x, y, likelihood per "
-                    f"camera and keypoint, camera-major) for the {n_cams} cameras {names}; got "
-                    f"{n_cols} column(s), not a multiple of {3 * n_cams}."
-                )
-            values, _, _ = check_multiview(
-                flat.reshape(flat.shape[0], n_cams, -1, 3), cameras=names
-            )
-        n_kps = values.shape[2]
-        if not reset:
-            return values, self.keypoints_
-        if kp_param is None:
-            return values, [f"kp{i}" for i in range(n_kps)]
-        if len(kp_param) != n_kps:
-            raise ValueError(f"Got {len(kp_param)} keypoint names for X with {n_kps} keypoints.")
-        return values, kp_param
+            values = flat_to_multiview(flat, names)
+        return values, resolve_keypoints(self, X, values.shape[2], reset)
 
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None):

@@ -21,6 +21,7 @@ from sklift.cameras._height import (
     fit_floor_homography,
 )
 from sklift.preprocessing import fill_gaps
+from sklift.triangulation._common import flat_to_multiview, resolve_keypoints
 from sklift.utils import check_groups, check_multiview, make_feature_names, to_flat
 
 __all__ = ["OrthogonalTriangulator", "triangulate_orthogonal"]
@@ -584,36 +585,14 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
             flat = validate_data(
                 self, flat, reset=reset, ensure_all_finite="allow-nan", dtype=np.float64
             )
-            n_cols = flat.shape[1]
-            if n_cols % (3 * len(names)):
-                raise ValueError(
-                    f"X must have n_cameras * n_keypoints * 3 columns (x, y, likelihood per "
-                    f"camera and keypoint, camera-major) for the {len(names)} cameras {names}; "
-                    f"got {n_cols} column(s), not a multiple of {3 * len(names)}."
-                )
-            values, _, _ = check_multiview(flat.reshape(flat.shape[0], len(names), -1, 3))
+            values = flat_to_multiview(flat, names)
         else:
             validate_data(self, flat, reset=reset, ensure_all_finite="allow-nan")
         if not is_frame:
             values = values[:, [names.index(c) for c in wanted]]
-        n_kps = values.shape[2]
-        if not reset:
-            if is_frame and self.keypoints is None:
-                in_frame = list(dict.fromkeys(X.columns.remove_unused_levels().get_level_values(1)))
-                extra = [k for k in in_frame if k not in self.keypoints_]
-                if extra:
-                    raise ValueError(
-                        f"X has keypoint(s) {extra} that were not seen in fit, which had "
-                        f"{self.keypoints_}."
-                    )
-            return values, self.keypoints_
-        if is_frame:
-            return values, kps
-        if kp_param is None:
-            return values, [f"kp{i}" for i in range(n_kps)]
-        if len(kp_param) != n_kps:
-            raise ValueError(f"Got {len(kp_param)} keypoint names for X with {n_kps} keypoints.")
-        return values, kp_param
+        return values, resolve_keypoints(
+            self, X, values.shape[2], reset, frame_keypoints=kps if is_frame else None
+        )
 
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None):
