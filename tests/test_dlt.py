@@ -371,10 +371,74 @@ def test_triangulate_dlt_threads_give_same_points(synthetic, monkeypatch):
     import sklift.triangulation._dlt as dlt
 
     cams, points, det = synthetic
-    monkeypatch.setattr(dlt, "_CHUNK", 64)  # several blocks for the threads to share
+    monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 64)  # several blocks for the threads to share
     one = triangulate_dlt(det, cams, refine=True)
     two = triangulate_dlt(det, cams, refine=True, n_jobs=2)
     assert_allclose(two.points, one.points)
     assert_allclose(two.reprojection_error, one.reprojection_error)
     with pytest.raises(ValueError, match="n_jobs must be None or a non-zero integer"):
         triangulate_dlt(det, cams, n_jobs=0)
+
+
+def test_blocks_and_skew_give_the_same_report(rng, monkeypatch):
+    """Many small blocks (the last one partial) give what one block gives, and the report's
+    reprojection error is the mean over the used views of |Camera.project(X) - detection|."""
+    import sklift.triangulation._dlt as dlt
+
+    cams = [c.replace(K=np.array(c.K) + [[0, 3.0, 0], [0, 0, 0], [0, 0, 0]]) for c in ring_rig()]
+    points = rng.uniform(-40, 40, size=(37, 5, 3))
+    det = project_all(cams, points)
+    det[..., :2] += rng.normal(scale=1.0, size=det[..., :2].shape)
+    det[3, 1, 2, :2] = np.nan  # a missing view
+    det[4, :, 0, 2] = 0.1  # a point below the threshold in every camera
+    det[5, 2:, 1, 2] = 0.2  # seen by two cameras only
+    det[..., 2] = np.where(rng.random(det.shape[:-1]) < 0.1, 0.3, det[..., 2])
+    before = det.copy()
+    whole = triangulate_dlt(det, cams)
+    monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 7 * 5 * 5)  # blocks of 7 frames: 6 of them
+    blocks = triangulate_dlt(det, cams)
+    assert_allclose(blocks.points, whole.points)
+    assert_allclose(blocks.reprojection_error, whole.reprojection_error)
+    np.testing.assert_array_equal(blocks.n_cameras, whole.n_cameras)
+    np.testing.assert_array_equal(det, before)  # read, never written
+    used = np.isfinite(det[..., :2]).all(axis=-1) & (det[..., 2] >= 0.5)
+    proj = np.stack([c.project(whole.points) for c in cams], axis=1)
+    dist = np.linalg.norm(proj - det[..., :2], axis=-1)
+    with np.errstate(invalid="ignore"):
+        expected = np.where(used, dist, 0.0).sum(axis=1) / used.sum(axis=1)
+    expected[used.sum(axis=1) < 2] = np.nan
+    assert_allclose(whole.reprojection_error, expected, rtol=1e-9)
+    np.testing.assert_array_equal(whole.n_cameras, used.sum(axis=1))
+    assert np.isnan(whole.points[4, 0]).all() and np.isfinite(whole.points[5, 1]).all()
+
+
+def test_triangulate_dlt_rejects_inf_pixels(synthetic):
+    cams, _, det = synthetic
+    bad = det.copy()
+    bad[2, 1, 3, 0] = np.inf
+    with pytest.raises(ValueError, match="inf pixel coordinates"):
+        triangulate_dlt(bad, cams)
+    with pytest.raises(ValueError, match="infinity"):
+        DLTTriangulator(cams).fit(det).transform(bad.reshape(len(bad), -1))
+
+
+def test_undistort_float32_start_matches_exact_newton(dannce, rng):
+    """The triangulator's undistortion (float32 Newton, then a float64 chord step) agrees with
+    the float64 Newton inversion to 1e-10 on the real rig's lenses, over the whole image."""
+    from sklift.cameras._camera import undistort_normalized
+
+    cams = dannce[0]
+    K = np.stack([c.K for c in cams])
+    u = rng.uniform(0, 1152, size=(6, 4000))
+    v = rng.uniform(0, 1024, size=(6, 4000))
+    yd = (v - K[:, 1, 2, None]) / K[:, 1, 1, None]
+    xd = (u - K[:, 0, 2, None] - K[:, 0, 1, None] * yd) / K[:, 0, 0, None]
+    dist = np.stack([c.dist for c in cams]).T[:, :, None]
+    exact = undistort_normalized(xd, yd, dist, tol=1e-12)
+    coarse = [np.empty(xd.shape, np.float32) for _ in range(16)]
+    fast = undistort_normalized(xd, yd, dist, tol=1e-5, coarse=coarse)
+    assert_allclose(fast[0], exact[0], atol=1e-10)
+    assert_allclose(fast[1], exact[1], atol=1e-10)
+    for c, cam in enumerate(cams):
+        xn = np.stack([exact[0][c], exact[1][c]], axis=-1)
+        assert_allclose(cam._distort_normalized(xn), np.stack([u[c], v[c]], axis=-1), atol=1e-8)

@@ -261,29 +261,13 @@ class Camera:
         xd = (pixels[..., 0] - K[0, 2] - K[0, 1] * yd) / K[0, 0]
         if not self.has_distortion:
             return np.stack([xd, yd], axis=-1)
-        # Newton's method on the distortion polynomial, all points at once.
-        k1, k2, p1, p2, k3 = self.dist
-        x, y = xd.copy(), yd.copy()
-        # The Jacobian of the distortion map is symmetric: one off-diagonal term.
-        for _ in range(20):
-            xx, yy, xy = x * x, y * y, x * y
-            r2 = xx + yy
-            radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-            dradial = 2 * (k1 + r2 * (2 * k2 + 3 * k3 * r2))  # 2 d radial / d r2
-            fx = x * radial + 2 * p1 * xy + p2 * (r2 + 2 * xx) - xd
-            fy = y * radial + p1 * (r2 + 2 * yy) + 2 * p2 * xy - yd
-            a = radial + xx * dradial + 2 * p1 * y + 6 * p2 * x
-            b = xy * dradial + 2 * (p1 * x + p2 * y)
-            d = radial + yy * dradial + 6 * p1 * y + 2 * p2 * x
-            with np.errstate(divide="ignore", invalid="ignore"):
-                inv_det = 1.0 / (a * d - b * b)
-                dx = (d * fx - b * fy) * inv_det
-                dy = (a * fy - b * fx) * inv_det
-            x -= dx
-            y -= dy
-            # Normalized coordinates: 1e-13 is far below a thousandth of a pixel.
-            if not np.nanmax(np.abs(dx) + np.abs(dy), initial=0.0) > 1e-13:
-                break
+        finite = np.isfinite(xd) & np.isfinite(yd)
+        if not finite.all():
+            xd, yd = np.where(finite, xd, 0.0), np.where(finite, yd, 0.0)
+        x, y = undistort_normalized(xd, yd, self.dist)
+        if not finite.all():
+            x[~finite] = np.nan
+            y[~finite] = np.nan
         return np.stack([x, y], axis=-1)
 
     def undistort(self, pixels):
@@ -361,6 +345,193 @@ class Camera:
         True
         """
         return cls(d["name"], d["K"], d.get("dist"), d["R"], d["t"], size=d.get("size"))
+
+
+def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, work=None, coarse=None):
+    """Invert OpenCV's distortion on normalized image coordinates by Newton's method.
+
+    Solves ``distort(x, y) = (xd, yd)`` for all points at once. The coefficients may be
+    scalars or arrays that broadcast against the points, so that several cameras are solved
+    together: ``xd`` of shape ``(n_cameras, n)`` with ``dist`` of shape ``(5, n_cameras, 1)``.
+    Every operation writes into scratch arrays, since a fresh temporary for each of the ~50
+    operations of an iteration can cost more than the arithmetic.
+
+    Parameters
+    ----------
+    xd, yd : ndarray of float64
+        Distorted normalized coordinates of one shape, finite (callers mask NaN).
+    dist : array-like of shape (5, ...)
+        ``k1, k2, p1, p2, k3``, each a scalar or an array that broadcasts against ``xd``.
+    tol : float, default=1e-8
+        Newton converges quadratically: once the largest step is below ``tol`` the remaining
+        error is of order ``tol**2`` times the curvature of the distortion (about 1 for real
+        lenses).
+    max_iter : int, default=20
+        Most iterations.
+    work : list of 14 ndarray, default=None
+        Scratch arrays of ``xd``'s shape and dtype; the first two become ``x, y``.
+    coarse : list of 16 ndarray of float32, default=None
+        Scratch arrays of ``xd``'s shape: the iterations run in float32, at twice the speed,
+        until the step is below 1e-3, and only the last ones in float64. The float32 stage
+        ends within about 1e-6 of the solution, so the final float64 step is below 1e-5:
+        ``tol=1e-5`` then costs one float64 iteration and leaves an error near 1e-10.
+
+    Returns
+    -------
+    x, y : ndarray
+        Undistorted normalized coordinates (``work[0]``, ``work[1]`` when given).
+    """
+    if work is None:
+        work = [np.empty_like(xd) for _ in range(14)]
+    x, y = work[0], work[1]
+    coef64 = _newton_coefficients(dist, np.float64)
+    if coarse is not None:
+        x32, y32, xd32, yd32 = coarse[:4]
+        np.copyto(xd32, xd, casting="same_kind")
+        np.copyto(yd32, yd, casting="same_kind")
+        np.copyto(x32, xd32)
+        np.copyto(y32, yd32)
+        coef32 = _newton_coefficients(dist, np.float32)
+        last = _newton(x32, y32, xd32, yd32, coef32, coarse[4:], 1e-3, max_iter)
+        np.copyto(x, x32)
+        np.copyto(y, y32)
+        # One chord step in float64 with the last float32 Jacobian, taken at most `last` from
+        # the root: its error is about the step times `last`. Newton goes on if that is large.
+        step = _chord(x, y, xd, yd, coef64, coarse[4:], work[2:])
+        if step < tol and step * last < 1e-10:
+            return x, y
+    else:
+        np.copyto(x, xd)
+        np.copyto(y, yd)
+    _newton(x, y, xd, yd, coef64, work[2:], tol, max_iter)
+    return x, y
+
+
+def _max_abs(a, b):
+    """``max(|a|, |b|)`` over all entries, by four reductions and no temporaries."""
+    step = np.max([a.max(initial=0), -a.min(initial=0), b.max(initial=0), -b.min(initial=0)])
+    if step != step:  # NaN: a singular Jacobian somewhere; judge the other points
+        step = np.nanmax(np.abs(a) + np.abs(b), initial=0.0)
+    return float(step)
+
+
+def _residual(x, y, xd, yd, coefficients, work):
+    """The residual ``distort(x, y) - (xd, yd)``, into ``work[6], work[7]``.
+
+    Leaves ``x^2, y^2, r^2`` and the factor ``g`` (see :func:`_newton_coefficients`) in
+    ``work[0], work[1], work[3], work[4]``.
+    """
+    k1, k2, k3, p1, p2, dk1, dk2, dk3, tp1, tp2, fp1, fp2 = coefficients
+    xx, yy, xy, r2, g, dr, fx, fy, a, b, d, t = work
+    mul = np.multiply
+    mul(x, x, out=xx)
+    mul(y, y, out=yy)
+    np.add(xx, yy, out=r2)
+    # g = 1 + r2 (k1 + r2 (k2 + r2 k3)) + 2 p1 y + 2 p2 x
+    mul(k3, r2, out=g)
+    g += k2
+    g *= r2
+    g += k1
+    g *= r2
+    g += 1
+    mul(tp1, y, out=t)
+    g += t
+    mul(tp2, x, out=t)
+    g += t
+    mul(x, g, out=fx)
+    mul(p2, r2, out=t)
+    fx += t
+    fx -= xd
+    mul(y, g, out=fy)
+    mul(p1, r2, out=t)
+    fy += t
+    fy -= yd
+    return fx, fy
+
+
+def _chord(x, y, xd, yd, coefficients, coarse_work, work):
+    """A Newton step on float64 ``x, y`` with the Jacobian left in float32 ``coarse_work``."""
+    fx, fy = _residual(x, y, xd, yd, coefficients, work)
+    a32, b32, d32, det32 = coarse_work[8], coarse_work[9], coarse_work[10], coarse_work[5]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a32 /= det32
+        b32 /= det32
+        d32 /= det32
+    ia, ib, id_, t = work[8], work[9], work[10], work[11]
+    np.copyto(ia, a32)
+    np.copyto(ib, b32)
+    np.copyto(id_, d32)
+    dx, dy = work[0], work[1]
+    np.multiply(id_, fx, out=dx)
+    np.multiply(ib, fy, out=t)
+    dx -= t
+    np.multiply(ia, fy, out=dy)
+    np.multiply(ib, fx, out=t)
+    dy -= t
+    x -= dx
+    y -= dy
+    return _max_abs(dx, dy)
+
+
+def _newton_coefficients(dist, dtype):
+    # The map is (x, y) * g + r2 * (p2, p1) with g = radial + 2 p1 y + 2 p2 x; its Jacobian
+    # [[a, b], [b, d]] is symmetric: a = g + x^2 dr + 4 p2 x, d = g + y^2 dr + 4 p1 y,
+    # b = x y dr + 2 p1 x + 2 p2 y, with dr = 2 d radial / d r2.
+    k1, k2, p1, p2, k3 = (np.asarray(k, dtype=np.float64) for k in dist)
+    coef = (k1, k2, k3, p1, p2, 2 * k1, 4 * k2, 6 * k3, 2 * p1, 2 * p2, 4 * p1, 4 * p2)
+    return tuple(c.astype(dtype) for c in coef)
+
+
+def _newton(x, y, xd, yd, coefficients, work, tol, max_iter):
+    """Newton iterations on ``x, y`` in place until the largest step is below ``tol``.
+
+    Returns the last step. The last Jacobian ``[[a, b], [b, d]]`` and its determinant are
+    left in ``work[8], work[9], work[10]`` and ``work[5]``.
+    """
+    k1, k2, k3, p1, p2, dk1, dk2, dk3, tp1, tp2, fp1, fp2 = coefficients
+    xx, yy, xy, r2, g, dr, fx, fy, a, b, d, t = work
+    mul = np.multiply
+    step = np.inf
+    for _ in range(max_iter):
+        _residual(x, y, xd, yd, coefficients, work)
+        mul(x, y, out=xy)
+        # dr = 2 k1 + r2 (4 k2 + 6 k3 r2)
+        mul(dk3, r2, out=dr)
+        dr += dk2
+        dr *= r2
+        dr += dk1
+        mul(xx, dr, out=a)
+        a += g
+        mul(fp2, x, out=t)
+        a += t
+        mul(yy, dr, out=d)
+        d += g
+        mul(fp1, y, out=t)
+        d += t
+        mul(xy, dr, out=b)
+        mul(tp1, x, out=t)
+        b += t
+        mul(tp2, y, out=t)
+        b += t
+        # Step (dx, dy) = J^-1 f into (g, t); det into dr; a, b, d are kept.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mul(a, d, out=dr)
+            mul(b, b, out=t)
+            dr -= t
+            mul(d, fx, out=g)
+            mul(b, fy, out=t)
+            g -= t
+            g /= dr
+            mul(a, fy, out=t)
+            mul(b, fx, out=fx)
+            t -= fx
+            t /= dr
+        x -= g
+        y -= t
+        step = _max_abs(g, t)
+        if not step > tol:
+            break
+    return step
 
 
 def _rq(M):

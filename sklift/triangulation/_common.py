@@ -145,7 +145,7 @@ def check_cameras(cameras, *, min_cameras=2, what="cameras"):
     return out
 
 
-def flat_to_multiview(flat, camera_names):
+def flat_to_multiview(flat, camera_names, *, clean=True):
     """Flat camera-major detections ``(n_frames, n_cameras * n_keypoints * 3)`` -> 4D values.
 
     Parameters
@@ -154,6 +154,10 @@ def flat_to_multiview(flat, camera_names):
         x, y, likelihood per camera and keypoint, camera-major.
     camera_names : list of str
         The cameras, in the column order.
+    clean : bool, default=True
+        Return a new array with NaN pixels and likelihoods made consistent
+        (:func:`sklift.utils.check_multiview`); False returns a reshaped view of ``flat``, for
+        callers that read it without writing and handle NaN themselves.
 
     Returns
     -------
@@ -168,8 +172,8 @@ def flat_to_multiview(flat, camera_names):
             f"keypoint, camera-major) for the {n_cams} cameras {camera_names}; got {n_cols} "
             f"column(s), not a multiple of {3 * n_cams}."
         )
-    values, _, _ = check_multiview(flat.reshape(flat.shape[0], n_cams, -1, 3))
-    return values
+    values = flat.reshape(flat.shape[0], n_cams, -1, 3)
+    return check_multiview(values)[0] if clean else values
 
 
 def resolve_keypoints(estimator, X, n_keypoints, reset, frame_keypoints=None):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import numbers
 import os
 import warnings
@@ -14,8 +15,9 @@ from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils import Bunch
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
+from sklift.cameras._camera import undistort_normalized
 from sklift.triangulation._common import check_cameras, flat_to_multiview, resolve_keypoints
 from sklift.utils._validation import check_multiview, make_feature_names, to_flat
 
@@ -23,8 +25,18 @@ __all__ = ["DLTTriangulator", "triangulate_dlt"]
 
 _LOSSES = ("linear", "soft_l1", "huber", "cauchy")
 _SOLVERS = ("linear", "eigh", "svd")
-_CHUNK = 1 << 14  # points per block: small temporaries (a few MB), and work to share
+# Views (cameras x points) per block: large enough that numpy's cost per call is small against
+# the arithmetic, small enough that a block's ~30 scratch arrays (about 30 MB) stay in cache.
+_BLOCK_VIEWS = 6 << 14
 _DEGENERATE_TOL = 1e-10
+_THREADPOOLS = []  # one ThreadpoolController, made on first use: finding the BLAS costs ms
+
+
+def _one_blas_thread():
+    """Context in which BLAS runs on one thread."""
+    if not _THREADPOOLS:
+        _THREADPOOLS.append(ThreadpoolController())
+    return _THREADPOOLS[0].limit(limits=1, user_api="blas")
 
 
 # --------------------------------------------------------------------------------------------
@@ -73,44 +85,78 @@ def _normal_basis(P, full):
     return basis[:, [0, 1, 2, 5, 6, 10, 3, 7, 11]]
 
 
-def _normal_entries(x, y, w, basis):
+def _normal_entries(x, y, w, basis, coef=None, out=None, tmp=None):
     """Normal-matrix entries of every point, ``(m, n_points)``, from camera-major views.
 
     ``x, y, w`` have shape ``(n_cameras, n_points)``; the result's rows are the entries kept in
-    ``basis`` (9 or 16), each a contiguous row over the points.
+    ``basis`` (9 or 16), each a contiguous row over the points. ``coef`` (4 n_cameras, n),
+    ``out`` (m, n) and ``tmp`` (n_cameras, n) are optional scratch arrays.
     """
     n_cams, n = w.shape
-    coef = np.empty((4 * n_cams, n))
-    coef[:n_cams] = w
+    if coef is None:
+        coef = np.empty((4 * n_cams, n))
+    if tmp is None:
+        tmp = np.empty((n_cams, n))
+    np.copyto(coef[:n_cams], w)
     np.multiply(w, x, out=coef[n_cams : 2 * n_cams])
     np.multiply(w, y, out=coef[2 * n_cams : 3 * n_cams])
     np.multiply(coef[n_cams : 2 * n_cams], x, out=coef[3 * n_cams :])
-    coef[3 * n_cams :] += coef[2 * n_cams : 3 * n_cams] * y
-    return basis.T @ coef
+    np.multiply(coef[2 * n_cams : 3 * n_cams], y, out=tmp)
+    coef[3 * n_cams :] += tmp
+    return np.matmul(basis.T, coef, out=out)
 
 
-def _solve_sym3(entries):
+def _solve_sym3(entries, out=None, singular=None, work=None):
     """Solve ``H x = -g`` for symmetric 3x3 ``H``, in closed form for every row at once.
 
     ``entries`` (9, n) holds the rows ``H00, H01, H02, H11, H12, H22, g0, g1, g2``; returns the
-    solutions (3, n) and a mask of (numerically) singular ``H``.
+    solutions (3, n) and a mask of (numerically) singular ``H``. ``out``, ``singular`` and
+    ``work`` (8, n) are optional scratch arrays; ``entries`` is left as it was.
     """
     a, b, c, d, e, f, g0, g1, g2 = entries
+    n = a.shape[0]
+    out = np.empty((3, n)) if out is None else out
+    singular = np.empty(n, dtype=bool) if singular is None else singular
+    caa, cab, cac, cbb, cbc, ccc, det, t = np.empty((8, n)) if work is None else work
+    mul = np.multiply
     # Cofactors of [[a, b, c], [b, d, e], [c, e, f]].
-    caa = d * f - e * e
-    cab = c * e - b * f
-    cac = b * e - c * d
-    cbb = a * f - c * c
-    cbc = b * c - a * e
-    ccc = a * d - b * b
-    det = a * caa + b * cab + c * cac
-    trace = a + d + f
+    for cof, (p, q, r, s) in (
+        (caa, (d, f, e, e)),
+        (cab, (c, e, b, f)),
+        (cac, (b, e, c, d)),
+        (cbb, (a, f, c, c)),
+        (cbc, (b, c, a, e)),
+        (ccc, (a, d, b, b)),
+    ):
+        mul(p, q, out=cof)
+        mul(r, s, out=t)
+        cof -= t
+    mul(a, caa, out=det)
+    mul(b, cab, out=t)
+    det += t
+    mul(c, cac, out=t)
+    det += t
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        singular = ~(det > _DEGENERATE_TOL * (trace / 3) ** 3)
-        x = -(caa * g0 + cab * g1 + cac * g2) / det
-        y = -(cab * g0 + cbb * g1 + cbc * g2) / det
-        z = -(cac * g0 + cbc * g1 + ccc * g2) / det
-    return np.stack([x, y, z]), singular
+        # Singular unless det > tol * (trace / 3)^3; out[0] is free scratch until the solve.
+        np.add(a, d, out=t)
+        t += f
+        t *= 1 / 3
+        mul(t, t, out=out[0])
+        out[0] *= t
+        out[0] *= _DEGENERATE_TOL
+        np.greater(det, out[0], out=singular)
+        np.logical_not(singular, out=singular)
+        np.negative(det, out=det)
+        for row, (p, q, r) in zip(
+            out, ((caa, cab, cac), (cab, cbb, cbc), (cac, cbc, ccc)), strict=True
+        ):
+            mul(p, g0, out=row)
+            mul(q, g1, out=t)
+            row += t
+            mul(r, g2, out=t)
+            row += t
+            row /= det
+    return out, singular
 
 
 def _solve_homogeneous(M, solver):
@@ -131,36 +177,111 @@ def _solve_homogeneous(M, solver):
     return X, degenerate
 
 
-def _depths(Xn, P):
-    """Depth (n_cameras, n_points) of normalized points ``Xn`` (3, n_points) in each camera."""
-    return P[:, 2, :3] @ Xn + P[:, 2, 3:4]
-
-
-def _dlt_block(x, y, w, P, basis, focal, solver):
+def _dlt_block(x, y, w, P, basis, focal, solver, scratch):
     """Triangulate one block of points in the normalized world frame.
 
     ``x, y, w`` (n_cameras, n) are the normalized image coordinates and weights (zero for
-    unused views, whose ``x, y`` must be finite); returns points (n, 3) and a degenerate mask.
+    unused views, whose ``x, y`` must be finite); returns points (3, n) and a degenerate mask
+    (n,). ``scratch`` (a :class:`_Scratch`) supplies the linear solver's arrays.
     """
+    n_cams, n = w.shape
+    get = scratch.get
+    cn, coef, ent = (n_cams, n), get("coef", (4 * n_cams, n)), get("entries", (9, n))
+    tmp, wf = get("tmp", cn), get("wf", cn)
     # Scale each camera's rows by its focal length so residuals are in px (times depth).
-    wf = w * (focal**2)[:, None]
-    if solver == "linear":
-        Xn, degenerate = _solve_sym3(_normal_entries(x, y, wf, basis))
-        # One reweighting by 1 / depth^2 turns the algebraic residuals into px (Hartley & Sturm's
-        # iterative linear method): far cameras no longer dominate.
-        depth = _depths(np.where(degenerate, 0.0, Xn), P)
-        ok = np.all((depth > 0) | (w == 0), axis=0) & ~degenerate
-        wd = np.where(ok, wf / np.where(depth > 0, depth, 1.0) ** 2, wf)
-        Xn2, degenerate2 = _solve_sym3(_normal_entries(x, y, wd, basis))
-        Xn = np.where(ok, Xn2, Xn).T
-        degenerate = degenerate | (ok & degenerate2)
-    else:
+    np.multiply(w, (focal**2)[:, None], out=wf)
+    if solver != "linear":
         M = _normal_entries(x, y, wf, basis).T.reshape(-1, 4, 4)
         # Scale the matrix so that the eigenvalue tolerance is relative.
         scale = np.trace(M, axis1=1, axis2=2)
         M = M / np.where(scale > 0, scale, 1.0)[:, None, None]
         Xn, degenerate = _solve_homogeneous(M, solver)
+        return Xn.T, degenerate
+    work = get("solve", (8, n))
+    Xn, degenerate = _solve_sym3(
+        _normal_entries(x, y, wf, basis, coef, ent, tmp),
+        get("Xn", (3, n)),
+        get("degenerate", (n,), bool),
+        work,
+    )
+    # One reweighting by 1 / depth^2 turns the algebraic residuals into px (Hartley & Sturm's
+    # iterative linear method): far cameras no longer dominate. A point is reweighted when it
+    # lies in front of every camera that sees it.
+    depth, positive, unused = get("depth", cn), get("positive", cn, bool), get("unused", cn, bool)
+    np.matmul(P[:, 2, :3], np.where(degenerate, 0.0, Xn) if degenerate.any() else Xn, out=depth)
+    depth += P[:, 2, 3:4]
+    np.greater(depth, 0.0, out=positive)
+    np.equal(w, 0.0, out=unused)
+    positive |= unused
+    ok = np.logical_and.reduce(positive, axis=0, out=get("ok", (n,), bool))
+    ok &= ~degenerate
+    # Every view's coefficients times 1 / depth^2 (unused views have zero coefficients; a
+    # point with a view at depth <= 0 keeps its first solution).
+    with np.errstate(divide="ignore", over="ignore"):
+        np.multiply(depth, depth, out=depth)
+        np.maximum(depth, 1e-300, out=depth)
+        np.divide(1.0, depth, out=depth)
+    coef.reshape(4, n_cams, n)[...] *= depth
+    Xn2, degenerate2 = _solve_sym3(
+        np.matmul(basis.T, coef, out=ent),
+        get("Xn2", (3, n)),
+        get("degenerate2", (n,), bool),
+        work,
+    )
+    np.copyto(Xn, Xn2, where=ok)
+    degenerate2 &= ok
+    degenerate |= degenerate2
     return Xn, degenerate
+
+
+class _Scratch:
+    """Named scratch arrays carved out of one allocation, reused by every block of a task.
+
+    numpy makes a new array for each operation. On blocks of ~10^5 values those arrays are
+    too large for malloc to recycle, and fresh pages for the ~150 operations of a block cost
+    more than the arithmetic; one large allocation is cheap (numpy asks for huge pages). Each
+    slot has the size of the first (largest) block; later blocks use its leading part.
+    """
+
+    def __init__(self, slots):
+        self._slots = {}
+        self._views = {}
+        offset = 0
+        for name, (size, dtype) in slots.items():
+            dtype = np.dtype(dtype)
+            self._slots[name] = (offset, size, dtype)
+            offset += -(-size * dtype.itemsize // 64) * 64
+        self._arena = np.empty(offset, dtype=np.uint8)
+
+    def get(self, name, shape, dtype=np.float64):
+        """A scratch array ``name`` of this shape (contents undefined)."""
+        key = (name, shape)
+        view = self._views.get(key)
+        if view is None:
+            offset, size, slot_dtype = self._slots[name]
+            n = math.prod(shape)
+            if n > size or np.dtype(dtype) != slot_dtype:
+                raise RuntimeError(f"scratch slot {name!r} holds {size} {slot_dtype}, not {shape}")
+            nbytes = n * slot_dtype.itemsize
+            view = self._arena[offset : offset + nbytes].view(slot_dtype).reshape(shape)
+            self._views[key] = view
+        return view
+
+
+def _block_slots(n_cams, n):
+    """The scratch slots of a block of ``n`` points seen by ``n_cams`` cameras."""
+    cn = n_cams * n
+    slots = {name: (cn, np.float64) for name in ("u", "v", "lik", "w", "xd", "yd", "tmp", "wf")}
+    slots.update({f"newton{i}": (cn, np.float64) for i in range(14)})
+    slots.update({f"coarse{i}": (cn, np.float32) for i in range(16)})
+    slots.update({"depth": (cn, np.float64), "coef": (4 * cn, np.float64)})
+    slots.update({"entries": (9 * n, np.float64), "solve": (8 * n, np.float64)})
+    slots.update({"Xn": (3 * n, np.float64), "Xn2": (3 * n, np.float64)})
+    for name in ("ok_views", "spare", "positive", "unused"):
+        slots[name] = (cn, np.bool_)
+    for name in ("degenerate", "degenerate2", "ok", "bad"):
+        slots[name] = (n, np.bool_)
+    return slots
 
 
 # --------------------------------------------------------------------------------------------
@@ -302,18 +423,6 @@ def _refine(X, obs, w, cameras, loss, f_scale, max_iter, xtol):
     return X
 
 
-def _reprojection_error(X, obs, w, cameras):
-    """Mean px distance between the projections and the detections over the used cameras."""
-    total = np.zeros(X.shape[0])
-    for c, cam in enumerate(cameras):
-        used = w[:, c] > 0
-        d = np.linalg.norm(_project(cam, X)[0] - obs[:, c], axis=1)
-        total += np.where(used, d, 0.0)
-    n = np.sum(w > 0, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(n > 0, total / n, np.nan)
-
-
 # --------------------------------------------------------------------------------------------
 # Public function and transformer.
 # --------------------------------------------------------------------------------------------
@@ -354,37 +463,153 @@ def _check_camera_names(detection_cameras, names):
 
 
 def _detections_array(pixels, names, keypoints=None):
-    """Detections as ``(n_frames, n_cameras, n_keypoints, 3)`` in the calibration's camera order."""
-    if isinstance(pixels, pd.DataFrame) and isinstance(pixels.columns, pd.MultiIndex):
-        cols = pixels.columns.remove_unused_levels()
-        if cols.nlevels == 3:
-            _check_camera_names(list(dict.fromkeys(cols.get_level_values(0))), names)
-        return check_multiview(pixels, cameras=names, keypoints=keypoints, require_likelihood=False)
-    return check_multiview(pixels, cameras=names, keypoints=keypoints)
+    """Detections as a float ``(n_frames, n_cameras, n_keypoints, 2 or 3)`` array, camera order.
 
-
-def _weights(values, weights, likelihood_threshold):
-    """Per-view weights: the likelihood (or ``weights``), zero below the threshold or for NaN."""
-    lik = values[..., 2]
-    if weights is not None:
-        weights = np.asarray(weights, dtype=float)
-        if weights.shape != lik.shape:
-            raise ValueError(
-                f"weights must have shape (n_frames, n_cameras, n_keypoints) = {lik.shape}, got "
-                f"{weights.shape}."
+    A DataFrame is read into a new, cleaned array (:func:`check_multiview`). An array is only
+    checked for dtype and shape and may be the caller's own memory: the triangulation reads it
+    block by block and never writes to it (NaN, inf and likelihood are handled per block).
+    """
+    if isinstance(pixels, pd.DataFrame):
+        if isinstance(pixels.columns, pd.MultiIndex):
+            cols = pixels.columns.remove_unused_levels()
+            if cols.nlevels == 3:
+                _check_camera_names(list(dict.fromkeys(cols.get_level_values(0))), names)
+            return check_multiview(
+                pixels, cameras=names, keypoints=keypoints, require_likelihood=False
             )
-        if np.any(weights < 0):
-            raise ValueError("weights must be non-negative.")
-        lik = np.where(np.isfinite(weights), weights, 0.0)
-    finite = np.isfinite(values[..., :2]).all(axis=-1)
-    return np.where(finite & (lik >= likelihood_threshold) & (lik > 0), lik, 0.0)
+        return check_multiview(pixels, cameras=names, keypoints=keypoints)
+    values = np.asarray(pixels)
+    if values.dtype.kind not in "biuf" or values.ndim != 4 or values.shape[-1] not in (2, 3):
+        # check_multiview words the error.
+        return check_multiview(values, cameras=names, keypoints=keypoints)
+    if values.shape[1] != len(names):
+        raise ValueError(
+            f"Got {len(names)} camera names for an array with {values.shape[1]} cameras: the "
+            f"calibration has {names}, the detections have shape {values.shape} (axis 1 is the "
+            "camera)."
+        )
+    n_kps = values.shape[2]
+    kps = [f"kp{i}" for i in range(n_kps)] if keypoints is None else [str(k) for k in keypoints]
+    return values.astype(np.float64, copy=False), list(names), kps
+
+
+def _check_weights(weights, shape):
+    """User weights (n_frames, n_cameras, n_keypoints): checked, NaN as zero."""
+    weights = np.asarray(weights, dtype=float)
+    if weights.shape != shape:
+        raise ValueError(
+            f"weights must have shape (n_frames, n_cameras, n_keypoints) = {shape}, got "
+            f"{weights.shape}."
+        )
+    if np.any(weights < 0):
+        raise ValueError("weights must be non-negative.")
+    return np.where(np.isfinite(weights), weights, 0.0)
+
+
+class _Views:
+    """Per-camera constants as ``(n_cameras, 1)`` columns, for camera-major ``(C, n)`` blocks."""
+
+    def __init__(self, cameras):
+        K = np.stack([c.K for c in cameras])
+        self.ifx = (1.0 / K[:, 0, 0])[:, None]
+        self.ify = (1.0 / K[:, 1, 1])[:, None]
+        self.cx = K[:, 0, 2][:, None]
+        self.cy = K[:, 1, 2][:, None]
+        self.s = K[:, 0, 1][:, None]
+        self.has_skew = bool(np.any(self.s != 0))
+        self.fx = K[:, 0, 0][:, None]
+        self.fy = K[:, 1, 1][:, None]
+        self.dist = np.stack([c.dist for c in cameras]).T[:, :, None]  # (5, C, 1)
+        # [R | t] rows ordered coordinate-major: all cameras' x rows, then y, then z.
+        Rt = np.stack([np.hstack([c.R, c.t[:, None]]) for c in cameras])  # (C, 3, 4)
+        self.Rt = np.ascontiguousarray(Rt.transpose(1, 0, 2).reshape(-1, 4))
+        self.has_distortion = bool(np.any(self.dist != 0))
+
+    def reprojection_error(self, X, u, v, w, scratch, out):
+        """Mean px distance over the used views between projections and detections.
+
+        ``X`` (3, n) world points, ``u, v, w`` (C, n) detections and weights; writes into
+        ``out`` (n,): NaN where no view is used or the point is NaN.
+        """
+        n_cams, n = w.shape
+        get = scratch.get
+        cn = (n_cams, n)
+        xc = get("coef", (3 * n_cams, n))
+        np.matmul(self.Rt[:, :3], X, out=xc)
+        xc += self.Rt[:, 3:]
+        x, y, z = xc[:n_cams], xc[n_cams : 2 * n_cams], xc[2 * n_cams :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            np.divide(1.0, z, out=z)
+        x *= z
+        y *= z
+        k1, k2, p1, p2, k3 = self.dist
+        r2, g, t = get("newton2", cn), get("newton3", cn), get("newton4", cn)
+        np.multiply(x, x, out=r2)
+        np.multiply(y, y, out=t)
+        r2 += t
+        # Distorted (x, y) = (x, y) g + r2 (p2, p1) with g = radial + 2 p1 y + 2 p2 x.
+        np.multiply(k3, r2, out=g)
+        g += k2
+        g *= r2
+        g += k1
+        g *= r2
+        g += 1
+        np.multiply(2 * p1, y, out=t)
+        g += t
+        np.multiply(2 * p2, x, out=t)
+        g += t
+        x *= g
+        np.multiply(p2, r2, out=t)
+        x += t
+        y *= g
+        np.multiply(p1, r2, out=t)
+        y += t
+        # Pixel residuals: (fx x + s y + cx - u, fy y + cy - v).
+        x *= self.fx
+        if self.has_skew:
+            np.multiply(self.s, y, out=t)
+            x += t
+        x += self.cx
+        x -= u
+        y *= self.fy
+        y += self.cy
+        y -= v
+        np.hypot(x, y, out=x)
+        used = get("positive", cn, bool)
+        np.greater(w, 0.0, out=used)
+        count = np.sum(used, axis=0)
+        np.copyto(x, 0.0, where=~used)
+        total = np.sum(x, axis=0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            np.divide(total, count, out=out)
+        out[count == 0] = np.nan
+
+    def normalize(self, u, v, scratch):
+        """Undistorted normalized coordinates of finite pixels ``u, v`` (C, n), in scratch."""
+        shape = u.shape
+        xd, yd = scratch.get("xd", shape), scratch.get("yd", shape)
+        np.subtract(v, self.cy, out=yd)
+        yd *= self.ify
+        np.subtract(u, self.cx, out=xd)
+        if self.has_skew:
+            tmp = scratch.get("tmp", shape)
+            np.multiply(self.s, yd, out=tmp)
+            xd -= tmp
+        xd *= self.ifx
+        if not self.has_distortion:
+            return xd, yd
+        work = [scratch.get(f"newton{i}", shape) for i in range(14)]
+        coarse = [scratch.get(f"coarse{i}", shape, np.float32) for i in range(16)]
+        # tol=1e-5 after a float32 start: errors near 1e-10 (normalized), 1e-7 px.
+        return undistort_normalized(xd, yd, self.dist, tol=1e-5, work=work, coarse=coarse)
 
 
 def _triangulate(
     values,
-    w,
     cameras,
     *,
+    weights=None,
+    likelihood_threshold,
     min_cameras,
     solver,
     refine,
@@ -393,76 +618,122 @@ def _triangulate(
     max_iter,
     report=True,
     n_jobs=None,
+    check_inf=True,
 ):
-    """Core on arrays: values (F, C, K, 3) and weights (F, C, K) -> Bunch of (F, K, ...) arrays.
+    """Core on arrays: values (F, C, K, 2 or 3) -> Bunch of (F, K, ...) arrays.
 
-    Points are processed in blocks of ``_CHUNK`` (a loop over blocks, not over points) so that
-    the temporaries stay small; ``report=False`` skips the reprojection errors.
+    ``values`` is only read, in blocks of whole frames with about ``_BLOCK_VIEWS`` views each:
+    each block is turned camera-major, its weights computed (the likelihood, or ``weights``;
+    zero below the threshold or for NaN pixels), its pixels undistorted for all cameras at
+    once and its points solved, in scratch arrays that stay in cache. ``report=False`` skips the
+    reprojection errors; ``check_inf=False`` skips the check for inf pixels, for values that
+    were validated already.
     """
-    n_frames, n_cams, n_kps, _ = values.shape
-    # Camera-major views (C, F * K): each camera's pixels are contiguous, and the points are
-    # frame-major so that results reshape back to (F, K).
-    obs = values[..., :2].transpose(1, 0, 2, 3).reshape(n_cams, -1, 2)
-    w = w.transpose(1, 0, 2).reshape(n_cams, -1)
-    n_points = obs.shape[1]
+    n_frames, n_cams, n_kps, n_coords = values.shape
+    n_points = n_frames * n_kps
     c0, s = _world_normalization(cameras)
     P = _normalized_projections(cameras, c0, s)
     focal = np.array([np.sqrt(c.K[0, 0] * c.K[1, 1]) for c in cameras])
     basis = _normal_basis(P, full=solver != "linear")
+    views = _Views(cameras)
 
-    used = w > 0
-    n_used = np.count_nonzero(used, axis=0)
-    points = np.full((n_points, 3), np.nan)
-    degenerate = np.zeros(n_points, dtype=bool)
+    points = np.empty((n_points, 3))
+    degenerate = np.empty(n_points, dtype=bool)
+    n_used = np.empty(n_points, dtype=np.intp)
     err = np.full(n_points, np.nan)
-    todo = np.flatnonzero(n_used >= min_cameras)
-    # BLAS on one thread: its only work here is thin products, which more threads do not
-    # speed up but which stall when the cores are shared.
+    frames = max(1, _BLOCK_VIEWS // max(n_cams * n_kps, 1))
+    starts = range(0, n_frames, frames)
+    seen = np.zeros((len(starts), n_cams), dtype=bool)
 
-    def block(idx):
-        ob, wb = obs[:, idx], w[:, idx]
-        x = np.empty(wb.shape)
-        y = np.empty(wb.shape)
-        for c, cam in enumerate(cameras):
-            xn = cam.normalize(ob[c])
-            x[c], y[c] = xn[:, 0], xn[:, 1]
-        unused = wb == 0
-        x[unused] = 0.0
-        y[unused] = 0.0
-        Xn, deg = _dlt_block(x, y, wb, P, basis, focal, solver)
-        X = Xn * s + c0
-        X[deg] = np.nan
-        ob_pts, wb_pts = ob.transpose(1, 0, 2), wb.T
+    def block(i, scratch):
+        f0 = starts[i]
+        f1 = min(f0 + frames, n_frames)
+        blk = values[f0:f1]
+        n = (f1 - f0) * n_kps
+        cn = (n_cams, n)
+        get = scratch.get
+        u, v, w = get("u", cn), get("v", cn), get("w", cn)
+        ok, spare = get("ok_views", cn, bool), get("spare", cn, bool)
+        # Camera-major copies: each camera's views contiguous, points frame-major.
+        np.copyto(u.reshape(n_cams, f1 - f0, n_kps), blk[..., 0].transpose(1, 0, 2))
+        np.copyto(v.reshape(n_cams, f1 - f0, n_kps), blk[..., 1].transpose(1, 0, 2))
+        if check_inf and (np.isinf(u, out=spare).any() or np.isinf(v, out=spare).any()):
+            raise ValueError(
+                "Detections contain inf pixel coordinates; use NaN for missing points."
+            )
+        # Without inf, u + v is finite exactly where both are.
+        tmp = get("tmp", cn)
+        np.add(u, v, out=tmp)
+        np.isfinite(tmp, out=ok)
+        source = weights[f0:f1] if weights is not None else blk[..., 2] if n_coords == 3 else None
+        if source is not None:
+            lik = get("lik", cn)
+            np.copyto(lik.reshape(n_cams, f1 - f0, n_kps), source.transpose(1, 0, 2))
+            # A used view needs likelihood >= threshold and > 0 (NaN compares False).
+            if likelihood_threshold > 0:
+                ok &= np.greater_equal(lik, likelihood_threshold, out=spare)
+            else:
+                ok &= np.greater(lik, 0.0, out=spare)
+            w.fill(0.0)
+            np.copyto(w, lik, where=ok)
+        else:
+            np.copyto(w, ok)
+        seen[i] = ok.any(axis=1)
+        counts = n_used[f0 * n_kps : f1 * n_kps]
+        np.sum(ok, axis=0, out=counts)
+        if not ok.all():
+            # Unused views take the principal point: finite, and weighted zero.
+            np.logical_not(ok, out=spare)
+            np.copyto(u, views.cx, where=spare)
+            np.copyto(v, views.cy, where=spare)
+        x, y = views.normalize(u, v, scratch)
+        Xn, deg = _dlt_block(x, y, w, P, basis, focal, solver, scratch)
+        # World points (3, n), NaN where too few cameras or degenerate.
+        Xn *= s
+        Xn += c0[:, None]
+        bad = np.less(counts, min_cameras, out=get("bad", (n,), bool))
+        deg &= ~bad
+        bad |= deg
+        np.copyto(Xn, np.nan, where=bad)
+        X = points[f0 * n_kps : f1 * n_kps]
+        np.copyto(X, Xn.T)
+        degenerate[f0 * n_kps : f1 * n_kps] = deg
         if refine:
-            X = _refine(X, ob_pts, wb_pts, cameras, loss, f_scale, max_iter, 1e-7 * s)
-        points[idx] = X
-        degenerate[idx] = deg
+            obs = np.stack([u, v], axis=-1).transpose(1, 0, 2)
+            X[...] = _refine(X, obs, w.T, cameras, loss, f_scale, max_iter, 1e-7 * s)
+            np.copyto(Xn, X.T)
         if report:
-            err[idx] = _reprojection_error(X, ob_pts, wb_pts, cameras)
+            views.reprojection_error(Xn, u, v, w, scratch, err[f0 * n_kps : f1 * n_kps])
+
+    def task(first, step):
+        scratch = _Scratch(_block_slots(n_cams, min(frames, n_frames) * n_kps))
+        for i in range(first, len(starts), step):
+            block(i, scratch)
 
     # Blocks are independent and numpy releases the GIL inside its loops, so threads share
     # them. BLAS stays on one thread: its only work here is thin products, which more threads
     # do not speed up but which stall when the cores are shared.
-    blocks = [todo[i : i + _CHUNK] for i in range(0, todo.size, _CHUNK)]
-    n_threads = min(effective_n_jobs(n_jobs), len(blocks))
-    with threadpool_limits(limits=1, user_api="blas"):
+    n_threads = min(effective_n_jobs(n_jobs), len(starts))
+    with _one_blas_thread():
         if n_threads <= 1:
-            for idx in blocks:
-                block(idx)
+            task(0, 1)
         else:
             with ThreadPoolExecutor(max_workers=n_threads) as pool:
-                list(pool.map(block, blocks))
+                list(pool.map(task, range(n_threads), [n_threads] * n_threads))
+    empty = np.flatnonzero(~seen.any(axis=0)) if n_points else np.array([], dtype=int)
     return Bunch(
         points=points.reshape(n_frames, n_kps, 3),
         reprojection_error=err.reshape(n_frames, n_kps),
         n_cameras=n_used.reshape(n_frames, n_kps),
         degenerate=degenerate.reshape(n_frames, n_kps),
+        empty=empty,
     )
 
 
-def _no_detection_cameras(w, names):
-    empty = [names[c] for c in range(w.shape[1]) if not np.any(w[:, c] > 0)]
-    if empty and w.shape[0] * w.shape[2] > 0:
+def _warn_no_detections(out, names):
+    """The cameras with no usable view at all, with a warning that says so."""
+    empty = [names[c] for c in out.pop("empty")]
+    if empty:
         warnings.warn(
             f"Camera(s) {empty} have no detection at or above the likelihood threshold; they "
             "take no part in the triangulation.",
@@ -564,12 +835,13 @@ def triangulate_dlt(
     cameras = check_cameras(cameras)
     names = [c.name for c in cameras]
     values, _, keypoints = _detections_array(pixels, names)
-    w = _weights(values, weights, likelihood_threshold)
-    empty = _no_detection_cameras(w, names)
+    if weights is not None:
+        weights = _check_weights(weights, values.shape[:3])
     out = _triangulate(
         values,
-        w,
         cameras,
+        weights=weights,
+        likelihood_threshold=likelihood_threshold,
         min_cameras=min_cameras,
         solver=solver,
         refine=refine,
@@ -577,10 +849,11 @@ def triangulate_dlt(
         f_scale=f_scale,
         max_iter=max_iter,
         n_jobs=n_jobs,
+        check_inf=not isinstance(pixels, pd.DataFrame),
     )
+    out.cameras_without_detections = _warn_no_detections(out, names)
     out.cameras = names
     out.keypoints = keypoints
-    out.cameras_without_detections = empty
     return out
 
 
@@ -734,7 +1007,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
             flat = validate_data(
                 self, X, reset=reset, ensure_all_finite="allow-nan", dtype=np.float64
             )
-            values = flat_to_multiview(flat, names)
+            values = flat_to_multiview(flat, names, clean=False)
         return values, resolve_keypoints(self, X, values.shape[2], reset)
 
     @_fit_context(prefer_skip_nested_validation=True)
@@ -780,12 +1053,10 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
     def _run(self, X, report):
         check_is_fitted(self)
         values, kps = self._validate(X, reset=False)
-        w = _weights(values, None, self.likelihood_threshold)
-        empty = _no_detection_cameras(w, self.camera_names_)
         out = _triangulate(
             values,
-            w,
             self.cameras_,
+            likelihood_threshold=self.likelihood_threshold,
             min_cameras=self.min_cameras,
             solver=self.solver,
             refine=self.refine,
@@ -794,10 +1065,12 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
             max_iter=self.max_iter,
             report=report,
             n_jobs=self.n_jobs,
+            # validate_data and check_multiview reject inf.
+            check_inf=False,
         )
+        out.cameras_without_detections = _warn_no_detections(out, self.camera_names_)
         out.cameras = list(self.camera_names_)
         out.keypoints = list(kps)
-        out.cameras_without_detections = empty
         return out
 
     def transform(self, X):
