@@ -37,13 +37,13 @@ BENCH_STAMP := $(BENCH_VENV)/.installed
 
 $(BENCH_STAMP):
 	test -x $(BENCH_VENV)/bin/python || python3 -m venv $(BENCH_VENV)
-	$(BENCH_VENV)/bin/python -m pip install -q numpy scipy pandas scikit-learn opencv-python-headless
+	$(BENCH_VENV)/bin/python -m pip install -q numpy scipy pandas opencv-python-headless
 	$(BENCH_VENV)/bin/python -m pip install -q --no-deps aniposelib==0.8.0
 	$(BENCH_VENV)/bin/python -m pip install -q numba toml tqdm jax
 	touch $(BENCH_STAMP)
 
 bench: $(STAMP) $(BENCH_STAMP)
-	PYTHONPATH=. $(BENCH_VENV)/bin/python benchmarks/bench_triangulation.py
+	$(PY) benchmarks/bench_triangulation.py --aniposelib-python $(BENCH_VENV)/bin/python
 	$(PY) benchmarks/bench_orthogonal.py
 	$(PY) benchmarks/bench_lifters.py
 

@@ -9,13 +9,17 @@ small skew ``K[0, 1]`` is set to 0 so that both libraries use the same camera mo
 (aniposelib goes through cv2.projectPoints / undistortPoints, which ignore skew).
 
 aniposelib is not a dependency of sklift (it wants opencv-contrib-python, which clashes with
-opencv-python-headless). It is timed when it imports in this interpreter, and in any other
-interpreter given with ``--aniposelib-python`` (run as a worker on the same points); otherwise
-the results say "aniposelib not installed" and hold the sklift figures only.
+opencv-python-headless). It runs in a worker process of each interpreter given with
+``--aniposelib-python`` (and of this one, when aniposelib imports here), on the same points,
+once before and once after the sklift methods; its best time counts. A separate process keeps
+JAX's thread pool, which goes on spinning after each call, from slowing the sklift timings
+(and sklift's threads from slowing JAX). Without aniposelib the results hold the sklift
+figures only.
 
 aniposelib 0.8 triangulates with JAX (compiled on the first call of each shape, then run on all
 cores); aniposelib 0.7 with a numba function called once per point. Both are timed on their
-first call and on the best of the repeated calls.
+first call and on the best of the repeated calls. sklift is timed on one thread (its default,
+``n_jobs=None``) and on all cores (``n_jobs=-1``), which is what aniposelib uses.
 
 Install (a separate environment: aniposelib's opencv-contrib-python clashes with sklift's
 opencv-python-headless; aniposelib imports with the headless build)::
@@ -29,10 +33,10 @@ opencv-python-headless; aniposelib imports with the headless build)::
     .venv-bench07/bin/pip install numpy scipy pandas opencv-python-headless numba toml tqdm
     .venv-bench07/bin/pip install --no-deps aniposelib==0.7.2
 
-Run from the repository root::
+Run from the repository root, with sklift's environment::
 
-    PYTHONPATH=. .venv-bench/bin/python benchmarks/bench_triangulation.py \
-        [--points 100000] [--repeats 3] [--aniposelib-python .venv-bench07/bin/python]
+    .venv/bin/python benchmarks/bench_triangulation.py --aniposelib-python .venv-bench/bin/python \
+        [--points 100000] [--repeats 5] [--aniposelib-python .venv-bench07/bin/python]
 
 It writes ``benchmarks/results/triangulation.json``.
 """
@@ -185,7 +189,7 @@ def bench_aniposelib_elsewhere(python, points, pixels, cams, repeats):
         if proc.returncode != 0 or not out_path.exists():
             return {"available": False, "python": python, "reason": proc.stderr[-2000:]}
         result = json.loads(out_path.read_text())
-        result["timed"] = "in its own process, after the in-process methods"
+        result["timed"] = "in a worker process of its own"
         return result
 
 
@@ -225,10 +229,29 @@ def sklift_methods(pixels, cams):
     return methods
 
 
+def _aniposelib_here():
+    try:
+        import importlib.util
+
+        return importlib.util.find_spec("aniposelib") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def _best_of(runs):
+    """The fastest of a worker's runs (before and after sklift), with every run's time."""
+    ok = [r for r in runs if r.get("available")]
+    if not ok:
+        return runs[0]
+    best = dict(min(ok, key=lambda r: r["best_s"]))
+    best["runs_best_s"] = [r["best_s"] for r in ok]
+    return best
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=100_000)
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--aniposelib-python", action="append", default=[])
     parser.add_argument("--output", default=str(RESULTS))
     parser.add_argument("--worker", nargs=2, metavar=("DATA", "OUT"))
@@ -240,14 +263,19 @@ def main(argv=None):
         sys.exit(f"{DANNCE} is missing: the benchmark needs the shared DANNCE rig.")
     n = args.points - args.points % N_KEYPOINTS
     points, pixels, cams = make_points(n)
+    pythons = list(
+        dict.fromkeys(([sys.executable] if _aniposelib_here() else []) + args.aniposelib_python)
+    )
     result = {
         "benchmark": "triangulation, DANNCE 6-camera rig with distortion (skew set to 0), 1 px noise",
         "n_points": n,
         "n_cameras": 6,
         "repeats": args.repeats,
         "timing": (
-            "best wall time of `repeats` calls after a first (warm-up) call; the in-process "
-            "methods take turns so that each sees the same machine load"
+            "best wall time of `repeats` calls after a first (warm-up) call. The sklift methods "
+            "take turns in this process; aniposelib runs in a worker process of its own "
+            "interpreter on the same points, once before and once after them, and its best "
+            "time counts"
         ),
         "machine": {
             "python": platform.python_version(),
@@ -257,12 +285,10 @@ def main(argv=None):
             "platform": platform.platform(),
         },
     }
+    before = [bench_aniposelib_elsewhere(py, points, pixels, cams, args.repeats) for py in pythons]
     methods = sklift_methods(pixels, cams)
-    anipose_fn, anipose_info = aniposelib_method(pixels, cams)
-    calls = {name: fn for name, (fn, _) in methods.items()}
-    if anipose_fn is not None:
-        calls["aniposelib"] = anipose_fn
-    timed = _interleaved(calls, args.repeats)
+    timed = _interleaved({name: fn for name, (fn, _) in methods.items()}, args.repeats)
+    after = [bench_aniposelib_elsewhere(py, points, pixels, cams, args.repeats) for py in pythons]
     truth = points.reshape(-1, N_KEYPOINTS, 3)
     result["sklift"] = {}
     for name, (_, opts) in methods.items():
@@ -274,15 +300,10 @@ def main(argv=None):
             "points_per_s": n / best,
             **_errors(out, truth),
         }
-    if anipose_fn is not None:
-        anipose_info = _aniposelib_result(anipose_info, timed["aniposelib"], points)
-        anipose_info["timed"] = "in turns with the sklift methods, same process"
-    anipose = [anipose_info]
-    for python in args.aniposelib_python:
-        anipose.append(bench_aniposelib_elsewhere(python, points, pixels, cams, args.repeats))
+    anipose = [_best_of([b, a]) for b, a in zip(before, after, strict=True)]
     available = [a for a in anipose if a.get("available")]
     result["aniposelib"] = available if available else "aniposelib not installed"
-    result["aniposelib_attempts"] = anipose
+    result["aniposelib_attempts"] = before + after
     ratios = {}
     for a in available:
         for name in (

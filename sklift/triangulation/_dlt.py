@@ -228,10 +228,13 @@ def _dlt_block(x, y, w, P, basis, focal, solver, scratch):
         get("degenerate2", (n,), bool),
         work,
     )
-    np.copyto(Xn, Xn2, where=ok)
+    # Points that were not reweighted keep the first solution.
+    keep = ~ok
+    if keep.any():
+        Xn2[:, keep] = Xn[:, keep]
     degenerate2 &= ok
     degenerate |= degenerate2
-    return Xn, degenerate
+    return Xn2, degenerate
 
 
 class _Scratch:
@@ -277,7 +280,7 @@ def _block_slots(n_cams, n):
     slots.update({"depth": (cn, np.float64), "coef": (4 * cn, np.float64)})
     slots.update({"entries": (9 * n, np.float64), "solve": (8 * n, np.float64)})
     slots.update({"Xn": (3 * n, np.float64), "Xn2": (3 * n, np.float64)})
-    for name in ("ok_views", "spare", "positive", "unused"):
+    for name in ("ok_views", "spare", "missing", "positive", "unused"):
         slots[name] = (cn, np.bool_)
     for name in ("degenerate", "degenerate2", "ok", "bad"):
         slots[name] = (n, np.bool_)
@@ -574,18 +577,25 @@ class _Views:
         y *= self.fy
         y += self.cy
         y -= v
-        np.hypot(x, y, out=x)
+        # (np.hypot is ten times slower.)
+        x *= x
+        y *= y
+        x += y
+        np.sqrt(x, out=x)
         used = get("positive", cn, bool)
         np.greater(w, 0.0, out=used)
         count = np.sum(used, axis=0)
-        np.copyto(x, 0.0, where=~used)
+        x[~used] = 0.0
         total = np.sum(x, axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
             np.divide(total, count, out=out)
         out[count == 0] = np.nan
 
-    def normalize(self, u, v, scratch):
-        """Undistorted normalized coordinates of finite pixels ``u, v`` (C, n), in scratch."""
+    def normalize(self, u, v, scratch, missing=None):
+        """Undistorted normalized coordinates of pixels ``u, v`` (C, n), in scratch.
+
+        Views in the mask ``missing`` (NaN pixels) come back as the principal point (0, 0).
+        """
         shape = u.shape
         xd, yd = scratch.get("xd", shape), scratch.get("yd", shape)
         np.subtract(v, self.cy, out=yd)
@@ -596,6 +606,9 @@ class _Views:
             np.multiply(self.s, yd, out=tmp)
             xd -= tmp
         xd *= self.ifx
+        if missing is not None:
+            xd[missing] = 0.0
+            yd[missing] = 0.0
         if not self.has_distortion:
             return xd, yd
         work = [scratch.get(f"newton{i}", shape) for i in range(14)]
@@ -665,6 +678,7 @@ def _triangulate(
         tmp = get("tmp", cn)
         np.add(u, v, out=tmp)
         np.isfinite(tmp, out=ok)
+        missing = None if ok.all() else np.logical_not(ok, out=get("missing", cn, bool))
         source = weights[f0:f1] if weights is not None else blk[..., 2] if n_coords == 3 else None
         if source is not None:
             lik = get("lik", cn)
@@ -674,19 +688,15 @@ def _triangulate(
                 ok &= np.greater_equal(lik, likelihood_threshold, out=spare)
             else:
                 ok &= np.greater(lik, 0.0, out=spare)
-            w.fill(0.0)
-            np.copyto(w, lik, where=ok)
+            # w = lik where ok, else 0: NaN * 0 is NaN, which fmax turns into 0.
+            np.multiply(lik, ok, out=w)
+            np.fmax(w, 0.0, out=w)
         else:
             np.copyto(w, ok)
         seen[i] = ok.any(axis=1)
         counts = n_used[f0 * n_kps : f1 * n_kps]
         np.sum(ok, axis=0, out=counts)
-        if not ok.all():
-            # Unused views take the principal point: finite, and weighted zero.
-            np.logical_not(ok, out=spare)
-            np.copyto(u, views.cx, where=spare)
-            np.copyto(v, views.cy, where=spare)
-        x, y = views.normalize(u, v, scratch)
+        x, y = views.normalize(u, v, scratch, missing)
         Xn, deg = _dlt_block(x, y, w, P, basis, focal, solver, scratch)
         # World points (3, n), NaN where too few cameras or degenerate.
         Xn *= s
@@ -694,7 +704,8 @@ def _triangulate(
         bad = np.less(counts, min_cameras, out=get("bad", (n,), bool))
         deg &= ~bad
         bad |= deg
-        np.copyto(Xn, np.nan, where=bad)
+        if bad.any():
+            Xn[:, bad] = np.nan
         X = points[f0 * n_kps : f1 * n_kps]
         np.copyto(X, Xn.T)
         degenerate[f0 * n_kps : f1 * n_kps] = deg
