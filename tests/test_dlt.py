@@ -15,7 +15,7 @@ from sklift.cameras import Camera, cameras_from_projection_matrices
 from sklift.io import write_anipose_calibration
 from sklift.triangulation import DLTTriangulator, triangulate_dlt
 from sklift.triangulation._common import EXPECTED_FAILED_CHECKS
-from sklift.triangulation._dlt import _project
+from sklift.triangulation._dlt import _block_slots, _Scratch, _Views
 from sklift.utils import multiview_to_frame
 
 # ../shared/data beside the repository (or beside the folder of worktrees).
@@ -255,17 +255,28 @@ def test_triangulate_dlt_bad_arguments(synthetic):
 
 
 def test_project_jacobian_matches_finite_differences(rng):
-    cam = ring_rig()[1]
-    X = rng.uniform(-40, 40, size=(20, 3))
-    uv, depth, J = _project(cam, X, jacobian=True)
-    assert_allclose(uv, cam.project(X), atol=1e-9)
-    assert_allclose(depth, cam.to_camera_frame(X)[:, 2])
+    """The camera-major projection (all cameras at once) is Camera.project, and its Jacobian
+    with respect to the world point matches central differences, with skew and distortion."""
+    cams = [c.replace(K=np.array(c.K) + [[0, 2.0, 0], [0, 0, 0], [0, 0, 0]]) for c in ring_rig()]
+    views = _Views(cams)
+    X = rng.uniform(-40, 40, size=(3, 20))
+    scratch = _Scratch(_block_slots(len(cams), 20))
+
+    def pixels(points):
+        u, v, _ = views.project(points, scratch)
+        return np.stack([u, v], axis=-1).copy()  # (C, n, 2)
+
+    u, v, z, Ju, Jv = (a.copy() for a in views.project(X, scratch, jacobian=True))
+    expected = np.stack([c.project(X.T) for c in cams])
+    assert_allclose(np.stack([u, v], axis=-1), expected, atol=1e-9)
+    assert_allclose(z, np.stack([c.to_camera_frame(X.T)[:, 2] for c in cams]))
     h = 1e-5
     for i in range(3):
-        d = np.zeros(3)
+        d = np.zeros((3, 1))
         d[i] = h
-        numeric = (_project(cam, X + d)[0] - _project(cam, X - d)[0]) / (2 * h)
-        assert_allclose(J[:, :, i], numeric, rtol=1e-6, atol=1e-6)
+        numeric = (pixels(X + d) - pixels(X - d)) / (2 * h)
+        assert_allclose(Ju[i], numeric[..., 0], rtol=1e-6, atol=1e-6)
+        assert_allclose(Jv[i], numeric[..., 1], rtol=1e-6, atol=1e-6)
 
 
 # ---------------------------------------------------------------- the transformer

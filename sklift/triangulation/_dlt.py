@@ -280,6 +280,7 @@ def _block_slots(n_cams, n):
     slots.update({"depth": (cn, np.float64), "coef": (4 * cn, np.float64)})
     slots.update({"entries": (9 * n, np.float64), "solve": (8 * n, np.float64)})
     slots.update({"Xn": (3 * n, np.float64), "Xn2": (3 * n, np.float64)})
+    slots.update({"jac_u": (3 * cn, np.float64), "jac_v": (3 * cn, np.float64)})
     for name in ("ok_views", "spare", "missing", "positive", "unused"):
         slots[name] = (cn, np.bool_)
     for name in ("degenerate", "degenerate2", "ok", "bad"):
@@ -290,52 +291,6 @@ def _block_slots(n_cams, n):
 # --------------------------------------------------------------------------------------------
 # Reprojection with its Jacobian, and the robust Levenberg-Marquardt refinement.
 # --------------------------------------------------------------------------------------------
-
-
-def _project(cam, X, jacobian=False):
-    """Pixels of world points ``X`` (n, 3), and their Jacobian (n, 2, 3) if asked, with distortion.
-
-    Written out element by element (no BLAS call on 3-wide arrays): the same numbers as
-    :meth:`Camera.project`, and steady speed when BLAS threads compete for cores.
-    """
-    R, t = cam.R, cam.t
-    X0, X1, X2 = X[:, 0], X[:, 1], X[:, 2]
-    xc = R[0, 0] * X0 + R[0, 1] * X1 + R[0, 2] * X2 + t[0]
-    yc = R[1, 0] * X0 + R[1, 1] * X1 + R[1, 2] * X2 + t[1]
-    z = R[2, 0] * X0 + R[2, 1] * X1 + R[2, 2] * X2 + t[2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        iz = 1.0 / z
-    x, y = xc * iz, yc * iz
-    k1, k2, p1, p2, k3 = cam.dist
-    K = cam.K
-    fx, s, fy = K[0, 0], K[0, 1], K[1, 1]
-    xy = x * y
-    r2 = x * x + y * y
-    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    xd = x * radial + 2 * p1 * xy + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * xy
-    uv = np.empty((X.shape[0], 2))
-    uv[:, 0] = fx * xd + s * yd + K[0, 2]
-    uv[:, 1] = fy * yd + K[1, 2]
-    if not jacobian:
-        return uv, z
-    # d(xd, yd) / d(x, y), then d(u, v) / d(x, y) = [[fx, s], [0, fy]] @ that.
-    dradial = k1 + r2 * (2 * k2 + 3 * k3 * r2)
-    dxx = radial + 2 * x * x * dradial + 2 * p1 * y + 6 * p2 * x
-    dxy = 2 * xy * dradial + 2 * p1 * x + 2 * p2 * y
-    dyy = radial + 2 * y * y * dradial + 6 * p1 * y + 2 * p2 * x
-    j00 = (fx * dxx + s * dxy) * iz
-    j01 = (fx * dxy + s * dyy) * iz
-    j10 = fy * dxy * iz
-    j11 = fy * dyy * iz
-    # d(x, y) / d(xc) = [[1/z, 0, -x/z], [0, 1/z, -y/z]] (1/z taken above), d(xc) / dX = R.
-    j02 = -(j00 * x + j01 * y)
-    j12 = -(j10 * x + j11 * y)
-    J = np.empty((X.shape[0], 2, 3))
-    for i in range(3):
-        J[:, 0, i] = j00 * R[0, i] + j01 * R[1, i] + j02 * R[2, i]
-        J[:, 1, i] = j10 * R[0, i] + j11 * R[1, i] + j12 * R[2, i]
-    return uv, z, J
 
 
 def _rho(z, loss):
@@ -353,77 +308,77 @@ def _rho(z, loss):
     return np.log1p(z), 1 / (1 + z)
 
 
-def _cost(X, obs, w, cameras, loss, f_scale):
-    """Robust reprojection cost per point; inf where a used camera sees the point from behind."""
-    cost = np.zeros(X.shape[0])
-    for c, cam in enumerate(cameras):
-        used = w[:, c] > 0
-        uv, depth = _project(cam, X)
-        e2 = np.sum((uv - obs[:, c]) ** 2, axis=1)
-        r, _ = _rho(np.where(used, e2, 0.0) / f_scale**2, loss)
-        cost += np.where(used, w[:, c] * f_scale**2 * r, 0.0)
-        cost[used & ~(depth > 0)] = np.inf
-    return cost
+def _refine(X, u, v, w, views, scratch, loss, f_scale, max_iter, xtol):
+    """Batched Levenberg-Marquardt on the weighted robust reprojection error (px), in place.
 
-
-def _refine(X, obs, w, cameras, loss, f_scale, max_iter, xtol):
-    """Batched Levenberg-Marquardt on the weighted robust reprojection error (px).
-
-    Every point is its own 3-parameter problem; all of them take one step per iteration, and a
-    point leaves the active set once its step is below ``xtol`` (mm) or its cost stops falling.
+    ``X`` (3, n) world points (NaN ones are left alone); ``u, v, w`` (C, n) detections and
+    weights. Every point is its own 3-parameter problem; all of them take one step per
+    iteration, and a point leaves the active set once its step is below ``xtol`` (mm) or its
+    cost stops falling.
     """
-    X = X.copy()
-    active = np.flatnonzero(np.isfinite(X).all(axis=1))
+    active = np.flatnonzero(np.isfinite(X).all(axis=0))
+    if active.size == 0:
+        return
+    Xa, wa = X[:, active], w[:, active]
+    used = wa > 0
+    # Unused views get pixel 0: finite, and weighted zero.
+    ua, va = np.where(used, u[:, active], 0.0), np.where(used, v[:, active], 0.0)
+    f2 = f_scale**2
+
+    def residuals(Xp, jacobian):
+        out = views.project(Xp, scratch, jacobian=jacobian)
+        eu, ev = out[0], out[1]
+        eu -= ua
+        ev -= va
+        e2 = eu * eu
+        e2 += ev * ev
+        return (e2, *out)
+
+    def cost_of(Xp):
+        e2, _, _, z = residuals(Xp, jacobian=False)
+        r, _ = _rho(e2 / f2, loss)
+        cost = np.where(used, wa * f2 * r, 0.0).sum(axis=0)
+        cost[np.any(used & ~(z > 0), axis=0)] = np.inf  # a used camera sees it from behind
+        return cost
+
     lam = np.full(active.size, 1e-4)
-    cost = _cost(X[active], obs[active], w[active], cameras, loss, f_scale)
-    n_cams = len(cameras)
+    cost = cost_of(Xa)
     for _ in range(max_iter):
         if active.size == 0:
             break
-        Xa, oa, wa = X[active], obs[active], w[active]
-        J = np.empty((active.size, n_cams, 2, 3))
-        e = np.empty((active.size, n_cams, 2))
-        for c, cam in enumerate(cameras):
-            uv, _, J[:, c] = _project(cam, Xa, jacobian=True)
-            e[:, c] = uv - oa[:, c]
-        used = wa > 0
-        e[~used] = 0.0
-        _, drho = _rho(np.sum(e * e, axis=2) / f_scale**2, loss)
+        e2, eu, ev, z, Ju, Jv = residuals(Xa, jacobian=True)
+        _, drho = _rho(e2 / f2, loss)
         om = np.where(used, wa * drho, 0.0)
-        J[~used] = 0.0
-        J = J.reshape(active.size, 2 * n_cams, 3)
-        Jw = J * np.repeat(om, 2, axis=1)[:, :, None]
-        H = np.matmul(Jw.transpose(0, 2, 1), J)
-        g = np.einsum("nki,nk->ni", Jw, e.reshape(active.size, -1))
-        diag = H[:, [0, 1, 2], [0, 1, 2]]
-        damp = lam[:, None] * np.maximum(diag, 1e-12 * diag.max(axis=1, keepdims=True))
-        entries = np.column_stack(
-            [
-                H[:, 0, 0] + damp[:, 0],
-                H[:, 0, 1],
-                H[:, 0, 2],
-                H[:, 1, 1] + damp[:, 1],
-                H[:, 1, 2],
-                H[:, 2, 2] + damp[:, 2],
-                g,
-            ]
-        )
-        step, singular = _solve_sym3(entries.T)
-        step = step.T
-        step[singular | ~np.isfinite(step).all(axis=1)] = 0.0
+        bad = ~np.isfinite(z) | (z == 0)
+        if bad.any():  # views in the focal plane: no finite Jacobian; weighted zero
+            eu[bad] = ev[bad] = 0.0
+            Ju[:, bad] = Jv[:, bad] = 0.0
+        Wu, Wv = Ju * om, Jv * om
+        entries = np.empty((9, active.size))
+        for row, (i, k) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+            np.add.reduce(Wu[i] * Ju[k] + Wv[i] * Jv[k], axis=0, out=entries[row])
+        for i in range(3):
+            np.add.reduce(Wu[i] * eu + Wv[i] * ev, axis=0, out=entries[6 + i])
+        diag = entries[[0, 3, 5]]
+        diag += lam * np.maximum(diag, 1e-12 * diag.max(axis=0))
+        step, singular = _solve_sym3(entries)
+        step[:, singular | ~np.isfinite(step).all(axis=0)] = 0.0
         Xn = Xa + step
-        new_cost = _cost(Xn, oa, wa, cameras, loss, f_scale)
+        new_cost = cost_of(Xn)
         better = new_cost < cost
-        X[active[better]] = Xn[better]
+        Xa[:, better] = Xn[:, better]
         gain = cost - new_cost
         cost = np.where(better, new_cost, cost)
         lam = np.where(better, lam * 0.1, lam * 10.0)
-        done = np.linalg.norm(step, axis=1) <= xtol
+        done = np.sqrt(np.sum(step * step, axis=0)) <= xtol
         done |= better & (gain <= 1e-12 * cost)
         done |= lam > 1e10
-        keep = ~done
-        active, lam, cost = active[keep], lam[keep], cost[keep]
-    return X
+        if done.any():
+            X[:, active[done]] = Xa[:, done]
+            keep = ~done
+            active, lam, cost = active[keep], lam[keep], cost[keep]
+            Xa, wa, used, ua, va = Xa[:, keep], wa[:, keep], used[:, keep], ua[:, keep], va[:, keep]
+    X[:, active] = Xa
 
 
 # --------------------------------------------------------------------------------------------
@@ -526,30 +481,35 @@ class _Views:
         # [R | t] rows ordered coordinate-major: all cameras' x rows, then y, then z.
         Rt = np.stack([np.hstack([c.R, c.t[:, None]]) for c in cameras])  # (C, 3, 4)
         self.Rt = np.ascontiguousarray(Rt.transpose(1, 0, 2).reshape(-1, 4))
+        self.R = Rt[:, :, :3]
         self.has_distortion = bool(np.any(self.dist != 0))
 
-    def reprojection_error(self, X, u, v, w, scratch, out):
-        """Mean px distance over the used views between projections and detections.
+    def project(self, X, scratch, jacobian=False):
+        """Pixels of world points ``X`` (3, m) in every camera, with distortion.
 
-        ``X`` (3, n) world points, ``u, v, w`` (C, n) detections and weights; writes into
-        ``out`` (n,): NaN where no view is used or the point is NaN.
+        Returns ``u, v, z`` (C, m) (``z`` the depth) and, if asked, the Jacobians ``Ju, Jv``
+        (3, C, m) of ``u, v`` with respect to ``X``; all are scratch arrays.
         """
-        n_cams, n = w.shape
-        get = scratch.get
-        cn = (n_cams, n)
-        xc = get("coef", (3 * n_cams, n))
+        n_cams, m = self.fx.shape[0], X.shape[1]
+        cm = (n_cams, m)
+
+        def get(name):
+            return scratch.get(name, cm)
+
+        xc = scratch.get("coef", (3 * n_cams, m))
         np.matmul(self.Rt[:, :3], X, out=xc)
         xc += self.Rt[:, 3:]
         x, y, z = xc[:n_cams], xc[n_cams : 2 * n_cams], xc[2 * n_cams :]
+        iz = get("newton0")
         with np.errstate(divide="ignore", invalid="ignore"):
-            np.divide(1.0, z, out=z)
-        x *= z
-        y *= z
+            np.divide(1.0, z, out=iz)
+            x *= iz
+            y *= iz
         k1, k2, p1, p2, k3 = self.dist
-        r2, g, t = get("newton2", cn), get("newton3", cn), get("newton4", cn)
-        np.multiply(x, x, out=r2)
-        np.multiply(y, y, out=t)
-        r2 += t
+        xx, yy, xy, r2, g, t = (get(f"newton{i}") for i in range(1, 7))
+        np.multiply(x, x, out=xx)
+        np.multiply(y, y, out=yy)
+        np.add(xx, yy, out=r2)
         # Distorted (x, y) = (x, y) g + r2 (p2, p1) with g = radial + 2 p1 y + 2 p2 x.
         np.multiply(k3, r2, out=g)
         g += k2
@@ -561,32 +521,81 @@ class _Views:
         g += t
         np.multiply(2 * p2, x, out=t)
         g += t
-        x *= g
+        u, v = get("newton7"), get("newton8")
+        np.multiply(x, g, out=u)
         np.multiply(p2, r2, out=t)
-        x += t
-        y *= g
+        u += t  # distorted x
+        np.multiply(y, g, out=v)
         np.multiply(p1, r2, out=t)
-        y += t
-        # Pixel residuals: (fx x + s y + cx - u, fy y + cy - v).
-        x *= self.fx
+        v += t  # distorted y
+        # Pixels: (fx xd + s yd + cx, fy yd + cy).
         if self.has_skew:
-            np.multiply(self.s, y, out=t)
-            x += t
-        x += self.cx
-        x -= u
-        y *= self.fy
-        y += self.cy
-        y -= v
+            np.multiply(self.s, v, out=t)
+        u *= self.fx
+        if self.has_skew:
+            u += t
+        u += self.cx
+        v *= self.fy
+        v += self.cy
+        if not jacobian:
+            return u, v, z
+        # d(xd, yd) / d(x, y) = [[a, b], [b, d]] (see undistort_normalized), then
+        # d(u, v) / d(x, y) = [[fx a + s b, fx b + s d], [fy b, fy d]].
+        dr, a, b, d = (get(f"newton{i}") for i in range(9, 13))
+        np.multiply(6 * k3, r2, out=dr)
+        dr += 4 * k2
+        dr *= r2
+        dr += 2 * k1
+        np.multiply(xx, dr, out=a)
+        a += g
+        np.multiply(4 * p2, x, out=t)
+        a += t
+        np.multiply(yy, dr, out=d)
+        d += g
+        np.multiply(4 * p1, y, out=t)
+        d += t
+        np.multiply(x, y, out=xy)
+        np.multiply(xy, dr, out=b)
+        np.multiply(2 * p1, x, out=t)
+        b += t
+        np.multiply(2 * p2, y, out=t)
+        b += t
+        Ju, Jv = scratch.get("jac_u", (3, *cm)), scratch.get("jac_v", (3, *cm))
+        # (x, y) = (X_c, Y_c) / Z_c: d/dX_c = (j_x, j_y, -(j_x x + j_y y)) / z; X_c = R X + t.
+        for J, jx, jy in (
+            (Ju, self.fx * a + self.s * b, self.fx * b + self.s * d),
+            (Jv, self.fy * b, self.fy * d),
+        ):
+            jx *= iz
+            jy *= iz
+            jz = jx * x
+            jz += jy * y
+            np.negative(jz, out=jz)
+            for k in range(3):
+                np.multiply(jx, self.R[:, 0, k : k + 1], out=J[k])
+                J[k] += jy * self.R[:, 1, k : k + 1]
+                J[k] += jz * self.R[:, 2, k : k + 1]
+        return u, v, z, Ju, Jv
+
+    def reprojection_error(self, X, u, v, w, scratch, out):
+        """Mean px distance over the used views between projections and detections.
+
+        ``X`` (3, n) world points, ``u, v, w`` (C, n) detections and weights; writes into
+        ``out`` (n,): NaN where no view is used or the point is NaN.
+        """
+        pu, pv, _ = self.project(X, scratch)
+        pu -= u
+        pv -= v
         # (np.hypot is ten times slower.)
-        x *= x
-        y *= y
-        x += y
-        np.sqrt(x, out=x)
-        used = get("positive", cn, bool)
+        pu *= pu
+        pv *= pv
+        pu += pv
+        np.sqrt(pu, out=pu)
+        used = scratch.get("positive", w.shape, bool)
         np.greater(w, 0.0, out=used)
         count = np.sum(used, axis=0)
-        x[~used] = 0.0
-        total = np.sum(x, axis=0)
+        pu[~used] = 0.0
+        total = np.sum(pu, axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
             np.divide(total, count, out=out)
         out[count == 0] = np.nan
@@ -710,9 +719,8 @@ def _triangulate(
         np.copyto(X, Xn.T)
         degenerate[f0 * n_kps : f1 * n_kps] = deg
         if refine:
-            obs = np.stack([u, v], axis=-1).transpose(1, 0, 2)
-            X[...] = _refine(X, obs, w.T, cameras, loss, f_scale, max_iter, 1e-7 * s)
-            np.copyto(Xn, X.T)
+            _refine(Xn, u, v, w, views, scratch, loss, f_scale, max_iter, 1e-7 * s)
+            np.copyto(X, Xn.T)
         if report:
             views.reprojection_error(Xn, u, v, w, scratch, err[f0 * n_kps : f1 * n_kps])
 
