@@ -97,19 +97,27 @@ def _interleaved(methods, repeats):
     """Time every method ``repeats`` times, in turns, after one first (warm-up) call each.
 
     Taking turns gives every method the same share of a machine whose load changes during the
-    run; the best time of each is kept. Returns ``{name: (output, best_s, first_s)}``.
+    run; the best time of each is kept, and the CPU time per wall time over the repeated calls
+    (how many cores it kept busy). Returns ``{name: (output, best_s, first_s, cores)}``.
     """
-    out, best, first = {}, {}, {}
+    out, best, first, wall, cpu = {}, {}, {}, {}, {}
     for name, fn in methods.items():
         t0 = time.perf_counter()
         out[name] = fn()
         first[name] = best[name] = time.perf_counter() - t0
+        wall[name] = cpu[name] = 0.0
     for _ in range(repeats):
         for name, fn in methods.items():
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             fn()
-            best[name] = min(best[name], time.perf_counter() - t0)
-    return {name: (out[name], best[name], first[name]) for name in methods}
+            dt = time.perf_counter() - t0
+            best[name] = min(best[name], dt)
+            wall[name] += dt
+            cpu[name] += time.process_time() - c0
+    return {
+        name: (out[name], best[name], first[name], cpu[name] / max(wall[name], 1e-12))
+        for name in methods
+    }
 
 
 def _errors(estimate, truth):
@@ -157,7 +165,7 @@ def aniposelib_method(pixels, cams):
 
 
 def _aniposelib_result(info, timed, points):
-    out, best, first = timed
+    out, best, first, cores = timed
     n = points.shape[0]
     return {
         **info,
@@ -165,6 +173,7 @@ def _aniposelib_result(info, timed, points):
         "first_call_points_per_s": n / first,
         "best_s": best,
         "points_per_s": n / best,
+        "cores_busy": cores,
         **_errors(out, points),
     }
 
@@ -227,6 +236,44 @@ def sklift_methods(pixels, cams):
         opts = {**kw, "input": "flat array (n_frames, 6 cameras * 20 keypoints * 3)"}
         methods[name] = (lambda tri=tri: tri.transform(flat).reshape(n_frames, -1, 3), opts)
     return methods
+
+
+def simulated_rig_methods(n_frames=10_000):
+    """Both triangulators on the simulated paper rig (bottom + 4 side cameras, 8 keypoints).
+
+    Returns ``({name: (callable, options)}, truth (F, K, 3), measured mask or None per name)``.
+    The detections are a flat array (as ``DLTTriangulator``/``OrthogonalTriangulator`` take
+    after ``fit``); aniposelib has no orthogonal method, so these have no peer figure.
+    """
+    from sklift.datasets import simulate_calibration_session, simulate_session
+    from sklift.triangulation import DLTTriangulator, OrthogonalTriangulator
+
+    calib = simulate_calibration_session(random_state=0)
+    session = simulate_session(n_frames=n_frames, random_state=0)
+    flat = np.ascontiguousarray(session.detections.to_numpy(float))
+    ortho = OrthogonalTriangulator.from_calibration(
+        calib, parallax_correction=True, bottom_camera=calib.rig["bottom"]
+    ).fit(session.detections)
+    dlt = DLTTriangulator(list(calib.rig)).fit(session.detections)
+    dlt_all = DLTTriangulator(list(calib.rig), n_jobs=-1).fit(session.detections)
+    dlt_refine = DLTTriangulator(list(calib.rig), refine=True).fit(session.detections)
+    shape = (n_frames, -1, 3)
+    methods = {
+        "OrthogonalTriangulator.transform": (
+            lambda: ortho.transform(flat).reshape(shape),
+            {"parallax_correction": True},
+        ),
+        "DLTTriangulator.transform": (lambda: dlt.transform(flat).reshape(shape), {}),
+        "DLTTriangulator.transform_all_cores": (
+            lambda: dlt_all.transform(flat).reshape(shape),
+            {"n_jobs": -1},
+        ),
+        "DLTTriangulator.transform_refine": (
+            lambda: dlt_refine.transform(flat).reshape(shape),
+            {"refine": True},
+        ),
+    }
+    return methods, session.poses
 
 
 def _aniposelib_here():
@@ -292,12 +339,13 @@ def main(argv=None):
     truth = points.reshape(-1, N_KEYPOINTS, 3)
     result["sklift"] = {}
     for name, (_, opts) in methods.items():
-        out, best, first = timed[name]
+        out, best, first, cores = timed[name]
         result["sklift"][name] = {
             "options": opts,
             "best_s": best,
             "first_call_s": first,
             "points_per_s": n / best,
+            "cores_busy": cores,
             **_errors(out, truth),
         }
     anipose = [_best_of([b, a]) for b, a in zip(before, after, strict=True)]
@@ -319,6 +367,27 @@ def main(argv=None):
                 "mean_error_mm": [sk["mean_error_mm"], a["mean_error_mm"]],
             }
     result["ratios"] = ratios
+    sim, sim_truth = simulated_rig_methods()
+    sim_timed = _interleaved({name: fn for name, (fn, _) in sim.items()}, args.repeats)
+    n_sim = sim_truth.shape[0] * sim_truth.shape[1]
+    result["simulated_rig"] = {
+        "setup": (
+            "simulate_session(n_frames=10000, random_state=0): the paper's rig (bottom + 4 side "
+            "cameras), 8 keypoints, 1 px noise with detector outliers; flat detections after "
+            "fit; errors over all triangulated points (the orthogonal method fills the gaps)"
+        ),
+        "n_points": n_sim,
+    }
+    for name, (_, opts) in sim.items():
+        out, best, first, cores = sim_timed[name]
+        result["simulated_rig"][name] = {
+            "options": opts,
+            "best_s": best,
+            "first_call_s": first,
+            "points_per_s": n_sim / best,
+            "cores_busy": cores,
+            **_errors(out, sim_truth),
+        }
     result["machine"]["load_average_after"] = os.getloadavg()
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)

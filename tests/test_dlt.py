@@ -15,7 +15,7 @@ from sklift.cameras import Camera, cameras_from_projection_matrices
 from sklift.io import write_anipose_calibration
 from sklift.triangulation import DLTTriangulator, triangulate_dlt
 from sklift.triangulation._common import EXPECTED_FAILED_CHECKS
-from sklift.triangulation._dlt import _block_slots, _Scratch, _Views
+from sklift.triangulation._dlt import _block_scratch, _Views
 from sklift.utils import multiview_to_frame
 
 # ../shared/data beside the repository (or beside the folder of worktrees).
@@ -260,7 +260,7 @@ def test_project_jacobian_matches_finite_differences(rng):
     cams = [c.replace(K=np.array(c.K) + [[0, 2.0, 0], [0, 0, 0], [0, 0, 0]]) for c in ring_rig()]
     views = _Views(cams)
     X = rng.uniform(-40, 40, size=(3, 20))
-    scratch = _Scratch(_block_slots(len(cams), 20))
+    scratch = _block_scratch(len(cams), 20, refine=True)
 
     def pixels(points):
         u, v, _ = views.project(points, scratch)

@@ -15,10 +15,10 @@ from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils import Bunch
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
-from threadpoolctl import ThreadpoolController
 
 from sklift.cameras._camera import undistort_normalized
 from sklift.triangulation._common import check_cameras, flat_to_multiview, resolve_keypoints
+from sklift.utils._threads import one_blas_thread
 from sklift.utils._validation import check_multiview, make_feature_names, to_flat
 
 __all__ = ["DLTTriangulator", "triangulate_dlt"]
@@ -26,17 +26,12 @@ __all__ = ["DLTTriangulator", "triangulate_dlt"]
 _LOSSES = ("linear", "soft_l1", "huber", "cauchy")
 _SOLVERS = ("linear", "eigh", "svd")
 # Views (cameras x points) per block: large enough that numpy's cost per call is small against
-# the arithmetic, small enough that a block's ~30 scratch arrays (about 30 MB) stay in cache.
-_BLOCK_VIEWS = 6 << 14
+# the arithmetic, small enough that a block's ~30 scratch arrays (about 12 MB) stay in cache.
+# Threads take blocks twice as large: every numpy call hands the GIL over, and larger
+# blocks make fewer calls per point.
+_BLOCK_VIEWS = 6 << 13
+_THREAD_BLOCK_FACTOR = 2
 _DEGENERATE_TOL = 1e-10
-_THREADPOOLS = []  # one ThreadpoolController, made on first use: finding the BLAS costs ms
-
-
-def _one_blas_thread():
-    """Context in which BLAS runs on one thread."""
-    if not _THREADPOOLS:
-        _THREADPOOLS.append(ThreadpoolController())
-    return _THREADPOOLS[0].limit(limits=1, user_api="blas")
 
 
 # --------------------------------------------------------------------------------------------
@@ -244,17 +239,22 @@ class _Scratch:
     too large for malloc to recycle, and fresh pages for the ~150 operations of a block cost
     more than the arithmetic; one large allocation is cheap (numpy asks for huge pages). Each
     slot has the size of the first (largest) block; later blocks use its leading part.
+    ``phases`` are groups of slots that are never live at the same time as another group's:
+    they share one region, which keeps the block's memory (and cache) footprint small.
     """
 
-    def __init__(self, slots):
+    def __init__(self, slots, phases=()):
         self._slots = {}
         self._views = {}
-        offset = 0
+        offset = self._lay_out(slots, 0)
+        self._arena = np.empty(max([offset] + [self._lay_out(p, offset) for p in phases]), np.uint8)
+
+    def _lay_out(self, slots, offset):
         for name, (size, dtype) in slots.items():
             dtype = np.dtype(dtype)
             self._slots[name] = (offset, size, dtype)
             offset += -(-size * dtype.itemsize // 64) * 64
-        self._arena = np.empty(offset, dtype=np.uint8)
+        return offset
 
     def get(self, name, shape, dtype=np.float64):
         """A scratch array ``name`` of this shape (contents undefined)."""
@@ -271,21 +271,25 @@ class _Scratch:
         return view
 
 
-def _block_slots(n_cams, n):
-    """The scratch slots of a block of ``n`` points seen by ``n_cams`` cameras."""
+def _block_scratch(n_cams, n, refine=False):
+    """Scratch for blocks of up to ``n`` points seen by ``n_cams`` cameras."""
     cn = n_cams * n
-    slots = {name: (cn, np.float64) for name in ("u", "v", "lik", "w", "xd", "yd", "tmp", "wf")}
+    slots = {name: (cn, np.float64) for name in ("u", "v", "w", "xd", "yd", "tmp")}
     slots.update({f"newton{i}": (cn, np.float64) for i in range(14)})
-    slots.update({f"coarse{i}": (cn, np.float32) for i in range(16)})
-    slots.update({"depth": (cn, np.float64), "coef": (4 * cn, np.float64)})
     slots.update({"entries": (9 * n, np.float64), "solve": (8 * n, np.float64)})
     slots.update({"Xn": (3 * n, np.float64), "Xn2": (3 * n, np.float64)})
-    slots.update({"jac_u": (3 * cn, np.float64), "jac_v": (3 * cn, np.float64)})
+    if refine:
+        slots.update({"jac_u": (3 * cn, np.float64), "jac_v": (3 * cn, np.float64)})
     for name in ("ok_views", "spare", "missing", "positive", "unused"):
         slots[name] = (cn, np.bool_)
     for name in ("degenerate", "degenerate2", "ok", "bad"):
         slots[name] = (n, np.bool_)
-    return slots
+    # The likelihoods (read first) and the float32 Newton arrays are dead once the pixels are
+    # undistorted; the solver's arrays (and the projections of refine and report) come after.
+    undistort = {"lik": (cn, np.float64)}
+    undistort.update({f"coarse{i}": (cn, np.float32) for i in range(16)})
+    solve = {"wf": (cn, np.float64), "depth": (cn, np.float64), "coef": (4 * cn, np.float64)}
+    return _Scratch(slots, [undistort, solve])
 
 
 # --------------------------------------------------------------------------------------------
@@ -663,7 +667,9 @@ def _triangulate(
     degenerate = np.empty(n_points, dtype=bool)
     n_used = np.empty(n_points, dtype=np.intp)
     err = np.full(n_points, np.nan)
-    frames = max(1, _BLOCK_VIEWS // max(n_cams * n_kps, 1))
+    jobs = effective_n_jobs(n_jobs)
+    block_views = _BLOCK_VIEWS * (_THREAD_BLOCK_FACTOR if jobs > 1 else 1)
+    frames = max(1, block_views // max(n_cams * n_kps, 1))
     starts = range(0, n_frames, frames)
     seen = np.zeros((len(starts), n_cams), dtype=bool)
 
@@ -725,15 +731,15 @@ def _triangulate(
             views.reprojection_error(Xn, u, v, w, scratch, err[f0 * n_kps : f1 * n_kps])
 
     def task(first, step):
-        scratch = _Scratch(_block_slots(n_cams, min(frames, n_frames) * n_kps))
+        scratch = _block_scratch(n_cams, min(frames, n_frames) * n_kps, refine)
         for i in range(first, len(starts), step):
             block(i, scratch)
 
     # Blocks are independent and numpy releases the GIL inside its loops, so threads share
     # them. BLAS stays on one thread: its only work here is thin products, which more threads
     # do not speed up but which stall when the cores are shared.
-    n_threads = min(effective_n_jobs(n_jobs), len(starts))
-    with _one_blas_thread():
+    n_threads = min(jobs, len(starts))
+    with one_blas_thread():
         if n_threads <= 1:
             task(0, 1)
         else:

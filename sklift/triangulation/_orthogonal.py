@@ -23,6 +23,7 @@ from sklift.cameras._height import (
 from sklift.preprocessing import fill_gaps
 from sklift.triangulation._common import flat_to_multiview, resolve_keypoints
 from sklift.utils import check_groups, check_multiview, make_feature_names, to_flat
+from sklift.utils._threads import one_blas_thread
 
 __all__ = ["OrthogonalTriangulator", "triangulate_orthogonal"]
 
@@ -673,20 +674,21 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         values, kps = self._validate(X, reset=False, side=self.side_cameras_)
         groups = check_groups(groups, values.shape[0])
         _, calibrators = _check_calibrators(self.height_calibrators, self.bottom)
-        result = _orthogonal(
-            values,
-            0,
-            list(range(1, values.shape[1])),
-            self.floor_map,
-            calibrators,
-            likelihood_threshold=self.likelihood_threshold,
-            bottom_threshold=self._bottom_threshold(),
-            fill=self.fill,
-            span=self.span,
-            max_gap=self.max_gap,
-            groups=groups,
-            center=self.bottom_center_,
-        )
+        with one_blas_thread():
+            result = _orthogonal(
+                values,
+                0,
+                list(range(1, values.shape[1])),
+                self.floor_map,
+                calibrators,
+                likelihood_threshold=self.likelihood_threshold,
+                bottom_threshold=self._bottom_threshold(),
+                fill=self.fill,
+                span=self.span,
+                max_gap=self.max_gap,
+                groups=groups,
+                center=self.bottom_center_,
+            )
         result.coverage = _coverage(result, kps, self.side_cameras_)
         result.keypoints = list(kps)
         result.side_cameras = list(self.side_cameras_)
