@@ -32,6 +32,7 @@ _SOLVERS = ("linear", "eigh", "svd")
 _BLOCK_VIEWS = 6 << 13
 _THREAD_BLOCK_FACTOR = 2
 _DEGENERATE_TOL = 1e-10
+_FTOL = 1e-12  # refinement stops when an accepted step lowers the cost by less than this
 
 
 # --------------------------------------------------------------------------------------------
@@ -375,7 +376,7 @@ def _refine(X, u, v, w, views, scratch, loss, f_scale, max_iter, xtol):
         cost = np.where(better, new_cost, cost)
         lam = np.where(better, lam * 0.1, lam * 10.0)
         done = np.sqrt(np.sum(step * step, axis=0)) <= xtol
-        done |= better & (gain <= 1e-12 * cost)
+        done |= better & (gain <= _FTOL * cost)
         done |= lam > 1e10
         if done.any():
             X[:, active[done]] = Xa[:, done]
@@ -725,7 +726,8 @@ def _triangulate(
         np.copyto(X, Xn.T)
         degenerate[f0 * n_kps : f1 * n_kps] = deg
         if refine:
-            _refine(Xn, u, v, w, views, scratch, loss, f_scale, max_iter, 1e-7 * s)
+            # A step below a millionth of the rig size (1 um for a 1 m rig) ends a point.
+            _refine(Xn, u, v, w, views, scratch, loss, f_scale, max_iter, 1e-6 * s)
             np.copyto(X, Xn.T)
         if report:
             views.reprojection_error(Xn, u, v, w, scratch, err[f0 * n_kps : f1 * n_kps])
