@@ -184,6 +184,10 @@ def write_anipose_calibration(cameras, path, metadata=None):
         Written as the ``[metadata]`` table. Values must be TOML-representable: str, bool,
         int, float, lists of these, or dicts of these (written as sub-tables).
 
+    See Also
+    --------
+    read_anipose_calibration : The inverse.
+
     Notes
     -----
     A camera without an image size is written without ``size``; :func:`read_anipose_calibration`
@@ -192,10 +196,6 @@ def write_anipose_calibration(cameras, path, metadata=None):
     with skew projects differently there than in sklift (by about ``skew * y / fy`` px).
     aniposelib sorts sections as strings when it loads a file, so with more than 10 cameras it
     reads ``cam_10`` before ``cam_2``; sklift reads them in numeric order.
-
-    See Also
-    --------
-    read_anipose_calibration : The inverse.
 
     Examples
     --------

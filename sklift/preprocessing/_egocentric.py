@@ -319,12 +319,6 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         offset (the first valid one for leading frames; none at all gives heading 0, offset 0
         and a warning); ``"nan"`` makes them NaN rows.
 
-    Notes
-    -----
-    ``transform``, ``fit_transform`` and ``compute_transform`` take ``groups`` (a sequence id
-    per row), so ``"carry"`` never carries across a sequence boundary.  With metadata routing
-    enabled, ``groups`` is requested for ``transform`` by default, so a Pipeline passes it on.
-
     Attributes
     ----------
     keypoints_ : list of str
@@ -343,6 +337,12 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
     align_egocentric : The function twin.
     unalign_egocentric : The inverse as a function.
     ViewRotator : Rotate the aligned poses to another camera view.
+
+    Notes
+    -----
+    ``transform``, ``fit_transform`` and ``compute_transform`` take ``groups`` (a sequence id
+    per row), so ``"carry"`` never carries across a sequence boundary.  With metadata routing
+    enabled, ``groups`` is requested for ``transform`` by default, so a Pipeline passes it on.
 
     Examples
     --------

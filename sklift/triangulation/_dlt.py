@@ -932,6 +932,10 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
     feature_names_in_ : ndarray of str
         Only when ``X`` was a DataFrame with string column names.
 
+    See Also
+    --------
+    triangulate_dlt : The function behind it.
+
     Notes
     -----
     ``X`` may be a DataFrame with column MultiIndex ``(camera, keypoint, coord)`` (from
@@ -939,10 +943,6 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
     array ``(n_frames, n_cameras * n_keypoints * 3)`` whose columns are camera-major, then
     keypoint, then ``x, y, likelihood`` (the DataFrame's column order).  The output is
     ``(n_frames, n_keypoints * 3)`` in mm, with feature names ``{keypoint}_x, _y, _z``.
-
-    See Also
-    --------
-    triangulate_dlt : The function behind it.
 
     Examples
     --------
@@ -1112,7 +1112,8 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         Returns
         -------
         poses : ndarray of shape (n_frames, n_keypoints * 3)
-            mm; NaN where a keypoint had fewer than ``min_cameras`` reliable views.
+            In mm, columns ``[kp_x, kp_y, kp_z, ...]`` keypoint-major; NaN where a keypoint
+            had fewer than ``min_cameras`` reliable views.
         """
         return to_flat(self._run(X, report=False).points)
 
