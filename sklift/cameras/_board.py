@@ -403,6 +403,9 @@ class CharucoBoard(_Board):
         Returns
         -------
         points : ndarray of shape ((n_cols - 1) * (n_rows - 1), 3)
+            Corner ``i`` at ``((i % (n_cols - 1) + 1) * square_size,
+            (i // (n_cols - 1) + 1) * square_size, 0)``: row by row, z = 0, in the order of
+            the ids :meth:`detect` returns.
         """
         return np.asarray(self._cv_board().getChessboardCorners(), dtype=float).reshape(-1, 3)
 

@@ -29,6 +29,8 @@ def cameras_from_projection_matrices(Ps, names=None, sizes=None):
     Returns
     -------
     cameras : list of Camera
+        One camera per matrix, in the order of ``Ps``, with ``dist`` all zero and ``K``
+        scaled so that ``K[2, 2] == 1``.
 
     See Also
     --------

@@ -179,6 +179,8 @@ class Camera:
         Returns
         -------
         camera : Camera
+            A camera with ``dist`` all zero, ``K`` scaled so that ``K[2, 2] == 1`` with a
+            positive diagonal, and ``R`` a proper rotation; it projects like ``P``.
         """
         P = np.asarray(P, dtype=float)
         if P.shape != (3, 4) or not np.isfinite(P).all():
@@ -335,6 +337,8 @@ class Camera:
         Returns
         -------
         camera : Camera
+            The camera the dict describes (a missing ``dist`` means no distortion, a missing
+            ``size`` no image size).
 
         Examples
         --------

@@ -695,16 +695,23 @@ def calibrate_heights(
         Marker heights in mm.
     floor_map : FloorHomography
         Bottom-camera pixels to floor mm.
-    cameras : sequence of str, default=None
+    cameras : str or sequence of str, default=None
         Side cameras to calibrate; default every camera but ``bottom``.
-    bottom, base, markers, likelihood_threshold
-        See :func:`height_calibration_data`.
+    bottom : str, default="bottom"
+        The bottom camera, whose view of the base ``floor_map`` places on the floor.
+    base : str, default="base"
+        The keypoint of the cylinder's base.
+    markers : sequence of str, default=None
+        The marker keypoints, in the order of ``heights``; default every keypoint but ``base``,
+        in the detections' order.
     degree : int, default=2
         Polynomial degree.
     distance : {"floor_position", "camera_distance"}, default="floor_position"
         See :class:`HeightCalibrator`.
     camera_positions : dict of str to Camera or array-like of shape (2,) or (3,), default=None
         Each side camera's position (needed with ``distance="camera_distance"``).
+    likelihood_threshold : float, default=0.95
+        Detections at or below it are left out (see :func:`height_calibration_data`).
     cv : int or None, default=5
         Number of folds of a cross-validation grouped by cylinder position (``GroupKFold``),
         which measures the error on positions the fit has not seen; None skips it.

@@ -492,8 +492,19 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
             The bottom camera.
         side_cameras : sequence of str, default=None
             Side cameras to calibrate; default every camera but ``bottom``.
-        base, markers, degree, distance, camera_positions
-            See :func:`~sklift.cameras.calibrate_heights`.
+        base : str, default="base"
+            The keypoint of the cylinder's base.
+        markers : sequence of str, default=None
+            The marker keypoints, in the order of ``heights``; default every keypoint but
+            ``base``.
+        degree : int, default=2
+            Polynomial degree of the height calibrators.
+        distance : {"floor_position", "camera_distance"}, default="floor_position"
+            What the height calibrators regress on besides the pixel row (see
+            :class:`~sklift.cameras.HeightCalibrator`).
+        camera_positions : dict of str to Camera or array-like of shape (2,) or (3,), \
+default=None
+            Each side camera's position, needed with ``distance="camera_distance"``.
         calibration_threshold : float, default=0.95
             Likelihood above which calibration detections are used.
         bottom_camera : Camera or array-like of shape (3,), default=None
@@ -778,9 +789,35 @@ def triangulate_orthogonal(
     ----------
     detections : DataFrame or array-like of shape (n_frames, n_cameras, n_keypoints, 3)
         Multi-view detections, see :class:`OrthogonalTriangulator`.
-    floor_map, height_calibrators, bottom, cameras, keypoints, likelihood_threshold, \
-bottom_threshold, fill, span, max_gap, parallax_correction, bottom_camera
-        See :class:`OrthogonalTriangulator`.
+    floor_map : FloorHomography
+        Bottom-camera pixels to floor ``x, y`` in mm (any object with ``transform``).
+    height_calibrators : dict of str to fitted HeightCalibrator
+        One per side camera, keyed by camera name, such as
+        ``calibrate_heights(...).calibrators``.
+    bottom : str, default="bottom"
+        Name of the bottom camera.
+    cameras : sequence of str, default=None
+        Names of the cameras on the camera axis of array input (default
+        ``[bottom, *height_calibrators]``); ignored for a DataFrame.
+    keypoints : sequence of str, default=None
+        Keypoint names for array input (default ``kp0, kp1, ...``), or the keypoints to use
+        from a DataFrame (default all).
+    likelihood_threshold : float in [0, 1], default=0.95
+        A side-camera detection is used when its likelihood exceeds it.
+    bottom_threshold : float in [0, 1], default=0.6
+        A bottom-camera detection is used when its likelihood exceeds it; None uses
+        ``likelihood_threshold`` (see :class:`OrthogonalTriangulator` for the choice of 0.6).
+    fill : {"ewma", "linear"} or None, default="ewma"
+        How points without a reliable view are filled over time; None leaves them NaN.
+    span : float, default=5
+        Span in frames of the EWMA.
+    max_gap : int, default=None
+        Longest gap (frames) that is filled; None fills all.
+    parallax_correction : bool, default=False
+        Correct ``x, y`` for the bottom camera's parallax; needs ``bottom_camera``.
+    bottom_camera : Camera or array-like of shape (3,), default=None
+        The bottom camera, or its optical centre in mm (floor ``z = 0``, ``z`` up); only the
+        centre is used, for the parallax correction.
     groups : array-like of shape (n_frames,), default=None
         Sequence id per row.
 
