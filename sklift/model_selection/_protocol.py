@@ -608,6 +608,8 @@ class ScenarioResult:
         Returns
         -------
         markdown : str
+            A Markdown table, one row per scenario and, per model and unit, the train and
+            test MPJPE as ``mean ± std`` over the splits (``n/a`` where not measured).
         """
         if isinstance(units, str):
             units = (units,)
@@ -731,8 +733,15 @@ def evaluate_scenarios(
         hardware and thread count).
     groups : array-like of shape (n_frames,), default=None
         Sequence id per frame (several recordings); chunks and windows stay within one.
-    nose, tail, select
-        See :func:`make_lifting_data`.
+    nose : str or int, default=None
+        The nose keypoint (name or index), which gives the heading with ``tail``; None looks
+        for a keypoint named like a nose (see :func:`make_lifting_data`).
+    tail : str or int, default=None
+        The tail-base keypoint (name or index); None looks for one named like a tail base
+        (see :func:`make_lifting_data`).
+    select : list of str, default=None
+        Keypoints to lift, in this order, after the alignment (which may use others); None
+        keeps all.
     truth : array-like of the shape of ``poses``, default=None
         Other 3D poses of the same frames to measure the test predictions against as well, e.g.
         the simulator's ground truth when ``poses`` are triangulated from simulated detections
@@ -746,7 +755,7 @@ def evaluate_scenarios(
     n_jobs : int, default=None
         Fits in parallel (joblib processes over scenarios, models and splits).
     verbose : int, default=0
-        joblib's verbosity.
+        Verbosity of joblib's progress messages (0: none; higher: more).
 
     Returns
     -------

@@ -41,13 +41,41 @@ class BatchNormMomentumDecay(Callback):
         self.max_epochs = max_epochs
 
     def momentum(self, epoch, max_epochs=None):
-        """Return the momentum of 0-based ``epoch``."""
+        """Return the momentum of 0-based ``epoch``.
+
+        Parameters
+        ----------
+        epoch : int
+            The epoch, 0-based.
+        max_epochs : int, default=None
+            Length of the schedule when the callback's own ``max_epochs`` is None (the
+            callback's takes precedence).  Without either, the momentum is ``start``.
+
+        Returns
+        -------
+        momentum : float
+            ``start * (end / start) ** min(epoch / n, 1)``, ``n`` the schedule's length;
+            ``start`` when there is none.
+        """
         total = self.max_epochs if self.max_epochs is not None else max_epochs
         frac = min(epoch / total, 1.0) if total else 0.0
         return float(self.start * (self.end / self.start) ** frac)
 
     def on_epoch_begin(self, net, **kwargs):
-        """Set the momentum for the epoch that begins."""
+        """Set the momentum for the epoch that begins.
+
+        Sets it on every batch normalisation layer of ``net.module_`` and records it in the
+        history as ``bn_momentum``.
+
+        Parameters
+        ----------
+        net : skorch.NeuralNet
+            The net being trained; its history (which already has a row for the new epoch)
+            gives the epoch, and its ``max_epochs`` the schedule's length unless the callback
+            has its own.
+        **kwargs : dict
+            Other arguments skorch passes to callbacks (not used).
+        """
         momentum = self.momentum(len(net.history) - 1, net.max_epochs)
         _set_bn_momentum(net.module_, momentum)
         net.history.record("bn_momentum", momentum)

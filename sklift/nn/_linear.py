@@ -89,7 +89,7 @@ class LinearLifter(_BaseLifter):
         Coordinates per keypoint used by the loss.
     n_features_in_ : int
         Input columns seen in :meth:`fit`.
-    feature_names_in_ : ndarray of shape (n_features_in_,)
+    feature_names_in_ : ndarray of str of shape (``n_features_in_``,)
         Input column names, when ``X`` had string column names.
 
     See Also

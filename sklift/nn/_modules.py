@@ -177,10 +177,12 @@ class ResidualMLP(nn.Module):
         Parameters
         ----------
         x : Tensor of shape (batch, n_inputs)
+            One row of input features (e.g. flat 2D keypoints) per frame.
 
         Returns
         -------
         y : Tensor of shape (batch, n_outputs)
+            The prediction (e.g. keypoint depths) for each frame.
         """
         h = self._layer(0, x)
         for b in range(self.n_blocks):
@@ -188,7 +190,14 @@ class ResidualMLP(nn.Module):
         return self.out(h)
 
     def set_bn_momentum(self, momentum):
-        """Set the momentum of every batch normalisation layer."""
+        """Set the momentum of every batch normalisation layer.
+
+        Parameters
+        ----------
+        momentum : float
+            The new momentum, in PyTorch's convention (the weight of the current batch in
+            the running statistics), e.g. from :class:`BatchNormMomentumDecay`.
+        """
         _set_bn_momentum(self, momentum)
 
 
@@ -342,7 +351,14 @@ class TemporalConvNet(nn.Module):
         return self.shrink(h)
 
     def set_bn_momentum(self, momentum):
-        """Set the momentum of every batch normalisation layer."""
+        """Set the momentum of every batch normalisation layer.
+
+        Parameters
+        ----------
+        momentum : float
+            The new momentum, in PyTorch's convention (the weight of the current batch in
+            the running statistics), e.g. from :class:`BatchNormMomentumDecay`.
+        """
         _set_bn_momentum(self, momentum)
 
 
@@ -386,11 +402,18 @@ class MPJPELoss(nn.Module):
 
         Parameters
         ----------
-        y_pred, y_true : Tensor of shape (batch, n_keypoints * n_dims)
+        y_pred : Tensor of shape (batch, n_keypoints * n_dims)
+            Predicted targets, keypoint-major columns.
+        y_true : Tensor of shape (batch, n_keypoints * n_dims)
+            True targets in the same layout (any shape with as many elements; it is reshaped
+            to ``y_pred``'s).
 
         Returns
         -------
         loss : Tensor of shape ()
+            The mean over the batch and the keypoints of the Euclidean distance between
+            predicted and true keypoints (the mean absolute error when ``n_dims=1``), in the
+            targets' units.
         """
         diff = y_pred - y_true.reshape(y_pred.shape)
         if self.n_dims == 1:

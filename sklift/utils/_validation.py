@@ -387,7 +387,8 @@ def check_multiview(detections, *, cameras=None, keypoints=None, require_likelih
     Returns
     -------
     values : ndarray of shape (n_frames, n_cameras, n_keypoints, 3), float64
-        x, y in px and likelihood; a new array, never a view of the input.
+        The last axis is ``x, y`` in px and the likelihood; a new array, never a view of the
+        input.
     cameras : list of str
         Camera names, in the order of the camera axis.
     keypoints : list of str
