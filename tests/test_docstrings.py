@@ -5,6 +5,9 @@ For each name in a public subpackage's ``__all__``: a class documents its constr
 ``Returns`` (or ``Yields``; not needed when it returns nothing, as numpydoc's RT01) and has
 ``Examples``.  Documented parameters must be the
 signature's, in name.  The doctests themselves run with ``--doctest-modules``.
+
+numpydoc's own validator then checks the same names and the public methods and properties
+their classes define, for the codes in ``NUMPYDOC_CHECKS``.
 """
 
 from __future__ import annotations
@@ -201,3 +204,101 @@ def _gives(path):
 @pytest.mark.parametrize(("func", "expected"), [(_writes, False), (_gives, True)])
 def test_returns_something(func, expected):
     assert _returns_something(func) is expected
+
+
+# numpydoc validation codes that every public name must pass (numpydoc.validate.ERROR_MSGS).
+# Left out, by choice: ES01 (extended summary), EX01 (methods need no Examples), SA01 (See
+# Also), SS05 (infinitive verb), RT02 (``name : type`` return lines) and the punctuation codes
+# GL01, GL02, SS03, SS06, PR09, RT05, SA02, SA03.
+NUMPYDOC_CHECKS = frozenset(
+    {
+        "GL03",  # double blank line
+        "GL05",  # tabs
+        "GL06",  # unknown section
+        "GL07",  # sections in the wrong order
+        "GL08",  # no docstring
+        "GL09",  # deprecation not first
+        "GL10",  # reST directive without ::
+        "SS01",  # no summary
+        "SS02",  # summary not capitalised
+        "SS04",  # summary with leading whitespace
+        "PR01",  # parameter not documented
+        "PR02",  # documented parameter not in the signature
+        "PR03",  # parameters in another order than the signature
+        "PR04",  # parameter without a type
+        "PR05",  # type ending with "."
+        "PR06",  # "integer" for "int" and the like
+        "PR07",  # parameter without a description
+        "PR08",  # parameter description not capitalised
+        "PR10",  # no space before the colon
+        "RT01",  # no Returns section
+        "RT03",  # return value without a description
+        "RT04",  # return description not capitalised
+        "YD01",  # no Yields section
+        "SA04",  # See Also reference without a description
+    }
+)
+
+
+def _numpydoc_targets():
+    """``(dotted name, object or None)`` for numpydoc: the public names and their classes' own
+    public methods and properties.
+
+    numpydoc loads a dotted name itself (object None), except for a classmethod or a
+    staticmethod: through its class numpydoc sees a bound method, for which it skips the
+    Returns checks, so those are given as their function.
+    """
+    for name, obj in _OBJECTS:
+        if name in PENDING:
+            continue
+        yield name, None
+        if not inspect.isclass(obj):
+            continue
+        for attr, value in vars(obj).items():
+            if attr.startswith("_"):
+                continue
+            if isinstance(value, (classmethod, staticmethod)):
+                yield f"{name}.{attr}", value.__func__
+            elif inspect.isfunction(value) or isinstance(value, property):
+                yield f"{name}.{attr}", None
+
+
+def _numpydoc_findings(name, obj=None, checks=NUMPYDOC_CHECKS):
+    """``["name CODE message", ...]`` of numpydoc's validator, for the codes in ``checks``."""
+    from numpydoc.docscrape import get_doc_object
+    from numpydoc.validate import validate
+
+    result = validate(name if obj is None else get_doc_object(obj))
+    return [f"{name} {code} {message}" for code, message in result["errors"] if code in checks]
+
+
+def test_public_docstrings_pass_numpydoc_validation():
+    pytest.importorskip("numpydoc.validate", reason="numpydoc (the docs extra) is not installed")
+    targets = list(_numpydoc_targets())
+    assert len(targets) > len(_OBJECTS), "no public methods found"
+    findings = [f for name, obj in targets for f in _numpydoc_findings(name, obj)]
+    assert not findings, f"{len(findings)} numpydoc finding(s):\n" + "\n".join(findings)
+
+
+def _undocumented_return(a, b):
+    """Add two numbers.
+
+    Parameters
+    ----------
+    a : float
+    b
+        Second term.
+
+    Returns
+    -------
+    float
+    """
+    return a + b
+
+
+def test_numpydoc_findings_report_the_checked_codes():
+    pytest.importorskip("numpydoc.validate", reason="numpydoc (the docs extra) is not installed")
+    findings = _numpydoc_findings("f", _undocumented_return)
+    codes = sorted(f.split()[1] for f in findings)
+    assert codes == ["PR04", "PR07", "RT03"], findings
+    assert _numpydoc_findings("f", _undocumented_return, checks={"GL07"}) == []
