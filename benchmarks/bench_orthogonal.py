@@ -7,7 +7,9 @@ Run from the repository root::
 Prints the floor-map error, the height-calibration residuals, the 3D error of measured and
 filled points with and without the parallax correction (all frames and rearing frames), a sweep
 of the bottom camera's likelihood threshold, and the error on the real mouse's poses, and writes
-the same figures to ``benchmarks/results/orthogonal.json``.
+the same figures to ``benchmarks/results/orthogonal.json``. Each triangulation runs without
+and with the parallax correction, and with it and ``outlier_threshold=5`` (mm): side views
+that disagree are left out.
 """
 
 import json
@@ -98,11 +100,16 @@ def height_residuals(calib):
 def triangulation(calib, session, label, **params):
     rear = (session.behaviour == "rear")[:, None] if "behaviour" in session else None
     print(f"{label}:")
-    for parallax in (False, True):
+    # Points that some side camera detected as a confident outlier (the truth knows).
+    names = list(session.camera_names)
+    side = [i for i, c in enumerate(names) if c != "bottom"]
+    near_outlier = session.outliers[:, side].any(axis=1)
+    for parallax, outliers in ((False, None), (True, None), (True, 5.0)):
         tri = OrthogonalTriangulator.from_calibration(
             calib,
             parallax_correction=parallax,
             bottom_camera=calib.rig["bottom"] if parallax else None,
+            outlier_threshold=outliers,
             **params,
         )
         t0 = time.perf_counter()
@@ -111,9 +118,15 @@ def triangulation(calib, session, label, **params):
         err = np.linalg.norm(r.poses - session.poses, axis=-1)
         ez = np.abs(r.poses[..., 2] - session.poses[..., 2])
         m = r.measured
-        print(f"  parallax_correction={parallax} ({dt:.2f} s)")
-        section = f"{label} | parallax_correction={parallax}"
+        config = f"parallax_correction={parallax}"
+        if outliers is not None:
+            config += f", outlier_threshold={outliers:g}"
+        print(f"  {config} ({dt:.2f} s)")
+        section = f"{label} | {config}"
         record(section, "measured", err[m])
+        if near_outlier.any():
+            record(section, "measured_side_outlier", err[m & near_outlier])
+            print(f"    side outlier  {stats(err[m & near_outlier])}")
         record(section, "measured_z", ez[m])
         record(section, "filled", err[r.filled])
         record(section, "all", err)

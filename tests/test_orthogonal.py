@@ -345,3 +345,52 @@ def test_orthogonal_on_real_mouse_poses(calib):
     assert np.median(errors[True]) < 1.0
     assert np.percentile(errors[True], 95) < 4.0
     assert np.percentile(errors[True], 95) < 0.7 * np.percentile(errors[False], 95)
+
+
+def test_orthogonal_outlier_threshold_leaves_out_disagreeing_side_views(calib):
+    """A confident side outlier (40 px off, likelihood kept) moves z by many mm when averaged;
+    outlier_threshold leaves it out when three or more side views see the point (z comes back)
+    and leaves out both of two disagreeing views (z is then filled), and nothing on clean data."""
+    session = simulate_session(n_frames=300, noise_px=0.0, outlier_fraction=0.0, random_state=2)
+    clean = OrthogonalTriangulator.from_calibration(calib, outlier_threshold=5.0)
+    base = clean.fit(session.detections).triangulate(session.detections)
+    assert not base.n_side_rejected.any()
+    assert base.coverage.loc["(all)", "side_rejected"] == 0
+    side = clean.side_cameras_
+    lik = _likelihoods(session)[:, 1:]  # the side cameras, in the rig's order
+    assert list(session.camera_names[1:]) == side
+    det = session.detections.copy()
+    rng = np.random.default_rng(0)
+    hit = {}
+    for n_views in (2, 3):
+        frames, kps = np.nonzero(base.measured & (base.n_side_cameras == n_views))
+        pick = rng.choice(len(frames), size=20, replace=False)
+        for f, k in zip(frames[pick], kps[pick], strict=True):
+            if (f, k) in hit:
+                continue
+            s = int(np.flatnonzero(lik[f, :, k] > 0.95)[0])
+            col = det.columns.get_loc((side[s], session.keypoints[k], "y"))
+            det.iloc[f, col] += 40.0
+            hit[(f, k)] = n_views
+    f3 = np.array([f for (f, k), n in hit.items() if n == 3])
+    k3 = np.array([k for (f, k), n in hit.items() if n == 3])
+    f2 = np.array([f for (f, k), n in hit.items() if n == 2])
+    k2 = np.array([k for (f, k), n in hit.items() if n == 2])
+    paper = OrthogonalTriangulator.from_calibration(calib).fit(det).triangulate(det)
+    robust = clean.fit(det).triangulate(det)
+    assert not paper.n_side_rejected.any()
+    dz_paper = np.abs(paper.poses[f3, k3, 2] - session.poses[f3, k3, 2])
+    dz_robust = np.abs(robust.poses[f3, k3, 2] - session.poses[f3, k3, 2])
+    assert np.median(dz_paper) > 3.0
+    assert dz_robust.max() < 1.0
+    assert_array_equal(robust.n_side_rejected[f3, k3], 1)
+    assert_array_equal(robust.n_side_rejected[f2, k2], 2)
+    assert not robust.z_measured[f2, k2].any() and np.isfinite(robust.poses[f2, k2]).all()
+    assert robust.n_side_rejected.sum() == len(f3) + 2 * len(f2)
+    assert robust.coverage.loc["(all)", "side_rejected"] > 0
+    twin = triangulate_orthogonal(
+        det, clean.floor_map, clean.height_calibrators, outlier_threshold=5.0
+    )
+    assert_allclose(twin.poses, robust.poses)
+    with pytest.raises(ValueError, match="outlier_threshold"):
+        OrthogonalTriangulator.from_calibration(calib, outlier_threshold=-1.0).fit(det)

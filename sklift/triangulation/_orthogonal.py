@@ -56,7 +56,7 @@ def _predict(calibrator, v, xy):
     return np.asarray(calibrator.predict(X), dtype=float).reshape(-1)
 
 
-def _side_heights(v, side_ok, xy, calibrators):
+def _side_heights(v, side_ok, xy, calibrators, outlier_threshold=None):
     """Mean height over the side cameras with a reliable view.
 
     Parameters
@@ -64,9 +64,14 @@ def _side_heights(v, side_ok, xy, calibrators):
     v : ndarray of shape (n_frames, n_side, n_keypoints)
         Pixel rows in the side cameras.
     side_ok : ndarray of shape (n_frames, n_side, n_keypoints), bool
+        Reliable side views.
     xy : ndarray of shape (n_frames, n_keypoints, 2)
         Floor positions used by the calibrators (NaN: no height).
     calibrators : list of fitted regressors, one per side camera
+        Height calibrators on ``[v, x, y]``.
+    outlier_threshold : float, default=None
+        With three or more views, a view whose height is further than this (mm) from their
+        median is left out; two views further apart than this are both left out.
 
     Returns
     -------
@@ -74,18 +79,32 @@ def _side_heights(v, side_ok, xy, calibrators):
         NaN where no side camera gives a height.
     used : ndarray of shape (n_frames, n_side, n_keypoints), bool
         Which camera gave a height.
+    rejected : ndarray of shape (n_frames, n_side, n_keypoints), bool
+        Reliable views left out as outliers.
     """
     has_xy = np.isfinite(xy).all(axis=-1)
-    total = np.zeros(has_xy.shape)
     used = side_ok & has_xy[:, None]
+    heights = np.zeros(used.shape)
     for s, calibrator in enumerate(calibrators):  # a loop over the side cameras only
         ok = used[:, s]
         if ok.any():
-            total[ok] += _predict(calibrator, v[:, s][ok], xy[ok])
+            heights[:, s][ok] = _predict(calibrator, v[:, s][ok], xy[ok])
+    rejected = np.zeros(used.shape, dtype=bool)
     count = used.sum(axis=1)
+    if outlier_threshold is not None and np.any(count >= 2):
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN slices: no view
+            median = np.nanmedian(np.where(used, heights, np.nan), axis=1)
+            deviation = np.abs(heights - median[:, None])
+        # Two views: each lies half their difference from the median.
+        limit = np.where(count >= 3, outlier_threshold, outlier_threshold / 2)
+        rejected = used & (count >= 2)[:, None] & (deviation > limit[:, None])
+        used = used & ~rejected
+        count = used.sum(axis=1)
+    total = np.where(used, heights, 0.0).sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         z = np.where(count > 0, total / np.maximum(count, 1), np.nan)
-    return z, used
+    return z, used, rejected
 
 
 def _parallax(floor, z, center):
@@ -113,6 +132,7 @@ def _orthogonal(
     max_gap,
     groups,
     center,
+    outlier_threshold=None,
 ):
     """Orthogonal triangulation of validated detections (n_frames, n_cameras, n_keypoints, 3)."""
     n_frames, _, n_kp, _ = values.shape
@@ -130,14 +150,14 @@ def _orthogonal(
     v = side[..., 1]
 
     xy = floor
-    z_meas, used = _side_heights(v, side_ok, xy, calibrators)
+    z_meas, used, rejected = _side_heights(v, side_ok, xy, calibrators, outlier_threshold)
     z = _fill(z_meas, fill, span, max_gap, groups)
     n_iter = 0
     while center is not None and n_iter < _PARALLAX_MAX_ITER:
         xy_new = _parallax(floor, z, center)
         delta = np.nanmax(np.abs(xy_new - xy), initial=0.0)
         xy = xy_new
-        z_meas, used = _side_heights(v, side_ok, xy, calibrators)
+        z_meas, used, rejected = _side_heights(v, side_ok, xy, calibrators, outlier_threshold)
         z = _fill(z_meas, fill, span, max_gap, groups)
         n_iter += 1
         if not delta > _PARALLAX_TOL:
@@ -153,6 +173,7 @@ def _orthogonal(
         z_measured=z_ok,
         filled=finite & ~measured,
         n_side_cameras=used.sum(axis=1),
+        n_side_rejected=rejected.sum(axis=1),
         side_used=used,
         n_parallax_iterations=n_iter,
     )
@@ -166,6 +187,7 @@ def _coverage(result, keypoints, side_cameras):
         "measured": result.measured,
         "filled": result.filled,
         "missing": ~np.isfinite(result.poses).all(axis=-1),
+        "side_rejected": result.n_side_rejected > 0,
     }
     for s, cam in enumerate(side_cameras):
         columns[f"z_from_{cam}"] = result.side_used[:, s]
@@ -345,6 +367,17 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
     bottom_camera : Camera or array-like of shape (3,), default=None
         The bottom camera, or its optical centre in mm (world frame: floor ``z = 0``, ``z``
         up, so its ``z`` is negative); only the centre is used.
+    outlier_threshold : float, default=None
+        Leave out side views that disagree (mm), beyond the paper: with three or more reliable
+        side views, a view whose height is further than this from their median; with two,
+        both when they are further apart than this (the height is then filled over time).
+        A confident wrong detection (a left/right swap, a jump of tens of px) passes any
+        likelihood threshold, and averaging spreads it over the point. None (the paper's
+        method) averages every reliable view.  On the simulator (2000 frames, 0.5 % confident
+        outliers, parallax corrected), 5 mm takes the error of the points that a side camera
+        got wrong from 2.74 to 0.91 mm median (p95 10.2 to 3.0 mm), and of all measured
+        points from 2.07 to 1.81 mm p95, with no view left out of noise-free detections
+        (``benchmarks/bench_orthogonal.py``).
 
     Attributes
     ----------
@@ -405,6 +438,7 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         "max_gap": [Interval(numbers.Integral, 1, None, closed="left"), None],
         "parallax_correction": ["boolean"],
         "bottom_camera": [Camera, "array-like", None],
+        "outlier_threshold": [Interval(numbers.Real, 0, None, closed="neither"), None],
     }
 
     # Sequence ids reach transform whenever metadata routing passes them: a fill must never
@@ -426,6 +460,7 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         max_gap=None,
         parallax_correction=False,
         bottom_camera=None,
+        outlier_threshold=None,
     ):
         self.floor_map = floor_map
         self.height_calibrators = height_calibrators
@@ -439,6 +474,7 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         self.max_gap = max_gap
         self.parallax_correction = parallax_correction
         self.bottom_camera = bottom_camera
+        self.outlier_threshold = outlier_threshold
 
     @classmethod
     def _test_instance(cls):
@@ -676,9 +712,12 @@ default=None
               side camera gives it, also on filled ``x, y``).
             - ``filled``: finite but not fully measured.
             - ``n_side_cameras``: (n_frames, n_keypoints) int, side cameras averaged for ``z``.
+            - ``n_side_rejected``: (n_frames, n_keypoints) int, reliable side views left out as
+              outliers (``outlier_threshold``).
             - ``coverage``: DataFrame indexed by keypoint and ``"(all)"`` (all points pooled),
               columns ``xy_measured, z_measured, measured, filled, missing`` (fractions of
-              frames; the last three add up to 1) and ``z_from_<camera>`` per side camera.
+              frames; the last three add up to 1), ``side_rejected`` (some side view left
+              out) and ``z_from_<camera>`` per side camera.
             - ``keypoints``, ``side_cameras``, ``n_parallax_iterations``.
         """
         check_is_fitted(self)
@@ -699,6 +738,7 @@ default=None
                 max_gap=self.max_gap,
                 groups=groups,
                 center=self.bottom_center_,
+                outlier_threshold=self.outlier_threshold,
             )
         result.coverage = _coverage(result, kps, self.side_cameras_)
         result.keypoints = list(kps)
@@ -781,6 +821,7 @@ def triangulate_orthogonal(
     max_gap=None,
     parallax_correction=False,
     bottom_camera=None,
+    outlier_threshold=None,
     groups=None,
 ):
     """Orthogonal triangulation of multi-view detections (the function twin).
@@ -818,6 +859,9 @@ def triangulate_orthogonal(
     bottom_camera : Camera or array-like of shape (3,), default=None
         The bottom camera, or its optical centre in mm (floor ``z = 0``, ``z`` up); only the
         centre is used, for the parallax correction.
+    outlier_threshold : float, default=None
+        Leave out side views whose heights disagree by more than this (mm); see
+        :class:`OrthogonalTriangulator`.
     groups : array-like of shape (n_frames,), default=None
         Sequence id per row.
 
@@ -856,5 +900,6 @@ def triangulate_orthogonal(
         max_gap=max_gap,
         parallax_correction=parallax_correction,
         bottom_camera=bottom_camera,
+        outlier_threshold=outlier_threshold,
     )
     return tri.fit(detections).triangulate(detections, groups=groups)
