@@ -626,3 +626,27 @@ def test_calibrate_board_bad_input(board_images, tmp_path, capsys, case, message
         assert code == 1
         assert message in _error_line(capsys, "calibrate board")
     assert not out.exists()
+
+
+def test_triangulate_options_reach_the_triangulators(files, calibration, anipose_toml, tmp_path):
+    from sklift.io import read_anipose_calibration
+    from sklift.triangulation import DLTTriangulator
+
+    session = files["session"]
+    pairs = _pairs(files["root"], "det_")
+    out = tmp_path / "ortho.h5"
+    cal = ["--calibration", str(calibration)]
+    assert main(["triangulate", *pairs, *cal, "--outlier-threshold", "5", "--out", str(out)]) == 0
+    tri = read_orthogonal_calibration(calibration, outlier_threshold=5.0)
+    result = tri.fit(session.detections).triangulate(session.detections)
+    xyz = read_dlc(out).loc[:, [(k, c) for k in session.keypoints for c in "xyz"]].to_numpy()
+    assert_allclose(xyz.reshape(result.poses.shape), result.poses)
+    out = tmp_path / "dlt.h5"
+    cal = ["--calibration", str(anipose_toml)]
+    assert main(["triangulate", *pairs, *cal, "--refine", "--jobs", "2", "--out", str(out)]) == 0
+    tri = DLTTriangulator(read_anipose_calibration(anipose_toml), refine=True)
+    points = tri.fit(session.detections).transform(session.detections)
+    xyz = read_dlc(out).loc[:, [(k, c) for k in session.keypoints for c in "xyz"]].to_numpy()
+    assert_allclose(xyz, points, equal_nan=True)
+    bad = ["triangulate", *pairs, "--calibration", str(calibration), "--out", str(out), "--force"]
+    assert main([*bad, "--outlier-threshold", "-1"]) == 1

@@ -83,6 +83,27 @@ def add_parser(sub):
         help="orthogonal: leave points without a reliable view NaN instead of "
         "filling them over time",
     )
+    p.add_argument(
+        "--outlier-threshold",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="orthogonal: leave out side views whose heights disagree by more than MM "
+        "(beyond the paper; e.g. 5)",
+    )
+    p.add_argument(
+        "--refine",
+        action="store_true",
+        help="dlt: refine each point on the reprojection error with a robust loss "
+        "(about ten times slower; limits the damage of confident wrong detections)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="dlt: threads (-1: all cores; default 1)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite the output")
     p.set_defaults(func=run)
     return p
@@ -113,7 +134,9 @@ def _check_cameras(needed, present, calibration):
     return [c for c in present if c not in needed]
 
 
-def triangulate_orthogonal_files(detections, calibration, *, likelihood_threshold=None, fill=True):
+def triangulate_orthogonal_files(
+    detections, calibration, *, likelihood_threshold=None, fill=True, outlier_threshold=None
+):
     from sklift.io import read_orthogonal_calibration
 
     params = {}
@@ -121,6 +144,10 @@ def triangulate_orthogonal_files(detections, calibration, *, likelihood_threshol
         params["likelihood_threshold"] = likelihood_threshold
     if not fill:
         params["fill"] = None
+    if outlier_threshold is not None:
+        if not outlier_threshold > 0:
+            raise CommandError(f"--outlier-threshold must be > 0 mm, got {outlier_threshold}")
+        params["outlier_threshold"] = outlier_threshold
     try:
         tri = read_orthogonal_calibration(calibration, **params)
     except (ValueError, OSError) as exc:
@@ -139,7 +166,9 @@ def triangulate_orthogonal_files(detections, calibration, *, likelihood_threshol
     return frame, result, result.coverage, extra
 
 
-def triangulate_dlt_files(detections, calibration, *, likelihood_threshold=None):
+def triangulate_dlt_files(
+    detections, calibration, *, likelihood_threshold=None, refine=False, n_jobs=None
+):
     try:
         from sklift.io import read_anipose_calibration
         from sklift.triangulation import DLTTriangulator
@@ -154,7 +183,9 @@ def triangulate_dlt_files(detections, calibration, *, likelihood_threshold=None)
     extra = _check_cameras(names, present, calibration)
     detections = detections.loc[:, names]
     params = {} if likelihood_threshold is None else {"likelihood_threshold": likelihood_threshold}
-    tri = DLTTriangulator(cameras, **params).fit(detections)
+    if n_jobs == 0:
+        raise CommandError("--jobs must be a positive number of threads or -1 (all cores)")
+    tri = DLTTriangulator(cameras, refine=refine, n_jobs=n_jobs, **params).fit(detections)
     result = tri.triangulate(detections)
     frame = poses_frame(
         result.points,
@@ -195,10 +226,15 @@ def run(args):
                 calibration,
                 likelihood_threshold=args.likelihood_threshold,
                 fill=not args.no_fill,
+                outlier_threshold=args.outlier_threshold,
             )
         else:
             frame, _, table, extra = triangulate_dlt_files(
-                detections, calibration, likelihood_threshold=args.likelihood_threshold
+                detections,
+                calibration,
+                likelihood_threshold=args.likelihood_threshold,
+                refine=args.refine,
+                n_jobs=args.jobs,
             )
     with progress.step(f"writing {out}"):
         from sklift.io import write_dlc
