@@ -385,8 +385,10 @@ def test_triangulate_dlt_threads_give_same_points(synthetic, monkeypatch):
     monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 64)  # several blocks for the threads to share
     one = triangulate_dlt(det, cams, refine=True)
     two = triangulate_dlt(det, cams, refine=True, n_jobs=2)
-    assert_allclose(two.points, one.points)
-    assert_allclose(two.reprojection_error, one.reprojection_error)
+    # Threads take larger blocks; Newton's iteration count follows each block's worst point,
+    # so the results agree to rounding (noise-free: errors of 1e-11 px), not bit for bit.
+    assert_allclose(two.points, one.points, atol=1e-9)
+    assert_allclose(two.reprojection_error, one.reprojection_error, atol=1e-9)
     with pytest.raises(ValueError, match="n_jobs must be None or a non-zero integer"):
         triangulate_dlt(det, cams, n_jobs=0)
 

@@ -376,9 +376,11 @@ def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, work=None, coar
         Scratch arrays of ``xd``'s shape and dtype; the first two become ``x, y``.
     coarse : list of 16 ndarray of float32, default=None
         Scratch arrays of ``xd``'s shape: the iterations run in float32, at twice the speed,
-        until the step is below 1e-3, and only the last ones in float64. The float32 stage
-        ends within about 1e-6 of the solution, so the final float64 step is below 1e-5:
-        ``tol=1e-5`` then costs one float64 iteration and leaves an error near 1e-10.
+        until the step is below 3e-4, which leaves them within about 1e-7 of the solution
+        (float32's own precision). One step in float64 with the last float32 Jacobian
+        (taken at most 3e-4 away) then leaves an error of about 1e-7 times 3e-4; that step is
+        accepted when it is below ``tol`` and its product with the last float32 step below
+        1e-10, and full float64 iterations follow otherwise.
 
     Returns
     -------
@@ -396,7 +398,7 @@ def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, work=None, coar
         np.copyto(x32, xd32)
         np.copyto(y32, yd32)
         coef32 = _newton_coefficients(dist, np.float32)
-        last = _newton(x32, y32, xd32, yd32, coef32, coarse[4:], 1e-3, max_iter)
+        last = _newton(x32, y32, xd32, yd32, coef32, coarse[4:], 3e-4, max_iter)
         np.copyto(x, x32)
         np.copyto(y, y32)
         # One chord step in float64 with the last float32 Jacobian, taken at most `last` from
