@@ -11,7 +11,8 @@ small skew ``K[0, 1]`` is set to 0 so that both libraries use the same camera mo
 aniposelib is not a dependency of sklift (it wants opencv-contrib-python, which clashes with
 opencv-python-headless). It runs in a worker process of each interpreter given with
 ``--aniposelib-python`` (and of this one, when aniposelib imports here), on the same points,
-once before and once after the sklift methods; its best time counts. A separate process keeps
+before each of ``--rounds`` rounds of the sklift methods and after the last; every method's
+best time over the run counts. A separate process keeps
 JAX's thread pool, which goes on spinning after each call, from slowing the sklift timings
 (and sklift's threads from slowing JAX). Without aniposelib the results hold the sklift
 figures only.
@@ -117,6 +118,19 @@ def _interleaved(methods, repeats):
     return {
         name: (out[name], best[name], first[name], cpu[name] / max(wall[name], 1e-12))
         for name in methods
+    }
+
+
+def _merge_rounds(rounds):
+    """Each method's output and first call from the first round, best time over all rounds."""
+    return {
+        name: (
+            rounds[0][name][0],
+            min(r[name][1] for r in rounds),
+            rounds[0][name][2],
+            float(np.mean([r[name][3] for r in rounds])),
+        )
+        for name in rounds[0]
     }
 
 
@@ -299,6 +313,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--points", type=int, default=100_000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--aniposelib-python", action="append", default=[])
     parser.add_argument("--output", default=str(RESULTS))
     parser.add_argument("--worker", nargs=2, metavar=("DATA", "OUT"))
@@ -318,11 +333,12 @@ def main(argv=None):
         "n_points": n,
         "n_cameras": 6,
         "repeats": args.repeats,
+        "rounds": args.rounds,
         "timing": (
-            "best wall time of `repeats` calls after a first (warm-up) call. The sklift methods "
-            "take turns in this process; aniposelib runs in a worker process of its own "
-            "interpreter on the same points, once before and once after them, and its best "
-            "time counts"
+            "best wall time of `repeats` calls after a first (warm-up) call, over `rounds` "
+            "rounds. The sklift methods take turns in this process; aniposelib runs in a "
+            "worker process of its own interpreter on the same points, before each round and "
+            "after the last, and its best time counts"
         ),
         "machine": {
             "python": platform.python_version(),
@@ -332,10 +348,18 @@ def main(argv=None):
             "platform": platform.platform(),
         },
     }
-    before = [bench_aniposelib_elsewhere(py, points, pixels, cams, args.repeats) for py in pythons]
+    # Rounds of (aniposelib, sklift): the load of a shared machine drifts, and each method's
+    # best over the rounds sees the quietest moment of the run.
     methods = sklift_methods(pixels, cams)
-    timed = _interleaved({name: fn for name, (fn, _) in methods.items()}, args.repeats)
-    after = [bench_aniposelib_elsewhere(py, points, pixels, cams, args.repeats) for py in pythons]
+    runs = [[] for _ in pythons]
+    rounds = []
+    for _ in range(args.rounds):
+        for py, run in zip(pythons, runs, strict=True):
+            run.append(bench_aniposelib_elsewhere(py, points, pixels, cams, args.repeats))
+        rounds.append(_interleaved({name: fn for name, (fn, _) in methods.items()}, args.repeats))
+    for py, run in zip(pythons, runs, strict=True):
+        run.append(bench_aniposelib_elsewhere(py, points, pixels, cams, args.repeats))
+    timed = _merge_rounds(rounds)
     truth = points.reshape(-1, N_KEYPOINTS, 3)
     result["sklift"] = {}
     for name, (_, opts) in methods.items():
@@ -348,10 +372,10 @@ def main(argv=None):
             "cores_busy": cores,
             **_errors(out, truth),
         }
-    anipose = [_best_of([b, a]) for b, a in zip(before, after, strict=True)]
+    anipose = [_best_of(run) for run in runs]
     available = [a for a in anipose if a.get("available")]
     result["aniposelib"] = available if available else "aniposelib not installed"
-    result["aniposelib_attempts"] = before + after
+    result["aniposelib_attempts"] = [r for run in runs for r in run]
     ratios = {}
     for a in available:
         for name in (
@@ -368,7 +392,8 @@ def main(argv=None):
             }
     result["ratios"] = ratios
     sim, sim_truth = simulated_rig_methods()
-    sim_timed = _interleaved({name: fn for name, (fn, _) in sim.items()}, args.repeats)
+    sim_calls = {name: fn for name, (fn, _) in sim.items()}
+    sim_timed = _merge_rounds([_interleaved(sim_calls, args.repeats) for _ in range(args.rounds)])
     n_sim = sim_truth.shape[0] * sim_truth.shape[1]
     result["simulated_rig"] = {
         "setup": (
