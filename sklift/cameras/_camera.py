@@ -390,14 +390,14 @@ def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, work=None, coar
     if work is None:
         work = [np.empty_like(xd) for _ in range(14)]
     x, y = work[0], work[1]
-    coef64 = _newton_coefficients(dist, np.float64)
+    coef64 = distortion_coefficients(dist, np.float64)
     if coarse is not None:
         x32, y32, xd32, yd32 = coarse[:4]
         np.copyto(xd32, xd, casting="same_kind")
         np.copyto(yd32, yd, casting="same_kind")
         np.copyto(x32, xd32)
         np.copyto(y32, yd32)
-        coef32 = _newton_coefficients(dist, np.float32)
+        coef32 = distortion_coefficients(dist, np.float32)
         last = _newton(x32, y32, xd32, yd32, coef32, coarse[4:], 3e-4, max_iter)
         np.copyto(x, x32)
         np.copyto(y, y32)
@@ -421,14 +421,33 @@ def _max_abs(a, b):
     return float(step)
 
 
-def _residual(x, y, xd, yd, coefficients, work):
-    """The residual ``distort(x, y) - (xd, yd)``, into ``work[6], work[7]``.
+def distortion_terms(x, y, coefficients, work, jacobian=False):
+    """OpenCV's distortion at normalized ``(x, y)``, written into scratch arrays.
 
-    Leaves ``x^2, y^2, r^2`` and the factor ``g`` (see :func:`_newton_coefficients`) in
-    ``work[0], work[1], work[3], work[4]``.
+    The map is ``(x, y) g + r^2 (p2, p1)`` with ``g = radial + 2 p1 y + 2 p2 x``: this leaves
+    ``x^2, y^2, r^2, g`` in ``work[0], work[1], work[3], work[4]`` and, if ``jacobian``, the
+    symmetric Jacobian ``[[a, b], [b, d]]`` in ``work[8], work[9], work[10]`` (``a = g + x^2
+    dr + 4 p2 x``, ``d = g + y^2 dr + 4 p1 y``, ``b = x y dr + 2 p1 x + 2 p2 y``, ``dr = 2 d
+    radial / d r^2`` in ``work[5]``, ``x y`` in ``work[2]``). ``work[11]`` is scratch.
+
+    Parameters
+    ----------
+    x, y : ndarray
+        Undistorted normalized coordinates.
+    coefficients : tuple
+        :func:`distortion_coefficients` of the distortion, in the dtype of ``x``.
+    work : list of 12 ndarray
+        Scratch arrays of ``x``'s shape and dtype.
+    jacobian : bool, default=False
+        Whether to compute the Jacobian too.
+
+    Returns
+    -------
+    g : ndarray
+        ``work[4]``.
     """
     k1, k2, k3, p1, p2, dk1, dk2, dk3, tp1, tp2, fp1, fp2 = coefficients
-    xx, yy, xy, r2, g, dr, fx, fy, a, b, d, t = work
+    xx, yy, xy, r2, g, dr, _, _, a, b, d, t = work
     mul = np.multiply
     mul(x, x, out=xx)
     mul(y, y, out=yy)
@@ -444,12 +463,43 @@ def _residual(x, y, xd, yd, coefficients, work):
     g += t
     mul(tp2, x, out=t)
     g += t
-    mul(x, g, out=fx)
-    mul(p2, r2, out=t)
+    if jacobian:
+        mul(x, y, out=xy)
+        # dr = 2 k1 + r2 (4 k2 + 6 k3 r2)
+        mul(dk3, r2, out=dr)
+        dr += dk2
+        dr *= r2
+        dr += dk1
+        mul(xx, dr, out=a)
+        a += g
+        mul(fp2, x, out=t)
+        a += t
+        mul(yy, dr, out=d)
+        d += g
+        mul(fp1, y, out=t)
+        d += t
+        mul(xy, dr, out=b)
+        mul(tp1, x, out=t)
+        b += t
+        mul(tp2, y, out=t)
+        b += t
+    return g
+
+
+def _residual(x, y, xd, yd, coefficients, work, jacobian=False):
+    """The residual ``distort(x, y) - (xd, yd)``, into ``work[6], work[7]``.
+
+    The terms of :func:`distortion_terms` are left in ``work`` as it says.
+    """
+    _, _, _, p1, p2, *_ = coefficients
+    r2, fx, fy, t = work[3], work[6], work[7], work[11]
+    g = distortion_terms(x, y, coefficients, work, jacobian)
+    np.multiply(x, g, out=fx)
+    np.multiply(p2, r2, out=t)
     fx += t
     fx -= xd
-    mul(y, g, out=fy)
-    mul(p1, r2, out=t)
+    np.multiply(y, g, out=fy)
+    np.multiply(p1, r2, out=t)
     fy += t
     fy -= yd
     return fx, fy
@@ -479,10 +529,21 @@ def _chord(x, y, xd, yd, coefficients, coarse_work, work):
     return _max_abs(dx, dy)
 
 
-def _newton_coefficients(dist, dtype):
-    # The map is (x, y) * g + r2 * (p2, p1) with g = radial + 2 p1 y + 2 p2 x; its Jacobian
-    # [[a, b], [b, d]] is symmetric: a = g + x^2 dr + 4 p2 x, d = g + y^2 dr + 4 p1 y,
-    # b = x y dr + 2 p1 x + 2 p2 y, with dr = 2 d radial / d r2.
+def distortion_coefficients(dist, dtype):
+    """The constants of :func:`distortion_terms`, computed once, in ``dtype``.
+
+    Parameters
+    ----------
+    dist : array-like of shape (5, ...)
+        ``k1, k2, p1, p2, k3``, each a scalar or an array (per-camera columns).
+    dtype : numpy dtype
+        float32 or float64, that of the points they will meet.
+
+    Returns
+    -------
+    coefficients : tuple of ndarray
+        ``k1, k2, k3, p1, p2`` and ``2 k1, 4 k2, 6 k3, 2 p1, 2 p2, 4 p1, 4 p2``.
+    """
     k1, k2, p1, p2, k3 = (np.asarray(k, dtype=np.float64) for k in dist)
     coef = (k1, k2, k3, p1, p2, 2 * k1, 4 * k2, 6 * k3, 2 * p1, 2 * p2, 4 * p1, 4 * p2)
     return tuple(c.astype(dtype) for c in coef)
@@ -494,31 +555,11 @@ def _newton(x, y, xd, yd, coefficients, work, tol, max_iter):
     Returns the last step. The last Jacobian ``[[a, b], [b, d]]`` and its determinant are
     left in ``work[8], work[9], work[10]`` and ``work[5]``.
     """
-    k1, k2, k3, p1, p2, dk1, dk2, dk3, tp1, tp2, fp1, fp2 = coefficients
-    xx, yy, xy, r2, g, dr, fx, fy, a, b, d, t = work
+    g, dr, fx, fy, a, b, d, t = work[4:]
     mul = np.multiply
     step = np.inf
     for _ in range(max_iter):
-        _residual(x, y, xd, yd, coefficients, work)
-        mul(x, y, out=xy)
-        # dr = 2 k1 + r2 (4 k2 + 6 k3 r2)
-        mul(dk3, r2, out=dr)
-        dr += dk2
-        dr *= r2
-        dr += dk1
-        mul(xx, dr, out=a)
-        a += g
-        mul(fp2, x, out=t)
-        a += t
-        mul(yy, dr, out=d)
-        d += g
-        mul(fp1, y, out=t)
-        d += t
-        mul(xy, dr, out=b)
-        mul(tp1, x, out=t)
-        b += t
-        mul(tp2, y, out=t)
-        b += t
+        _residual(x, y, xd, yd, coefficients, work, jacobian=True)
         # Step (dx, dy) = J^-1 f into (g, t); det into dr; a, b, d are kept.
         with np.errstate(divide="ignore", invalid="ignore"):
             mul(a, d, out=dr)

@@ -16,7 +16,7 @@ from sklearn.utils import Bunch
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
 
-from sklift.cameras._camera import undistort_normalized
+from sklift.cameras._camera import distortion_coefficients, distortion_terms, undistort_normalized
 from sklift.triangulation._common import check_cameras, flat_to_multiview, resolve_keypoints
 from sklift.utils._threads import one_blas_thread
 from sklift.utils._validation import check_multiview, make_feature_names, to_flat
@@ -483,6 +483,7 @@ class _Views:
         self.fx = K[:, 0, 0][:, None]
         self.fy = K[:, 1, 1][:, None]
         self.dist = np.stack([c.dist for c in cameras]).T[:, :, None]  # (5, C, 1)
+        self.coefficients = distortion_coefficients(self.dist, np.float64)
         # [R | t] rows ordered coordinate-major: all cameras' x rows, then y, then z.
         Rt = np.stack([np.hstack([c.R, c.t[:, None]]) for c in cameras])  # (C, 3, 4)
         self.Rt = np.ascontiguousarray(Rt.transpose(1, 0, 2).reshape(-1, 4))
@@ -510,29 +511,19 @@ class _Views:
             np.divide(1.0, z, out=iz)
             x *= iz
             y *= iz
-        k1, k2, p1, p2, k3 = self.dist
-        xx, yy, xy, r2, g, t = (get(f"newton{i}") for i in range(1, 7))
-        np.multiply(x, x, out=xx)
-        np.multiply(y, y, out=yy)
-        np.add(xx, yy, out=r2)
-        # Distorted (x, y) = (x, y) g + r2 (p2, p1) with g = radial + 2 p1 y + 2 p2 x.
-        np.multiply(k3, r2, out=g)
-        g += k2
-        g *= r2
-        g += k1
-        g *= r2
-        g += 1
-        np.multiply(2 * p1, y, out=t)
-        g += t
-        np.multiply(2 * p2, x, out=t)
-        g += t
-        u, v = get("newton7"), get("newton8")
+        work = [get(f"newton{i}") for i in range(1, 13)]
+        g = distortion_terms(x, y, self.coefficients, work, jacobian=jacobian)
+        r2, t = work[3], work[11]
+        a, b, d = work[8], work[9], work[10]
+        # Distorted (x, y) = (x, y) g + r2 (p2, p1), into u, v (free scratch after the terms).
+        u, v = work[6], work[7]
+        p1, p2 = self.dist[2], self.dist[3]
         np.multiply(x, g, out=u)
         np.multiply(p2, r2, out=t)
-        u += t  # distorted x
+        u += t
         np.multiply(y, g, out=v)
         np.multiply(p1, r2, out=t)
-        v += t  # distorted y
+        v += t
         # Pixels: (fx xd + s yd + cx, fy yd + cy).
         if self.has_skew:
             np.multiply(self.s, v, out=t)
@@ -544,27 +535,7 @@ class _Views:
         v += self.cy
         if not jacobian:
             return u, v, z
-        # d(xd, yd) / d(x, y) = [[a, b], [b, d]] (see undistort_normalized), then
         # d(u, v) / d(x, y) = [[fx a + s b, fx b + s d], [fy b, fy d]].
-        dr, a, b, d = (get(f"newton{i}") for i in range(9, 13))
-        np.multiply(6 * k3, r2, out=dr)
-        dr += 4 * k2
-        dr *= r2
-        dr += 2 * k1
-        np.multiply(xx, dr, out=a)
-        a += g
-        np.multiply(4 * p2, x, out=t)
-        a += t
-        np.multiply(yy, dr, out=d)
-        d += g
-        np.multiply(4 * p1, y, out=t)
-        d += t
-        np.multiply(x, y, out=xy)
-        np.multiply(xy, dr, out=b)
-        np.multiply(2 * p1, x, out=t)
-        b += t
-        np.multiply(2 * p2, y, out=t)
-        b += t
         Ju, Jv = scratch.get("jac_u", (3, *cm)), scratch.get("jac_v", (3, *cm))
         # (x, y) = (X_c, Y_c) / Z_c: d/dX_c = (j_x, j_y, -(j_x x + j_y y)) / z; X_c = R X + t.
         for J, jx, jy in (
