@@ -134,6 +134,22 @@ def _merge_rounds(rounds):
     }
 
 
+def _records(methods, timed, n, truth):
+    """``{name: figures}`` of timed methods on ``n`` points with their errors against truth."""
+    out = {}
+    for name, (_, opts) in methods.items():
+        estimate, best, first, cores = timed[name]
+        out[name] = {
+            "options": opts,
+            "best_s": best,
+            "first_call_s": first,
+            "points_per_s": n / best,
+            "cores_busy": cores,
+            **_errors(estimate, truth),
+        }
+    return out
+
+
 def _errors(estimate, truth):
     e = np.linalg.norm(estimate - truth, axis=-1)
     return {
@@ -361,17 +377,7 @@ def main(argv=None):
         run.append(bench_aniposelib_elsewhere(py, points, pixels, cams, args.repeats))
     timed = _merge_rounds(rounds)
     truth = points.reshape(-1, N_KEYPOINTS, 3)
-    result["sklift"] = {}
-    for name, (_, opts) in methods.items():
-        out, best, first, cores = timed[name]
-        result["sklift"][name] = {
-            "options": opts,
-            "best_s": best,
-            "first_call_s": first,
-            "points_per_s": n / best,
-            "cores_busy": cores,
-            **_errors(out, truth),
-        }
+    result["sklift"] = _records(methods, timed, n, truth)
     anipose = [_best_of(run) for run in runs]
     available = [a for a in anipose if a.get("available")]
     result["aniposelib"] = available if available else "aniposelib not installed"
@@ -403,16 +409,7 @@ def main(argv=None):
         ),
         "n_points": n_sim,
     }
-    for name, (_, opts) in sim.items():
-        out, best, first, cores = sim_timed[name]
-        result["simulated_rig"][name] = {
-            "options": opts,
-            "best_s": best,
-            "first_call_s": first,
-            "points_per_s": n_sim / best,
-            "cores_busy": cores,
-            **_errors(out, sim_truth),
-        }
+    result["simulated_rig"].update(_records(sim, sim_timed, n_sim, sim_truth))
     result["machine"]["load_average_after"] = os.getloadavg()
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
