@@ -22,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 import pandas as pd
 
 from sklift.datasets import coverage_report, simulate_calibration_session, simulate_session
@@ -101,6 +102,29 @@ errors = pd.Series(per_keypoint_error(session.poses, result.poses), index=sessio
 fig, ax = plt.subplots(figsize=(6, 3.5), layout="constrained")
 plot_error_per_keypoint(errors, ax=ax)
 ax.set_title("3D error of the triangulation per keypoint")
+
+# %%
+# Side views that disagree
+# ------------------------
+# A confident wrong detection in a side camera (the simulated detector makes 0.5 % of them: a
+# left/right swap or a jump of tens of pixels, with a high likelihood) passes the likelihood
+# threshold, and the paper's average spreads it over the point's height.  Beyond the paper,
+# ``outlier_threshold`` (mm) leaves out a side view whose height is that far from the median of
+# the point's side views (or both of two that disagree by more).  The simulation knows which
+# detections were wrong, so we can look at those points alone.
+robust = (
+    OrthogonalTriangulator.from_calibration(
+        calib, bottom_camera=session.rig["bottom"], parallax_correction=True, outlier_threshold=5.0
+    )
+    .fit(detections)
+    .triangulate(detections)
+)
+side = [session.camera_names.index(c) for c in tri.side_cameras_]
+wrong = session.outliers[:, side].any(axis=1) & result.measured
+for name, res in (("average of all side views", result), ("outlier_threshold=5", robust)):
+    err = np.linalg.norm(res.poses[wrong] - session.poses[wrong], axis=-1)
+    print(f"{name:26s}: median {np.median(err):.2f} mm, p95 {np.percentile(err, 95):.2f} mm")
+print(f"side views left out: {int(robust.n_side_rejected.sum())}")
 
 # %%
 # The nose over ten seconds: measured stretches follow the truth within a millimetre or two;
