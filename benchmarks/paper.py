@@ -113,7 +113,7 @@ def load_data(name, sim_frames, seed=0):
 
 def depth_label_error(poses, keypoints, truth, groups):
     """MPJPE (mm) of the triangulated depth against the truth, per scenario: the label noise."""
-    from sklift.model_selection._protocol import _lifting_data
+    from sklift.lifting._data import _lifting_data
 
     out = {}
     for scenario in SCENARIOS:

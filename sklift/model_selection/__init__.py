@@ -1,16 +1,12 @@
 """Shuffled chunk splits, repeated evaluation of lifting models, and the paper's experiments."""
 
+# The lifting data and the standard lifters live in sklift.lifting; they are importable from
+# here too, where the paper's protocol first put them.
+from sklift.lifting import PRESETS, make_lifter, make_lifting_data  # noqa: E402
 from sklift.model_selection._evaluate import EvaluationResult, evaluate_lifter
-from sklift.model_selection._protocol import (
-    PAPER_TABLE,
-    PRESETS,
-    ScenarioResult,
-    evaluate_scenarios,
-    make_lifter,
-    make_lifting_data,
-    window_sweep,
-)
+from sklift.model_selection._scenarios import PAPER_TABLE, ScenarioResult, evaluate_scenarios
 from sklift.model_selection._split import ChunkShuffleSplit
+from sklift.model_selection._sweep import window_sweep
 
 __all__ = [
     "PAPER_TABLE",

@@ -15,7 +15,6 @@ from sklearn.pipeline import Pipeline
 from sklearn.utils import _safe_indexing, indexable
 from sklearn.utils.metadata_routing import MetadataRequest, get_routing_for_object
 from sklearn.utils.parallel import Parallel, delayed
-from sklearn.utils.validation import _num_samples
 
 from sklift.metrics._pose import _column_names
 from sklift.metrics._scorer import (
@@ -27,7 +26,7 @@ from sklift.metrics._scorer import (
     get_scorer,
 )
 from sklift.model_selection._split import ChunkShuffleSplit
-from sklift.utils import check_groups
+from sklift.utils import sequence_ids
 
 __all__ = ["EvaluationResult", "evaluate_lifter"]
 
@@ -375,8 +374,7 @@ def evaluate_lifter(
     True
     """
     X, y, groups = indexable(X, y, groups)
-    n_samples = _num_samples(X)
-    sequence = check_groups(groups, n_samples)
+    sequence = sequence_ids(X, groups)
 
     if cv is None or (isinstance(cv, numbers.Integral) and not isinstance(cv, bool)):
         cv = ChunkShuffleSplit(

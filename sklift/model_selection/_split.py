@@ -9,7 +9,7 @@ from sklearn.model_selection import BaseShuffleSplit
 from sklearn.utils import check_random_state, indexable
 from sklearn.utils.validation import _num_samples
 
-from sklift.utils import check_groups, sequence_bounds
+from sklift.utils import sequence_bounds, sequence_ids
 
 __all__ = ["ChunkShuffleSplit"]
 
@@ -104,7 +104,7 @@ class ChunkShuffleSplit(BaseShuffleSplit):
     def _layout(self, X, groups, chunk_size):
         """Row -> chunk id, and the start and stop row of each row's sequence."""
         n_samples = _num_samples(X)
-        groups = check_groups(groups, n_samples)
+        groups = sequence_ids(X, groups)
         starts, stops = sequence_bounds(groups, n_samples)
         lengths = stops - starts
         seq = np.repeat(np.arange(len(starts)), lengths)

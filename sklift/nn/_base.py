@@ -9,17 +9,17 @@ from numbers import Integral, Real
 import numpy as np
 import torch
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
-from sklearn.metrics import r2_score
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 from skorch import NeuralNetRegressor
 from skorch.callbacks import EarlyStopping, LRScheduler, ProgressBar
 
+from sklift.metrics._pose import mpjpe
 from sklift.nn._callbacks import BatchNormMomentumDecay
 from sklift.nn._data import _batch_collate, _HoldOut
 from sklift.nn._modules import MPJPELoss
-from sklift.utils import check_groups, parse_feature_names
+from sklift.utils import parse_feature_names, sequence_ids
 
 __all__ = []
 
@@ -102,6 +102,12 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         "verbose": ["verbose"],
     }
 
+    # groups is a sequence id per row: requested by default, so that a Pipeline or a
+    # TransformedTargetRegressor routes it here under metadata routing with no set_*_request.
+    __metadata_request__fit = {"groups": True}
+    __metadata_request__predict = {"groups": True}
+    __metadata_request__score = {"groups": True}
+
     # Subclasses define _module_class, _module_params(n_inputs, n_outputs),
     # _prepare(X, groups, targets) -> training Dataset, and
     # _predict_frames(module, X, groups, device) -> float32 ndarray.
@@ -109,6 +115,9 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True
+        # score is the negative MPJPE (<= 0), not R^2: check_regressors_train's "score > 0.5"
+        # does not apply.
+        tags.regressor_tags.poor_score = True
         return tags
 
     # ------------------------------------------------------------------ fit
@@ -174,6 +183,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             The fitted lifter.
         """
         n_dims = self._n_dims_from(y)
+        groups = sequence_ids(X, groups)
         momentum = self._check_bn_momentum()
         device = _resolve_device(self.device)
         X, y = validate_data(
@@ -194,7 +204,6 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
                 f"y has {y2.shape[1]} column(s), not a multiple of n_dims_target={n_dims} "
                 "(coordinates per keypoint, keypoint-major columns)."
             )
-        groups = check_groups(groups, X.shape[0])
         self.n_dims_target_ = n_dims
         self.n_outputs_ = y2.shape[1]
         dataset = self._prepare(X, groups, y2)
@@ -264,9 +273,9 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             Predictions, float64; 1-D when the model was fitted on a 1-D ``y``.
         """
         check_is_fitted(self)
+        groups = sequence_ids(X, groups)
         X = validate_data(self, X, reset=False, dtype=_FLOAT, ensure_all_finite=False)
         _check_finite_frames(X)
-        groups = check_groups(groups, X.shape[0])
         module = self.net_.module_
         device = self.net_.device
         was_training = module.training
@@ -280,7 +289,13 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         return out.ravel() if self._y_ndim == 1 else out
 
     def score(self, X, y, sample_weight=None, groups=None):
-        """Coefficient of determination :math:`R^2` of the predictions.
+        """Negative MPJPE of the predictions: greater is better, 0 is perfect.
+
+        The mean Euclidean distance per keypoint (``n_dims_target_`` coordinates each; for a
+        depth per keypoint, the mean absolute error), in the units of ``y``, negated, so that
+        :class:`~sklearn.model_selection.GridSearchCV` ranks models as their error does.  (An
+        :math:`R^2` averaged over keypoints ranks them otherwise: it can be negative for a model
+        that beats the mean pose.)
 
         Parameters
         ----------
@@ -289,16 +304,25 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         y : array-like of shape (n_frames,) or (n_frames, n_targets)
             True targets.
         sample_weight : array-like of shape (n_frames,), default=None
-            Sample weights.
+            Weight of each frame in the mean.
         groups : array-like of shape (n_frames,), default=None
             Sequence id of each row, passed to :meth:`predict`.
 
         Returns
         -------
         score : float
-            :math:`R^2` of ``self.predict(X, groups=groups)`` (uniform average over targets).
+            ``-mpjpe(y, self.predict(X, groups=groups))``.
         """
-        return r2_score(y, self.predict(X, groups=groups), sample_weight=sample_weight)
+        pred = self.predict(X, groups=groups)
+        y = np.asarray(y, dtype=np.float64).reshape(len(pred), -1)
+        return -float(
+            mpjpe(
+                y,
+                pred.reshape(len(pred), -1),
+                n_dims=self.n_dims_target_,
+                sample_weight=sample_weight,
+            )
+        )
 
 
 def _chunks(n, size):

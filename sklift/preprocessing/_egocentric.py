@@ -18,7 +18,14 @@ from sklift.preprocessing._common import (
     pose_feature_names_out,
     resolve_keypoints,
 )
-from sklift.utils import COORDS_3D, check_groups, sequence_bounds, to_flat, to_pose_array
+from sklift.utils import (
+    COORDS_3D,
+    check_groups,
+    sequence_bounds,
+    sequence_ids,
+    to_flat,
+    to_pose_array,
+)
 
 __all__ = ["EgocentricAligner", "align_egocentric", "unalign_egocentric"]
 
@@ -454,6 +461,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         offset : ndarray of shape (n_frames, 2)
             The body centre's x and y.
         """
+        groups = sequence_ids(X, groups)
         P = self._validate(X)
         return _compute_transform(
             P, self.nose_index_, self.tail_index_, self.center_indices_, self.missing, groups
@@ -474,6 +482,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         X_aligned : ndarray of shape (n_frames, n_keypoints * n_dims)
             Aligned poses.
         """
+        groups = sequence_ids(X, groups)
         P = self._validate(X)
         heading, offset = _compute_transform(
             P, self.nose_index_, self.tail_index_, self.center_indices_, self.missing, groups

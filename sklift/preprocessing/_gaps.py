@@ -10,7 +10,7 @@ from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, 
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from sklift.utils import check_groups, sequence_bounds
+from sklift.utils import check_groups, sequence_bounds, sequence_ids
 
 __all__ = ["GapFiller", "fill_gaps"]
 
@@ -162,6 +162,7 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             The input with its gaps filled; observed values unchanged.
         """
         check_is_fitted(self)
+        groups = sequence_ids(X, groups)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
         return _fill(X, groups, self.method, self.span, self.max_gap)
 

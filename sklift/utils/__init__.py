@@ -13,6 +13,7 @@ from sklift.utils._validation import (
     multiview_to_frame,
     parse_feature_names,
     sequence_bounds,
+    sequence_ids,
     to_flat,
     to_pose_array,
 )
@@ -30,6 +31,7 @@ __all__ = [
     "multiview_to_frame",
     "parse_feature_names",
     "sequence_bounds",
+    "sequence_ids",
     "to_flat",
     "to_pose_array",
 ]

@@ -27,6 +27,7 @@ __all__ = [
     "multiview_to_frame",
     "parse_feature_names",
     "sequence_bounds",
+    "sequence_ids",
     "to_flat",
     "to_pose_array",
 ]
@@ -321,6 +322,83 @@ def check_groups(groups, n_samples):
     if groups.dtype.kind == "f" and np.isnan(groups).any():
         raise ValueError("groups contains NaN; every row needs a sequence id.")
     return groups
+
+
+def _time_index_breaks(index):
+    """Where a pandas index that carries time starts a new sequence, or None if it carries none.
+
+    An integer index is a frame number: a row whose frame is not the previous row's plus one
+    starts a sequence.  A MultiIndex ``(sequence, ..., frame)`` with an integer last level also
+    starts one where any other level changes.
+    """
+    if isinstance(index, pd.MultiIndex):
+        if index.nlevels < 2 or not pd.api.types.is_integer_dtype(index.levels[-1].dtype):
+            return None
+        frame = np.asarray(index.get_level_values(-1), dtype=np.int64)
+        breaks = np.diff(frame) != 1
+        for level in range(index.nlevels - 1):
+            values = np.asarray(index.get_level_values(level))
+            breaks |= values[1:] != values[:-1]
+        return breaks
+    if isinstance(index, pd.Index) and pd.api.types.is_integer_dtype(index.dtype):
+        return np.diff(np.asarray(index, dtype=np.int64)) != 1
+    return None
+
+
+def sequence_ids(X, groups=None):
+    """Sequence id of each row, from ``groups`` and from a pandas index that carries time.
+
+    Rows are frames in time order.  A new sequence starts where ``groups`` changes and, for a
+    DataFrame (or Series) ``X``, where its index says that time jumps: an integer index is a
+    frame number (a row whose frame is not the previous row's plus one starts a sequence), and
+    a MultiIndex whose last level is an integer frame (``(sequence, frame)``, as
+    :func:`sklift.io.read_dlc` of several files gives) also starts one where another level
+    changes.  So the rows that a splitter selects from a frame-indexed DataFrame
+    (``X.iloc[test]``) know their own sequence boundaries, and plain
+    :class:`~sklearn.model_selection.GridSearchCV` needs no routing.  Any other index (strings,
+    dates) carries no time and is ignored.
+
+    Parameters
+    ----------
+    X : DataFrame, Series or array-like of shape (n_samples, ...)
+        The rows.
+    groups : array-like of shape (n_samples,), default=None
+        Sequence id per row; contiguous rows with one id form a sequence.
+
+    Returns
+    -------
+    ids : ndarray of shape (n_samples,)
+        ``groups`` itself (zeros for None) when the index carries no time, else integer ids
+        ``0, 1, ...`` that change wherever either source starts a sequence.
+
+    See Also
+    --------
+    check_groups : Validates ``groups``.
+    sequence_bounds : The rows of each sequence.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from sklift.utils import sequence_ids
+    >>> X = pd.DataFrame({"nose_x": range(6)}, index=[0, 1, 2, 7, 8, 9])
+    >>> sequence_ids(X)
+    array([0, 0, 0, 1, 1, 1])
+    >>> sequence_ids(X, groups=[0, 0, 1, 1, 1, 1])
+    array([0, 0, 1, 2, 2, 2])
+    """
+    from sklearn.utils.validation import _num_samples
+
+    n_samples = _num_samples(X)
+    ids = check_groups(groups, n_samples)
+    index = getattr(X, "index", None)
+    if not isinstance(X, (pd.DataFrame, pd.Series)) or n_samples < 2:
+        return ids
+    breaks = _time_index_breaks(index)
+    if breaks is None:
+        return ids
+    if groups is not None:
+        breaks = breaks | (ids[1:] != ids[:-1])
+    return np.concatenate([[0], np.cumsum(breaks)]).astype(np.int64)
 
 
 def sequence_bounds(groups, n_samples=None):

@@ -1,0 +1,196 @@
+"""The paper's window sweep (its Fig. 6): test error of the temporal model against its window."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+import pandas as pd
+import sklearn
+from sklearn.model_selection import GridSearchCV
+
+from sklift.lifting._presets import _check_preset, make_lifter
+from sklift.metrics._pose import mpjpe
+from sklift.metrics._scorer import _SequenceScorer, get_scorer
+from sklift.model_selection._evaluate import _request_groups, _target_space, _to_target_space
+from sklift.model_selection._split import ChunkShuffleSplit
+
+__all__ = ["window_sweep"]
+
+
+class _TargetSpaceScorer(_SequenceScorer):
+    """MPJPE measured in a TransformedTargetRegressor's target space (z-units for a scaler)."""
+
+    def _score(self, method_caller, estimator, X, y_true, **kwargs):
+        space = _target_space(estimator)
+        if space is None:
+            return super()._score(method_caller, estimator, X, y_true, **kwargs)
+        regressor, transformer, head = space
+        Xt = X if head is None else head.transform(X)
+        z = _to_target_space(transformer, y_true)
+        return super()._score(None, regressor, Xt, z, **kwargs)
+
+
+def _window_param(estimator):
+    names = [k for k in estimator.get_params(deep=True) if k.rsplit("__", 1)[-1] == "window"]
+    if len(names) != 1:
+        raise ValueError(
+            f"window_sweep needs an estimator with exactly one 'window' parameter (at any "
+            f"depth); found {names or 'none'}."
+        )
+    return names[0]
+
+
+def window_sweep(
+    X,
+    y,
+    *,
+    windows=(1, 3, 9, 27, 81, 135, 243),
+    cv=None,
+    preset="quick",
+    estimator=None,
+    groups=None,
+    chunk_size=None,
+    n_splits=None,
+    random_state=0,
+    n_jobs=None,
+    verbose=0,
+    **params,
+):
+    """Test error of the temporal model against its window, chunked splits (the paper's Fig. 6).
+
+    A :class:`~sklearn.model_selection.GridSearchCV` over the window parameter
+    (``regressor__lift__window`` of :func:`make_lifter`'s pipeline) with a
+    :class:`ChunkShuffleSplit` whose chunks are the same for every window, so each window is
+    scored on the same splits; the chunk ids are routed as the ``groups`` of ``fit`` and of
+    the scorers (metadata routing), so no test frame sees train frames as context.
+
+    The chunk size is fixed across windows: by default the largest window.  The paper ties the
+    chunk to the window (chunks of 135 at window 135); with chunks that change with the window
+    a small window's test frames would sit close to train frames and look better than they
+    are.  Windows longer than the chunk only see edge padding beyond it.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_frames, n_features)
+        Inputs (e.g. from :func:`make_lifting_data`), rows in time order.
+    y : DataFrame or array-like of shape (n_frames, n_targets)
+        Depth targets, one per keypoint.
+    windows : sequence of int, default=(1, 3, 9, 27, 81, 135, 243)
+        Odd windows with small prime factors (1 is a frame-wise model).
+    cv : int or ChunkShuffleSplit, default=None
+        None: ``ChunkShuffleSplit(chunk_size, n_splits, test_size=0.2,
+        random_state=random_state)``; an int: that many splits.
+    preset : {"quick", "paper", "small"}, default="quick"
+        Lifter settings of :func:`make_lifter` (the window is swept).
+    estimator : estimator, default=None
+        Another estimator with one ``window`` parameter at some depth, instead of
+        ``make_lifter("temporal", preset=preset, **params)``.
+    groups : array-like of shape (n_frames,), default=None
+        Sequence id per frame.
+    chunk_size : int, default=None
+        Frames per chunk; None: ``max(windows)``.
+    n_splits : int, default=None
+        Repeats; None takes the preset's.
+    random_state : int, default=0
+        Seeds the splits and the network (the same initial seed in every split).
+    n_jobs : int, default=None
+        GridSearchCV's parallel fits.
+    verbose : int, default=0
+        GridSearchCV's verbosity.
+    **params
+        Lifter parameters overriding the preset's (e.g. ``max_epochs=10``).
+
+    Returns
+    -------
+    sweep : DataFrame
+        Indexed by ``window``: ``test_error_z_mean``, ``test_error_z_std``,
+        ``test_error_mean``, ``test_error_std`` (MPJPE in z-units and in mm, std with
+        ``ddof=1`` over the splits), ``train_error_z_mean``, ``train_error_z_std`` (train rows
+        in evaluation mode), ``fit_time`` (mean seconds per fit), ``chunk_size``,
+        ``n_splits``.  ``sweep.attrs["cv_results"]`` holds GridSearchCV's ``cv_results_``.
+
+    See Also
+    --------
+    sklift.plotting.plot_window_sweep : Plots it.
+    evaluate_scenarios : The table at one window.
+
+    Examples
+    --------
+    >>> from sklift.datasets import load_mouse3d
+    >>> from sklift.model_selection import make_lifting_data, window_sweep
+    >>> mouse = load_mouse3d()   # origin: github.com/talmolab/stac-mjx, BSD-3-Clause
+    >>> X, y = make_lifting_data(mouse.poses[:300], mouse.keypoints,
+    ...                          select=["Nose", "Ear_L", "Ear_R", "Tail_0"])
+    >>> sweep = window_sweep(X, y, windows=(1, 3), preset="small")
+    >>> sweep.index.tolist(), int(sweep["chunk_size"].iloc[0])
+    ([1, 3], 3)
+    >>> bool((sweep["test_error_z_mean"] > 0).all())
+    True
+    """
+    windows = [int(w) for w in windows]
+    if not windows:
+        raise ValueError("window_sweep needs at least one window.")
+    settings = _check_preset(preset)
+    n_splits = settings["n_splits"] if n_splits is None else n_splits
+    if estimator is None:
+        estimator = make_lifter("temporal", preset=preset, random_state=random_state, **params)
+    elif params:
+        raise ValueError("Give lifter parameters on the estimator, not as **params.")
+    name = _window_param(estimator)
+    if cv is None or (isinstance(cv, numbers.Integral) and not isinstance(cv, bool)):
+        cv = ChunkShuffleSplit(
+            max(windows) if chunk_size is None else int(chunk_size),
+            n_splits=n_splits if cv is None else int(cv),
+            test_size=0.2,
+            random_state=random_state,
+        )
+    elif not isinstance(cv, ChunkShuffleSplit):
+        raise ValueError(
+            f"window_sweep needs a ChunkShuffleSplit (or an int), got {cv!r}: only chunked splits "
+            "keep each test frame's context out of the train set."
+        )
+    # The chunk ids as sequence ids: the splitter cuts each into one chunk again (the same
+    # splits as with the original groups), and fit and predict treat each chunk on its own.
+    chunk = cv.chunk_ids(X, groups)
+    scoring = {
+        "mm": get_scorer("mpjpe", n_dims=1),
+        "z": _TargetSpaceScorer(mpjpe, -1, {"n_dims": 1}),
+    }
+    search = GridSearchCV(
+        _request_groups(estimator),
+        {name: windows},
+        scoring=scoring,
+        cv=cv,
+        refit=False,
+        return_train_score=True,
+        n_jobs=n_jobs,
+        verbose=verbose,
+        error_score="raise",
+    )
+    with sklearn.config_context(enable_metadata_routing=True):
+        search.fit(X, y, groups=chunk)
+    res = search.cv_results_
+    n = cv.get_n_splits()
+
+    def per_split(key):
+        return np.stack([-np.asarray(res[f"split{i}_{key}"], dtype=float) for i in range(n)], 1)
+
+    test_z, test_mm, train_z = per_split("test_z"), per_split("test_mm"), per_split("train_z")
+    ddof = 1 if n > 1 else 0
+    sweep = pd.DataFrame(
+        {
+            "test_error_z_mean": test_z.mean(1),
+            "test_error_z_std": test_z.std(1, ddof=ddof),
+            "test_error_mean": test_mm.mean(1),
+            "test_error_std": test_mm.std(1, ddof=ddof),
+            "train_error_z_mean": train_z.mean(1),
+            "train_error_z_std": train_z.std(1, ddof=ddof),
+            "fit_time": np.asarray(res["mean_fit_time"], dtype=float),
+            "chunk_size": cv.chunk_size,
+            "n_splits": n,
+        },
+        index=pd.Index([int(p[name]) for p in res["params"]], name="window"),
+    )
+    sweep.attrs["cv_results"] = res
+    return sweep
