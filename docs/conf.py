@@ -24,6 +24,9 @@ extensions = [
     "sphinx.ext.autosummary",
     "sphinx.ext.intersphinx",
     "sphinx.ext.mathjax",
+    # Ships MathJax (3.2.2) and copies it to ``_static/mathjax/`` at the end of the build, so that
+    # math renders in a browser without a network: the default ``mathjax_path`` is a CDN address.
+    "sphinx-mathjax-offline",
     "sphinx.ext.viewcode",
     "numpydoc",
     "sphinx_gallery.gen_gallery",
@@ -34,6 +37,10 @@ exclude_patterns = ["_build", "auto_examples/*.ipynb", "auto_examples/*.py", "**
 html_theme = "pydata_sphinx_theme"
 html_title = "sklift"
 html_theme_options = {"navigation_with_keys": False, "show_toc_level": 2}
+# Relative to ``_static/``: the files sphinx-mathjax-offline copies there, never a CDN.
+mathjax_path = "mathjax/tex-chtml.js"
+html_static_path = ["_static"]
+html_css_files = ["sklift.css"]  # long lines in code blocks wrap instead of running off the page
 
 autosummary_generate = True
 autodoc_default_options = {"members": True, "inherited-members": False}
