@@ -5,6 +5,7 @@ raises an ImportError that says ``pip install matplotlib`` when it is missing.  
 ``plt.show()``: each takes an ``ax=`` to draw on and returns the Axes, so figures compose.
 """
 
+from sklift.plotting._animation import animate_poses
 from sklift.plotting._calibration import plot_height_calibration, plot_rig
 from sklift.plotting._evaluation import (
     plot_coverage,
@@ -16,6 +17,7 @@ from sklift.plotting._pose import plot_pose_3d, plot_pose_comparison, plot_traje
 from sklift.plotting._skeleton import get_skeleton
 
 __all__ = [
+    "animate_poses",
     "get_skeleton",
     "plot_coverage",
     "plot_error_per_keypoint",

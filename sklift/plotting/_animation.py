@@ -1,0 +1,303 @@
+"""Animations of a true and a lifted 3D pose sequence, side by side."""
+
+from __future__ import annotations
+
+import numbers
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from sklift.plotting._base import check_matplotlib, set_equal_3d
+from sklift.plotting._pose import _check_bones
+from sklift.preprocessing._common import as_poses
+
+__all__ = ["animate_poses"]
+
+# The writer each suffix gets when ``writer`` is None.
+_SUFFIX_WRITERS = {".gif": "pillow", ".mp4": "ffmpeg"}
+
+
+def _frame_errors(true, pred):
+    """Per-frame MPJPE: the mean distance over the keypoints present in both poses.
+
+    Parameters
+    ----------
+    true, pred : ndarray of shape (n_frames, n_keypoints, 3)
+        Poses; NaN marks a missing keypoint.
+
+    Returns
+    -------
+    errors : ndarray of shape (n_frames,)
+        NaN for a frame without a keypoint present in both.
+    """
+    dist = np.linalg.norm(true - pred, axis=-1)
+    ok = np.isfinite(dist)
+    count = ok.sum(axis=1)
+    total = np.where(ok, dist, 0.0).sum(axis=1)
+    return np.divide(total, count, out=np.full(len(dist), np.nan), where=count > 0)
+
+
+def _bone_paths(poses, bones):
+    """Bones of every frame as one polyline, segments split by NaN: (n_frames, 3 * n_bones, 3)."""
+    n_frames = poses.shape[0]
+    segments = poses[:, bones]  # (n_frames, n_bones, 2, 3)
+    gaps = np.full((n_frames, len(bones), 1, 3), np.nan)
+    return np.concatenate([segments, gaps], axis=2).reshape(n_frames, -1, 3)
+
+
+def _check_frames(frames, n_frames, caller):
+    """Indices of the frames to animate, as an int array of at least one frame."""
+    all_frames = np.arange(n_frames)
+    if frames is None:
+        index = all_frames
+    else:
+        if not isinstance(frames, slice):
+            frames = np.asarray(frames)
+            if frames.size == 0:
+                frames = frames.astype(int)
+            if frames.dtype.kind not in "biu":
+                raise ValueError(
+                    f"{caller}: frames must be a slice, integer frame indices or a boolean mask; "
+                    f"got an array of dtype {frames.dtype}."
+                )
+        try:
+            index = np.atleast_1d(all_frames[frames])
+        except IndexError as exc:
+            raise ValueError(
+                f"{caller}: frames must index the {n_frames} frames of the poses: {exc}."
+            ) from exc
+    if index.size == 0:
+        raise ValueError(
+            f"{caller}: no frames to animate; frames={frames!r} selects none of the "
+            f"{n_frames} frames."
+        )
+    return index
+
+
+def _check_positive(value, name, caller):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, numbers.Real)
+        or not (np.isfinite(value) and value > 0)
+    ):
+        raise ValueError(f"{caller}: {name} must be a positive number, got {value!r}.")
+    return float(value)
+
+
+def _get_writer(writer, suffix, fps, caller):
+    """A matplotlib movie writer for ``suffix``, or the one the user chose."""
+    from matplotlib import animation
+
+    if writer is None:
+        if suffix not in _SUFFIX_WRITERS:
+            raise ValueError(
+                f"{caller}: path must end in .gif (Pillow) or .mp4 (ffmpeg); got suffix "
+                f"{suffix!r}. Pass writer= for another format."
+            )
+        writer = _SUFFIX_WRITERS[suffix]
+    if isinstance(writer, str):
+        if not animation.writers.is_available(writer):
+            if writer == "ffmpeg":
+                raise RuntimeError(
+                    f"{caller}: writing {suffix or 'a video'} needs ffmpeg, which matplotlib "
+                    "cannot find (install it, or set rcParams['animation.ffmpeg_path']); or "
+                    "write a .gif, which needs only Pillow."
+                )
+            raise RuntimeError(
+                f"{caller}: the matplotlib writer {writer!r} is not available; available ones "
+                f"are {animation.writers.list()}."
+            )
+        return animation.writers[writer](fps=fps)
+    if not isinstance(writer, animation.AbstractMovieWriter):
+        raise ValueError(
+            f"{caller}: writer must be None, a writer name such as 'pillow' or a matplotlib "
+            f"writer instance; got {type(writer).__name__}."
+        )
+    return writer
+
+
+def _file_mode():
+    """Permissions of a new file under the current umask (mkstemp's file has 0o600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def animate_poses(
+    truth,
+    lifted,
+    path,
+    *,
+    keypoints=None,
+    skeleton=None,
+    fps=25,
+    frames=None,
+    units="mm",
+    titles=("truth", "lifted"),
+    dpi=80,
+    writer=None,
+):
+    """Write an animation of a true and a lifted 3D pose sequence, side by side.
+
+    The left panel shows the true skeleton, the right one the lifted skeleton, both with the
+    same fixed axis limits (equal scales on x, y and z) computed once over all the frames shown.
+    The figure's title gives each frame's error, the mean distance between the true and lifted
+    keypoints (MPJPE, keypoints missing in either pose left out), e.g. ``"frame 120: error 3.2
+    mm"``.
+
+    The file is written atomically: to a temporary file in the target's folder first, which then
+    replaces ``path``; on an error no file is left behind.
+
+    Parameters
+    ----------
+    truth : array-like of shape (n_frames, n_keypoints, 3) or (n_frames, n_keypoints * 3)
+        The true poses, ``z`` up (keypoint-major when flat: ``[nose_x, nose_y, nose_z, ...]``);
+        NaN marks a missing keypoint.  A DataFrame with feature names such as ``nose_x`` gives
+        the keypoint names.
+    lifted : array-like of the same shape as ``truth``
+        The lifted (estimated) poses of the same frames and keypoints.
+    path : str or path-like
+        File to write; its suffix chooses the format: ``.gif`` (Pillow) or ``.mp4`` (needs
+        ffmpeg).  Its folder must exist.
+    keypoints : sequence of str, default=None
+        Keypoint names, one per keypoint; None reads them from a DataFrame's columns.  They
+        choose the bones of the default skeleton.
+    skeleton : None, "auto" or sequence of (a, b), default=None
+        Bones: None (or ``"auto"``) uses :func:`get_skeleton` ``(keypoints)``, i.e. no bones
+        for unnamed keypoints; or pairs of keypoint names (or indices); ``[]`` draws no bones.
+    fps : float, default=25
+        Frames per second of the animation.
+    frames : slice or array-like of int or bool, default=None
+        The frames to animate (indices into the sequences, or a boolean mask); None animates
+        all.  The title numbers frames by these indices.
+    units : str, default="mm"
+        Unit of the coordinates, for the axis labels and the error in the title.
+    titles : tuple of (str, str), default=("truth", "lifted")
+        Titles of the left and right panels.
+    dpi : float, default=80
+        Resolution of the frames (the figure is 10 x 5 inches).
+    writer : str or matplotlib.animation.AbstractMovieWriter, default=None
+        Override the writer the suffix chooses: a writer name (``"pillow"``, ``"ffmpeg"``) or a
+        writer instance (which keeps its own ``fps``).  With a writer, ``path`` may have any
+        suffix the writer understands.
+
+    Returns
+    -------
+    path : pathlib.Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        If the poses are not 3D sequences of one shape, ``frames`` selects no frame, or the
+        suffix of ``path`` is neither ``.gif`` nor ``.mp4`` (and no ``writer`` is given).
+    RuntimeError
+        If the writer (ffmpeg for ``.mp4``) is not available.
+
+    See Also
+    --------
+    plot_pose_comparison : A true and a lifted pose in one still figure.
+    sklift.metrics.mpjpe : The mean error over all frames.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from sklift.datasets import make_rodent_motion
+    >>> from sklift.plotting import animate_poses
+    >>> motion = make_rodent_motion(5, random_state=0)
+    >>> lifted = motion.poses + [0.0, 0.0, 2.0]  # 2 mm too high
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = animate_poses(motion.poses, lifted, Path(folder) / "poses.gif",
+    ...                          keypoints=motion.keypoints, fps=10, dpi=40)
+    ...     print(path.exists(), path.suffix)
+    True .gif
+    """
+    caller = "animate_poses"
+    plt = check_matplotlib(caller)
+    from matplotlib.animation import FuncAnimation
+
+    true, keypoints, named, _, _ = as_poses(truth, 3, keypoints, who=f"{caller}: truth")
+    pred, pred_keypoints, pred_named, _, _ = as_poses(lifted, 3, who=f"{caller}: lifted")
+    if pred.shape != true.shape:
+        raise ValueError(
+            f"{caller}: lifted must have the shape of truth, (n_frames, n_keypoints, 3) = "
+            f"{true.shape}; got {pred.shape}."
+        )
+    if named and pred_named and pred_keypoints != keypoints:
+        raise ValueError(
+            f"{caller}: lifted has the keypoints {pred_keypoints}, truth has {keypoints}; "
+            "give both in the same order."
+        )
+    if not named and pred_named:
+        keypoints, named = pred_keypoints, True
+    if isinstance(titles, str) or len(titles) != 2 or not all(isinstance(t, str) for t in titles):
+        raise ValueError(f"{caller}: titles must be two strings, got {titles!r}.")
+    fps = _check_positive(fps, "fps", caller)
+    dpi = _check_positive(dpi, "dpi", caller)
+    index = _check_frames(frames, true.shape[0], caller)
+    if skeleton is None:
+        skeleton = "auto"
+    bones = _check_bones(skeleton, keypoints if named else None, true.shape[1], caller)
+
+    target = Path(os.fspath(path))
+    suffix = target.suffix.lower()
+    movie_writer = _get_writer(writer, suffix, fps, caller)
+    folder = target.parent
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{caller}: the folder {folder} of path does not exist.")
+
+    true, pred = true[index], pred[index]
+    errors = _frame_errors(true, pred)
+    labels = [
+        f"frame {i}: error {e:.1f} {units}" if np.isfinite(e) else f"frame {i}: error n/a"
+        for i, e in zip(index, errors, strict=True)
+    ]
+    poses = (true, pred)
+    paths = tuple(_bone_paths(p, bones) for p in poses)
+
+    fig = plt.figure(figsize=(10, 5))
+    # FuncAnimation.save renders each frame twice: in canvas.draw_idle after the update, and
+    # when the writer grabs the frame.  This figure is never shown; skip the first render.
+    fig.canvas.draw_idle = lambda *args, **kwargs: None
+    try:
+        artists = []
+        styles = (("C0", "-", "o"), ("C1", "--", "^"))
+        for k, (title, (color, linestyle, marker)) in enumerate(zip(titles, styles, strict=True)):
+            ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+            set_equal_3d(ax, np.concatenate([true, pred]))
+            (bone_line,) = ax.plot([], [], [], color=color, linestyle=linestyle, linewidth=2)
+            (kp_line,) = ax.plot([], [], [], color=color, linestyle="none", marker=marker, ms=4)
+            ax.locator_params(nbins=4)  # fewer tick labels: a lighter, faster figure
+            ax.set_title(title)
+            ax.set_xlabel(f"x ({units})")
+            ax.set_ylabel(f"y ({units})")
+            ax.set_zlabel(f"z ({units})")
+            artists.append((bone_line, kp_line))
+        suptitle = fig.suptitle("")
+
+        def update(step):
+            for (bone_line, kp_line), pose, bone_path in zip(artists, poses, paths, strict=True):
+                bone_line.set_data_3d(*bone_path[step].T)
+                kp_line.set_data_3d(*pose[step].T)
+            suptitle.set_text(labels[step])
+            return [a for pair in artists for a in pair] + [suptitle]
+
+        animation = FuncAnimation(
+            fig, update, frames=len(index), interval=1000.0 / fps, blit=False, repeat=False
+        )
+        fd, tmp = tempfile.mkstemp(suffix=target.suffix, prefix=f".{target.stem}.", dir=folder)
+        os.close(fd)
+        try:
+            animation.save(tmp, writer=movie_writer, dpi=dpi)
+            os.chmod(tmp, _file_mode())
+            os.replace(tmp, target)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise
+    finally:
+        plt.close(fig)
+    return target

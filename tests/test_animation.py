@@ -1,0 +1,285 @@
+import os
+
+import numpy as np
+import pandas as pd
+import pytest
+from numpy.testing import assert_allclose
+
+matplotlib = pytest.importorskip("matplotlib")
+matplotlib.use("Agg")
+import matplotlib.animation as manimation  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+
+PIL_Image = pytest.importorskip("PIL.Image")
+
+from sklift.datasets._motion import MOTION_KEYPOINTS  # noqa: E402
+from sklift.plotting import animate_poses, get_skeleton  # noqa: E402
+from sklift.plotting._animation import _bone_paths, _check_frames, _frame_errors  # noqa: E402
+from sklift.utils import make_feature_names  # noqa: E402
+
+KEYPOINTS = list(MOTION_KEYPOINTS)[:4] + ["tailbase"]
+DPI = 30  # small frames keep the tests fast
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    plt.close("all")
+    yield
+    plt.close("all")
+
+
+@pytest.fixture
+def poses():
+    rng = np.random.default_rng(0)
+    truth = rng.normal(0.0, 20.0, (6, 5, 3))
+    lifted = truth + rng.normal(0.0, 2.0, truth.shape)
+    return truth, lifted
+
+
+class _RecordingPillowWriter(manimation.PillowWriter):
+    """A Pillow writer that keeps the figure's title at each frame."""
+
+    def setup(self, fig, outfile, dpi=None):
+        self.titles, self.n_bone_points = [], []
+        super().setup(fig, outfile, dpi)
+
+    def grab_frame(self, **savefig_kwargs):
+        self.titles.append(self.fig._suptitle.get_text())
+        self.n_bone_points.append(len(self.fig.axes[0].lines[0].get_data_3d()[0]))
+        super().grab_frame(**savefig_kwargs)
+
+
+class _FailingPillowWriter(manimation.PillowWriter):
+    def finish(self):
+        raise OSError("disk full")
+
+
+def test_animate_poses_writes_gif_with_every_frame(tmp_path, poses):
+    truth, lifted = poses
+    out = animate_poses(truth, lifted, tmp_path / "poses.gif", keypoints=KEYPOINTS, fps=10, dpi=DPI)
+    assert out == tmp_path / "poses.gif"
+    assert out.suffix == ".gif"
+    with PIL_Image.open(out) as image:
+        assert image.n_frames == 6
+        assert image.size == (10 * DPI, 5 * DPI)  # 10 x 5 inches
+    assert sorted(os.listdir(tmp_path)) == ["poses.gif"]
+    assert plt.get_fignums() == []
+
+
+def test_animate_poses_accepts_str_path_and_frames(tmp_path, poses):
+    truth, lifted = poses
+    (tmp_path / "poses.gif").write_bytes(b"old")
+    out = animate_poses(truth, lifted, str(tmp_path / "poses.gif"), frames=[0, 5], dpi=DPI)
+    with PIL_Image.open(out) as image:
+        assert image.n_frames == 2
+    assert sorted(os.listdir(tmp_path)) == ["poses.gif"]  # replaced, no temp files left
+
+
+def test_animate_poses_title_shows_frame_error(tmp_path, poses):
+    truth, _ = poses
+    lifted = truth + [3.0, 4.0, 0.0]
+    writer = _RecordingPillowWriter(fps=10)
+    animate_poses(truth, lifted, tmp_path / "a.gif", frames=[1, 3, 4], writer=writer, dpi=DPI)
+    assert writer.titles == [
+        "frame 1: error 5.0 mm",
+        "frame 3: error 5.0 mm",
+        "frame 4: error 5.0 mm",
+    ]
+    assert plt.get_fignums() == []
+
+
+def test_frame_errors_constant_offset_and_nan():
+    truth = np.zeros((4, 3, 3))
+    lifted = truth + [3.0, 4.0, 0.0]
+    assert_allclose(_frame_errors(truth, lifted), [5.0, 5.0, 5.0, 5.0])
+    lifted[1, 0] = [30.0, 40.0, 0.0]  # one keypoint 50 mm off
+    lifted[2, 0, 2] = np.nan  # missing keypoint: left out of the mean
+    truth[3] = np.nan  # no keypoint at all
+    errors = _frame_errors(truth, lifted)
+    assert_allclose(errors[:3], [5.0, (50.0 + 5.0 + 5.0) / 3, 5.0])
+    assert np.isnan(errors[3])
+
+
+def test_animate_poses_title_of_frame_without_keypoints(tmp_path, poses):
+    truth, lifted = poses
+    lifted = lifted.copy()
+    lifted[2] = np.nan
+    writer = _RecordingPillowWriter(fps=10)
+    animate_poses(truth, lifted, tmp_path / "a.gif", frames=[2], writer=writer, dpi=DPI)
+    assert writer.titles == ["frame 2: error n/a"]
+
+
+def test_bone_paths_split_segments_by_nan():
+    poses = np.arange(2 * 3 * 3, dtype=float).reshape(2, 3, 3)
+    paths = _bone_paths(poses, np.array([[0, 1], [1, 2]]))
+    assert paths.shape == (2, 6, 3)
+    assert_allclose(paths[1, [0, 1, 3, 4]], poses[1, [0, 1, 1, 2]])
+    assert np.isnan(paths[:, [2, 5]]).all()
+
+
+@pytest.mark.parametrize("lifted_form", ["3d", "flat", "dataframe"])
+def test_animate_poses_dataframe_with_names(tmp_path, poses, lifted_form):
+    truth, lifted = poses
+    columns = make_feature_names(KEYPOINTS, ("x", "y", "z"))
+    truth_df = pd.DataFrame(truth.reshape(6, -1), columns=columns)
+    lifted_in = {
+        "3d": lifted,
+        "flat": lifted.reshape(6, -1),
+        "dataframe": pd.DataFrame(lifted.reshape(6, -1), columns=columns),
+    }[lifted_form]
+    writer = _RecordingPillowWriter(fps=10)
+    out = animate_poses(
+        truth_df, lifted_in, tmp_path / "df.gif", frames=[5], writer=writer, dpi=DPI
+    )
+    with PIL_Image.open(out) as image:
+        assert image.n_frames == 1
+    # The names give the default skeleton: one segment (and a NaN gap) per bone.
+    assert writer.n_bone_points == [3 * len(get_skeleton(KEYPOINTS))]
+    assert sorted(os.listdir(tmp_path)) == ["df.gif"]
+
+
+def test_animate_poses_skeleton(tmp_path, poses):
+    truth, lifted = poses
+    writer = _RecordingPillowWriter(fps=10)
+    animate_poses(truth, lifted, tmp_path / "a.gif", frames=[0], writer=writer, dpi=DPI)
+    assert writer.n_bone_points == [0]  # unnamed keypoints: no bones
+    writer = _RecordingPillowWriter(fps=10)
+    animate_poses(
+        truth,
+        lifted,
+        tmp_path / "a.gif",
+        keypoints=KEYPOINTS,
+        skeleton=[("nose", "tailbase"), ("ear_left", "ear_right")],
+        frames=[0],
+        writer=writer,
+        dpi=DPI,
+    )
+    assert writer.n_bone_points == [6]
+
+
+def test_animate_poses_dataframe_keypoints_disagree(tmp_path, poses):
+    truth, lifted = poses
+    columns = make_feature_names(KEYPOINTS, ("x", "y", "z"))
+    truth_df = pd.DataFrame(truth.reshape(6, -1), columns=columns)
+    lifted_df = pd.DataFrame(
+        lifted.reshape(6, -1), columns=make_feature_names(KEYPOINTS[::-1], ("x", "y", "z"))
+    )
+    with pytest.raises(ValueError, match="same order"):
+        animate_poses(truth_df, lifted_df, tmp_path / "a.gif")
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize(
+    "lifted_shape",
+    [(6, 4, 3), (5, 5, 3), (6, 12)],
+    ids=["keypoints", "frames", "flat"],
+)
+def test_animate_poses_shape_mismatch(tmp_path, poses, lifted_shape):
+    truth, _ = poses
+    lifted = np.zeros(lifted_shape)
+    with pytest.raises(ValueError, match=r"lifted must have the shape of truth.*\(6, 5, 3\)"):
+        animate_poses(truth, lifted, tmp_path / "a.gif")
+    assert os.listdir(tmp_path) == []
+    assert plt.get_fignums() == []
+
+
+def test_animate_poses_not_3d(tmp_path):
+    with pytest.raises(ValueError, match="expects poses of shape"):
+        animate_poses(np.zeros((6, 5, 2)), np.zeros((6, 5, 2)), tmp_path / "a.gif")
+
+
+@pytest.mark.parametrize("suffix", [".png", ".avi", ""])
+def test_animate_poses_bad_suffix(tmp_path, poses, suffix):
+    truth, lifted = poses
+    with pytest.raises(ValueError, match=r"\.gif \(Pillow\) or \.mp4"):
+        animate_poses(truth, lifted, tmp_path / f"poses{suffix}")
+    assert os.listdir(tmp_path) == []
+    assert plt.get_fignums() == []
+
+
+@pytest.mark.parametrize(
+    "frames", [[], slice(3, 3), np.zeros(6, dtype=bool)], ids=["list", "slice", "mask"]
+)
+def test_animate_poses_no_frames(tmp_path, poses, frames):
+    truth, lifted = poses
+    with pytest.raises(ValueError, match="no frames to animate"):
+        animate_poses(truth, lifted, tmp_path / "a.gif", frames=frames)
+    assert os.listdir(tmp_path) == []
+
+
+def test_check_frames():
+    assert_allclose(_check_frames(None, 4, "f"), [0, 1, 2, 3])
+    assert_allclose(_check_frames([-1, 0], 4, "f"), [3, 0])
+    assert_allclose(_check_frames(np.array([True, False, True, False]), 4, "f"), [0, 2])
+    assert_allclose(_check_frames(2, 4, "f"), [2])
+    with pytest.raises(ValueError, match="must index the 4 frames"):
+        _check_frames([4], 4, "f")
+    with pytest.raises(ValueError, match="dtype float64"):
+        _check_frames([0.5], 4, "f")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"fps": 0}, "fps must be a positive number"),
+        ({"dpi": -1}, "dpi must be a positive number"),
+        ({"titles": ("only one",)}, "titles must be two strings"),
+        ({"writer": 3}, "writer must be None, a writer name"),
+        ({"skeleton": [("nose", "tailbase")]}, "needs keypoints"),
+    ],
+)
+def test_animate_poses_bad_parameters(tmp_path, poses, kwargs, match):
+    truth, lifted = poses
+    with pytest.raises(ValueError, match=match):
+        animate_poses(truth, lifted, tmp_path / "a.gif", **kwargs)
+    assert os.listdir(tmp_path) == []
+
+
+def test_animate_poses_missing_folder(tmp_path, poses):
+    truth, lifted = poses
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        animate_poses(truth, lifted, tmp_path / "missing" / "a.gif")
+
+
+def test_animate_poses_failure_leaves_no_file(tmp_path, poses):
+    truth, lifted = poses
+    (tmp_path / "old.gif").write_bytes(b"old")
+    with pytest.raises(OSError, match="disk full"):
+        animate_poses(
+            truth, lifted, tmp_path / "old.gif", writer=_FailingPillowWriter(fps=5), frames=[0]
+        )
+    assert os.listdir(tmp_path) == ["old.gif"]
+    assert (tmp_path / "old.gif").read_bytes() == b"old"  # the target is untouched
+    assert plt.get_fignums() == []
+
+
+def test_animate_poses_mp4_without_ffmpeg(tmp_path, poses, monkeypatch):
+    truth, lifted = poses
+    real = manimation.writers.is_available
+    monkeypatch.setattr(
+        manimation.writers, "is_available", lambda name: name != "ffmpeg" and real(name)
+    )
+    with pytest.raises(RuntimeError, match=r"needs ffmpeg.*\.gif"):
+        animate_poses(truth, lifted, tmp_path / "poses.mp4")
+    with pytest.raises(RuntimeError, match="needs ffmpeg"):
+        animate_poses(truth, lifted, tmp_path / "poses.gif", writer="ffmpeg")
+    assert os.listdir(tmp_path) == []
+    assert plt.get_fignums() == []
+
+
+@pytest.mark.skipif(not manimation.writers.is_available("ffmpeg"), reason="ffmpeg is not installed")
+def test_animate_poses_mp4_with_ffmpeg(tmp_path, poses):
+    truth, lifted = poses
+    out = animate_poses(truth, lifted, tmp_path / "poses.mp4", frames=[0, 1], dpi=DPI)
+    assert out.stat().st_size > 0
+    assert sorted(os.listdir(tmp_path)) == ["poses.mp4"]
+
+
+def test_animate_poses_writer_name_overrides_suffix(tmp_path, poses):
+    truth, lifted = poses
+    out = animate_poses(
+        truth, lifted, tmp_path / "poses.webp", writer="pillow", frames=[0, 1], dpi=DPI
+    )
+    with PIL_Image.open(out) as image:
+        assert image.format == "WEBP"
+        assert image.n_frames == 2
