@@ -43,7 +43,7 @@ def _floor_frame(poses, keypoints):
     return rotation, origin
 
 
-def load_mouse3d(*, frame="z_up", return_X=False):
+def load_mouse3d(*, frame="z_up", return_X=False, as_frame=False):
     """Load the bundled 3D recording of a real, freely moving mouse.
 
     3600 contiguous frames of 34 keypoints in mm (origin: github.com/talmolab/stac-mjx,
@@ -58,6 +58,10 @@ def load_mouse3d(*, frame="z_up", return_X=False):
     return_X : bool, default=False
         If True, also put the flat ``(n_frames, n_keypoints * 3)`` poses in ``X`` with
         ``feature_names`` (``Nose_x``, ...).
+    as_frame : bool, default=False
+        With ``return_X``: ``X`` is a DataFrame with those columns and an integer ``frame``
+        index 0, 1, ..., which marks the frames' time order for the lifters
+        (:func:`sklift.utils.sequence_ids`).
 
     Returns
     -------
@@ -104,4 +108,9 @@ def load_mouse3d(*, frame="z_up", return_X=False):
 
         data.X = to_flat(poses)
         data.feature_names = make_feature_names(keypoints, ("x", "y", "z"))
+        if as_frame:
+            import pandas as pd
+
+            index = pd.RangeIndex(len(poses), name="frame")
+            data.X = pd.DataFrame(data.X, index=index, columns=data.feature_names)
     return data

@@ -1,6 +1,20 @@
-"""From one camera's 2D keypoints to 3D poses: the lifting data, presets and standard lifters."""
+"""From one camera's 2D keypoints to 3D poses: :class:`ViewLifter`, its data and presets.
+
+:class:`ViewLifter` is the product: ``fit(X2d, Y3d)`` on triangulated recordings, then
+``predict(X2d)`` on new ones from one camera.  :func:`make_lifting_data` and
+:func:`make_lifter` are the paper's lower-level pieces (aligned depth targets, the z-scored
+lifter alone), kept for research use.
+"""
 
 from sklift.lifting._data import make_lifting_data
 from sklift.lifting._presets import PRESETS, make_lifter
+from sklift.lifting._view_lifter import ViewLifter, make_view_lifter, view_coordinates
 
-__all__ = ["PRESETS", "make_lifter", "make_lifting_data"]
+__all__ = [
+    "PRESETS",
+    "ViewLifter",
+    "make_lifter",
+    "make_lifting_data",
+    "make_view_lifter",
+    "view_coordinates",
+]

@@ -19,7 +19,8 @@ _NOSE_NAMES = ("nose", "snout", "nosetip", "nose_tip")
 _TAIL_NAMES = ("tailbase", "tail_base", "tail_0", "tail0", "tailroot", "tail_root", "tail")
 
 
-def find_keypoint(value, keypoints, candidates, param):
+def find_keypoint(value, keypoints, candidates, param, who="make_lifting_data"):
+    """The keypoint given, or the first of ``candidates`` among ``keypoints`` (any case)."""
     if value is not None:
         return value
     lookup = {k.lower(): k for k in keypoints}
@@ -28,7 +29,7 @@ def find_keypoint(value, keypoints, candidates, param):
             return lookup[name]
     shown = keypoints if len(keypoints) <= 12 else [*keypoints[:12], "..."]
     raise ValueError(
-        f"make_lifting_data could not find the {param} keypoint: none of {list(candidates)} "
+        f"{who} could not find the {param} keypoint: none of {list(candidates)} "
         f"(any case) is among the keypoints {shown}. Pass {param}='<name>'."
     )
 

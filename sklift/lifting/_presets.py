@@ -195,7 +195,7 @@ def make_lifter(model="temporal", *, preset="quick", window=None, random_state=N
 
 def _window_of(estimator):
     params = estimator.get_params(deep=True)
-    for key in ("regressor__lift__window", "lift__window", "window"):
+    for key in ("regressor__lift__window", "lift__window", "lifter__window", "window"):
         if isinstance(params.get(key), numbers.Integral):
             return int(params[key])
     return None

@@ -5,12 +5,13 @@
 from sklift.lifting import PRESETS, make_lifter, make_lifting_data  # noqa: E402
 from sklift.model_selection._evaluate import EvaluationResult, evaluate_lifter
 from sklift.model_selection._scenarios import PAPER_TABLE, ScenarioResult, evaluate_scenarios
-from sklift.model_selection._split import ChunkShuffleSplit
+from sklift.model_selection._split import BlockShuffleSplit, ChunkShuffleSplit
 from sklift.model_selection._sweep import window_sweep
 
 __all__ = [
     "PAPER_TABLE",
     "PRESETS",
+    "BlockShuffleSplit",
     "ChunkShuffleSplit",
     "EvaluationResult",
     "ScenarioResult",

@@ -179,7 +179,13 @@ def _fit_and_score(
     if return_train_score:
         result["train"] = _score(scorer, estimator, X_train, y_train, groups_of(train))
     space = _target_space(estimator)
-    if space is not None:
+    if hasattr(estimator, "_score_z"):  # a ViewLifter: the depth in its target scaler's units
+        parts = [("test", X_test, y_test, test)]
+        if return_train_score:
+            parts.append(("train", X_train, y_train, train))
+        for name, X_part, y_part, rows in parts:
+            result[f"{name}_z"] = estimator._score_z(X_part, y_part, groups=groups_of(rows))
+    elif space is not None:
         regressor, transformer, head = space
         parts = [("test", X_test, y_test, test)]
         if return_train_score:

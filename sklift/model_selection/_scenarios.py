@@ -10,6 +10,7 @@ linear one), reporting MPJPE in z-units.
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -17,19 +18,30 @@ from sklearn.base import clone
 from sklearn.compose import TransformedTargetRegressor
 from sklearn.pipeline import Pipeline
 from sklearn.utils.parallel import Parallel, delayed
+from tqdm.auto import tqdm
 
-from sklift.lifting._data import _lifting_data
+from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, find_keypoint
 from sklift.lifting._presets import (
     _MODELS,
     _check_model,
     _check_preset,
     _lifter_params,
     _window_of,
-    make_lifter,
 )
+from sklift.lifting._view_lifter import _view_coords, make_view_lifter, view_coordinates
 from sklift.metrics._scorer import get_scorer
-from sklift.model_selection._evaluate import evaluate_lifter
-from sklift.model_selection._split import ChunkShuffleSplit
+from sklift.model_selection._evaluate import _run_ids, evaluate_lifter
+from sklift.model_selection._split import BlockShuffleSplit, ChunkShuffleSplit
+from sklift.preprocessing._common import as_poses
+from sklift.preprocessing._egocentric import _apply, _compute_transform
+from sklift.utils import (
+    COORDS_3D,
+    check_groups,
+    check_keypoint_indices,
+    make_feature_names,
+    sequence_ids,
+    to_flat,
+)
 
 __all__ = ["PAPER_TABLE", "ScenarioResult", "evaluate_scenarios"]
 
@@ -76,16 +88,19 @@ class _OneSplit:
     def split(self, X=None, y=None, groups=None):
         yield self.train, self.test
 
-    def chunk_ids(self, X, groups=None):
-        return self.cv.chunk_ids(X, groups)
+    def __getattr__(self, name):
+        # chunk_ids exactly when the wrapped splitter has them (ChunkShuffleSplit).
+        if name == "chunk_ids" and hasattr(self.cv, "chunk_ids"):
+            return self.cv.chunk_ids
+        raise AttributeError(name)
 
     def __repr__(self):
         return f"one split of {self.cv!r}"
 
 
 def _final_train_loss(estimator):
-    """The last epoch's training loss (train mode, z-units) of a fitted standard pipeline."""
-    inner = estimator
+    """The last epoch's training loss (train mode, z-units) of a fitted standard lifter."""
+    inner = getattr(estimator, "lifter_", estimator)
     if isinstance(inner, TransformedTargetRegressor):
         inner = inner.regressor_
     if isinstance(inner, Pipeline):
@@ -97,6 +112,7 @@ def _final_train_loss(estimator):
 
 
 def _run_split(estimator, X, y, groups, cv, train, test, seed, meta, y_truth=None):
+    """Fit and score one split of one scenario and model: a row of ScenarioResult.splits."""
     estimator = clone(estimator)
     if seed is not None:
         names = [k for k in estimator.get_params(deep=True) if k.endswith("random_state")]
@@ -114,10 +130,14 @@ def _run_split(estimator, X, y, groups, cv, train, test, seed, meta, y_truth=Non
     fitted = result.estimators[0]
     row["train_loss_z"] = _final_train_loss(fitted)
     if y_truth is not None:
-        chunk = cv.chunk_ids(X, groups)[test]
+        if hasattr(cv, "chunk_ids"):
+            test_groups = cv.chunk_ids(X, groups)[test]
+        else:
+            test_groups = _run_ids(test, sequence_ids(X, groups))
         X_test, truth_test = X.iloc[test], y_truth.iloc[test]
-        scorer = get_scorer("mpjpe", n_dims=1)
-        row["test_error_truth"] = -float(scorer(fitted, X_test, truth_test, groups=chunk))
+        scorer = get_scorer("mpjpe", n_dims=3)
+        row["test_error_truth"] = -float(scorer(fitted, X_test, truth_test, groups=test_groups))
+    row["test_error_mean_pose"] = _mean_pose_error(fitted, y, test, groups)
     row["n_train"] = len(train)
     row["n_test"] = len(test)
     return row
@@ -164,9 +184,9 @@ class ScenarioResult:
     ...                        "split": [0, 1], "train_loss_z": [0.5, 0.7],
     ...                        "test_error_z": [0.3, 0.5], "test_error": [3.0, 5.0]})
     >>> print(ScenarioResult(splits, protocol={}).to_markdown(units=("z",)))
-    | Scenario | Linear train (z) | Linear test (z) |
-    | --- | --- | --- |
-    | (x,y)->z | 0.600 ± 0.141 | 0.400 ± 0.141 |
+    | Scenario   | Linear train loss, dropout on (z)   | Linear test (z)   |
+    |:-----------|:------------------------------------|:------------------|
+    | (x,y)->z   | 0.600 ± 0.141                       | 0.400 ± 0.141     |
     """
 
     _ERRORS = (
@@ -176,6 +196,7 @@ class ScenarioResult:
         "train_error",
         "test_error",
         "test_error_truth",
+        "test_error_mean_pose",
         "fit_time",
     )
 
@@ -268,46 +289,46 @@ class ScenarioResult:
             units = (units,)
         scenarios = list(dict.fromkeys(self.splits["scenario"]))
         models = list(dict.fromkeys(self.splits["model"]))
-        header = ["Scenario"]
-        columns = []
+        table = {"Scenario": [_SCENARIO_LABELS.get(sc, sc) for sc in scenarios]}
+
+        def cells(model, col, digits):
+            out = []
+            for scenario in scenarios:
+                key = (scenario, model)
+                if key in self.summary.index and col in self.summary:
+                    row = self.summary.loc[key]
+                    out.append(_format(row[(col, "mean")], row[(col, "std")], digits))
+                else:
+                    out.append("n/a")
+            return out
+
         for model in models:
             name = _MODEL_LABELS.get(model, model)
             for unit in units:
                 digits = 3 if unit == "z" else 2
                 train_col, test_col = self._columns_for(train, unit)
                 if train_col is not None:
-                    header.append(f"{name} train ({unit})")
-                    columns.append((model, train_col, digits))
-                header.append(f"{name} test ({unit})")
-                columns.append((model, test_col, digits))
+                    # The paper's "train" is the training loss, with dropout and batch norm in
+                    # training mode; "eval" predicts the train rows as the test rows are.
+                    label = "train loss, dropout on" if train == "loss" else "train"
+                    table[f"{name} {label} ({unit})"] = cells(model, train_col, digits)
+                table[f"{name} test ({unit})"] = cells(model, test_col, digits)
                 truth_col = test_col.replace("test_error", "test_error_truth")
                 if truth and truth_col in self.summary:
-                    header.append(f"{name} test vs truth ({unit})")
-                    columns.append((model, truth_col, digits))
+                    table[f"{name} test vs truth ({unit})"] = cells(model, truth_col, digits)
             if reference is not None and any((sc, model) in reference.index for sc in scenarios):
-                header.append(f"{name} paper train / test (z)")
-                columns.append((model, "reference", None))
-        lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
-        for scenario in scenarios:
-            cells = [_SCENARIO_LABELS.get(scenario, scenario)]
-            for model, col, digits in columns:
-                key = (scenario, model)
-                if col == "reference":
-                    if key in reference.index:
-                        r = reference.loc[key]
-                        cells.append(
+                ref = []
+                for scenario in scenarios:
+                    if (scenario, model) in reference.index:
+                        r = reference.loc[(scenario, model)]
+                        ref.append(
                             f"{_format(r['train_mean'], r['train_std'], 2)} / "
                             f"{_format(r['test_mean'], r['test_std'], 2)}"
                         )
                     else:
-                        cells.append("n/a")
-                elif key in self.summary.index and col in self.summary:
-                    row = self.summary.loc[key]
-                    cells.append(_format(row[(col, "mean")], row[(col, "std")], digits))
-                else:
-                    cells.append("n/a")
-            lines.append("| " + " | ".join(cells) + " |")
-        return "\n".join(lines)
+                        ref.append("n/a")
+                table[f"{name} paper train / test (z)"] = ref
+        return pd.DataFrame(table).to_markdown(index=False, disable_numparse=True)
 
     def to_dict(self):
         """Everything as plain Python objects, for JSON.
@@ -327,12 +348,39 @@ class ScenarioResult:
         }
 
 
+def _scenario_data(P, kps, index, scenario, nose, tail, groups, truth):
+    """``(X2d, Y3d, truth3d)`` of a scenario: the ViewLifter's input, target and truth frame."""
+    cols = make_feature_names(kps, COORDS_3D)
+    Y = pd.DataFrame(to_flat(P), index=index, columns=cols)
+    X = view_coordinates(Y, scenario, nose=nose, tail=tail)
+    T = None if truth is None else pd.DataFrame(to_flat(truth), index=index, columns=cols)
+    if _view_coords(scenario)[0] != ["x", "y"]:
+        # A side view lifts in the body frame: targets (and the truth) aligned with the heading
+        # of the poses, as the paper's make_lifting_data does.
+        nose_i = kps.index(find_keypoint(nose, kps, _NOSE_NAMES, "nose", who="evaluate_scenarios"))
+        tail_i = kps.index(find_keypoint(tail, kps, _TAIL_NAMES, "tail", who="evaluate_scenarios"))
+        heading, offset = _compute_transform(P, nose_i, tail_i, None, "carry", groups)
+        Y = pd.DataFrame(to_flat(_apply(P, heading, offset)), index=index, columns=cols)
+        if truth is not None:
+            T = pd.DataFrame(to_flat(_apply(truth, heading, offset)), index=index, columns=cols)
+    return X, Y, T
+
+
+def _mean_pose_error(fitted, y, rows, groups):
+    """MPJPE (mm) on ``rows`` of the baseline that lifts every frame to the train mean depth."""
+    part = y.iloc[rows]
+    seq = sequence_ids(part, None if groups is None else groups[rows])
+    depth, _ = fitted._depth(fitted._check_y(part, len(rows)), seq)
+    return float(np.nanmean(np.abs(depth - fitted.target_scaler_.mean_)))
+
+
 def evaluate_scenarios(
     poses,
     keypoints=None,
     *,
     scenarios=("xy", "xz", "xz45", "zy"),
     models=("linear", "temporal"),
+    protocol="paper",
     preset="quick",
     n_splits=None,
     chunk_size=None,
@@ -345,22 +393,30 @@ def evaluate_scenarios(
     truth=None,
     lifter_params=None,
     n_jobs=None,
-    verbose=0,
+    verbose=1,
 ):
-    """Evaluate lifters on every viewing scenario with the paper's protocol: its Table 1.
+    """Evaluate :class:`~sklift.lifting.ViewLifter` on every viewing scenario: the paper's Table 1.
 
-    For each scenario, :func:`make_lifting_data` makes the inputs and depth targets; for each
-    model, :func:`make_lifter` makes the z-scored pipeline, and :func:`evaluate_lifter` fits and
-    scores it on ``n_splits`` shuffled 80/20 splits of :class:`ChunkShuffleSplit`: chunks of the
-    temporal window for the temporal model (test frames never see train frames as context) and
-    single frames (``chunk_size=1``) for the linear one, as Sarkar et al. (2021).  Every model
-    of a scenario sees the same split at the same repeat where the chunk sizes agree; each
-    repeat's network starts from its own seed (drawn from ``random_state``), as the paper's
-    runs start from new random weights.
+    For each scenario and model, :func:`~sklift.lifting.make_view_lifter` makes the lifter
+    and :func:`evaluate_lifter` fits it and scores the 3D poses it returns on ``n_splits``
+    train/test splits.  The inputs are the view's 2D coordinates
+    (:func:`~sklift.lifting.view_coordinates`: floor ``x, y`` for the bottom view, body-frame
+    coordinates for a side view), the targets the 3D poses (arena frame for the bottom view,
+    body frame for a side view).  Each repeat's network starts from its own seed (drawn from
+    ``random_state``), as the paper's runs start from new random weights.
 
-    A per-frame shuffle puts each test frame between train frames a frame (at 50 Hz, 20 ms)
-    away, which are nearly the same pose; chunks of the window do not.  Pass ``chunk_size`` to
-    give every model the same chunks, a like-for-like comparison.
+    Two protocols:
+
+    - ``"paper"``: Sarkar et al. (2021): shuffled 80/20 splits of :class:`ChunkShuffleSplit`,
+      chunks of the temporal window for the temporal model (test frames never see train
+      frames as context) and single frames (``chunk_size=1``) for the linear one.  Every test
+      frame sits next to train frames (at 50-100 Hz nearly the same pose), which flatters.
+      ``chunk_size`` gives every model the same chunks.
+    - ``"blocked"``: :class:`BlockShuffleSplit`: ``test_size`` of the frames held out as two
+      contiguous blocks (one if two would be shorter than 10 windows each), with a gap of the
+      largest receptive field on each side, at new random positions in every repeat; with
+      several sequences, whole sequences held out.  The same splits for every model.  This
+      is how a model does on a stretch of recording it did not train near: judge models on it.
 
     Parameters
     ----------
@@ -372,58 +428,71 @@ def evaluate_scenarios(
         Keys of :data:`~sklift.preprocessing.SCENARIOS`.
     models : sequence of {"linear", "temporal"}, default=("linear", "temporal")
         The lifters.
+    protocol : {"paper", "blocked"}, default="paper"
+        The splits (see above).
     preset : {"quick", "paper", "small"}, default="quick"
-        Lifter settings (see :func:`make_lifter`).
+        Lifter settings (see :func:`~sklift.lifting.make_lifter`).
     n_splits : int, default=None
         Repeats; None takes the preset's (paper 10, quick 3, small 2).
     chunk_size : int, default=None
-        None: the paper's protocol (the window for the temporal model, 1 for the linear one);
-        an int: these chunks for every model.
+        ``"paper"`` protocol: None for the paper's chunks (the window for the temporal model,
+        1 for the linear one); an int: these chunks for every model.
     test_size : float, default=0.2
-        Fraction of the chunks in the test set.
+        Fraction of the chunks (``"paper"``) or frames (``"blocked"``) in the test set.
     random_state : int, default=0
         Seeds the splits and the networks; the same int gives the same table (on the same
         hardware and thread count).
     groups : array-like of shape (n_frames,), default=None
-        Sequence id per frame (several recordings); chunks and windows stay within one.
+        Sequence id per frame (several recordings); chunks, blocks and windows stay within one.
     nose : str or int, default=None
         The nose keypoint (name or index), which gives the heading with ``tail``; None looks
-        for a keypoint named like a nose (see :func:`make_lifting_data`).
+        for a keypoint named like a nose (see :func:`~sklift.lifting.make_lifting_data`).
     tail : str or int, default=None
-        The tail-base keypoint (name or index); None looks for one named like a tail base
-        (see :func:`make_lifting_data`).
+        The tail-base keypoint (name or index); None looks for one named like a tail base.
     select : list of str, default=None
-        Keypoints to lift, in this order, after the alignment (which may use others); None
-        keeps all.
+        Keypoints to lift, in this order (they must include the nose and the tail base, from
+        which the lifter aligns the view); None keeps all.
     truth : array-like of the shape of ``poses``, default=None
-        Other 3D poses of the same frames to measure the test predictions against as well, e.g.
-        the simulator's ground truth when ``poses`` are triangulated from simulated detections
-        (the lifters train on, and are first scored against, ``poses``, as in the paper).
-        They are aligned with the heading and centre of ``poses`` and split as the scenario;
-        the column ``test_error_truth`` holds the MPJPE (mm) of the predicted depth against
-        them.
+        Other 3D poses of the same frames to measure the test predictions against as well,
+        e.g. the simulator's ground truth when ``poses`` are triangulated from simulated
+        detections (the lifters train on, and are first scored against, ``poses``, as in the
+        paper).  A side view's truth is aligned with the heading of ``poses``.  The column
+        ``test_error_truth`` holds the MPJPE (mm) of the lifted 3D poses against them.
     lifter_params : dict, default=None
         Lifter parameters overriding the preset's: ``{"temporal": {...}, "linear": {...}}``,
         or one dict for every model (``{"device": "cuda"}``).
     n_jobs : int, default=None
         Fits in parallel (joblib processes over scenarios, models and splits).
-    verbose : int, default=0
-        Verbosity of joblib's progress messages (0: none; higher: more).
+    verbose : int, default=1
+        1: a progress bar of the fits with an ETA (tqdm, on stderr); 0: quiet.
 
     Returns
     -------
     result : ScenarioResult
         ``result.splits``: one row per fit, columns ``scenario``, ``model``, ``split``,
-        ``chunk_size``, ``train_loss_z`` (the last epoch's training loss, in training mode:
-        the paper's "train"), ``train_error_z``, ``test_error_z`` (MPJPE in z-units, the
-        space of the loss), ``train_error``, ``test_error`` (MPJPE of the depth in mm),
-        ``fit_time``, ``score_time``, ``n_train``, ``n_test``.  ``result.table()`` and
-        ``result.to_markdown()`` give the paper-style table.
+        ``protocol``, ``chunk_size`` (``"paper"``) or ``block_size`` and ``gap``
+        (``"blocked"``), ``train_loss_z`` (the last epoch's training loss, dropout on: the
+        paper's "train"), ``train_error_z``, ``test_error_z`` (MPJPE of the depth in z-units,
+        the space of the loss; train rows in evaluation mode), ``train_error``,
+        ``test_error`` (MPJPE of the 3D poses in mm), ``test_error_mean_pose`` (mm, the
+        baseline of predicting the train frames' mean depth), ``fit_time``, ``score_time``,
+        ``n_train``, ``n_test``.  ``result.table()`` and ``result.to_markdown()`` give the
+        paper-style table.
+
+    Raises
+    ------
+    ValueError
+        For an unknown protocol, model or preset, or when the splits do not fit the data.
 
     See Also
     --------
     PAPER_TABLE : The paper's numbers.
     window_sweep : The paper's Fig. 6.
+
+    Notes
+    -----
+    For every view the 3D error in mm equals the mean absolute error of the lifted depth: the
+    view's two coordinates are returned as given.
 
     Examples
     --------
@@ -433,12 +502,15 @@ def evaluate_scenarios(
     >>> from sklift.model_selection import evaluate_scenarios
     >>> mouse = load_mouse3d()
     >>> result = evaluate_scenarios(mouse.poses[:300], mouse.keypoints, scenarios=("xy",),
-    ...                             preset="small", select=["Nose", "Ear_L", "Ear_R", "Tail_0"])
+    ...                             preset="small", select=["Nose", "Ear_L", "Ear_R", "Tail_0"],
+    ...                             verbose=0)
     >>> result.table().shape
     (1, 4)
     >>> result.splits[["scenario", "model", "chunk_size"]].drop_duplicates().values.tolist()
     [['xy', 'linear', 1], ['xy', 'temporal', 9]]
     """
+    if protocol not in ("paper", "blocked"):
+        raise ValueError(f"protocol must be 'paper' or 'blocked', got {protocol!r}.")
     settings = _check_preset(preset)
     scenarios = [scenarios] if isinstance(scenarios, str) else list(scenarios)
     models = [models] if isinstance(models, str) else list(models)
@@ -451,60 +523,114 @@ def evaluate_scenarios(
     if lifter_params and not set(lifter_params) <= set(_MODELS):
         lifter_params = dict.fromkeys(_MODELS, lifter_params)
 
+    P, kps, _, _, index = as_poses(poses, 3, keypoints, who="evaluate_scenarios")
+    T = None
+    if truth is not None:
+        T = as_poses(truth, 3, kps, who="evaluate_scenarios (truth)")[0]
+        if T.shape != P.shape:
+            raise ValueError(
+                f"truth must have the shape of poses, {P.shape}, as (n_frames, n_keypoints, 3); "
+                f"got {T.shape}."
+            )
+    if select is not None:
+        select = [select] if isinstance(select, str) else list(select)
+        idx = np.atleast_1d(check_keypoint_indices(select, kps))
+        P, T, kps = P[:, idx], None if T is None else T[:, idx], [kps[i] for i in idx]
+    if index is None:
+        index = pd.RangeIndex(P.shape[0], name="frame")
+    groups = None if groups is None else check_groups(groups, P.shape[0])
+
     rng = np.random.RandomState(random_state)
     split_seed = int(rng.randint(0, 2**31 - 1))
     seeds = rng.randint(0, 2**31 - 1, size=n_splits)
 
-    estimators, chunks = {}, {}
+    windows = {}
     for model in models:
-        est = make_lifter(model, preset=preset, **lifter_params.get(model, {}))
-        estimators[model] = est
-        if chunk_size is not None:
-            chunks[model] = int(chunk_size)
-        elif model == "temporal":
-            chunks[model] = _window_of(est)
-        else:
-            chunks[model] = 1
+        est = make_view_lifter("xy", model, preset=preset, **lifter_params.get(model, {}))
+        windows[model] = _window_of(est) or 1
+    cvs, meta_cv = {}, {}
+    if protocol == "paper":
+        for model in models:
+            chunk = int(chunk_size) if chunk_size is not None else windows[model]
+            chunk = 1 if model == "linear" and chunk_size is None else chunk
+            cvs[model] = ChunkShuffleSplit(
+                chunk, n_splits=n_splits, test_size=test_size, random_state=split_seed
+            )
+            meta_cv[model] = {"chunk_size": chunk}
+    else:
+        gap = max(windows.values())
+        n_test = int(test_size * P.shape[0])
+        n_blocks = 2 if n_test >= 2 * 10 * gap else 1
+        cv = BlockShuffleSplit(
+            n_splits, test_size=test_size, n_blocks=n_blocks, gap=gap, random_state=split_seed
+        )
+        block = cv.block_size(np.empty((P.shape[0], 0)), groups)
+        if block and block < 10 * gap:
+            warnings.warn(
+                f"The blocked protocol's test block of {block} frames is shorter than 10 "
+                f"windows of {gap} frames: too few frames for a long held-out stretch.",
+                UserWarning,
+                stacklevel=2,
+            )
+        for model in models:
+            cvs[model] = cv
+            meta_cv[model] = {"block_size": block, "gap": gap}
 
     tasks = []
     for scenario in scenarios:
-        X, y, y_truth = _lifting_data(
-            poses, keypoints, scenario, nose, tail, "midpoint", select, groups, truth
-        )
+        X, Y, Y_truth = _scenario_data(P, kps, index, scenario, nose, tail, groups, T)
         for model in models:
-            cv = ChunkShuffleSplit(
-                chunks[model], n_splits=n_splits, test_size=test_size, random_state=split_seed
+            est = make_view_lifter(
+                scenario, model, preset=preset, nose=nose, tail=tail, **lifter_params.get(model, {})
             )
+            cv = cvs[model]
             for i, (train, test) in enumerate(cv.split(X, groups=groups)):
                 meta = {
                     "scenario": scenario,
                     "model": model,
                     "split": i,
-                    "chunk_size": chunks[model],
+                    "protocol": protocol,
+                    **meta_cv[model],
                 }
-                tasks.append(
-                    (estimators[model], X, y, cv, train, test, int(seeds[i]), meta, y_truth)
-                )
+                tasks.append((est, X, Y, cv, train, test, int(seeds[i]), meta, Y_truth))
 
     start = time.time()
-    rows = Parallel(n_jobs=n_jobs, verbose=verbose)(
-        delayed(_run_split)(est, X, y, groups, cv, train, test, seed, meta, y_truth)
-        for est, X, y, cv, train, test, seed, meta, y_truth in tasks
+    results = Parallel(n_jobs=n_jobs, return_as="generator")(
+        delayed(_run_split)(est, X, Y, groups, cv, train, test, seed, meta, Y_truth)
+        for est, X, Y, cv, train, test, seed, meta, Y_truth in tasks
+    )
+    rows = list(
+        tqdm(
+            results,
+            total=len(tasks),
+            desc=f"evaluate_scenarios ({protocol})",
+            unit="fit",
+            disable=not verbose,
+            mininterval=1.0,
+        )
     )
     splits = pd.DataFrame(rows)
-    protocol = {
+    info = {
+        "protocol": protocol,
         "preset": preset,
         "scenarios": scenarios,
         "models": models,
         "n_splits": int(n_splits),
         "test_size": test_size,
-        "chunk_size": chunks,
+        "splits": {m: meta_cv[m] for m in models},
+        **(
+            {"chunk_size": {m: meta_cv[m]["chunk_size"] for m in models}}
+            if protocol == "paper"
+            else {}
+        ),
         "random_state": random_state,
         "lifters": {m: _lifter_params(m, preset, **lifter_params.get(m, {})) for m in models},
-        "n_frames": int(len(X)),
-        "keypoints": [c.rsplit("_", 1)[0] for c in y.columns],
+        "n_frames": int(P.shape[0]),
+        "keypoints": kps,
         "wall_time_s": round(time.time() - start, 1),
-        "scaling": "PoseScaler per feature on inputs (Pipeline) and targets (TransformedTargetRegressor)",
-        "metric": "MPJPE of the depth (mean absolute error per keypoint), z-units and mm",
+        "estimator": "sklift.lifting.ViewLifter (make_view_lifter), end to end",
+        "scaling": "PoseScaler per feature on the aligned 2D inputs and on the depth targets",
+        "metric": "MPJPE of the lifted 3D poses (mm; equals the depth's mean absolute error), "
+        "and of the depth in z-units",
     }
-    return ScenarioResult(splits, protocol=protocol)
+    return ScenarioResult(splits, protocol=info)

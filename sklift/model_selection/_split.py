@@ -11,7 +11,7 @@ from sklearn.utils.validation import _num_samples
 
 from sklift.utils import sequence_bounds, sequence_ids
 
-__all__ = ["ChunkShuffleSplit"]
+__all__ = ["BlockShuffleSplit", "ChunkShuffleSplit"]
 
 
 def _check_int(value, name, minimum):
@@ -243,3 +243,174 @@ class ChunkShuffleSplit(BaseShuffleSplit):
                         "smaller gap or a larger chunk_size."
                     )
             yield np.flatnonzero(is_train), np.flatnonzero(is_test)
+
+
+class BlockShuffleSplit(BaseShuffleSplit):
+    """Hold out long contiguous blocks of frames, away from the train frames: honest splits.
+
+    A test frame next to train frames is nearly a train frame (at 100 Hz a mouse barely moves
+    in 10 ms), so the paper's shuffled chunks flatter a model: on a real recording they give
+    a third of the error of a held-out stretch.  Here each split holds out, within one
+    sequence, ``n_blocks`` contiguous blocks that make up ``test_size`` of the frames, at new
+    random positions in every split, and drops ``gap`` frames on each side of every block
+    from the train set, so that no train frame and no train window is within ``gap`` frames
+    of a test frame (use the model's receptive field).  With several sequences (``groups``,
+    or a frame index that jumps, see :func:`sklift.utils.sequence_ids`), whole sequences are
+    held out instead, drawn at random until they make up ``test_size`` of the frames.
+
+    Parameters
+    ----------
+    n_splits : int, default=5
+        Number of random splits.
+    test_size : float, default=0.2
+        Fraction of the frames in the test set, in (0, 1).
+    n_blocks : int, default=2
+        Test blocks per split (one sequence); each has ``floor(test_size * n_frames /
+        n_blocks)`` frames.
+    gap : int, default=0
+        Frames left out of the train set on each side of every test block.
+    random_state : int, RandomState instance or None, default=None
+        Seeds the positions; an int gives the same splits on every call of :meth:`split`.
+
+    See Also
+    --------
+    ChunkShuffleSplit : The paper's protocol (short shuffled chunks).
+    evaluate_lifter : Repeated evaluation on any splitter.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.model_selection import BlockShuffleSplit
+    >>> cv = BlockShuffleSplit(n_splits=1, test_size=0.2, n_blocks=2, gap=3, random_state=0)
+    >>> train, test = next(cv.split(np.zeros((100, 2))))
+    >>> len(test), len(train)
+    (20, 68)
+    >>> cv.block_size(np.zeros((100, 2)))
+    10
+    """
+
+    __metadata_request__split = {"groups": True}
+
+    def __init__(self, n_splits=5, *, test_size=0.2, n_blocks=2, gap=0, random_state=None):
+        self.n_splits = n_splits
+        self.test_size = test_size
+        self.n_blocks = n_blocks
+        self.gap = gap
+        self.random_state = random_state
+
+    def _validate(self):
+        n_splits = _check_int(self.n_splits, "n_splits", 1)
+        n_blocks = _check_int(self.n_blocks, "n_blocks", 1)
+        gap = _check_int(self.gap, "gap", 0)
+        test_size = self.test_size
+        if (
+            isinstance(test_size, bool)
+            or not isinstance(test_size, numbers.Real)
+            or not 0.0 < test_size < 1.0
+        ):
+            raise ValueError(f"test_size must be a fraction in (0, 1), got {test_size!r}.")
+        return n_splits, n_blocks, gap, float(test_size)
+
+    def get_n_splits(self, X=None, y=None, groups=None):
+        """Number of splits.
+
+        Parameters
+        ----------
+        X, y, groups : object
+            Ignored, for API compatibility.
+
+        Returns
+        -------
+        n_splits : int
+            The ``n_splits`` parameter.
+        """
+        return _check_int(self.n_splits, "n_splits", 1)
+
+    def block_size(self, X, groups=None):
+        """Frames per test block for ``X`` (0 when whole sequences are held out).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, n_features)
+            Rows in time order.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id per row.
+
+        Returns
+        -------
+        block_size : int
+            ``floor(test_size * n_frames / n_blocks)`` for one sequence, else 0.
+        """
+        _, n_blocks, _, test_size = self._validate()
+        starts, _ = sequence_bounds(sequence_ids(X, groups), _num_samples(X))
+        if len(starts) > 1:
+            return 0
+        return int(test_size * _num_samples(X)) // n_blocks
+
+    def split(self, X, y=None, groups=None):
+        """Generate train and test row indices.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_frames, n_features)
+            Rows in time order.
+        y : object
+            Ignored, for API compatibility.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id per row.
+
+        Yields
+        ------
+        train : ndarray of int
+            Sorted train rows.
+        test : ndarray of int
+            Sorted test rows.
+
+        Raises
+        ------
+        ValueError
+            If the blocks and their gaps do not fit in the sequence, or there is a single
+            sequence too short for one test frame.
+        """
+        X, y = indexable(X, y)
+        yield from self._iter_indices(X, y, groups)
+
+    def _iter_indices(self, X, y=None, groups=None):
+        n_splits, n_blocks, gap, test_size = self._validate()
+        n = _num_samples(X)
+        starts, stops = sequence_bounds(sequence_ids(X, groups), n)
+        rng = check_random_state(self.random_state)
+        rows = np.arange(n)
+        if len(starts) > 1:
+            lengths = stops - starts
+            for _ in range(n_splits):
+                order = rng.permutation(len(starts))
+                # Sequences in random order until they hold test_size of the frames; at least
+                # one sequence on each side.
+                need = np.searchsorted(np.cumsum(lengths[order]), test_size * n) + 1
+                chosen = order[: min(need, len(starts) - 1)]
+                is_test = np.zeros(n, dtype=bool)
+                for s in chosen:  # a loop over whole sequences, not frames
+                    is_test[starts[s] : stops[s]] = True
+                yield rows[~is_test], rows[is_test]
+            return
+        block = int(test_size * n) // n_blocks
+        free = n - n_blocks * (block + 2 * gap)
+        if block < 1 or free < 1:
+            raise ValueError(
+                f"BlockShuffleSplit cannot place {n_blocks} test block(s) of {block} frame(s) "
+                f"with gap={gap} on each side in a sequence of {n} frames and keep a train "
+                "frame; use fewer blocks, a smaller gap or more frames."
+            )
+        for _ in range(n_splits):
+            # Uniform over the layouts [train][gap][block][gap][train]...: choose where the
+            # n_blocks blocks (with their gaps) sit among the free train frames.
+            offsets = np.sort(rng.choice(free + n_blocks, n_blocks, replace=False))
+            offsets = offsets - np.arange(n_blocks)
+            first = offsets + np.arange(n_blocks) * (block + 2 * gap) + gap
+            is_test = np.zeros(n, dtype=bool)
+            near = np.zeros(n, dtype=bool)
+            for a in first:  # a loop over the few blocks
+                is_test[a : a + block] = True
+                near[max(0, a - gap) : a + block + gap] = True
+            yield rows[~near], rows[is_test]

@@ -1,0 +1,652 @@
+"""ViewLifter: one camera view's 2D keypoints in, 3D poses out, every step inside one estimator."""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+import pandas as pd
+from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
+from sklearn.utils import check_array
+from sklearn.utils._param_validation import HasMethods, Interval
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklift.lifting._camera import _BottomView
+from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, _ZERO_RTOL, find_keypoint
+from sklift.lifting._presets import _check_model, _lifter_params, make_lifter
+from sklift.metrics._pose import mpjpe
+from sklift.metrics._scorer import _has_explicit_param
+from sklift.nn import LinearLifter, TemporalConvLifter
+from sklift.preprocessing import PoseScaler
+from sklift.preprocessing._common import keypoint_index, resolve_keypoints
+from sklift.preprocessing._egocentric import _apply, _compute_transform
+from sklift.preprocessing._gaps import _fill
+from sklift.preprocessing._views import SCENARIOS, _parse_view
+from sklift.utils import COORDS_3D, make_feature_names, sequence_ids, to_flat, to_pose_array
+
+__all__ = ["ViewLifter", "make_view_lifter", "view_coordinates"]
+
+# The gap filling of missing 2D keypoints: what `sklift lift` has always done.
+_FILL = {"method": "ewma", "span": 5, "max_gap": None}
+
+
+def _view_coords(view):
+    """Names of the view's two input coordinates and of the depth, e.g. (["x", "z"], "y")."""
+    _, inputs, target = _parse_view(view)
+    return [COORDS_3D[i] for i in inputs], COORDS_3D[target]
+
+
+def _fill_missing(values, groups, *, what):
+    """Fill NaN over time per sequence (EWMA); a keypoint never seen in a sequence is an error."""
+    flat = to_flat(values)
+    if np.isnan(flat).any():
+        flat = _fill(flat, groups, _FILL["method"], _FILL["span"], _FILL["max_gap"])
+        if np.isnan(flat).any():
+            columns = np.flatnonzero(np.isnan(flat).any(axis=0))
+            rows = np.flatnonzero(np.isnan(flat).any(axis=1))
+            raise ValueError(
+                f"{what} has column(s) {columns[:6].tolist()} without any value in a whole "
+                f"sequence (first at row {int(rows[0])}), so there is nothing to fill the gaps "
+                "from. Drop those keypoints or frames, or pass groups so that each sequence has "
+                "values."
+            )
+    return to_pose_array(flat, values.shape[-1])
+
+
+def _default_lifter(random_state=None):
+    """The temporal lifter of the "quick" preset: minutes on 2 CPU cores."""
+    return TemporalConvLifter(random_state=random_state, **_lifter_params("temporal", "quick"))
+
+
+class ViewLifter(RegressorMixin, BaseEstimator):
+    """Lift one camera view's 2D keypoints to 3D poses: the whole method in one estimator.
+
+    ``fit(X2d, Y3d)`` learns from a view's 2D keypoints and the 3D poses of the same frames
+    (triangulated from several cameras); ``predict(X2d)`` then gives 3D poses from that view
+    alone, for new recordings.  Inside, as Sarkar et al. (2021):
+
+    1. missing 2D keypoints (NaN) are filled over time within each sequence (an exponentially
+       weighted moving average of span 5 frames, as ``sklift lift`` does);
+    2. for the bottom view (``"xy"``), the poses are aligned egocentrically **from the 2D
+       keypoints alone**, the same way in fit and predict: the tail base -> nose heading
+       along +x, their midpoint at the origin (no 3D information reaches the inputs);
+    3. the inputs and the depth targets are z-scored per feature;
+    4. the ``lifter`` infers the depth of every keypoint;
+    5. every step is undone: the lifted depth is scaled back to mm, joined with the view's
+       two coordinates, and (bottom view) put back in the arena frame.
+
+    Views (:data:`~sklift.preprocessing.SCENARIOS`):
+
+    - ``"xy"``: the bottom camera under a glass floor.  ``X2d`` holds the floor positions
+      ``x, y`` in mm of the arena frame (e.g. triangulated, or a floor map of the pixels), or
+      the bottom camera's pixels when ``camera`` is given.  ``predict`` returns 3D poses in
+      the arena frame.  With a ``camera``, the lifter sees where each keypoint's line of
+      sight crosses the floor, and the lifted keypoint is put on that line at the lifted
+      height (the parallax, exact when the camera's centre is known).
+    - ``"xz"``, ``"xz45"``, ``"zy"``: side views.  One side camera cannot tell the heading
+      of the body, so, as in the paper, ``X2d`` is the view's coordinates in the body frame
+      (:func:`view_coordinates` makes them from 3D poses): a research setting, for comparing
+      views.  ``Y3d`` may be in the arena or the body frame (it is aligned with its own
+      heading); ``predict`` returns body-frame 3D poses.
+
+    Rows are frames in time order.  A new sequence starts where ``groups`` changes and, for a
+    DataFrame, where its integer frame index jumps (or a ``(sequence, frame)`` MultiIndex
+    changes sequence), see :func:`sklift.utils.sequence_ids`; no temporal window and no gap
+    filling crosses a sequence boundary.  So ``GridSearchCV(ViewLifter(...), cv=
+    ChunkShuffleSplit(...))`` on a frame-indexed DataFrame predicts each run of test frames
+    on its own, with no metadata routing.  With routing enabled, ``groups`` is requested by
+    ``fit``, ``predict`` and ``score`` by default.
+
+    Parameters
+    ----------
+    view : {"xy", "xz", "xz45", "zy"}, default="xy"
+        The camera view (see above and :data:`~sklift.preprocessing.SCENARIOS`); any ordered
+        pair of axes also works.
+    lifter : regressor, default=None
+        Maps the z-scored view coordinates ``(n_frames, n_keypoints * 2)`` to the z-scored
+        depths ``(n_frames, n_keypoints)``; cloned in :meth:`fit`.  ``groups`` reaches its
+        ``fit`` and ``predict`` when they take it.  None: the ``"quick"`` preset's
+        :class:`~sklift.nn.TemporalConvLifter` (window 9, 256 channels, 20 epochs: a fit on
+        3000 frames takes seconds to minutes on 2 CPU cores), seeded by ``random_state``.
+        Pass one (or use :func:`make_view_lifter`) to grid-search ``lifter__window``.
+    nose : str or int, default=None
+        The nose keypoint, by name or index, which gives the heading with ``tail``.  None
+        looks for a keypoint named ``nose``, ``snout`` or ``nose_tip`` (any case).
+    tail : str or int, default=None
+        The tail-base keypoint.  None looks for ``tailbase``, ``tail_base``, ``Tail_0``,
+        ``tail_root`` or ``tail`` (any case).
+    keypoints : list of str, default=None
+        Keypoint names for array input; default the names of a DataFrame's columns
+        (``nose_x, nose_y, ...``), else ``kp0, kp1, ...`` (then give ``nose`` and ``tail``
+        as indices).
+    camera : Camera, FloorHomography or OrthogonalTriangulator, default=None
+        Bottom view only: ``X2d`` are this camera's pixels.  A
+        :class:`~sklift.cameras.Camera` (calibrated, world frame z up, floor at z = 0), a
+        :class:`~sklift.cameras.FloorHomography` (the floor map; no parallax correction) or a
+        fitted :class:`~sklift.triangulation.OrthogonalTriangulator` (its floor map and
+        bottom camera centre).  None: ``X2d`` are floor positions in mm.
+    random_state : int, RandomState instance or None, default=None
+        Seeds the default lifter; a given ``lifter`` keeps its own ``random_state``.
+
+    Attributes
+    ----------
+    lifter_ : regressor
+        The fitted lifter.
+    input_scaler_ : PoseScaler
+        The z-scoring of the (aligned) view coordinates.
+    target_scaler_ : PoseScaler
+        The z-scoring of the depths.
+    keypoints_ : list of str
+        The keypoints, in column order.
+    nose_index_, tail_index_ : int
+        Columns of the nose and tail base among the keypoints.
+    zero_columns_ : ndarray of bool of shape (n_keypoints * 2,)
+        Input columns that the alignment makes zero (the nose's and tail base's ``y``): set
+        exactly to zero, so z-scoring does not blow rounding noise up to unit variance.
+    n_features_in_ : int
+        ``n_keypoints * 2``.
+    feature_names_in_ : ndarray of str
+        Column names of a DataFrame ``X2d``.
+
+    See Also
+    --------
+    make_view_lifter : A ViewLifter with the paper's presets.
+    view_coordinates : ``X2d`` of a view from 3D poses.
+    sklift.model_selection.evaluate_scenarios : ViewLifter on every view, paper and blocked
+        protocols.
+
+    Notes
+    -----
+    :meth:`score` is the negative MPJPE in mm of the 3D poses (greater is better), so grid
+    searches rank models by their error.  For the bottom view without ``camera``, the x and y
+    of a prediction are those of the input, so the 3D error is the error of the lifted height.
+
+    Examples
+    --------
+    Real mouse (origin: github.com/talmolab/stac-mjx, BSD-3-Clause), tiny settings:
+
+    >>> from sklift.datasets import load_mouse3d
+    >>> from sklift.lifting import ViewLifter, view_coordinates
+    >>> from sklift.nn import LinearLifter
+    >>> mouse = load_mouse3d(return_X=True, as_frame=True)
+    >>> Y3d = mouse.X[[f"{k}_{c}" for k in ("Nose", "Ear_L", "Ear_R", "Tail_0") for c in "xyz"]]
+    >>> X2d = view_coordinates(Y3d, "xy")          # the bottom view: floor x, y in mm
+    >>> model = ViewLifter("xy", LinearLifter(hidden_size=16, max_epochs=2, random_state=0))
+    >>> poses = model.fit(X2d[:3000], Y3d[:3000]).predict(X2d[3000:])
+    >>> poses.shape
+    (600, 12)
+    >>> list(model.get_feature_names_out()[:3])
+    ['Nose_x', 'Nose_y', 'Nose_z']
+    >>> bool(model.score(X2d[3000:], Y3d[3000:]) < 0)     # negative MPJPE in mm
+    True
+    """
+
+    _parameter_constraints: dict = {
+        "view": [str],
+        "lifter": [HasMethods(["fit", "predict"]), None],
+        "nose": [str, Interval(numbers.Integral, 0, None, closed="left"), None],
+        "tail": [str, Interval(numbers.Integral, 0, None, closed="left"), None],
+        "keypoints": [list, tuple, None],
+        "camera": "no_validation",
+        "random_state": ["random_state"],
+    }
+
+    # groups (a sequence id per row) is requested by default: under metadata routing,
+    # GridSearchCV(...).fit(X, y, groups=g) reaches fit, predict and score with no set_*_request.
+    __metadata_request__fit = {"groups": True}
+    __metadata_request__predict = {"groups": True}
+    __metadata_request__score = {"groups": True}
+
+    def __init__(
+        self,
+        view="xy",
+        lifter=None,
+        *,
+        nose=None,
+        tail=None,
+        keypoints=None,
+        camera=None,
+        random_state=None,
+    ):
+        self.view = view
+        self.lifter = lifter
+        self.nose = nose
+        self.tail = tail
+        self.keypoints = keypoints
+        self.camera = camera
+        self.random_state = random_state
+
+    @classmethod
+    def _test_instance(cls):
+        """A small, fast instance for scikit-learn's estimator checks."""
+        lifter = LinearLifter(hidden_size=16, n_blocks=1, max_epochs=2, num_threads=1)
+        return cls("xy", lifter, nose=0, tail=1, random_state=0)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.allow_nan = True
+        tags.target_tags.required = True
+        tags.target_tags.multi_output = True
+        tags.target_tags.single_output = False
+        # score is the negative MPJPE (<= 0), not R^2.
+        tags.regressor_tags.poor_score = True
+        return tags
+
+    # ---------------------------------------------------------------- validation
+    def _check_view(self):
+        if self.view not in SCENARIOS:
+            _parse_view(self.view)  # any other ordered pair of axes, or a clear error
+        if self.camera is not None and _view_coords(self.view)[0] != ["x", "y"]:
+            raise ValueError(
+                f"camera maps a bottom camera's pixels to the floor: it needs view='xy', got "
+                f"view={self.view!r}."
+            )
+        return self.view
+
+    def _input_coords(self):
+        return _view_coords(self.view)[0]
+
+    def _check_y(self, y, n_frames):
+        """Y3d as (n_frames, n_keypoints, 3), its columns matched to ``keypoints_`` by name."""
+        if y is None:
+            raise ValueError(
+                "ViewLifter requires y to be passed, but the target y is None: pass the 3D poses "
+                "Y3d of the frames of X2d."
+            )
+        names = getattr(y, "columns", None)
+        values = check_array(
+            y, dtype=np.float64, ensure_all_finite="allow-nan", ensure_2d=False, input_name="Y3d"
+        )
+        if values.ndim != 2 or values.shape[0] != n_frames:
+            raise ValueError(
+                f"Y3d must be 3D poses of shape (n_frames, n_keypoints * 3) = ({n_frames}, "
+                f"{3 * len(self.keypoints_)}) with keypoint-major columns (nose_x, nose_y, "
+                f"nose_z, ...), one row per row of X2d; got shape {values.shape}."
+            )
+        if names is not None:
+            wanted = make_feature_names(self.keypoints_, COORDS_3D)
+            have = [str(c) for c in names]
+            if set(wanted) <= set(have):
+                return to_pose_array(values[:, [have.index(c) for c in wanted]], 3)
+        if values.shape[1] != 3 * len(self.keypoints_):
+            raise ValueError(
+                f"Y3d must have 3 columns (x, y, z) per keypoint of X2d: {len(self.keypoints_)} "
+                f"keypoint(s) {self.keypoints_[:6]} need {3 * len(self.keypoints_)} columns, got "
+                f"{values.shape[1]}."
+            )
+        return to_pose_array(values, 3)
+
+    # ----------------------------------------------------------------- the steps
+    def _view_points(self, X, groups):
+        """The view's coordinates (n_frames, n_keypoints, 2), floor mm for a camera, filled."""
+        V = to_pose_array(X, 2)
+        if self.camera is not None:
+            V = self._camera_.to_floor(V)
+        return _fill_missing(V, groups, what="X2d")
+
+    def _align(self, V, groups):
+        """Lifter inputs (n_frames, n_keypoints * 2) from the view's points, aligned from 2D."""
+        if self._bottom:
+            heading, offset = _compute_transform(
+                V, self.nose_index_, self.tail_index_, None, "carry", groups
+            )
+            return to_flat(_apply(V, heading, offset))
+        return to_flat(V).copy()  # never a view of the caller's X
+
+    def _depth(self, Y, groups):
+        """The depth targets (n_frames, n_keypoints): Y3d in the body frame, split as the view."""
+        Y = _fill_missing(Y, groups, what="Y3d")
+        heading, offset = _compute_transform(
+            Y, self.nose_index_, self.tail_index_, None, "carry", groups
+        )
+        P = _apply(Y, heading, offset)
+        rotation, _, target = _parse_view(self.view)
+        if rotation is not None:
+            P = P @ rotation.T
+        return P[..., target], P
+
+    @staticmethod
+    def _zero_mask(values):
+        tiny = _ZERO_RTOL * max(1.0, float(np.nanmax(np.abs(values), initial=0.0)))
+        return (np.abs(values) <= tiny).all(axis=0)
+
+    def _call(self, method, *args, groups):
+        func = getattr(self.lifter_, method)
+        if _has_explicit_param(func, "groups"):
+            return func(*args, groups=groups)
+        return func(*args)
+
+    # ----------------------------------------------------------------------- API
+    @_fit_context(prefer_skip_nested_validation=False)
+    def fit(self, X, y, groups=None):
+        """Learn to lift the view: align, z-score, train the lifter.
+
+        Parameters
+        ----------
+        X : DataFrame or array-like of shape (n_frames, n_keypoints * 2)
+            The view's 2D keypoints, keypoint-major (``nose_x, nose_y, ...``; for a side view
+            the view's coordinates, e.g. ``nose_x, nose_z``), rows in time order; NaN for
+            missing keypoints (filled over time).
+        y : DataFrame or array-like of shape (n_frames, n_keypoints * 3)
+            3D poses of the same frames (``nose_x, nose_y, nose_z, ...``), mm, z up; a
+            DataFrame's columns are matched to the keypoints by name.  Gaps are filled over
+            time like those of ``X``.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row.
+
+        Returns
+        -------
+        self : ViewLifter
+            The fitted estimator.
+        """
+        self._check_view()
+        if y is None:
+            self._check_y(y, 0)  # the clear error, before any shape of X is checked
+        seq = sequence_ids(X, groups)
+        X = validate_data(
+            self,
+            X,
+            dtype=np.float64,
+            ensure_all_finite="allow-nan",
+            ensure_min_samples=2,
+        )
+        coords = self._input_coords()
+        self.keypoints_ = resolve_keypoints(
+            X.shape[1],
+            2,
+            feature_names=getattr(self, "feature_names_in_", None),
+            keypoints=self.keypoints,
+            coords=coords if self.camera is None else ["x", "y"],
+            who="ViewLifter",
+        )
+        if len(self.keypoints_) < 2:
+            raise ValueError(
+                f"ViewLifter needs at least 2 keypoints (the nose and the tail base give the "
+                f"heading); X2d has {X.shape[1]} column(s), i.e. {len(self.keypoints_)} keypoint."
+            )
+        nose = find_keypoint(self.nose, self.keypoints_, _NOSE_NAMES, "nose", who="ViewLifter")
+        tail = find_keypoint(self.tail, self.keypoints_, _TAIL_NAMES, "tail", who="ViewLifter")
+        self.nose_index_ = keypoint_index(nose, self.keypoints_, param="nose")
+        self.tail_index_ = keypoint_index(tail, self.keypoints_, param="tail")
+        if self.nose_index_ == self.tail_index_:
+            raise ValueError(
+                f"nose and tail are the same keypoint {self.keypoints_[self.nose_index_]!r}; "
+                "the heading needs two."
+            )
+        self._bottom = _view_coords(self.view)[0] == ["x", "y"]
+        self._camera_ = None if self.camera is None else _BottomView(self.camera)
+        Y = self._check_y(y, X.shape[0])
+
+        inputs = self._align(self._view_points(X, seq), seq)
+        depth, _ = self._depth(Y, seq)
+        self.zero_columns_ = self._zero_mask(inputs)
+        inputs[:, self.zero_columns_] = 0.0
+        depth[:, self._zero_mask(depth)] = 0.0
+
+        self.input_scaler_ = PoseScaler().fit(inputs)
+        self.target_scaler_ = PoseScaler(n_dims=1).fit(depth)
+        lifter = _default_lifter(self.random_state) if self.lifter is None else clone(self.lifter)
+        self.lifter_ = lifter
+        self._call(
+            "fit",
+            self.input_scaler_.transform(inputs),
+            self.target_scaler_.transform(depth),
+            groups=seq,
+        )
+        return self
+
+    def _lift(self, X, groups):
+        """``(poses (n, K, 3), depth z-scored (n, K))`` of validated 2D input."""
+        check_is_fitted(self)
+        seq = sequence_ids(X, groups)
+        X = validate_data(self, X, reset=False, dtype=np.float64, ensure_all_finite="allow-nan")
+        V = self._view_points(X, seq)
+        inputs = self._align(V, seq)
+        inputs[:, self.zero_columns_] = 0.0
+        z = np.asarray(
+            self._call("predict", self.input_scaler_.transform(inputs), groups=seq), dtype=float
+        ).reshape(len(X), -1)
+        depth = self.target_scaler_.inverse_transform(z)
+        P = np.empty(V.shape[:2] + (3,))
+        rotation, axes, target = _parse_view(self.view)
+        P[..., axes] = V
+        P[..., target] = depth
+        if rotation is not None:
+            P = P @ rotation
+        if self._camera_ is not None:
+            P[..., :2] = self._camera_.on_ray(V, depth)
+        return P, z, seq
+
+    def predict(self, X, groups=None):
+        """Lift 2D keypoints of the view to 3D poses.
+
+        Parameters
+        ----------
+        X : DataFrame or array-like of shape (n_frames, n_keypoints * 2)
+            The view's 2D keypoints, as in :meth:`fit`; NaN for missing (filled over time).
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row.
+
+        Returns
+        -------
+        poses : ndarray or DataFrame of shape (n_frames, n_keypoints * 3)
+            3D poses in mm, ``nose_x, nose_y, nose_z, ...`` (:meth:`get_feature_names_out`):
+            the arena frame for the bottom view, the body frame for a side view.  A DataFrame
+            with ``X``'s index after ``set_output(transform="pandas")``.
+        """
+        P = self._lift(X, groups)[0]
+        out = to_flat(P)
+        if getattr(self, "_sklearn_output_config", {}).get("transform") == "pandas":
+            index = X.index if isinstance(X, pd.DataFrame) else None
+            return pd.DataFrame(out, index=index, columns=self.get_feature_names_out())
+        return out
+
+    def _true_poses(self, y, groups, n_frames):
+        """Y3d in the frame predictions come in (the body frame for a side view)."""
+        Y = self._check_y(y, n_frames)
+        if self._bottom:
+            return Y
+        heading, offset = _compute_transform(
+            Y, self.nose_index_, self.tail_index_, None, "carry", groups
+        )
+        return _apply(Y, heading, offset)
+
+    def score(self, X, y, sample_weight=None, groups=None):
+        """Negative MPJPE (mm) of the lifted 3D poses: greater is better, 0 is perfect.
+
+        Parameters
+        ----------
+        X : DataFrame or array-like of shape (n_frames, n_keypoints * 2)
+            The view's 2D keypoints.
+        y : DataFrame or array-like of shape (n_frames, n_keypoints * 3)
+            True 3D poses (arena frame; a side view's are aligned to the body frame with
+            their own heading).  NaN keypoints are left out.
+        sample_weight : array-like of shape (n_frames,), default=None
+            Weight of each frame.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row.
+
+        Returns
+        -------
+        score : float
+            ``-mpjpe(y, self.predict(X))``, in mm.
+        """
+        P, _, seq = self._lift(X, groups)
+        Y = self._true_poses(y, seq, P.shape[0])
+        return -float(mpjpe(Y, P, sample_weight=sample_weight))
+
+    def _score_z(self, X, y, groups=None):
+        """Negative MPJPE of the depth in z-units (the space of the lifter's loss)."""
+        P, z, seq = self._lift(X, groups)
+        depth, _ = self._depth(self._check_y(y, P.shape[0]), seq)
+        depth[:, self._zero_mask(depth)] = 0.0
+        return -float(mpjpe(self.target_scaler_.transform(depth), z, n_dims=1))
+
+    def get_feature_names_out(self, input_features=None):
+        """Names of the 3D pose columns of :meth:`predict`.
+
+        Parameters
+        ----------
+        input_features : array-like of str, default=None
+            Ignored: the output names come from the fitted keypoints.
+
+        Returns
+        -------
+        names : ndarray of str of shape (n_keypoints * 3,)
+            ``nose_x, nose_y, nose_z, ...``.
+        """
+        check_is_fitted(self, "keypoints_")
+        return make_feature_names(self.keypoints_, COORDS_3D)
+
+    def set_output(self, *, transform=None):
+        """Choose the container of :meth:`predict`: ``"pandas"`` for a DataFrame.
+
+        Parameters
+        ----------
+        transform : {"default", "pandas"}, default=None
+            ``"pandas"``: :meth:`predict` returns a DataFrame with the 3D feature names and the
+            input's index; ``"default"``: a numpy array; None: unchanged.
+
+        Returns
+        -------
+        self : ViewLifter
+            The estimator.
+        """
+        if transform is None:
+            return self
+        if transform not in ("default", "pandas"):
+            raise ValueError(f"transform must be 'default' or 'pandas', got {transform!r}.")
+        self._sklearn_output_config = {"transform": transform}
+        return self
+
+
+def view_coordinates(poses, view="xy", *, keypoints=None, nose=None, tail=None, camera=None):
+    """The 2D input of a :class:`ViewLifter` for a view, made from 3D poses.
+
+    - ``"xy"``: the floor positions ``x, y`` (mm, arena frame), what a calibrated bottom
+      camera gives; with ``camera``, the bottom camera's pixels of the 3D points.
+    - a side view (``"xz"``, ``"xz45"``, ``"zy"``): the view's two coordinates in the body
+      frame (the poses aligned egocentrically with their own heading), as in the paper.
+
+    Parameters
+    ----------
+    poses : DataFrame or array-like of shape (n_frames, n_keypoints * 3) or (n_frames, n_keypoints, 3)
+        3D poses in mm, z up.
+    view : str, default="xy"
+        A key of :data:`~sklift.preprocessing.SCENARIOS`.
+    keypoints : list of str, default=None
+        Keypoint names for array input.
+    nose, tail : str or int, default=None
+        The heading's keypoints (side views); None finds them by name.
+    camera : Camera, FloorHomography or OrthogonalTriangulator, default=None
+        Bottom view only: give pixels of this camera (see :class:`ViewLifter`).
+
+    Returns
+    -------
+    X2d : DataFrame or ndarray of shape (n_frames, n_keypoints * 2)
+        A DataFrame (the input's index, columns ``nose_x, nose_y, ...``) when the keypoints
+        are named, else an array.
+
+    See Also
+    --------
+    ViewLifter : Lifts these back to 3D.
+    sklift.preprocessing.split_view : The split of aligned poses.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.lifting import view_coordinates
+    >>> poses = np.array([[[10.0, 20.0, 5.0], [10.0, 0.0, 3.0]]])  # nose, tail base
+    >>> view_coordinates(poses, "xy", keypoints=["nose", "tailbase"]).to_numpy()
+    array([[10., 20., 10.,  0.]])
+    >>> view_coordinates(poses, "xz", keypoints=["nose", "tailbase"]).to_numpy().round(6)
+    array([[ 10.,   5., -10.,   3.]])
+    """
+    from sklift.preprocessing._common import as_poses
+
+    P, kps, named, _, index = as_poses(poses, 3, keypoints, who="view_coordinates")
+    coords, _ = _view_coords(view)
+    if camera is not None:
+        if coords != ["x", "y"]:
+            raise ValueError(f"camera needs view='xy', got view={view!r}.")
+        V = _BottomView(camera).project(P)
+    elif coords == ["x", "y"]:
+        V = P[..., :2]
+    else:
+        nose_i = keypoint_index(
+            find_keypoint(nose, kps, _NOSE_NAMES, "nose", who="view_coordinates"),
+            kps,
+            param="nose",
+        )
+        tail_i = keypoint_index(
+            find_keypoint(tail, kps, _TAIL_NAMES, "tail", who="view_coordinates"),
+            kps,
+            param="tail",
+        )
+        heading, offset = _compute_transform(P, nose_i, tail_i, None, "carry", None)
+        aligned = _apply(P, heading, offset)
+        rotation, axes, _ = _parse_view(view)
+        if rotation is not None:
+            aligned = aligned @ rotation.T
+        V = aligned[..., axes]
+        # The alignment puts the nose's and tail base's y at zero up to rounding noise.
+        V[np.abs(V) <= _ZERO_RTOL * max(1.0, float(np.nanmax(np.abs(aligned), initial=0)))] = 0
+    out = to_flat(V)
+    if named:
+        return pd.DataFrame(out, index=index, columns=make_feature_names(kps, coords))
+    return out
+
+
+def make_view_lifter(
+    view="xy",
+    model="temporal",
+    *,
+    preset="quick",
+    window=None,
+    nose=None,
+    tail=None,
+    keypoints=None,
+    camera=None,
+    random_state=None,
+    **params,
+):
+    """A :class:`ViewLifter` with the paper's lifter at a preset size.
+
+    Parameters
+    ----------
+    view : str, default="xy"
+        The camera view (see :class:`ViewLifter`).
+    model : {"temporal", "linear"}, default="temporal"
+        :class:`~sklift.nn.TemporalConvLifter` or :class:`~sklift.nn.LinearLifter`.
+    preset : {"quick", "paper", "small"}, default="quick"
+        Lifter size and training length (see :func:`make_lifter`).
+    window : int, default=None
+        Temporal window instead of the preset's; temporal model only.
+    nose, tail, keypoints, camera : object, default=None
+        As in :class:`ViewLifter`.
+    random_state : int, RandomState instance or None, default=None
+        The lifter's seed.
+    **params
+        Other lifter parameters (``max_epochs=50``, ``device="cuda"``, ``verbose=1``, ...).
+
+    Returns
+    -------
+    lifter : ViewLifter
+        Unfitted, with an explicit lifter: grid-search ``lifter__window``, ``lifter__lr``, ...
+
+    See Also
+    --------
+    ViewLifter : The estimator.
+    make_lifter : The lifter alone, for :func:`make_lifting_data`'s depth targets.
+
+    Examples
+    --------
+    >>> from sklift.lifting import make_view_lifter
+    >>> model = make_view_lifter("xy", "temporal", preset="small", random_state=0)
+    >>> model.get_params()["lifter__window"]
+    9
+    """
+    _check_model(model)
+    inner = make_lifter(model, preset=preset, window=window, random_state=random_state, **params)
+    lifter = inner.regressor.named_steps["lift"]
+    return ViewLifter(view, lifter, nose=nose, tail=tail, keypoints=keypoints, camera=camera)
