@@ -296,30 +296,35 @@ def test_triangulate_bad_input(files, calibration, tmp_path, capsys, case, messa
 # ----------------------------------------------------------------------------------------------
 
 
-def _python_lifted(files, bundle):
+def _python_lifted(files):
     """The same model trained and applied with the Python API."""
-    from sklift.model_selection import make_lifter, make_lifting_data
-    from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
+    from sklift.lifting import make_view_lifter, view_coordinates
 
     session = files["session"]
     poses, kps = session.poses, session.keypoints
-    X, y = make_lifting_data(poses, kps, scenario="xy")
-    est = make_lifter("temporal", preset="small", random_state=0, max_epochs=2, num_threads=1)
-    est.fit(X, y)
-    _, heading, offset = align_egocentric(poses, nose="nose", tail="tailbase", keypoints=kps)
-    aligned = merge_view(X.to_numpy(), est.predict(X), "xy")
-    return unalign_egocentric(aligned, heading, offset, n_dims=3).reshape(poses.shape), est
+    Y = pd.DataFrame(
+        poses.reshape(len(poses), -1), columns=[f"{k}_{c}" for k in kps for c in "xyz"]
+    )
+    X = view_coordinates(Y, "xy")
+    est = make_view_lifter(
+        "xy", "temporal", preset="small", random_state=0, max_epochs=2, num_threads=1
+    )
+    est.fit(X, Y)
+    return est.predict(X).reshape(poses.shape), est
 
 
 def test_fit_then_lift_gives_the_python_api_numbers(files, model, tmp_path, capsys):
-    bundle = joblib.load(model)
-    assert bundle["format"] == "sklift.lifter"
-    assert bundle["view"] == "xy" and bundle["keypoints"] == files["session"].keypoints
-    assert bundle["alignment"] == {"nose": "nose", "tail": "tailbase", "center": "midpoint"}
-    expected, est = _python_lifted(files, bundle)
+    from sklift.lifting import ViewLifter
+
+    saved = joblib.load(model)
+    assert isinstance(saved, ViewLifter)  # the file holds exactly one fitted ViewLifter
+    assert saved.view == "xy" and saved.keypoints_ == files["session"].keypoints
+    assert saved.keypoints_[saved.nose_index_] == "nose"
+    assert saved.keypoints_[saved.tail_index_] == "tailbase"
+    expected, est = _python_lifted(files)
     assert_allclose(
-        bundle["estimator"].regressor_[-1].net_.history[-1, "train_loss"],
-        est.regressor_[-1].net_.history[-1, "train_loss"],
+        saved.lifter_.net_.history[-1, "train_loss"],
+        est.lifter_.net_.history[-1, "train_loss"],
     )
     session = files["session"]
     # From the 3D file (x, y of the view kept, z lifted) and from the 2D file of x, y in mm.
@@ -330,24 +335,24 @@ def test_fit_then_lift_gives_the_python_api_numbers(files, model, tmp_path, caps
         lifted = df.to_numpy().reshape(session.poses.shape)
         assert_allclose(lifted, expected, atol=1e-6)
         assert_allclose(lifted[..., :2], session.poses[..., :2], atol=1e-9)
-    assert "depth error against the file's own 3D" in capsys.readouterr().out
+    assert "3D error against the file's own poses" in capsys.readouterr().out
 
 
-def test_lift_bottom_pixels_with_calibration(files, model, calibration, tmp_path):
+def test_fit_with_calibration_lifts_bottom_pixels(files, calibration, tmp_path):
+    model = tmp_path / "pixels.joblib"
+    args = ["fit", str(files["root"] / "truth3d.h5"), "--calibration", str(calibration)]
+    assert main([*args, "--out", str(model), *TINY]) == 0
     out = tmp_path / "lifted.csv"
-    args = [
-        "lift",
-        str(model),
-        str(files["root"] / "det_bottom.h5"),
-        "--calibration",
-        str(calibration),
-        "--out",
-        str(out),
-    ]
-    assert main(args) == 0
+    assert main(["lift", str(model), str(files["root"] / "det_bottom.h5"), "--out", str(out)]) == 0
     lifted = read_dlc(out).to_numpy().reshape(files["session"].poses.shape)
     err_xy = np.linalg.norm(lifted[..., :2] - files["session"].poses[..., :2], axis=-1)
     assert np.median(err_xy) < 5.0  # floor map + fills, no side camera at all
+
+
+def test_fit_calibration_needs_the_bottom_view(files, calibration, tmp_path, capsys):
+    args = ["fit", str(files["root"] / "truth3d.h5"), "--view", "xz", "--calibration"]
+    assert main([*args, str(calibration), "--out", str(tmp_path / "m.joblib"), *TINY]) == 1
+    assert "it needs --view xy" in _error_line(capsys, "fit")
 
 
 def test_lift_several_inputs_need_a_stem(files, model, tmp_path, capsys):
@@ -362,7 +367,7 @@ def test_lift_several_inputs_need_a_stem(files, model, tmp_path, capsys):
     ("case", "message"),
     [
         ("text", "is not an sklift model"),
-        ("other_pickle", "is not an sklift model"),
+        ("other_pickle", "not a fitted ViewLifter"),
         ("missing", "model file not found"),
         ("missing_keypoint", "lacks keypoint(s) ['tailbase']"),
         ("exists", "exists; pass --force"),
@@ -407,7 +412,8 @@ def test_lift_refuses_2d_input_for_a_side_view_model(files, tmp_path, capsys):
     [
         (["--view", "xy", "--nose", "snout"], "--nose 'snout' is not a keypoint"),
         (["--model", "linear", "--window", "9"], "--channels and --window are for --model"),
-        (["--keypoints", "nose,wing"], "unknown keypoint 'wing'"),
+        (["--keypoints", "nose,wing"], "unknown keypoint(s) ['wing']"),
+        (["--keypoints", "nose,ear_left"], "must include the nose and tail base"),
     ],
 )
 def test_fit_bad_input(files, tmp_path, capsys, args, message):
@@ -436,7 +442,9 @@ def test_evaluate_prints_and_writes_the_table(files, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "(x,y)->z" in text and "(x,z)->y 45deg" in text
     assert "Temporal test (mm)" in text and "paper" in text
-    assert out.read_text().startswith("| Scenario |")
+    assert "Paper protocol" in text and "Blocked protocol" in text and "Mean-pose baseline" in text
+    assert out.read_text().startswith("Paper protocol")
+    assert "| Scenario " in out.read_text()
 
 
 def test_evaluate_bad_scenario(files, capsys):
@@ -448,7 +456,8 @@ def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--quick", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "Orthogonal triangulation" in text and "(x,y)->z real mouse" in text
+    assert "Orthogonal triangulation" in text and "real mouse, blocked" in text
+    assert "blocked / paper" in text
     assert "github.com/talmolab/stac-mjx" in text
     for name in (
         "bottom_lifter.joblib",
@@ -459,8 +468,11 @@ def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
         "summary.json",
     ):
         assert (out / name).is_file(), name
-    for fig in ("calibration", "pose_lifted", "error_per_keypoint", "coverage"):
+    for fig in ("calibration", "pose_lifted", "error_per_keypoint", "coverage", "lifting"):
         assert (out / "figures" / f"{fig}.png").stat().st_size > 10_000
+    assert (out / "figures" / "lifted.gif").stat().st_size > 10_000
+    results = (out / "results.md").read_text()
+    assert "real mouse, paper" in results and "real mouse, blocked" in results
     poses = read_dlc(out / "poses3d_real_mouse.h5")
     assert poses.shape == (600, 34 * 5)
     # The saved model is an sklift model: `sklift lift` applies it to the 3D file.

@@ -199,19 +199,6 @@ class Progress:
         yield self
         self.write(f"      done in {time.perf_counter() - t0:.1f} s")
 
-    def bar(self, done, total, label=""):
-        """A one-line progress bar, redrawn in place on a terminal, else one line per call."""
-        if self.quiet:
-            return
-        width = 24
-        filled = int(round(width * done / max(total, 1)))
-        text = f"      [{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label}"
-        if getattr(self.stream, "isatty", lambda: False)():
-            end = "\n" if done >= total else ""
-            print("\r" + text, end=end, file=self.stream, flush=True)
-        else:
-            print(text, file=self.stream, flush=True)
-
     @property
     def elapsed(self):
         return time.perf_counter() - self.start

@@ -34,14 +34,16 @@ with no download, and write the results and figures into a folder:
   3. film the real mouse (and a synthetic one) with DeepLabCut-like detection noise,
      occlusions and outliers;
   4. triangulate with the orthogonal method, and measure its error against the truth (mm);
-  5. align the poses egocentrically, take the bottom view (x, y) -> z, and evaluate both
-     lifters (linear and temporal) on repeated chunked 80/20 splits: a table like the
-     paper's Table 1;
-  6. train the temporal lifter, lift the held-out frames, save the model;
+  5. lift the bottom view (x, y) -> z with sklift's ViewLifter and evaluate both lifters
+     (linear and temporal) on repeated 80/20 splits under two protocols: the paper's
+     shuffled chunks (a table like its Table 1) and long held-out blocks (the honest one),
+     beside the mean-pose baseline;
+  6. train the temporal lifter on the first 80 % of the real mouse, lift the last 20 %,
+     save the model, and animate the held-out frames;
   7. write the 3D poses, the detections, the calibration and figures.
 
 {ORIGIN}.
-About 3 to 5 minutes on 2 CPU cores; --quick: under a minute (fewer frames, tiny lifters)."""
+About 4 to 7 minutes on 2 CPU cores; --quick: about a minute (fewer frames, tiny lifters)."""
 
 EXAMPLE = """\
 examples:
@@ -98,6 +100,7 @@ SETTINGS = {
             "num_threads": 1,
         },
         "final_epochs": 30,
+        "gif_frames": 60,
     },
     "quick": {
         "n_real": 600,
@@ -118,6 +121,7 @@ SETTINGS = {
             "num_threads": 1,
         },
         "final_epochs": 6,
+        "gif_frames": 16,
     },
 }
 
@@ -276,33 +280,37 @@ def _run(folder, s, progress, *, figures, quick):
     # 5. The lifting table -----------------------------------------------------------------------
     results = _evaluate(triangulated, sessions, s, progress)
     print(
-        "\nLifting from the bottom view, (x,y)->z: MPJPE of the depth, train / test, mean ± "
-        f"std over {s['n_splits']} chunked 80/20 splits"
+        "\nLifting from the bottom view, (x,y)->z, with ViewLifter: MPJPE of the lifted 3D "
+        f"poses, mean ± std over {s['n_splits']} 80/20 splits"
     )
     print(
-        "(train: the last epoch's training loss, in z-units as in the paper; test in z-units "
-        "and mm; vs truth: the same test predictions against the simulator's ground truth)"
+        "(paper: the paper's shuffled chunks, every test frame next to training frames; "
+        "blocked: two long held-out blocks, away from the training frames by the receptive "
+        "field. train loss: the last epoch's, dropout on, z-units as in the paper; "
+        "mean pose: every frame lifted to the training frames' mean height)"
     )
     lifting_table = _lifting_table(results)
     print(format_table(lifting_table))
-    print(
-        "Linear: frames shuffled one by one, as in the paper (a test frame lies between train "
-        "frames 20 ms away, which flatters it); temporal: chunks of its window."
-    )
+    verdicts = _verdicts(results)
+    for line in verdicts:
+        print(line)
     print(
         "Paper (Sarkar et al. 2021, Table 1, (x,y)->z, z-units, 60 min of real data, window "
-        "135, 150 epochs): linear train 4.17 ± 1.519, test 1.47 ± 0.031; temporal train "
-        "0.72 ± 0.008, test 0.46 ± 0.006"
+        "135, 150 epochs, paper protocol): linear train 4.17 ± 1.519, test 1.47 ± 0.031; "
+        "temporal train 0.72 ± 0.008, test 0.46 ± 0.006"
     )
-    summary["lifting"] = {name: r.to_dict()["summary"] for name, r in results.items()}
+    summary["lifting"] = {
+        f"{name}, {protocol}": r.to_dict()["summary"] for (name, protocol), r in results.items()
+    }
+    summary["lifting_verdicts"] = verdicts
 
     # 6. The final model ---------------------------------------------------------------------------
     with progress.step(
-        "training the temporal lifter on 80% of the real mouse and lifting the other 20%"
+        "training the temporal lifter on the first 80% of the real mouse, lifting the last 20%"
     ):
         final = _final_model(triangulated["real mouse"], sessions["real mouse"], s, folder)
     print(
-        f"\nHeld-out frames of the real mouse ({final['n_test']} frames), lifted by the saved "
+        f"\nHeld-out last {final['n_test']} frames of the real mouse, lifted by the saved "
         "model (3D error, mm):"
     )
     print(format_table(pd.DataFrame(final["errors"]).T, floatfmt="{:.2f}"))
@@ -310,7 +318,7 @@ def _run(folder, s, progress, *, figures, quick):
 
     # 7. Figures ---------------------------------------------------------------------------------
     if figures:
-        with progress.step("drawing the figures"):
+        with progress.step("drawing the figures and the animation"):
             _figures(
                 folder / "figures",
                 rig,
@@ -326,40 +334,44 @@ def _run(folder, s, progress, *, figures, quick):
         f.write("# sklift demo results\n\n")
         f.write(f"{ORIGIN}.\n\n## Orthogonal triangulation (3D error against the truth, mm)\n\n")
         f.write(markdown_table(table))
-        f.write("\n\n## Lifting, bottom view (x,y)->z (MPJPE of the depth)\n\n")
+        f.write(
+            "\n\n## Lifting, bottom view (x,y)->z: ViewLifter, MPJPE of the 3D poses\n\n"
+            "paper: the paper's shuffled chunks; blocked: long held-out blocks with a gap of "
+            "the receptive field (how a model does on a stretch it did not train near).\n\n"
+        )
         f.write(markdown_table(lifting_table))
+        f.write("\n\n" + "\n".join(f"- {line}" for line in verdicts) + "\n")
+        f.write(f"\n## The saved model on the held-out last {final['n_test']} frames (mm)\n\n")
+        f.write(markdown_table(pd.DataFrame(final["errors"]).T.round(3)))
         f.write("\n")
     summary["final_model"].pop("errors_table", None)
     return summary
 
 
 def _evaluate(triangulated, sessions, s, progress):
-    from sklift._cli._progress import EpochProgress, FitCounter
     from sklift.model_selection import evaluate_scenarios
 
-    n_fits = 2 * s["n_splits"] * len(triangulated)
-    counter = FitCounter(n_fits)
+    protocols = ("paper", "blocked")
+    n_fits = 2 * s["n_splits"] * len(triangulated) * len(protocols)
     results = {}
-    with progress.step(f"evaluating both lifters on the bottom view: {n_fits} fits"):
+    with progress.step(
+        f"evaluating both lifters on the bottom view, paper and blocked protocols: {n_fits} fits"
+    ):
         for name, result in triangulated.items():
-            params = {
-                model: {
-                    **s[model],
-                    "callbacks": [EpochProgress(f"{name}, {model}", counter=counter)],
-                }
-                for model in ("linear", "temporal")
-            }
-            results[name] = evaluate_scenarios(
-                result.poses,
-                result.keypoints,
-                scenarios=("xy",),
-                models=("linear", "temporal"),
-                preset="quick",
-                n_splits=s["n_splits"],
-                random_state=0,
-                truth=sessions[name].poses,
-                lifter_params=params,
-            )
+            params = {model: dict(s[model]) for model in ("linear", "temporal")}
+            for protocol in protocols:
+                results[(name, protocol)] = evaluate_scenarios(
+                    result.poses,
+                    result.keypoints,
+                    scenarios=("xy",),
+                    models=("linear", "temporal"),
+                    protocol=protocol,
+                    preset="quick",
+                    n_splits=s["n_splits"],
+                    random_state=0,
+                    truth=sessions[name].poses,
+                    lifter_params=params,
+                )
     return results
 
 
@@ -367,7 +379,7 @@ def _lifting_table(results):
     import pandas as pd
 
     rows = {}
-    for name, result in results.items():
+    for (name, protocol), result in results.items():
         summ = result.summary
         row = {}
         for model in ("linear", "temporal"):
@@ -380,66 +392,80 @@ def _lifting_table(results):
             def cell(col, r=r, digits=3):
                 return f"{r[(col, 'mean')]:.{digits}f} ± {r[(col, 'std')]:.{digits}f}"
 
-            row[f"{label} train (z)"] = cell("train_loss_z")
+            row[f"{label} train loss, dropout on (z)"] = cell("train_loss_z")
             row[f"{label} test (z)"] = cell("test_error_z")
             row[f"{label} test (mm)"] = cell("test_error", digits=2)
             if ("test_error_truth", "mean") in r.index:
                 row[f"{label} vs truth (mm)"] = cell("test_error_truth", digits=2)
-        rows[f"(x,y)->z {name}"] = row
+        baseline = summ[("test_error_mean_pose", "mean")].mean()
+        row["mean pose (mm)"] = f"{baseline:.2f}"
+        rows[f"{name}, {protocol}"] = row
     table = pd.DataFrame(rows).T
-    table.index.name = "scenario"
+    table.index.name = "data, protocol"
     return table
 
 
+def _verdicts(results):
+    """Which model wins under each protocol, and the ratio blocked / paper, in words."""
+    lines = []
+    names = list(dict.fromkeys(name for name, _ in results))
+    for name in names:
+        errors = {}
+        for protocol in ("paper", "blocked"):
+            summ = results[(name, protocol)].summary
+            errors[protocol] = {
+                m: float(summ.loc[("xy", m), ("test_error", "mean")])
+                for m in ("linear", "temporal")
+            }
+        parts = []
+        for protocol in ("paper", "blocked"):
+            e = errors[protocol]
+            best = min(e, key=e.get)
+            parts.append(
+                f"{protocol}: {best} wins ({e['linear']:.2f} mm linear, "
+                f"{e['temporal']:.2f} mm temporal)"
+            )
+        ratio = ", ".join(
+            f"{m} {errors['blocked'][m] / errors['paper'][m]:.1f}x" for m in ("linear", "temporal")
+        )
+        lines.append(f"{name}: " + "; ".join(parts) + f"; blocked / paper: {ratio}")
+    return lines
+
+
 def _final_model(result, session, s, folder):
-    """Fit the temporal lifter on the train chunks of one split, lift the test chunks."""
-    from sklift._cli._lifting import _predict_per_sequence, save_model, train_lifter
-    from sklift.model_selection import ChunkShuffleSplit, make_lifting_data
-    from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
+    """Fit the temporal ViewLifter on the first 80 % of the frames, lift the last 20 %."""
+    from sklift._cli._lifting import poses3d_frame, save_model
+    from sklift.lifting import make_view_lifter, view_coordinates
 
     params = dict(s["temporal"], max_epochs=s["final_epochs"])
     window = params["window"]
     poses, keypoints = result.poses, result.keypoints
-    cv = ChunkShuffleSplit(chunk_size=window, n_splits=1, test_size=0.2, random_state=0)
-    train, test = next(cv.split(poses[:, 0]))
-    chunks = cv.chunk_ids(poses[:, 0])
-    estimator, _, _, bundle = train_lifter(
-        poses[train],
-        keypoints,
-        chunks[train],
-        view="xy",
-        model="temporal",
-        preset="quick",
-        params=params,
-        random_state=0,
-        progress_label="final model",
-    )
-    bundle["sources"] = ["sklift demo: triangulated real mouse, train chunks of split 0"]
-    save_model(folder / "bottom_lifter.joblib", bundle)
+    n = len(poses)
+    n_test = n // 5
+    test = np.arange(n - n_test, n)
+    train = np.arange(0, n - n_test - window)  # a gap of one window before the held-out block
+    Y = poses3d_frame(poses, keypoints)
+    X = view_coordinates(Y, "xy")
+    model = make_view_lifter("xy", "temporal", preset="quick", random_state=0, verbose=1, **params)
+    model.fit(X.iloc[train], Y.iloc[train])
+    model.lifter_.set_params(verbose=0)
+    save_model(folder / "bottom_lifter.joblib", model)
 
-    nose, tail = bundle["alignment"]["nose"], bundle["alignment"]["tail"]
-    X, _ = make_lifting_data(poses[test], keypoints, scenario="xy", nose=nose, tail=tail)
-    y = _predict_per_sequence(estimator, X, chunks[test])
-    _, heading, offset = align_egocentric(poses[test], nose=nose, tail=tail, keypoints=keypoints)
-    lifted = unalign_egocentric(merge_view(X.to_numpy(), y, "xy"), heading, offset, n_dims=3)
-    lifted = lifted.reshape(len(test), -1, 3)
+    lifted = model.predict(X.iloc[test]).reshape(len(test), -1, 3)
     truth = session.poses[test]
     tri = poses[test]
-    per_kp = {
-        "lifted vs triangulated (its target)": np.linalg.norm(lifted - tri, axis=-1).mean(0),
-        "lifted vs truth": np.linalg.norm(lifted - truth, axis=-1).mean(0),
-        "triangulated vs truth": np.linalg.norm(tri - truth, axis=-1).mean(0),
+    mean_pose = tri.copy()
+    mean_pose[..., 2] = model.target_scaler_.mean_
+    pairs = {
+        "lifted vs triangulated (its target)": (lifted, tri),
+        "lifted vs truth": (lifted, truth),
+        "triangulated vs truth": (tri, truth),
+        "mean pose vs triangulated (baseline)": (mean_pose, tri),
     }
-    errors = {
-        name: _errors(est, ref)
-        for name, (est, ref) in {
-            "lifted vs triangulated (its target)": (lifted, tri),
-            "lifted vs truth": (lifted, truth),
-            "triangulated vs truth": (tri, truth),
-        }.items()
-    }
+    per_kp = {name: np.linalg.norm(a - b, axis=-1).mean(0) for name, (a, b) in pairs.items()}
+    errors = {name: _errors(a, b) for name, (a, b) in pairs.items()}
     # the held-out frame with the highest nose: a rearing, the hardest height to lift
-    head = keypoints.index(nose)
+    head = keypoints.index(model.keypoints_[model.nose_index_])
     frame = int(np.argmax(truth[:, head, 2]))
     return {
         "n_train": int(len(train)),
@@ -453,6 +479,10 @@ def _final_model(result, session, s, folder):
             "truth": truth[frame],
             "lifted": lifted[frame],
             "frame": int(test[frame]),
+            "truth_sequence": truth,
+            "lifted_sequence": lifted,
+            "first_frame": int(test[0]),
+            "gif_frames": s["gif_frames"],
         },
     }
 
@@ -466,6 +496,7 @@ def _figures(fig_dir, rig, calib, floor, heights, session, result, final, result
     from sklift.cameras import height_calibration_data
     from sklift.datasets import coverage_report
     from sklift.plotting import (
+        animate_poses,
         plot_coverage,
         plot_error_per_keypoint,
         plot_evaluation,
@@ -528,19 +559,34 @@ def _figures(fig_dir, rig, calib, floor, heights, session, result, final, result
     ax2.set_title("Orthogonal triangulation: measured / filled over time", pad=22)
     fig.savefig(fig_dir / "coverage.png", dpi=110)
 
-    # The lifting table as bars.
-    fig = Figure(figsize=(8, 5), layout="constrained")
+    # The lifting table as bars: both protocols, mm (train rows predicted in evaluation mode).
+    fig = Figure(figsize=(9, 5), layout="constrained")
     ax = fig.add_subplot()
     bars = {}
-    for name, r in results.items():
+    for (name, protocol), r in results.items():
         for model in ("linear", "temporal"):
             rows = r.splits[r.splits["model"] == model]
-            bars[(name, model)] = pd.DataFrame(
-                {"train_error": rows["train_loss_z"], "test_error": rows["test_error_z"]}
+            bars[(f"{name}\n{protocol}", model)] = pd.DataFrame(
+                {"train_error": rows["train_error"], "test_error": rows["test_error"]}
             )
-    plot_evaluation(bars, ax=ax, unit="z-units")
-    ax.set_title("Lifting (x,y)->z: train loss and test MPJPE (z-units)")
+    plot_evaluation(bars, ax=ax, unit="mm")
+    ax.set_title(
+        "Lifting (x,y)->z: train (evaluation mode) and test MPJPE, paper vs blocked protocol"
+    )
     fig.savefig(fig_dir / "lifting.png", dpi=110)
+
+    # The held-out frames as an animation: truth beside the lifted poses.
+    frames = slice(0, min(len(final["truth_sequence"]), 2 * final["gif_frames"]), 2)
+    animate_poses(
+        final["truth_sequence"],
+        final["lifted_sequence"],
+        fig_dir / "lifted.gif",
+        keypoints=final["keypoints"],
+        frames=frames,
+        fps=25,
+        titles=("truth", "lifted from the bottom view"),
+        dpi=60,
+    )
 
 
 def _readme(summary, out):
@@ -566,10 +612,10 @@ def _readme(summary, out):
         detections/<camera>.h5     the real mouse filmed by each camera (DeepLabCut files)
         poses3d_real_mouse.h5      triangulated 3D poses (x, y, z mm, n_side_cameras, filled)
         poses3d_synthetic.h5       the same for the synthetic mouse
-        bottom_lifter.joblib       the temporal lifter for the bottom view, trained on 80 %
-                                   of the real mouse's frames (chunks); `sklift lift` reads it
+        bottom_lifter.joblib       the temporal ViewLifter for the bottom view, trained on the
+                                   first 80 % of the real mouse's frames; `sklift lift` reads it
         figures/                   calibration, rig, pose_lifted, error_per_keypoint,
-                                   coverage, lifting (PNG)
+                                   coverage, lifting (PNG); lifted.gif, the held-out frames
 
         Run the steps yourself on these files:
 

@@ -19,12 +19,21 @@ from sklift._cli._common import (
 SCENARIOS = ("xy", "xz", "xz45", "zy")
 
 DESCRIPTION = """\
-Evaluate both lifters on your 3D poses with the paper's protocol (Sarkar et al. 2021,
-Table 1): for each viewing scenario, align the poses egocentrically, split them into the
-view's two coordinates and the depth, z-score, and fit and test each model on repeated
-shuffled 80/20 splits (chunks of the temporal window for the temporal model, single frames
-for the linear one). Prints the train loss and test MPJPE (mean ± std over the splits) in
-z-units, the paper's unit, and the test MPJPE of the depth in mm.
+Evaluate both lifters (sklift's ViewLifter, end to end) on your 3D poses. For each viewing
+scenario the view's 2D coordinates are lifted to 3D and the lifted poses are scored, on
+repeated 80/20 splits, under two protocols:
+
+  --protocol paper    the paper's (Sarkar et al. 2021, Table 1): shuffled chunks of the
+                      temporal window (single frames for the linear model); every test
+                      frame sits next to training frames, which flatters
+  --protocol blocked  long contiguous held-out blocks (20 % of the frames), away from the
+                      training frames by the receptive field: how a model does on a
+                      stretch of recording it did not train near. Judge models on it.
+  --protocol both     both tables (the default)
+
+Prints the training loss (dropout on, as the paper's "train") and the test MPJPE (mean ±
+std over the splits) in z-units, the paper's unit, and in mm, with the error of the
+mean-pose baseline (every frame lifted to the training frames' mean depth).
 
 Scenarios: xy (x,y)->z bottom view; xz (x,z)->y side view; xz45 (x,z)->y rotated 45
 degrees about x, a diagonal view from above; zy (z,y)->x view along the body.
@@ -86,6 +95,12 @@ def add_parser(sub):
     )
     p.add_argument("--nose", default=None, help="nose keypoint (default: found by name)")
     p.add_argument("--tail", default=None, help="tail-base keypoint (default: found by name)")
+    p.add_argument(
+        "--protocol",
+        choices=("paper", "blocked", "both"),
+        default="both",
+        help="the splits: the paper's shuffled chunks, long held-out blocks, or both",
+    )
     p.add_argument("--paper", action="store_true", help="show the paper's numbers beside ours")
     p.add_argument("--random-state", type=int, default=0, help="seed of splits and networks")
     p.add_argument(
@@ -101,7 +116,6 @@ def add_parser(sub):
 
 def run(args):
     from sklift._cli._lifting import alignment_keypoints, fill_missing
-    from sklift._cli._progress import EpochProgress, FitCounter
     from sklift.model_selection import evaluate_scenarios
 
     out = None
@@ -134,46 +148,67 @@ def run(args):
     n_splits = args.splits
     from sklift.model_selection import PAPER_TABLE, PRESETS
 
-    n_fits = len(args.scenarios) * len(args.models) * (n_splits or PRESETS[args.preset]["n_splits"])
-    counter = FitCounter(n_fits)
+    protocols = ("paper", "blocked") if args.protocol == "both" else (args.protocol,)
+    n_fits = (
+        len(protocols)
+        * len(args.scenarios)
+        * len(args.models)
+        * (n_splits or PRESETS[args.preset]["n_splits"])
+    )
     params = {}
     for model in args.models:
-        params[model] = {"callbacks": [EpochProgress(model, counter=counter)]}
+        params[model] = {}
         if args.epochs is not None:
             params[model]["max_epochs"] = args.epochs
         if args.threads is not None:
             params[model]["num_threads"] = args.threads
+    results = {}
     with progress.step(
         f"evaluating {len(args.models)} model(s) on {len(args.scenarios)} "
         f"scenario(s), {len(poses)} frames: {n_fits} fits"
     ):
-        try:
-            result = evaluate_scenarios(
-                poses,
-                keypoints,
-                scenarios=args.scenarios,
-                models=args.models,
-                preset=args.preset,
-                n_splits=n_splits,
-                random_state=args.random_state,
-                groups=groups if len(args.poses3d) > 1 else None,
-                nose=nose,
-                tail=tail,
-                select=args.keypoints,
-                lifter_params=params,
-            )
-        except ValueError as exc:
-            raise CommandError(str(exc)) from exc
+        for protocol in protocols:
+            try:
+                results[protocol] = evaluate_scenarios(
+                    poses,
+                    keypoints,
+                    scenarios=args.scenarios,
+                    models=args.models,
+                    protocol=protocol,
+                    preset=args.preset,
+                    n_splits=n_splits,
+                    random_state=args.random_state,
+                    groups=groups if len(args.poses3d) > 1 else None,
+                    nose=nose,
+                    tail=tail,
+                    select=args.keypoints,
+                    lifter_params=params,
+                )
+            except ValueError as exc:
+                raise CommandError(str(exc)) from exc
     reference = PAPER_TABLE if args.paper else None
-    markdown = result.to_markdown(units=("z", "mm"), reference=reference)
-    print(markdown)
+    parts = []
+    for protocol, result in results.items():
+        title = {
+            "paper": "Paper protocol (shuffled chunks of the window)",
+            "blocked": "Blocked protocol (long held-out blocks, gap of the receptive field)",
+        }[protocol]
+        markdown = result.to_markdown(units=("z", "mm"), reference=reference)
+        baseline = result.summary[("test_error_mean_pose", "mean")].groupby(level=0).mean()
+        lines = ", ".join(f"{s} {v:.2f} mm" for s, v in baseline.items())
+        parts.append(f"{title}\n\n{markdown}\n\nMean-pose baseline (test): {lines}")
+    text = "\n\n".join(parts)
+    print(text)
     if out is not None:
+        import pandas as pd
+
         with atomic_path(out) as tmp:
             if out.suffix.lower() == ".md":
-                tmp.write_text(markdown + "\n")
+                tmp.write_text(text + "\n")
             elif out.suffix.lower() == ".csv":
-                result.splits.to_csv(tmp, index=False)
+                pd.concat([r.splits for r in results.values()]).to_csv(tmp, index=False)
             else:
-                tmp.write_text(json.dumps(result.to_dict(), indent=1, default=str) + "\n")
+                payload = {p: r.to_dict() for p, r in results.items()}
+                tmp.write_text(json.dumps(payload, indent=1, default=str) + "\n")
         print(f"Wrote {out}")
     return 0

@@ -1,14 +1,12 @@
-"""``sklift fit`` and ``sklift lift``: train a lifter on 3D files, apply it to one camera's file.
+"""``sklift fit`` and ``sklift lift``: train a ViewLifter on 3D files, apply it to one camera's file.
 
-A saved model is a joblib file holding a dict: the fitted estimator (the paper's standard
-``TransformedTargetRegressor(Pipeline([PoseScaler, lifter]), PoseScaler)``) and what is needed
-to apply it (view, keypoints, the egocentric alignment's nose, tail base and centre, the
-sklift version).  joblib files are pickles: load only models you trust.
+A saved model is a joblib file holding exactly one fitted :class:`sklift.lifting.ViewLifter`,
+which knows its view, keypoints, alignment keypoints and (bottom view) camera; ``sklift lift``
+loads it and calls ``predict``.  joblib files are pickles: load only models you trust.
 """
 
 from __future__ import annotations
 
-import datetime
 import warnings
 from pathlib import Path
 
@@ -27,61 +25,63 @@ from sklift._cli._common import (
     read_poses3d,
 )
 
-MODEL_FORMAT = "sklift.lifter"
-MODEL_VERSION = 1
 MODEL_SUFFIXES = (".joblib", ".pkl")
 VIEWS = ("xy", "xz", "xz45", "zy")
 
 FIT_DESCRIPTION = """\
-Train a lifting model for one camera view on 3D poses and save it (joblib).
+Train a lifter for one camera view on 3D poses and save it (a sklift ViewLifter, joblib).
 
 POSES3D are DeepLabCut-style 3D files (coords x, y, z per keypoint, as `sklift
-triangulate` writes), each one continuous recording. The poses are aligned egocentrically
-(tail base -> nose along +x, body centre at x = y = 0; z is the height), split into the
-view's two coordinates and the depth to infer, z-scored, and a lifter is trained:
+triangulate` writes), each one continuous recording. The model learns to lift the view's
+2D keypoints to 3D: it aligns them egocentrically from the 2D alone (tail base -> nose
+along +x, body centre at x = y = 0), z-scores them and trains a lifter for the depth:
 
   --view xy    (x, y) -> z   bottom camera: infer the height
-  --view xz    (x, z) -> y   side view along the body
+  --view xz    (x, z) -> y   side view along the body (body-frame input, research use)
   --view xz45  (x, z) -> y   after a 45 degree rotation about x: a diagonal view from above
   --view zy    (z, y) -> x   view along the body axis
 
   --model temporal   temporal convolutions over a window of frames (Pavllo et al. 2019)
   --model linear     a residual MLP, frame by frame (Martinez et al. 2017)
 
+With --calibration (sklift's JSON calibration, bottom view only) the model lifts from the
+bottom camera's pixels: it trains on the 3D poses seen through that camera (its floor map
+and, when the calibration has it, its centre), and lifted keypoints are put on their
+lines of sight. Without it, the model lifts from floor positions in mm.
+
 --preset sets the size (quick: minutes on a laptop CPU; paper: the paper's 1024 channels,
 window 135, 150 epochs, a GPU job; small: seconds, for tests); --window, --epochs,
 --channels, --hidden and --batch-size override it. Missing points are filled over time
-(EWMA) first. The model file records the view, keypoints and alignment, for `sklift lift`."""
+(EWMA) inside the model."""
 
 FIT_EXAMPLE = """\
-example:
+examples:
   sklift fit poses3d.h5 --view xy --model temporal --window 27 --epochs 20 \\
-      --out bottom_lifter.joblib"""
+      --out bottom_lifter.joblib
+  sklift fit poses3d.h5 --view xy --calibration calibration.json --out pixel_lifter.joblib"""
 
 LIFT_DESCRIPTION = """\
 Apply a saved lifter (from `sklift fit`) to one camera's 2D poses -> 3D poses in mm.
 
 What DETECTIONS must hold:
-  - a model for the bottom view (xy): a DeepLabCut file of the bottom camera. Its x, y are
-    taken as floor positions in mm (for instance the x, y of `sklift triangulate`'s
-    output), or, with --calibration (sklift's JSON calibration), as bottom-camera pixels,
-    mapped to the floor through the calibration's floor map (and corrected for the
-    parallax when the calibration has the bottom camera's centre). Detections with a
-    likelihood at or below --likelihood-threshold are dropped and filled over time.
-    The output is in the arena's frame: the lifted poses are rotated and moved back from
-    the body frame the model works in.
-  - any model: a 3D file (coords x, y, z). Its poses are aligned as in training, the view's
-    two coordinates are kept and the depth is lifted; the error against the file's own
-    depth is printed (a check of the model on held-out 3D data).
+  - a bottom-view (xy) model: a DeepLabCut or 2D file of the bottom camera. Its x, y are
+    floor positions in mm for a model fitted without --calibration (for instance the x, y
+    of `sklift triangulate`'s output), or the bottom camera's pixels for a model fitted
+    with --calibration. Detections with a likelihood at or below --likelihood-threshold
+    are dropped and filled over time. The output is in the arena's frame.
+  - any model: a 3D file (coords x, y, z). The view's 2D input is made from it as in
+    training (for a pixel model, the 3D points seen through its camera) and lifted; the
+    3D error against the file's own poses is printed (a check on held-out 3D data).
 A side-view model (xz, xz45, zy) needs the view's coordinates in the body frame, which a
-single side camera does not give: use a 3D file.
+single side camera does not give: use a 3D file. A side-view model's output is in the
+body frame.
 
 The output is a DeepLabCut-style 3D file (coords x, y, z per keypoint)."""
 
 LIFT_EXAMPLE = """\
 examples:
   sklift lift bottom_lifter.joblib bottom_mm.h5 --out lifted3d.h5
-  sklift lift bottom_lifter.joblib bottom.h5 --calibration calibration.json --out lifted3d.h5"""
+  sklift lift pixel_lifter.joblib bottom.h5 --out lifted3d.h5"""
 
 
 def add_parsers(sub):
@@ -129,6 +129,12 @@ def add_parsers(sub):
     f.add_argument(
         "--tail", default=None, help="tail-base keypoint for the alignment (default: found by name)"
     )
+    f.add_argument(
+        "--calibration",
+        default=None,
+        metavar="CAL.json",
+        help="bottom view: lift from the bottom camera's pixels of this calibration",
+    )
     f.add_argument("--device", default="auto", help="torch device: auto, cpu, cuda")
     f.add_argument(
         "--threads",
@@ -156,12 +162,6 @@ def add_parsers(sub):
         help="DeepLabCut file(s) of one camera, or 3D files; one recording each",
     )
     lift.add_argument(
-        "--calibration",
-        default=None,
-        metavar="CAL.json",
-        help="bottom view: map pixels to floor mm with this calibration",
-    )
-    lift.add_argument(
         "--likelihood-threshold",
         type=float,
         default=0.6,
@@ -185,36 +185,36 @@ def add_parsers(sub):
 # ----------------------------------------------------------------------------------------------
 
 
-def save_model(path, bundle):
-    """Write a model bundle atomically."""
+def save_model(path, model):
+    """Write a fitted ViewLifter atomically (joblib)."""
     import joblib
 
     with atomic_path(path) as tmp:
-        joblib.dump(bundle, tmp, compress=3)
+        joblib.dump(model, tmp, compress=3)
     return str(path)
 
 
 def load_model(path):
-    """Read and check a model bundle written by :func:`save_model`."""
+    """Read and check a model written by :func:`save_model`: one fitted ViewLifter."""
     import joblib
+
+    from sklift.lifting import ViewLifter
 
     p = check_input(path, "model file")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            bundle = joblib.load(p)
+            model = joblib.load(p)
     except Exception as exc:  # a file that is not a joblib pickle fails in many ways
         raise CommandError(
             f"{str(p)!r} is not an sklift model (made by `sklift fit`): {type(exc).__name__}"
         ) from exc
-    if not isinstance(bundle, dict) or bundle.get("format") != MODEL_FORMAT:
-        raise CommandError(f"{str(p)!r} is not an sklift model (made by `sklift fit`)")
-    if int(bundle.get("version", 0)) > MODEL_VERSION:
+    if not isinstance(model, ViewLifter) or not hasattr(model, "lifter_"):
         raise CommandError(
-            f"{str(p)!r} was written by a newer sklift ({bundle.get('sklift_version')}); "
-            "upgrade sklift"
+            f"{str(p)!r} is not an sklift model (made by `sklift fit`): it holds a "
+            f"{type(model).__name__}, not a fitted ViewLifter"
         )
-    return bundle
+    return model
 
 
 def _lifter_overrides(args):
@@ -255,81 +255,22 @@ def fill_missing(poses, groups):
     return filled, n_missing
 
 
-def fit_with_groups(estimator, X, y, groups):
-    """Fit the standard pipeline; several sequences reach the lifter as ``groups``."""
-    import sklearn
+def poses3d_frame(poses, keypoints):
+    """3D poses (n_frames, n_keypoints, 3) as a flat DataFrame ``nose_x, nose_y, nose_z, ...``."""
+    import pandas as pd
 
-    if np.unique(groups).size == 1:
-        return estimator.fit(X, y)
-    with sklearn.config_context(enable_metadata_routing=True):
-        estimator.regressor.named_steps["lift"].set_fit_request(groups=True)
-        return estimator.fit(X, y, groups=groups)
+    from sklift.utils import COORDS_3D, make_feature_names, to_flat
 
-
-def train_lifter(
-    poses,
-    keypoints,
-    groups,
-    *,
-    view,
-    model,
-    preset,
-    params,
-    random_state,
-    select=None,
-    nose=None,
-    tail=None,
-    progress_label="",
-    quiet=False,
-):
-    """Align, split, fit; returns ``(estimator, X, y, bundle)`` (the bundle without sources)."""
-    import sklift
-    from sklift._cli._progress import EpochProgress
-    from sklift.model_selection import make_lifter, make_lifting_data
-
-    nose_name, tail_name = alignment_keypoints(keypoints, nose, tail)
-    X, y = make_lifting_data(
-        poses,
-        keypoints,
-        scenario=view,
-        nose=nose_name,
-        tail=tail_name,
-        select=select,
-        groups=groups,
+    index = pd.RangeIndex(len(poses), name="frame")
+    return pd.DataFrame(
+        to_flat(poses), index=index, columns=make_feature_names(keypoints, COORDS_3D)
     )
-    callbacks = [EpochProgress(progress_label, quiet=quiet)]
-    estimator = make_lifter(
-        model, preset=preset, random_state=random_state, callbacks=callbacks, **params
-    )
-    fit_with_groups(estimator, X, y, groups)
-    lifter = estimator.regressor_.named_steps["lift"]
-    bundle = {
-        "format": MODEL_FORMAT,
-        "version": MODEL_VERSION,
-        "sklift_version": sklift.__version__,
-        "estimator": estimator,
-        "view": view,
-        "model": model,
-        "preset": preset,
-        "keypoints": [c.rsplit("_", 1)[0] for c in y.columns],
-        "input_columns": list(X.columns),
-        "target_columns": list(y.columns),
-        "alignment": {"nose": nose_name, "tail": tail_name, "center": "midpoint"},
-        "receptive_field": int(getattr(lifter, "receptive_field_", 1)),
-        "lifter_params": {k: v for k, v in lifter.get_params().items() if k != "callbacks"},
-        "n_frames": int(len(X)),
-        "n_sequences": int(np.unique(groups).size),
-        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-    }
-    return estimator, X, y, bundle
-
-
-_NOSE_NAMES = ("nose", "snout", "nosetip", "nose_tip")
-_TAIL_NAMES = ("tailbase", "tail_base", "tail_0", "tail0", "tailroot", "tail_root", "tail")
 
 
 def alignment_keypoints(keypoints, nose=None, tail=None):
     """The nose and tail-base names for the alignment: as given, or found by name (any case)."""
+    from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES
+
     lookup = {k.lower(): k for k in keypoints}
     out = []
     for value, candidates, what in ((nose, _NOSE_NAMES, "nose"), (tail, _TAIL_NAMES, "tail")):
@@ -348,61 +289,72 @@ def alignment_keypoints(keypoints, nose=None, tail=None):
     return tuple(out)
 
 
+def _read_camera(path, view):
+    from sklift.io import read_orthogonal_calibration
+
+    if view != "xy":
+        raise CommandError("--calibration gives the bottom camera: it needs --view xy")
+    try:
+        return read_orthogonal_calibration(check_input(path, "calibration file"))
+    except ValueError as exc:
+        raise CommandError(str(exc)) from exc
+
+
 def run_fit(args):
+    from sklift.lifting import make_view_lifter, view_coordinates
+
     progress = Progress(3)
     out = check_output(args.out, force=args.force, suffixes=MODEL_SUFFIXES)
     params = _lifter_overrides(args)
+    camera = None if args.calibration is None else _read_camera(args.calibration, args.view)
     with progress.step(f"reading {len(args.poses3d)} 3D file(s)"):
         poses, keypoints, groups = read_poses3d(args.poses3d)
-        poses, n_filled = fill_missing(poses, groups)
-        if np.isnan(poses).any():
-            bad = [k for k, m in zip(keypoints, np.isnan(poses).any(axis=(0, 2)), strict=True) if m]
-            raise CommandError(
-                f"keypoint(s) {bad} have no value at all in a file; drop them with --keypoints"
-            )
-    if n_filled:
-        progress.write(f"      filled {n_filled} missing points over time")
+        nose, tail = alignment_keypoints(keypoints, args.nose, args.tail)
+        select = keypoints
+        if args.keypoints:
+            unknown = [k for k in args.keypoints if k not in keypoints]
+            if unknown:
+                raise CommandError(f"unknown keypoint(s) {unknown}; the files have {keypoints}")
+            select = list(dict.fromkeys([*args.keypoints]))
+            missing = [k for k in (nose, tail) if k not in select]
+            if missing:
+                raise CommandError(
+                    f"--keypoints must include the nose and tail base {missing}: the model "
+                    "aligns the view from them"
+                )
+            poses = poses[:, [keypoints.index(k) for k in select]]
+        Y = poses3d_frame(poses, select)
+        X = view_coordinates(Y, args.view, nose=nose, tail=tail, camera=camera)
+    model = make_view_lifter(
+        args.view,
+        args.model,
+        preset=args.preset,
+        nose=nose,
+        tail=tail,
+        camera=camera,
+        random_state=args.random_state,
+        verbose=1,
+        **params,
+    )
     with progress.step(
         f"training the {args.model} lifter for view {args.view} on {len(poses)} frames"
     ):
-        alignment_keypoints(keypoints, args.nose, args.tail)
-        for k in args.keypoints or []:
-            if k not in keypoints:
-                raise CommandError(f"unknown keypoint {k!r}; the files have {keypoints}")
-        estimator, X, y, bundle = train_lifter(
-            poses,
-            keypoints,
-            groups,
-            view=args.view,
-            model=args.model,
-            preset=args.preset,
-            params=params,
-            random_state=args.random_state,
-            select=args.keypoints,
-            nose=args.nose,
-            tail=args.tail,
-        )
-    bundle["sources"] = [str(p) for p in args.poses3d]
+        try:
+            model.fit(X, Y, groups=groups)
+        except ValueError as exc:
+            raise CommandError(str(exc)) from exc
+    model.lifter_.set_params(verbose=0)  # the saved model predicts quietly
     with progress.step(f"writing {out}"):
-        save_model(out, bundle)
-    pred = _predict_per_sequence(estimator, X, groups)
-    err = float(np.mean(np.abs(pred - y.to_numpy())))
+        save_model(out, model)
+    err = -model.score(X, Y, groups=groups)
     print(
         f"Trained {args.model} lifter, view {args.view}: {len(X)} frames, "
-        f"{len(bundle['keypoints'])} keypoints, receptive field {bundle['receptive_field']}"
+        f"{len(model.keypoints_)} keypoints, receptive field "
+        f"{int(getattr(model.lifter_, 'receptive_field_', 1))}"
     )
-    print(f"Training error of the depth (MPJPE, mm): {err:.2f}")
+    print(f"Training error of the 3D poses (MPJPE, mm, evaluation mode): {err:.2f}")
     print(f"Wrote {out}")
     return 0
-
-
-def _predict_per_sequence(estimator, X, groups):
-    """Predict each sequence on its own (no window crosses a sequence boundary)."""
-    out = np.empty((len(X), estimator.transformer_.n_features_in_))
-    for g in np.unique(groups):  # a loop over the recordings
-        rows = np.flatnonzero(groups == g)
-        out[rows] = np.asarray(estimator.predict(X.iloc[rows]), dtype=float).reshape(len(rows), -1)
-    return out
 
 
 # ----------------------------------------------------------------------------------------------
@@ -410,9 +362,13 @@ def _predict_per_sequence(estimator, X, groups):
 # ----------------------------------------------------------------------------------------------
 
 
-def _read_input(path, bundle, *, likelihood_threshold):
-    """``("3d", poses)`` or ``("2d", xy, reliable)`` for one input file."""
+def _read_input(path, model, *, likelihood_threshold):
+    """``(X2d, Y3d or None)`` of one input file, as the model's ``predict`` takes them."""
+    import pandas as pd
+
     from sklift.io import read_dlc
+    from sklift.lifting import view_coordinates
+    from sklift.utils import make_feature_names
 
     p = check_input(path, "input file")
     try:
@@ -423,69 +379,41 @@ def _read_input(path, bundle, *, likelihood_threshold):
         raise CommandError(f"{str(p)!r} holds several individuals; give one file per animal")
     kps = list(dict.fromkeys(df.columns.get_level_values(0)))
     coords = list(dict.fromkeys(df.columns.get_level_values(1)))
-    align = bundle["alignment"]
-    needed = list(dict.fromkeys([*bundle["keypoints"], align["nose"], align["tail"]]))
+    needed = list(model.keypoints_)
     missing = [k for k in needed if k not in kps]
     if missing:
         raise CommandError(
-            f"{str(p)!r} lacks keypoint(s) {missing} that the model needs (it lifts "
-            f"{bundle['keypoints']}, aligned on {align['nose']!r} and {align['tail']!r})"
+            f"{str(p)!r} lacks keypoint(s) {missing} that the model needs (it lifts {needed})"
         )
     if not {"x", "y"} <= set(coords):
         raise CommandError(f"{str(p)!r} has no x, y coords (got {coords})")
     if len(df) == 0:
         raise CommandError(f"{str(p)!r} has no frames")
+    nose, tail = needed[model.nose_index_], needed[model.tail_index_]
+    index = pd.RangeIndex(len(df), name="frame")
     if "z" in coords:
-        cols = [(k, c) for k in needed for c in ("x", "y", "z")]
-        return "3d", needed, df.loc[:, cols].to_numpy(float).reshape(len(df), len(needed), 3)
-    if bundle["view"] != "xy":
+        values = df.loc[:, [(k, c) for k in needed for c in ("x", "y", "z")]].to_numpy(float)
+        values = values.reshape(len(df), len(needed), 3)
+        values, _ = fill_missing(values, np.zeros(len(values), int))
+        _check_complete(values, needed, path)
+        Y = poses3d_frame(values, needed)
+        X = view_coordinates(Y, model.view, nose=nose, tail=tail, camera=model.camera)
+        return X, Y
+    if model.view != "xy":
         raise CommandError(
-            f"the model lifts from the {bundle['view']!r} view, whose coordinates are in the "
+            f"the model lifts from the {model.view!r} view, whose coordinates are in the "
             f"body frame, which a 2D file such as {str(p)!r} does not give; pass a 3D file "
             "(x, y, z), or use a model fitted with --view xy for a bottom camera"
         )
     xy = df.loc[:, [(k, c) for k in needed for c in ("x", "y")]].to_numpy(float)
-    xy = xy.reshape(len(df), len(needed), 2)
     if "likelihood" in coords:
         lik = df.loc[:, [(k, "likelihood") for k in needed]].to_numpy(float)
         with np.errstate(invalid="ignore"):
-            xy = np.where((lik > likelihood_threshold)[..., None], xy, np.nan)
-    return "2d", needed, xy
-
-
-def lift_poses3d(bundle, poses, keypoints):
-    """Lift from the view's coordinates of 3D poses; returns arena-frame 3D poses."""
-    from sklift.model_selection import make_lifting_data
-    from sklift.preprocessing import align_egocentric, merge_view, unalign_egocentric
-
-    align = bundle["alignment"]
-    X, y_true = make_lifting_data(
-        poses,
-        keypoints,
-        scenario=bundle["view"],
-        nose=align["nose"],
-        tail=align["tail"],
-        center=align["center"],
-        select=bundle["keypoints"],
-    )
-    _, heading, offset = align_egocentric(
-        poses, nose=align["nose"], tail=align["tail"], center=align["center"], keypoints=keypoints
-    )
-    X = X[bundle["input_columns"]]
-    y = np.asarray(bundle["estimator"].predict(X), dtype=float).reshape(len(X), -1)
-    aligned = merge_view(X.to_numpy(), y, bundle["view"])
-    lifted = unalign_egocentric(aligned, heading, offset, n_dims=3)
-    return lifted.reshape(len(X), -1, 3), float(np.mean(np.abs(y - y_true.to_numpy())))
-
-
-def lift_xy(bundle, xy, keypoints):
-    """Lift the bottom view from floor positions (mm) ``(n_frames, n_keypoints, 2)``.
-
-    The floor positions get a zero height and go the way of 3D input: the bottom view's
-    coordinates (and the alignment) do not depend on the height.
-    """
-    poses = np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1)
-    return lift_poses3d(bundle, poses, keypoints)[0]
+            keep = np.repeat(lik > likelihood_threshold, 2, axis=1)
+        xy = np.where(keep, xy, np.nan)
+    _check_complete(xy.reshape(len(df), len(needed), 2), needed, path)
+    X = pd.DataFrame(xy, index=index, columns=make_feature_names(needed, ("x", "y")))
+    return X, None
 
 
 def _out_paths(template, inputs, *, force):
@@ -503,67 +431,40 @@ def _out_paths(template, inputs, *, force):
 
 
 def run_lift(args):
-    from sklift.io import read_orthogonal_calibration, write_dlc
+    from sklift.io import write_dlc
 
     progress = Progress(3)
     outs = _out_paths(args.out, args.detections, force=args.force)
-    bundle = load_model(args.model)
-    floor_map = center = None
-    if args.calibration is not None:
-        if bundle["view"] != "xy":
-            raise CommandError("--calibration maps bottom-camera pixels: it needs an xy model")
-        try:
-            tri = read_orthogonal_calibration(check_input(args.calibration, "calibration file"))
-        except ValueError as exc:
-            raise CommandError(str(exc)) from exc
-        floor_map = tri.floor_map
-        if tri.bottom_camera is not None and tri.parallax_correction:
-            bc = tri.bottom_camera
-            center = np.asarray(getattr(bc, "center", bc), dtype=float)
+    model = load_model(args.model)
     with progress.step(f"reading {len(args.detections)} file(s)"):
         inputs = [
-            _read_input(p, bundle, likelihood_threshold=args.likelihood_threshold)
+            _read_input(p, model, likelihood_threshold=args.likelihood_threshold)
             for p in args.detections
         ]
     results = []
-    with progress.step(f"lifting with the {bundle['model']} model (view {bundle['view']})"):
-        for (kind, kps, values), path in zip(inputs, args.detections, strict=True):
-            if kind == "3d":
-                values, _ = fill_missing(values, np.zeros(len(values), int))
-                _check_complete(values, kps, path)
-                lifted, err = lift_poses3d(bundle, values, kps)
-            else:
-                if floor_map is not None:
-                    values = np.asarray(floor_map.transform(values), dtype=float)
-                values, _ = fill_missing(values, np.zeros(len(values), int))
-                _check_complete(values, kps, path)
-                lifted = lift_xy(bundle, values, kps)
-                if center is not None:  # move x, y along the bottom camera's rays, re-lift
-                    floor_xy = values
-                    for _ in range(2):
-                        scale = (lifted[..., 2] - center[2]) / (-center[2])
-                        idx = [kps.index(k) for k in bundle["keypoints"]]
-                        corrected = floor_xy.copy()
-                        corrected[:, idx] = (
-                            center[:2] + (floor_xy[:, idx] - center[:2]) * (scale[..., None])
-                        )
-                        lifted = lift_xy(bundle, corrected, kps)
-                err = None
+    name = type(model.lifter_).__name__
+    with progress.step(f"lifting with the {name} (view {model.view})"):
+        for X, Y in inputs:
+            try:
+                lifted = model.predict(X).reshape(len(X), -1, 3)
+                err = None if Y is None else -model.score(X, Y)
+            except ValueError as exc:
+                raise CommandError(str(exc)) from exc
             results.append((lifted, err))
     with progress.step(f"writing {len(outs)} file(s)"):
         for (lifted, _), out in zip(results, outs, strict=True):
             with atomic_path(out) as tmp:
-                write_dlc(poses_frame(lifted, bundle["keypoints"]), tmp)
+                write_dlc(poses_frame(lifted, model.keypoints_), tmp)
     for (lifted, err), path, out in zip(results, args.detections, outs, strict=True):
         msg = f"{path}: {len(lifted)} frames lifted -> {out}"
         if err is not None:
-            msg += f"; depth error against the file's own 3D (MPJPE): {err:.2f} mm"
+            msg += f"; 3D error against the file's own poses (MPJPE): {err:.2f} mm"
         print(msg)
     return 0
 
 
 def _check_complete(values, keypoints, path):
-    bad = np.isnan(values).any(axis=(0, 2))
+    bad = np.isnan(values).all(axis=(0, 2))
     if bad.any():
         names = [k for k, b in zip(keypoints, bad, strict=True) if b]
         raise CommandError(

@@ -16,7 +16,7 @@ from skorch import NeuralNetRegressor
 from skorch.callbacks import EarlyStopping, LRScheduler, ProgressBar
 
 from sklift.metrics._pose import mpjpe
-from sklift.nn._callbacks import BatchNormMomentumDecay
+from sklift.nn._callbacks import BatchNormMomentumDecay, EpochProgressBar
 from sklift.nn._data import _batch_collate, _HoldOut
 from sklift.nn._modules import MPJPELoss
 from sklift.utils import parse_feature_names, sequence_ids
@@ -161,7 +161,12 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             )
             callbacks.append(("early_stopping", stopper))
         if self.verbose:
-            callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=batches_per_epoch)))
+            # One bar over the epochs, with the ETA of the whole fit; skorch's per-batch bar
+            # and its epoch table come at verbose >= 2.
+            name = type(self).__name__
+            callbacks.append(("epoch_progress", EpochProgressBar(name)))
+            if self.verbose >= 2:
+                callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=batches_per_epoch)))
         return callbacks + copy.deepcopy(list(self.callbacks or []))
 
     @_fit_context(prefer_skip_nested_validation=True)
@@ -248,7 +253,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             train_split=split,
             callbacks=callbacks,
             device=device,
-            verbose=int(self.verbose),
+            verbose=int(self.verbose >= 2),
         )
         with _torch_threads(self.num_threads), _torch_seed(seed, device):
             net.fit(dataset, None)

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from skorch.callbacks import Callback
+from tqdm.auto import tqdm
 
 from sklift.nn._modules import _set_bn_momentum
 
-__all__ = ["BatchNormMomentumDecay"]
+__all__ = ["BatchNormMomentumDecay", "EpochProgressBar"]
 
 
 class BatchNormMomentumDecay(Callback):
@@ -79,3 +80,49 @@ class BatchNormMomentumDecay(Callback):
         momentum = self.momentum(len(net.history) - 1, net.max_epochs)
         _set_bn_momentum(net.module_, momentum)
         net.history.record("bn_momentum", momentum)
+
+
+class EpochProgressBar(Callback):
+    """A tqdm progress bar over the epochs of a fit, with the ETA and the training loss.
+
+    The lifters add it when ``verbose >= 1``.  It holds no stream between fits and pickles
+    as a plain callback, so a saved model does not carry a terminal handle.
+
+    Parameters
+    ----------
+    desc : str, default="fit"
+        The bar's label.
+
+    Examples
+    --------
+    >>> from sklift.nn._callbacks import EpochProgressBar
+    >>> EpochProgressBar("temporal lifter").desc
+    'temporal lifter'
+    """
+
+    def __init__(self, desc="fit"):
+        self.desc = desc
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("bar_", None)
+        return state
+
+    def on_train_begin(self, net, **kwargs):
+        """Open the bar."""
+        self.bar_ = tqdm(total=net.max_epochs, desc=self.desc, unit="epoch", mininterval=1.0)
+
+    def on_epoch_end(self, net, **kwargs):
+        """Advance the bar and show the epoch's training loss."""
+        bar = getattr(self, "bar_", None)
+        if bar is not None:
+            loss = net.history[-1].get("train_loss")
+            if loss is not None:
+                bar.set_postfix(train_loss=f"{loss:.4f}", refresh=False)
+            bar.update(1)
+
+    def on_train_end(self, net, **kwargs):
+        """Close the bar."""
+        bar = self.__dict__.pop("bar_", None)
+        if bar is not None:
+            bar.close()

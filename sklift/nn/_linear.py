@@ -73,7 +73,8 @@ class LinearLifter(_BaseLifter):
         restored after :meth:`fit`.  An int gives identical predictions at every fit (on the
         same hardware and thread count).
     verbose : int, default=0
-        0: silent; 1: a progress bar per epoch and a table of the losses.
+        0: silent; 1: a progress bar over the epochs with the ETA and the training loss
+        (tqdm, on stderr); 2: also skorch's per-batch bar and its table of the losses.
 
     Attributes
     ----------
