@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import sklearn
 from sklearn.model_selection import GridSearchCV
+from tqdm.auto import tqdm
 
 from sklift.lifting._presets import _check_preset, make_lifter
 from sklift.metrics._pose import mpjpe
@@ -29,6 +30,18 @@ class _TargetSpaceScorer(_SequenceScorer):
         Xt = X if head is None else head.transform(X)
         z = _to_target_space(transformer, y_true)
         return super()._score(None, regressor, Xt, z, **kwargs)
+
+
+def _concat_results(parts):
+    """The ``cv_results_`` of several searches, one window each, as one dict."""
+    keys = [k for k in parts[0] if not k.startswith("rank_")]
+    out = {}
+    for key in keys:
+        if key == "params":
+            out[key] = [p for part in parts for p in part[key]]
+        else:
+            out[key] = np.ma.concatenate([np.ma.asarray(part[key]) for part in parts])
+    return out
 
 
 def _window_param(estimator):
@@ -54,7 +67,7 @@ def window_sweep(
     n_splits=None,
     random_state=0,
     n_jobs=None,
-    verbose=0,
+    verbose=1,
     **params,
 ):
     """Test error of the temporal model against its window, chunked splits (the paper's Fig. 6).
@@ -96,8 +109,9 @@ def window_sweep(
         Seeds the splits and the network (the same initial seed in every split).
     n_jobs : int, default=None
         GridSearchCV's parallel fits.
-    verbose : int, default=0
-        GridSearchCV's verbosity.
+    verbose : int, default=1
+        1: a progress bar over the windows with an ETA (tqdm, on stderr); 0: quiet; 2 and
+        more: GridSearchCV's messages too.
     **params
         Lifter parameters overriding the preset's (e.g. ``max_epochs=10``).
 
@@ -108,7 +122,8 @@ def window_sweep(
         ``test_error_mean``, ``test_error_std`` (MPJPE in z-units and in mm, std with
         ``ddof=1`` over the splits), ``train_error_z_mean``, ``train_error_z_std`` (train rows
         in evaluation mode), ``fit_time`` (mean seconds per fit), ``chunk_size``,
-        ``n_splits``.  ``sweep.attrs["cv_results"]`` holds GridSearchCV's ``cv_results_``.
+        ``n_splits``.  ``sweep.attrs["cv_results"]`` holds the ``cv_results_`` of the
+        GridSearchCV of each window, joined (without the ``rank_*`` entries).
 
     See Also
     --------
@@ -157,20 +172,26 @@ def window_sweep(
         "mm": get_scorer("mpjpe", n_dims=1),
         "z": _TargetSpaceScorer(mpjpe, -1, {"n_dims": 1}),
     }
-    search = GridSearchCV(
-        _request_groups(estimator),
-        {name: windows},
-        scoring=scoring,
-        cv=cv,
-        refit=False,
-        return_train_score=True,
-        n_jobs=n_jobs,
-        verbose=verbose,
-        error_score="raise",
-    )
-    with sklearn.config_context(enable_metadata_routing=True):
-        search.fit(X, y, groups=chunk)
-    res = search.cv_results_
+    # One GridSearchCV per window, so that a bar shows the windows done and the ETA; the
+    # splits are drawn once, so every window is scored on the same ones.
+    splits = list(cv.split(X, y, groups))
+    parts = []
+    for window in tqdm(windows, desc="window_sweep", unit="window", disable=not verbose):
+        search = GridSearchCV(
+            _request_groups(estimator),
+            {name: [window]},
+            scoring=scoring,
+            cv=splits,
+            refit=False,
+            return_train_score=True,
+            n_jobs=n_jobs,
+            verbose=max(0, int(verbose) - 1),
+            error_score="raise",
+        )
+        with sklearn.config_context(enable_metadata_routing=True):
+            search.fit(X, y, groups=chunk)
+        parts.append(search.cv_results_)
+    res = _concat_results(parts)
     n = cv.get_n_splits()
 
     def per_split(key):
