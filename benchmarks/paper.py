@@ -16,12 +16,14 @@ that protocol (``sklift.model_selection.evaluate_scenarios``) on
   triangulated 3D, as in the paper; the error against the simulator's ground truth is reported
   too.
 
+under two protocols: the paper's (shuffled chunks) and the blocked one (long contiguous
+held-out blocks with a gap of the temporal window, ``evaluate_scenarios(protocol="blocked")``),
 and writes ``paper_<preset>.json`` and ``paper_<preset>.md`` (the table with the paper's numbers
 beside it) under ``--out``.  It also scores the linear model on the temporal model's chunks (a
 like-for-like split), since the paper's per-frame shuffle puts every linear test frame one frame
 away from train frames.
 
-    PYTHONPATH=$PWD python benchmarks/paper.py --quick              # ~10 min on 2 CPU cores
+    PYTHONPATH=$PWD python benchmarks/paper.py --quick              # ~15 min on 2 CPU cores
     PYTHONPATH=$PWD python benchmarks/paper.py --full --data both   # the paper's settings (GPU)
 """
 
@@ -60,6 +62,7 @@ MOUSE3D_KEYPOINTS = [
     "Tail_0",
 ]
 SCENARIOS = ("xy", "xz", "xz45", "zy")
+SCENARIO_LABELS = {"xy": "(x,y)->z", "xz": "(x,z)->y", "xz45": "(x,z)->y 45°", "zy": "(z,y)->x"}
 SETTINGS = {
     # lifter preset, repeats, simulated frames
     "quick": {"preset": "quick", "n_splits": 3, "sim_frames": 4000},
@@ -151,13 +154,68 @@ def run_data(name, settings, args):
     result = ScenarioResult(
         pd.concat([main.splits, fair.splits], ignore_index=True), protocol=main.protocol
     )
+    t0 = time.perf_counter()
+    blocked = evaluate_scenarios(poses, keypoints, protocol="blocked", **common)
+    t_blocked = time.perf_counter() - t0
     notes["wall_time_s"] = {
         "paper_protocol": round(t_main, 1),
         "linear_on_chunks": round(t_fair, 1),
+        "blocked_protocol": round(t_blocked, 1),
     }
     if truth is not None:
         notes["depth_label_error_mm"] = depth_label_error(poses, keypoints, truth, groups)
-    return result, notes, label
+    return result, notes, label, blocked
+
+
+DATA_LABELS = {"mouse3d": "real mouse", "simulated": "simulated + orthogonal"}
+
+
+def protocol_table(results, units="mm"):
+    """Both protocols side by side: test MPJPE per data set, scenario and model, and the ratio.
+
+    One row per (data set, scenario); per model the paper protocol's and the blocked
+    protocol's test error (mean ± std over the splits) and the ratio of their means; the
+    mean-pose baseline under the blocked protocol.
+    """
+    col = "test_error" if units == "mm" else "test_error_z"
+    digits = 2 if units == "mm" else 3
+    rows = []
+    for name, (paper, _, _, blocked) in results.items():
+        for scenario in SCENARIOS:
+            row = {"data": DATA_LABELS.get(name, name), "scenario": SCENARIO_LABELS[scenario]}
+            for model in ("linear", "temporal"):
+                cells = {}
+                for protocol, res in (("paper", paper), ("blocked", blocked)):
+                    r = res.summary.loc[(scenario, model)]
+                    cells[protocol] = r[(col, "mean")]
+                    row[f"{model.capitalize()} {protocol}"] = (
+                        f"{r[(col, 'mean')]:.{digits}f} ± {r[(col, 'std')]:.{digits}f}"
+                    )
+                row[f"{model.capitalize()} blocked / paper"] = (
+                    f"{cells['blocked'] / cells['paper']:.1f}x"
+                )
+            if units == "mm":
+                base = blocked.summary.loc[scenario, ("test_error_mean_pose", "mean")].mean()
+                row["mean pose, blocked"] = f"{base:.2f}"
+            rows.append(row)
+    return pd.DataFrame(rows).to_markdown(index=False, disable_numparse=True)
+
+
+def protocol_verdicts(results):
+    """Which model has the lower test error (mm) under each protocol, per data set."""
+    lines = []
+    for name, (paper, _, _, blocked) in results.items():
+        for protocol, res in (("paper", paper), ("blocked", blocked)):
+            wins = {"linear": [], "temporal": []}
+            for scenario in SCENARIOS:
+                e = {m: res.summary.loc[(scenario, m), ("test_error", "mean")] for m in wins}
+                wins[min(e, key=e.get)].append(scenario)
+            lines.append(
+                f"- {DATA_LABELS.get(name, name)}, {protocol} protocol: temporal ahead in "
+                f"{len(wins['temporal'])} of {len(SCENARIOS)} scenarios"
+                + (f" (linear ahead in {', '.join(wins['linear'])})" if wins["linear"] else "")
+            )
+    return lines
 
 
 def verdict(result, label):
@@ -211,9 +269,10 @@ def markdown(results, command, settings, n_jobs, machine, elapsed):
         f"jobs while this ran (load average at the end: {load}); torch {machine['torch']} on "
         f"{'CUDA' if machine['cuda'] else 'the CPU'}; total wall time {elapsed / 60:.1f} min.",
         "",
-        "Protocol (`sklift.model_selection.evaluate_scenarios`): egocentric alignment (tail base "
-        "-> nose along +x), the scenario's view split, inputs and targets z-scored per feature "
-        "(`PoseScaler`, targets through `TransformedTargetRegressor`), "
+        "Protocol (`sklift.model_selection.evaluate_scenarios`, `ViewLifter` end to end): the "
+        "view's 2D coordinates (bottom view: floor x, y; side views: body-frame coordinates), "
+        "egocentric alignment from the 2D (tail base -> nose along +x), inputs and depth "
+        "targets z-scored per feature (`PoseScaler`), errors on the lifted 3D poses, "
         f"{settings['n_splits']} shuffled 80/20 splits "
         "(`ChunkShuffleSplit`: chunks of the temporal window for the temporal model, single "
         "frames for the linear one), each repeat from new initial weights, MPJPE of the depth "
@@ -248,7 +307,26 @@ def markdown(results, command, settings, n_jobs, machine, elapsed):
         "compare the ranking, not the values.",
         "",
     ]
-    for name, (result, notes, label) in results.items():
+    lines += [
+        "## Both protocols: test MPJPE of the lifted 3D poses (mm)",
+        "",
+        "Paper: the paper's shuffled chunks (every test frame next to train frames). Blocked: "
+        "two contiguous held-out blocks making 20 % of the frames (one where two would be "
+        "shorter than 10 windows), with a gap of the temporal window on each side, new "
+        "positions every repeat, the same splits for both models "
+        '(`evaluate_scenarios(protocol="blocked")`).  Mean pose: every frame lifted to the '
+        "training frames' mean depth, on the blocked splits.",
+        "",
+        protocol_table(results, "mm"),
+        "",
+        *protocol_verdicts(results),
+        "",
+        "The same in z-units:",
+        "",
+        protocol_table(results, "z"),
+        "",
+    ]
+    for name, (result, notes, label, blocked) in results.items():
         lines += [f"## {name}", ""]
         lines += [
             f"Data: {notes['source']}; {notes['n_frames']} frames; keypoints "
@@ -281,6 +359,11 @@ def markdown(results, command, settings, n_jobs, machine, elapsed):
             "",
             *verdict(result, label),
             "",
+            f"Blocked protocol ({notes['wall_time_s'].get('blocked_protocol', 0):.0f} s), "
+            "MPJPE in z-units and mm (train rows in evaluation mode):",
+            "",
+            blocked.to_markdown(units=("z", "mm"), train="eval"),
+            "",
         ]
     return "\n".join(lines)
 
@@ -291,7 +374,10 @@ def rerender(path, out):
     results = {}
     for name, data in payload["data"].items():
         result = ScenarioResult(pd.DataFrame(data["splits"]), protocol=data["protocol"])
-        results[name] = (result, data["notes"], data["linear_on_chunks_label"])
+        blocked = ScenarioResult(
+            pd.DataFrame(data["blocked"]["splits"]), protocol=data["blocked"]["protocol"]
+        )
+        results[name] = (result, data["notes"], data["linear_on_chunks_label"], blocked)
     text = markdown(
         results,
         payload["command"],
@@ -358,6 +444,7 @@ def main(argv=None):
         results[name] = run_data(name, settings, args)
         print(f"{name}: {time.perf_counter() - t:.0f} s", file=sys.stderr, flush=True)
         print(results[name][0].to_markdown(units=("z",), reference=PAPER_TABLE), flush=True)
+        print(results[name][3].to_markdown(units=("z", "mm"), train="eval"), flush=True)
     elapsed = time.perf_counter() - t0
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -373,8 +460,13 @@ def main(argv=None):
         "total_wall_time_s": round(elapsed, 1),
         "paper_table_z": PAPER_TABLE.reset_index().to_dict(orient="records"),
         "data": {
-            name: {"notes": notes, "linear_on_chunks_label": label, **result.to_dict()}
-            for name, (result, notes, label) in results.items()
+            name: {
+                "notes": notes,
+                "linear_on_chunks_label": label,
+                **result.to_dict(),
+                "blocked": blocked.to_dict(),
+            }
+            for name, (result, notes, label, blocked) in results.items()
         },
     }
     (args.out / f"{stem}.json").write_text(json.dumps(payload, indent=1, default=float) + "\n")
