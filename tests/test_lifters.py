@@ -332,11 +332,17 @@ def test_lifter_early_stopping_holds_out_validation_frames():
     assert sum(batch_sizes) == (240 - 48) // 32 * 32
 
 
-def test_lifter_verbose_prints_progress(capsys):
+def test_lifter_verbose_shows_an_epoch_bar_and_verbose_2_the_table(capsys):
     X, y = _sequences()
-    _small_linear(verbose=1).fit(X, y)
+    model = _small_linear(verbose=1).fit(X, y)
     captured = capsys.readouterr()
-    assert "train_loss" in captured.out
+    epochs = model.get_params()["max_epochs"]
+    assert f"{epochs}/{epochs}" in captured.err and "train_loss=" in captured.err  # tqdm, ETA
+    assert captured.out == ""
+    _small_linear(verbose=2).fit(X, y)
+    assert "train_loss" in capsys.readouterr().out  # skorch's table of the losses
+    _small_linear(verbose=0).fit(X, y)
+    assert capsys.readouterr() == ("", "")
 
 
 class _EpochCounter(Callback):
