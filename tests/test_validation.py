@@ -143,3 +143,23 @@ def test_check_multiview_unknown_camera_and_keypoint(rng):
         check_multiview(df.drop(columns="likelihood", level="coord"))
     with pytest.raises(ValueError, match="inf"):
         check_multiview(np.full((2, 1, 1, 3), np.inf))
+
+
+def test_sequence_ids_from_a_frame_index():
+    import pandas as pd
+
+    from sklift.utils import sequence_ids
+
+    frame = pd.DataFrame({"a": range(8)}, index=[0, 1, 2, 3, 10, 11, 12, 13])
+    assert sequence_ids(frame).tolist() == [0, 0, 0, 0, 1, 1, 1, 1]
+    # A thinned recording (every other frame) is still one sequence: the usual step is 2.
+    thinned = pd.DataFrame({"a": range(6)}, index=[0, 2, 4, 6, 20, 22])
+    assert sequence_ids(thinned).tolist() == [0, 0, 0, 0, 1, 1]
+    # (sequence, frame): a new recording starts a sequence even where the frames continue.
+    index = pd.MultiIndex.from_arrays([["a", "a", "b", "b"], [0, 1, 2, 3]])
+    assert sequence_ids(pd.DataFrame({"v": range(4)}, index=index)).tolist() == [0, 0, 1, 1]
+    # Going back in time always starts one; numpy input and non-integer indexes carry none.
+    assert sequence_ids(pd.DataFrame({"a": range(3)}, index=[5, 6, 0])).tolist() == [0, 0, 1]
+    assert sequence_ids(np.zeros((3, 1)), groups=[1, 1, 2]).tolist() == [1, 1, 2]
+    named = pd.DataFrame({"a": range(3)}, index=["x", "y", "z"])
+    assert sequence_ids(named).tolist() == [0, 0, 0]

@@ -22,7 +22,14 @@ from sklift.preprocessing._common import keypoint_index, resolve_keypoints
 from sklift.preprocessing._egocentric import _apply, _compute_transform
 from sklift.preprocessing._gaps import _fill
 from sklift.preprocessing._views import SCENARIOS, _parse_view
-from sklift.utils import COORDS_3D, make_feature_names, sequence_ids, to_flat, to_pose_array
+from sklift.utils import (
+    COORDS_3D,
+    make_feature_names,
+    parse_feature_names,
+    sequence_ids,
+    to_flat,
+    to_pose_array,
+)
 
 __all__ = ["ViewLifter", "make_view_lifter", "view_coordinates"]
 
@@ -95,7 +102,11 @@ class ViewLifter(RegressorMixin, BaseEstimator):
     filling crosses a sequence boundary.  So ``GridSearchCV(ViewLifter(...), cv=
     ChunkShuffleSplit(...))`` on a frame-indexed DataFrame predicts each run of test frames
     on its own, with no metadata routing.  With routing enabled, ``groups`` is requested by
-    ``fit``, ``predict`` and ``score`` by default.
+    ``fit``, ``predict`` and ``score`` by default; for numpy input, whose rows do not say
+    where they came from, pass ids of contiguous runs (such as
+    :meth:`~sklift.model_selection.ChunkShuffleSplit.chunk_ids`), not only recording ids.
+    In a :class:`~sklearn.pipeline.Pipeline`, ``set_output`` reaches the transformers only:
+    call ``set_output`` on the ViewLifter step itself for a DataFrame from ``predict``.
 
     Parameters
     ----------
@@ -264,10 +275,25 @@ class ViewLifter(RegressorMixin, BaseEstimator):
                 f"nose_z, ...), one row per row of X2d; got shape {values.shape}."
             )
         if names is not None:
-            wanted = make_feature_names(self.keypoints_, COORDS_3D)
+            wanted = list(make_feature_names(self.keypoints_, COORDS_3D))
             have = [str(c) for c in names]
-            if set(wanted) <= set(have):
-                return to_pose_array(values[:, [have.index(c) for c in wanted]], 3)
+            for key in (str, str.lower):  # by name, then by name in any case
+                lookup = {key(c): i for i, c in enumerate(have)}
+                if len(lookup) == len(have) and all(key(c) in lookup for c in wanted):
+                    return to_pose_array(values[:, [lookup[key(c)] for c in wanted]], 3)
+            try:
+                parse_feature_names(have, n_dims=3)
+            except ValueError:
+                pass  # not pose names (0, 1, 2, ...): the columns are taken in order
+            else:
+                lower = {c.lower() for c in have}
+                absent = [c for c in wanted if c.lower() not in lower]
+                raise ValueError(
+                    f"Y3d's columns name other keypoints than X2d's: {absent[:6]} are missing "
+                    f"(X2d has the keypoints {self.keypoints_[:6]}). Give Y3d the columns "
+                    "{keypoint}_x, {keypoint}_y, {keypoint}_z of X2d's keypoints; a DataFrame "
+                    "is matched by name, never by position."
+                )
         if values.shape[1] != 3 * len(self.keypoints_):
             raise ValueError(
                 f"Y3d must have 3 columns (x, y, z) per keypoint of X2d: {len(self.keypoints_)} "

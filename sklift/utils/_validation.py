@@ -334,15 +334,28 @@ def _time_index_breaks(index):
     if isinstance(index, pd.MultiIndex):
         if index.nlevels < 2 or not pd.api.types.is_integer_dtype(index.levels[-1].dtype):
             return None
-        frame = np.asarray(index.get_level_values(-1), dtype=np.int64)
-        breaks = np.diff(frame) != 1
+        breaks = _frame_jumps(np.asarray(index.get_level_values(-1), dtype=np.int64))
         for level in range(index.nlevels - 1):
             values = np.asarray(index.get_level_values(level))
             breaks |= values[1:] != values[:-1]
         return breaks
     if isinstance(index, pd.Index) and pd.api.types.is_integer_dtype(index.dtype):
-        return np.diff(np.asarray(index, dtype=np.int64)) != 1
+        return _frame_jumps(np.asarray(index, dtype=np.int64))
     return None
+
+
+def _frame_jumps(frame):
+    """Rows whose frame number is not the previous one's plus the index's usual step.
+
+    The step is the most frequent positive difference (1 for every frame, 2 for
+    ``X.iloc[::2]``); a difference that is not the step, or not positive, is a jump.
+    """
+    diff = np.diff(frame)
+    positive = diff[diff > 0]
+    if positive.size == 0:
+        return np.ones(diff.shape, dtype=bool)
+    steps, counts = np.unique(positive, return_counts=True)
+    return diff != steps[np.argmax(counts)]
 
 
 def sequence_ids(X, groups=None):
@@ -350,7 +363,9 @@ def sequence_ids(X, groups=None):
 
     Rows are frames in time order.  A new sequence starts where ``groups`` changes and, for a
     DataFrame (or Series) ``X``, where its index says that time jumps: an integer index is a
-    frame number (a row whose frame is not the previous row's plus one starts a sequence), and
+    frame number (a row whose frame is not the previous row's plus the index's usual step,
+    its most frequent difference, starts a sequence: 1 for every frame, 2 for
+    ``X.iloc[::2]``), and
     a MultiIndex whose last level is an integer frame (``(sequence, frame)``, as
     :func:`sklift.io.read_dlc` of several files gives) also starts one where another level
     changes.  So the rows that a splitter selects from a frame-indexed DataFrame
