@@ -74,6 +74,7 @@ SUBPACKAGES = [
     ("sklift.cameras", "Cameras and calibration"),
     ("sklift.triangulation", "Triangulation"),
     ("sklift.preprocessing", "Preprocessing"),
+    ("sklift.lifting", "Lifting: from one camera view to 3D"),
     ("sklift.nn", "Lifting models"),
     ("sklift.metrics", "Metrics"),
     ("sklift.model_selection", "Model selection"),

@@ -4,9 +4,10 @@ Train once, save with joblib, lift new sessions from the bottom camera alone
 
 The paper's use case: a five-camera rig gives triangulated 3D poses to train a lift-pose model;
 later experiments film with the bottom camera only, and the model restores the height of every
-keypoint.  This example trains the model, saves it with :mod:`joblib` together with the bottom
-camera's floor map, and then runs the analysis script a lab would run on a new session: load the
-file, read a DeepLabCut file of the bottom camera, lift, and get 3D poses in the arena.
+keypoint.  This example trains a :class:`~sklift.lifting.ViewLifter` on the bottom camera's
+pixels, saves it with :mod:`joblib` (the model holds the bottom camera's calibration), and then
+runs the analysis script a lab would run on a new session: load the file, read a DeepLabCut
+file of the bottom camera, lift, and get 3D poses in the arena.
 
 Both sessions are simulated (:func:`sklift.datasets.simulate_session`), so the true 3D poses of
 the new session are known.
@@ -16,37 +17,74 @@ the new session are known.
 # Training: triangulate a five-camera session
 # -------------------------------------------
 # The rig is calibrated on a cylinder recording, then a 3000-frame session (a minute at 50 Hz)
-# is triangulated.  Parallax correction is left off: a bottom camera alone gives the floor
-# position a keypoint is seen at, so the model is trained on that too.
+# is triangulated.  The bottom camera's centre, measured once with a ruler, turns on the
+# parallax correction: a keypoint above the floor is seen away from the point below it.
+import json
 import tempfile
 from pathlib import Path
 
 import joblib
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
+import sklearn
+import torch
 
+import sklift
 from sklift.datasets import simulate_calibration_session, simulate_session
-from sklift.model_selection import make_lifter, make_lifting_data
+from sklift.lifting import make_view_lifter
 from sklift.triangulation import OrthogonalTriangulator
+from sklift.utils import make_feature_names
 
 calib = simulate_calibration_session(random_state=0)
-tri = OrthogonalTriangulator.from_calibration(calib)
+tri = OrthogonalTriangulator.from_calibration(
+    calib, parallax_correction=True, bottom_camera=calib.rig["bottom"].center
+)
 train_session = simulate_session(n_frames=3000, random_state=1)
-poses = tri.fit_transform(train_session.detections)
 keypoints = train_session.keypoints
-print(poses.shape, keypoints)
+Y3d = pd.DataFrame(
+    tri.fit_transform(train_session.detections),
+    columns=make_feature_names(keypoints, ("x", "y", "z")),
+)
+Y3d.index.name = "frame"
+print(Y3d.shape, keypoints)
+
+
+# %%
+# The model's input: the bottom camera's pixels
+# ---------------------------------------------
+# The lifter learns from what the bottom camera alone will give later: the pixels ``x, y`` of
+# each keypoint, with unreliable detections (likelihood below 0.6) as gaps, which the
+# :class:`~sklift.lifting.ViewLifter` fills over time.  The same function prepares the new
+# sessions in the analysis script.
+def bottom_pixels(detections, keypoints, threshold=0.6):
+    """The bottom camera's pixels as a DataFrame ``{k}_x, {k}_y``; unreliable ones NaN."""
+    columns = {}
+    for k in keypoints:
+        reliable = detections[(k, "likelihood")] >= threshold
+        for c in ("x", "y"):
+            columns[f"{k}_{c}"] = detections[(k, c)].where(reliable)
+    return pd.DataFrame(columns, index=detections.index)
+
+
+X2d = bottom_pixels(train_session.detections["bottom"], keypoints)
+print(f"{X2d.isna().to_numpy().mean():.1%} of the bottom camera's detections are gaps")
 
 # %%
 # Train the lifter and save it
 # ----------------------------
-# :func:`~sklift.model_selection.make_lifting_data` aligns the poses egocentrically and splits
-# them into the bottom view ``(x, y)`` and the height; :func:`~sklift.model_selection.make_lifter`
-# is the paper's z-scored pipeline around a :class:`~sklift.nn.TemporalConvLifter` (small here,
-# to train in seconds).  One joblib file holds everything the analysis needs: the model, the
-# bottom camera's floor map and the keypoint order.
-X2d, height = make_lifting_data(poses, keypoints, scenario="xy")
-model = make_lifter(
+# :func:`~sklift.lifting.make_view_lifter` makes a :class:`~sklift.lifting.ViewLifter` around
+# a :class:`~sklift.nn.TemporalConvLifter` (small here, to train in seconds).  With
+# ``camera=tri`` it reads the bottom camera's pixels: it maps them to the floor with the
+# triangulator's floor map and puts each lifted keypoint back on its line of sight.  So the
+# one fitted estimator is everything the analysis needs, and one joblib file holds it.
+#
+# A pickle holds the objects, not the code: load it with the same versions of sklift,
+# scikit-learn and torch it was saved with.  Record them next to the file.
+model = make_view_lifter(
+    "xy",
     "temporal",
+    camera=tri,
     preset="small",
     window=27,
     channels=64,
@@ -54,12 +92,22 @@ model = make_lifter(
     batch_size=256,
     random_state=0,
 )
-model.fit(X2d, height)
+model.fit(X2d, Y3d)
 
 folder = Path(tempfile.mkdtemp())
 path = folder / "bottom_lifter.joblib"
-joblib.dump({"model": model, "floor_map": tri.floor_map, "keypoints": keypoints}, path, compress=3)
-print(f"saved {path.name}: {path.stat().st_size / 1e6:.2f} MB")
+joblib.dump(model, path, compress=3)
+versions = {
+    "sklift": sklift.__version__,
+    "sklearn": sklearn.__version__,
+    "torch": torch.__version__,
+}
+(folder / "bottom_lifter.versions.json").write_text(json.dumps(versions, indent=1))
+print(f"saved {path.name}: {path.stat().st_size / 1e6:.2f} MB, {versions}")
+
+# %%
+# The file holds one fitted :class:`~sklift.lifting.ViewLifter`, the format that the command
+# line's ``sklift fit`` writes and ``sklift lift`` reads.
 
 # %%
 # A new session, filmed from below
@@ -73,53 +121,49 @@ write_dlc(new_session.detections["bottom"], folder / "session7_bottom.h5")
 # %%
 # The analysis script
 # -------------------
-# Everything below needs only the two files: the saved model and the DeepLabCut output.  It
-# keeps reliable detections, maps them to the floor (mm), fills the gaps over time, aligns
-# each frame, lifts the height and puts it back with the arena ``x, y``.  The egocentric
-# alignment turns about the vertical axis only, so the lifted height is the height in the
-# arena.  A model trained on a GPU loads here too, on the CPU.
+# Everything below needs only the two files: the saved model and the DeepLabCut output.
+# **Loading a joblib file runs code**, as any pickle does: load only files you (or your lab)
+# wrote.  The model fills the gaps over time, aligns each frame from the 2D keypoints, lifts
+# the heights and returns 3D poses in the arena, in mm.  A model trained on a GPU loads here
+# too, on the CPU.
 import joblib
-import pandas as pd
 
 from sklift.io import read_dlc
-from sklift.preprocessing import align_egocentric, fill_gaps
-from sklift.utils import make_feature_names, to_flat, to_pose_array
 
-saved = joblib.load(folder / "bottom_lifter.joblib")
-model, floor_map, keypoints = saved["model"], saved["floor_map"], saved["keypoints"]
+model = joblib.load(folder / "bottom_lifter.joblib")
+keypoints = model.keypoints_
 
 bottom = read_dlc(folder / "session7_bottom.h5")  # columns (keypoint, coord)
-detections = to_pose_array(bottom[keypoints].to_numpy(), 3)  # (n_frames, n_keypoints, x y lik.)
-pixels = np.where(detections[..., 2:] > 0.6, detections[..., :2], np.nan)  # unreliable: gaps
-
-xy = floor_map.transform(pixels)  # (n_frames, n_keypoints, 2), mm on the floor
-xy = to_pose_array(fill_gaps(to_flat(xy), method="ewma"), 2)
-aligned = align_egocentric(xy, keypoints=keypoints, return_transform=False)
-X_new = pd.DataFrame(to_flat(aligned), columns=make_feature_names(keypoints, ("x", "y")))
-z = model.predict(X_new)  # (n_frames, n_keypoints), mm
-
-poses3d = np.concatenate([xy, z[..., None]], axis=-1)  # arena x, y from the floor, lifted z
+X_new = bottom_pixels(bottom, keypoints)
+model.set_output(transform="pandas")
+poses3d = model.predict(X_new)  # nose_x, nose_y, nose_z, ... in mm
 print(poses3d.shape)
+print(poses3d.iloc[:3, :6].round(1))
 
 # %%
-# How good is the lifted height?
+# How good are the lifted poses?
 # ------------------------------
-# The simulation knows the truth.  The lifted height is compared with the true height, and with
-# a model that knows no pose (each keypoint at its mean training height).  The lifted height
-# follows the rear (at about 12 s) and the forepaw's strokes while the mouse grooms (2 to 5 s),
-# at times a few mm off: the network is small and saw one minute of behaviour.
+# The simulation knows the truth.  The lifted 3D poses are compared with the true poses, and
+# the lifted height with a model that knows no pose (each keypoint at its mean training
+# height).  The lifted height follows the rear (at about 12 s) and the forepaw's strokes
+# while the mouse grooms (1.5 to 5.5 s), but puts the head up to 15 mm too high during the
+# grooming, and it jitters with the pixel noise: the network is small and saw one minute of
+# behaviour.
 truth = new_session.poses
-error = np.abs(z - truth[..., 2])
-baseline = np.abs(height.mean().to_numpy() - truth[..., 2])
-print(f"height error, lifted:        {error.mean():.2f} mm")
-print(f"height error, mean baseline: {baseline.mean():.2f} mm")
+lifted = poses3d.to_numpy().reshape(truth.shape)
+z_columns = [f"{k}_z" for k in keypoints]
+mean_height = Y3d[z_columns].mean().to_numpy()
+error = np.linalg.norm(lifted - truth, axis=-1)
+print(f"3D error, lifted:              {np.nanmean(error):.2f} mm")
+print(f"height error, lifted:          {np.nanmean(np.abs(lifted - truth)[..., 2]):.2f} mm")
+print(f"height error, mean baseline:   {np.nanmean(np.abs(mean_height - truth[..., 2])):.2f} mm")
 
-t = np.arange(len(z)) / new_session.fps
+t = np.arange(len(lifted)) / new_session.fps
 fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True, layout="constrained")
 for ax, name in zip(axes, ["nose", "forepaw_left"], strict=True):
     k = keypoints.index(name)
     ax.plot(t, truth[:, k, 2], label="true", color="k", lw=1)
-    ax.plot(t, z[:, k], label="lifted from the bottom camera", color="C1", lw=1)
+    ax.plot(t, lifted[:, k, 2], label="lifted from the bottom camera", color="C1", lw=1)
     ax.set_ylabel(f"{name} z (mm)")
 axes[-1].set_xlabel("time (s)")
 axes[0].set_ylim(top=1.35 * axes[0].get_ylim()[1])
