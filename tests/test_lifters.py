@@ -470,3 +470,81 @@ def test_lifter_does_not_warn_on_read_only_input():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         _small_temporal().fit(X, y).predict(X)
+
+
+# ------------------------------------------------------------------ missing keypoints
+@pytest.mark.parametrize("make", [_small_linear, _small_temporal], ids=["linear", "temporal"])
+def test_lifters_mask_missing_keypoints_with_a_visibility_channel(make):
+    X, y = _sequences()
+    rng = np.random.default_rng(1)
+    V = X.reshape(len(X), -1, 2).copy()
+    V[rng.random(V.shape[:2]) < 0.25] = np.nan  # a keypoint is missing as a whole
+    Xn = V.reshape(len(X), -1)
+    with pytest.raises(ValueError, match="missing='mask'"):
+        make().fit(Xn, y)
+    model = make(missing="mask").fit(Xn, y)
+    n_inputs = model.net_.get_params()["module__n_inputs"]
+    assert n_inputs == X.shape[1] + X.shape[1] // 2  # coords + visibility
+    pred = model.predict(Xn)
+    assert pred.shape == y.shape and np.isfinite(pred).all()
+    # Seeded fits repeat; a keypoint with one NaN coordinate is missing as a whole.
+    assert_array_equal(pred, make(missing="mask").fit(Xn, y).predict(Xn))
+    half = Xn.copy()
+    half[:, 1::2] = np.where(np.isnan(Xn[:, ::2]), 7.0, Xn[:, 1::2])  # y seen, x missing
+    assert_array_equal(model.predict(half), pred)
+    with pytest.raises(ValueError, match="inf"):
+        model.predict(np.where(np.isnan(Xn), np.inf, Xn))
+
+
+def test_lifters_ignore_nan_targets_and_reject_all_nan():
+    X, y = _sequences()
+    yn = y.copy()
+    yn[::3, 0] = np.nan  # a partly labelled frame still trains
+    model = _small_linear().fit(X, yn)
+    assert np.isfinite(model.net_.history[-1, "train_loss"])
+    # The NaN targets are left out of the loss: no NaN reaches the weights.
+    assert all(torch.isfinite(p).all() for p in model.net_.module_.parameters())
+    with pytest.raises(ValueError, match="Input y contains NaN"):
+        _small_linear().fit(X, np.full_like(y, np.nan))
+    with pytest.raises(ValueError, match="Input y contains infinity"):
+        _small_linear().fit(X, np.where(yn > 0, np.inf, y))
+
+
+def test_mpjpe_loss_ignores_nan_targets():
+    from sklift.nn import MPJPELoss
+
+    pred = torch.zeros(2, 6)
+    true = torch.tensor([[3.0, 4.0, 0.0, float("nan"), 0.0, 0.0], [0.0, 0.0, 1.0, 0.0, 0.0, 2.0]])
+    loss = MPJPELoss(n_dims=3, ignore_nan=True)(pred, true)
+    assert float(loss) == pytest.approx((5.0 + 1.0 + 2.0) / 3)
+    true = torch.tensor([[1.0, float("nan"), 3.0]])
+    depth = MPJPELoss(n_dims=1, ignore_nan=True)(torch.zeros(1, 3), true)
+    assert float(depth) == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("length", [1, 4])
+def test_keypoint_dropout_hides_keypoints_reproducibly(length):
+    X, y = _sequences()
+    with pytest.raises(ValueError, match="needs missing='mask'"):
+        _small_temporal(keypoint_dropout=0.3).fit(X, y)
+    a = _small_temporal(missing="mask", keypoint_dropout=0.3, occlusion_length=length).fit(X, y)
+    b = _small_temporal(missing="mask", keypoint_dropout=0.3, occlusion_length=length).fit(X, y)
+    assert_array_equal(a.predict(X), b.predict(X))  # seeded by random_state
+    plain = _small_temporal(missing="mask").fit(X, y)
+    assert not np.array_equal(a.predict(X), plain.predict(X))
+
+
+def test_occlusion_hides_whole_keypoints_in_runs():
+    from sklift.nn._data import _Occlusion
+
+    torch.manual_seed(0)
+    x = torch.ones(500, 9, 3 * 2 + 3)  # windows of 9 frames, 3 keypoints of 2 coords + vis
+    out = _Occlusion(3, 2, p=0.5, length=4)(x)
+    vis = out[..., 6:]
+    coords = out[..., :6].reshape(500, 9, 3, 2)
+    assert torch.equal(coords[..., 0], vis) and torch.equal(coords[..., 1], vis)
+    hidden = (vis == 0).sum(dim=1)  # frames hidden per window and keypoint
+    assert int(hidden.max()) <= 4 and 0.2 < float((hidden > 0).float().mean()) < 0.6
+    # A hidden run is contiguous: the visibility changes at most twice along the window.
+    changes = (vis[:, 1:] != vis[:, :-1]).sum(dim=1)
+    assert int(changes.max()) <= 2

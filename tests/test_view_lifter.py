@@ -603,3 +603,46 @@ def test_block_shuffle_split_rejects_bad_settings():
         next(BlockShuffleSplit(n_blocks=2, gap=20).split(X))
     with pytest.raises(ValueError, match="test_size must be a fraction"):
         next(BlockShuffleSplit(test_size=10).split(X))
+
+
+# -------------------------------------------------------------------- missing="mask"
+def _hide(X2d, fraction, seed=0):
+    V = X2d.to_numpy().copy().reshape(len(X2d), -1, 2)
+    V[np.random.default_rng(seed).random(V.shape[:2]) < fraction] = np.nan
+    out = X2d.copy()
+    out.iloc[:, :] = V.reshape(len(X2d), -1)
+    return out
+
+
+@pytest.mark.parametrize("view", ["xy", "xz45"])
+def test_view_lifter_mask_lifts_frames_with_a_quarter_of_the_keypoints_missing(mouse, view):
+    X2d = _hide(view_coordinates(mouse, view), 0.25)
+    model = ViewLifter(view, _temporal(), missing="mask", keypoint_dropout=0.2, random_state=0)
+    model.fit(X2d.iloc[:300], mouse.iloc[:300])
+    assert model.lifter_.n_dims_target == 3  # whole keypoints
+    poses = model.predict(X2d.iloc[300:])
+    assert poses.shape == (100, 12) and np.isfinite(poses).all()
+    again = ViewLifter(view, _temporal(), missing="mask", keypoint_dropout=0.2, random_state=0)
+    assert_array_equal(again.fit(X2d.iloc[:300], mouse.iloc[:300]).predict(X2d.iloc[300:]), poses)
+    if view == "xy":  # a seen keypoint keeps its observed floor position
+        seen = np.isfinite(X2d.iloc[300:].to_numpy())
+        xy = poses.reshape(100, 4, 3)[..., :2].reshape(100, 8)
+        assert_allclose(xy[seen], X2d.iloc[300:].to_numpy()[seen], atol=1e-9)
+    assert -model.score(X2d.iloc[300:], mouse.iloc[300:]) < 30.0
+
+
+def test_view_lifter_mask_trains_on_partly_labelled_3d(bottom):
+    X2d, Y3d = bottom
+    Yn = Y3d.copy()
+    Yn.iloc[::4, 3:6] = np.nan  # Ear_L unlabelled in a quarter of the frames
+    model = ViewLifter("xy", _linear(), missing="mask").fit(X2d.iloc[:300], Yn.iloc[:300])
+    assert np.isfinite(model.predict(X2d.iloc[300:])).all()
+    assert np.isfinite(model.score(X2d.iloc[300:], Yn.iloc[300:]))
+
+
+def test_view_lifter_missing_error_rejects_nan(bottom):
+    X2d, Y3d = bottom
+    with pytest.raises(ValueError, match="missing='error'"):
+        ViewLifter("xy", _linear(), missing="error").fit(_hide(X2d, 0.1), Y3d)
+    model = ViewLifter("xy", _linear(), missing="error").fit(X2d.iloc[:300], Y3d.iloc[:300])
+    assert np.isfinite(model.predict(X2d.iloc[300:])).all()

@@ -7,8 +7,8 @@ import numbers
 import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
-from sklearn.utils import check_array
-from sklearn.utils._param_validation import HasMethods, Interval
+from sklearn.utils import check_array, check_random_state
+from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.lifting._camera import _BottomView
@@ -19,7 +19,7 @@ from sklift.metrics._scorer import _has_explicit_param
 from sklift.nn import LinearLifter, TemporalConvLifter
 from sklift.preprocessing import PoseScaler
 from sklift.preprocessing._common import keypoint_index, resolve_keypoints
-from sklift.preprocessing._egocentric import _apply, _compute_transform
+from sklift.preprocessing._egocentric import _apply, _compute_transform, _unapply
 from sklift.preprocessing._gaps import _fill
 from sklift.preprocessing._views import SCENARIOS, _parse_view
 from sklift.utils import (
@@ -60,6 +60,23 @@ def _fill_missing(values, groups, *, what):
     return to_pose_array(flat, values.shape[-1])
 
 
+def _fill_keep(values, groups):
+    """Fill NaN over time per sequence (EWMA); what cannot be filled stays NaN."""
+    flat = to_flat(values)
+    if np.isnan(flat).any():
+        flat = _fill(flat, groups, _FILL["method"], _FILL["span"], _FILL["max_gap"])
+    return to_pose_array(flat, values.shape[-1])
+
+
+def _hide_runs(seen, fraction, length, rng):
+    """``seen`` with runs of ``length`` frames hidden at random: ``fraction`` of the frames."""
+    p = 1.0 - (1.0 - fraction) ** (1.0 / length)
+    starts = rng.random(seen.shape) < p
+    count = np.cumsum(starts, axis=0)
+    lagged = np.concatenate([np.zeros((length,) + seen.shape[1:], count.dtype), count[:-length]])
+    return seen & ((count - lagged[: len(count)]) == 0)
+
+
 def _default_lifter(random_state=None):
     """The temporal lifter of the "quick" preset: minutes on 2 CPU cores."""
     return TemporalConvLifter(random_state=random_state, **_lifter_params("temporal", "quick"))
@@ -73,7 +90,8 @@ class ViewLifter(RegressorMixin, BaseEstimator):
     alone, for new recordings.  Inside, as Sarkar et al. (2021):
 
     1. missing 2D keypoints (NaN) are filled over time within each sequence (an exponentially
-       weighted moving average of span 5 frames, as ``sklift lift`` does);
+       weighted moving average of span 5 frames, as ``sklift lift`` does), or masked (see
+       ``missing``);
     2. for the bottom view (``"xy"``), the poses are aligned egocentrically **from the 2D
        keypoints alone**, the same way in fit and predict: the tail base -> nose heading
        along +x, their midpoint at the origin (no 3D information reaches the inputs);
@@ -136,8 +154,26 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         :class:`~sklift.cameras.FloorHomography` (the floor map; no parallax correction) or a
         fitted :class:`~sklift.triangulation.OrthogonalTriangulator` (its floor map and
         bottom camera centre).  None: ``X2d`` are floor positions in mm.
+    missing : {"fill", "mask", "error"}, default="fill"
+        Missing 2D keypoints (NaN).  ``"fill"``: filled over time within each sequence (an
+        EWMA of span 5 frames), and so are gaps in ``Y3d``; the lifter infers each
+        keypoint's depth, as in the paper.  ``"mask"``: the lifter is told what it did not
+        see: its inputs get a visibility channel per keypoint (1 seen, 0 missing), a missing
+        keypoint's coordinates are its fill over time (the mean, 0 after z-scoring, where
+        nothing can be filled), and it infers whole keypoints in the body frame; the output
+        keeps the observed view coordinates (a missing keypoint's fill over time, the
+        lifted ones where nothing could be filled) with the lifted depth.  NaN in ``Y3d``
+        is left out of the loss.  ``"error"``: NaN is a clear
+        error.
+    keypoint_dropout : float, default=0.0
+        ``missing="mask"``: train on one more copy of the training frames in which this
+        fraction of the keypoints is hidden at random, in runs of ``occlusion_length``
+        frames, filled as real gaps are (seeded by ``random_state``).
+    occlusion_length : int, default=25
+        Frames per hidden run of ``keypoint_dropout`` (25: half a second at 50 Hz).
     random_state : int, RandomState instance or None, default=None
-        Seeds the default lifter; a given ``lifter`` keeps its own ``random_state``.
+        Seeds the default lifter and the occlusions of ``keypoint_dropout``; a given
+        ``lifter`` keeps its own ``random_state``.
 
     Attributes
     ----------
@@ -199,6 +235,9 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         "tail": [str, Interval(numbers.Integral, 0, None, closed="left"), None],
         "keypoints": [list, tuple, None],
         "camera": "no_validation",
+        "missing": [StrOptions({"fill", "mask", "error"})],
+        "keypoint_dropout": [Interval(numbers.Real, 0, 1, closed="left")],
+        "occlusion_length": [Interval(numbers.Integral, 1, None, closed="left")],
         "random_state": ["random_state"],
     }
 
@@ -217,6 +256,9 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         tail=None,
         keypoints=None,
         camera=None,
+        missing="fill",
+        keypoint_dropout=0.0,
+        occlusion_length=25,
         random_state=None,
     ):
         self.view = view
@@ -225,6 +267,9 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         self.tail = tail
         self.keypoints = keypoints
         self.camera = camera
+        self.missing = missing
+        self.keypoint_dropout = keypoint_dropout
+        self.occlusion_length = occlusion_length
         self.random_state = random_state
 
     @classmethod
@@ -304,43 +349,104 @@ class ViewLifter(RegressorMixin, BaseEstimator):
 
     # ----------------------------------------------------------------- the steps
     def _view_points(self, X, groups):
-        """The view's coordinates (n_frames, n_keypoints, 2), floor mm for a camera, filled."""
+        """The view's coordinates (n_frames, n_keypoints, 2), floor mm for a camera.
+
+        Gaps are filled over time (``missing="fill"``; with ``"mask"`` too, where a value
+        exists in the sequence) or an error (``"error"``).
+        """
         V = to_pose_array(X, 2)
         if self.camera is not None:
             V = self._camera_.to_floor(V)
-        return _fill_missing(V, groups, what="X2d")
-
-    def _align(self, V, groups):
-        """Lifter inputs (n_frames, n_keypoints * 2) from the view's points, aligned from 2D."""
-        if self._bottom:
-            heading, offset = _compute_transform(
-                V, self.nose_index_, self.tail_index_, None, "carry", groups
+        if self.missing == "fill":
+            return _fill_missing(V, groups, what="X2d")
+        if self.missing == "mask":
+            return _fill_keep(V, groups)
+        if self.missing == "error" and np.isnan(V).any():
+            rows = np.flatnonzero(np.isnan(V).any(axis=(1, 2)))
+            raise ValueError(
+                f"X2d has missing keypoints (NaN) in {rows.size} frame(s), first at rows "
+                f"{rows[:5].tolist()}, and missing='error'; use missing='fill' to fill them "
+                "over time or missing='mask' to let the lifter see what is missing."
             )
-            return to_flat(_apply(V, heading, offset))
-        return to_flat(V).copy()  # never a view of the caller's X
+        return V
 
-    def _depth(self, Y, groups):
-        """The depth targets (n_frames, n_keypoints): Y3d in the body frame, split as the view."""
-        Y = _fill_missing(Y, groups, what="Y3d")
-        heading, offset = _compute_transform(
-            Y, self.nose_index_, self.tail_index_, None, "carry", groups
-        )
-        P = _apply(Y, heading, offset)
-        rotation, _, target = _parse_view(self.view)
+    def _frame(self, V, groups):
+        """Heading and offset of the body frame from the view's points (bottom view), or None."""
+        if not self._bottom:
+            return None
+        return _compute_transform(V, self.nose_index_, self.tail_index_, None, "carry", groups)
+
+    def _align(self, V, frame):
+        """Lifter inputs (n_frames, n_keypoints * 2) from the view's points, aligned from 2D."""
+        # (a copy either way: never a view of the caller's X)
+        inputs = to_flat(_apply(V, *frame)) if frame is not None else to_flat(V).copy()
+        zero = getattr(self, "zero_columns_", None)
+        if zero is None:  # fit: the columns that the alignment makes zero
+            zero = self.zero_columns_ = self._zero_mask(inputs)
+        inputs[:, zero] = np.where(np.isnan(inputs[:, zero]), np.nan, 0.0)
+        return inputs
+
+    def _targets(self, Y, groups, frame):
+        """Y3d in the view's frame (n_frames, n_keypoints, 3): the body frame, rotated as the view.
+
+        The bottom view with ``missing="mask"`` uses the body frame of the 2D (``frame``),
+        in which its lifter predicts whole keypoints; otherwise Y3d's own heading.
+        """
+        if self.missing != "mask":
+            Y = _fill_missing(Y, groups, what="Y3d")
+        if frame is None or self.missing != "mask":
+            frame = _compute_transform(Y, self.nose_index_, self.tail_index_, None, "carry", groups)
+        P = _apply(Y, *frame)
+        rotation, _, _ = _parse_view(self.view)
         if rotation is not None:
             P = P @ rotation.T
-        return P[..., target], P
+        return P
+
+    def _target_columns(self, P):
+        """What the lifter learns: the depth (n, K), or with ``missing="mask"`` all of P."""
+        if self.missing == "mask":
+            return to_flat(P)
+        return P[..., _parse_view(self.view)[2]].copy()
 
     @staticmethod
     def _zero_mask(values):
         tiny = _ZERO_RTOL * max(1.0, float(np.nanmax(np.abs(values), initial=0.0)))
-        return (np.abs(values) <= tiny).all(axis=0)
+        with np.errstate(invalid="ignore"):
+            return (np.isnan(values) | (np.abs(values) <= tiny)).all(axis=0) & ~np.isnan(
+                values
+            ).all(axis=0)
 
     def _call(self, method, *args, groups):
         func = getattr(self.lifter_, method)
         if _has_explicit_param(func, "groups"):
             return func(*args, groups=groups)
         return func(*args)
+
+    def _make_lifter(self):
+        lifter = _default_lifter(self.random_state) if self.lifter is None else clone(self.lifter)
+        if self.missing == "mask" and "n_dims_target" in lifter.get_params(deep=False):
+            lifter.set_params(n_dims_target=3)  # whole keypoints
+        return lifter
+
+    def _lifter_inputs(self, inputs, seen):
+        """The z-scored inputs, and with ``missing="mask"`` a visibility channel per keypoint."""
+        Z = self.input_scaler_.transform(inputs)
+        if self.missing != "mask":
+            return Z
+        # What no fill could reach is the mean (0); the channel says it was not seen.
+        return np.concatenate([np.nan_to_num(Z, nan=0.0), seen.astype(np.float64)], axis=1)
+
+    def _seen(self, X):
+        V = to_pose_array(X, 2)
+        return np.isfinite(V).all(axis=-1)
+
+    def _occluded_copy(self, X, seq):
+        """Training frames with random runs of keypoints hidden, for ``keypoint_dropout``."""
+        rng = check_random_state(self.random_state)
+        seen = _hide_runs(self._seen(X), self.keypoint_dropout, self.occlusion_length, rng)
+        V = to_pose_array(X, 2).copy()
+        V[~seen] = np.nan
+        return to_flat(V), seen
 
     # ----------------------------------------------------------------------- API
     @_fit_context(prefer_skip_nested_validation=False)
@@ -352,11 +458,12 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         X : DataFrame or array-like of shape (n_frames, n_keypoints * 2)
             The view's 2D keypoints, keypoint-major (``nose_x, nose_y, ...``; for a side view
             the view's coordinates, e.g. ``nose_x, nose_z``), rows in time order; NaN for
-            missing keypoints (filled over time).
+            missing keypoints (see ``missing``).
         y : DataFrame or array-like of shape (n_frames, n_keypoints * 3)
             3D poses of the same frames (``nose_x, nose_y, nose_z, ...``), mm, z up; a
             DataFrame's columns are matched to the keypoints by name.  Gaps are filled over
-            time like those of ``X``.
+            time like those of ``X`` (``missing="fill"``) or left out of the loss
+            (``"mask"``).
         groups : array-like of shape (n_frames,), default=None
             Sequence id of each row.
 
@@ -402,45 +509,71 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         self._bottom = _view_coords(self.view)[0] == ["x", "y"]
         self._camera_ = None if self.camera is None else _BottomView(self.camera)
         Y = self._check_y(y, X.shape[0])
+        lifter = self._make_lifter()
 
-        inputs = self._align(self._view_points(X, seq), seq)
-        depth, _ = self._depth(Y, seq)
-        self.zero_columns_ = self._zero_mask(inputs)
-        inputs[:, self.zero_columns_] = 0.0
-        depth[:, self._zero_mask(depth)] = 0.0
-
+        self.zero_columns_ = None
+        V = self._view_points(X, seq)
+        frame = self._frame(V, seq)
+        inputs = self._align(V, frame)
+        targets = self._target_columns(self._targets(Y, seq, frame))
+        targets[:, self._zero_mask(targets)] = 0.0
         self.input_scaler_ = PoseScaler().fit(inputs)
-        self.target_scaler_ = PoseScaler(n_dims=1).fit(depth)
-        lifter = _default_lifter(self.random_state) if self.lifter is None else clone(self.lifter)
+        self.target_scaler_ = PoseScaler(n_dims=1).fit(targets)
+        seen = self._seen(X) if self.missing == "mask" else None
+        Z = self._lifter_inputs(inputs, seen)
+        T = self.target_scaler_.transform(targets)
+        if self.missing == "mask" and self.keypoint_dropout > 0:
+            # One more copy of the training frames with random occlusions, filled and aligned
+            # as real ones are, each of its sequences a sequence of its own.
+            Xo, seen_o = self._occluded_copy(X, seq)
+            Vo = self._view_points(Xo, seq)
+            frame_o = self._frame(Vo, seq)
+            To = self._target_columns(self._targets(Y, seq, frame_o))
+            To[:, self._zero_mask(targets)] = 0.0
+            Z = np.concatenate([Z, self._lifter_inputs(self._align(Vo, frame_o), seen_o)])
+            T = np.concatenate([T, self.target_scaler_.transform(To)])
+            runs = np.concatenate([[0], np.cumsum(seq[1:] != seq[:-1])])
+            seq = np.concatenate([runs, runs + runs[-1] + 1])
         self.lifter_ = lifter
-        self._call(
-            "fit",
-            self.input_scaler_.transform(inputs),
-            self.target_scaler_.transform(depth),
-            groups=seq,
-        )
+        self._call("fit", Z, T, groups=seq)
         return self
 
     def _lift(self, X, groups):
-        """``(poses (n, K, 3), depth z-scored (n, K))`` of validated 2D input."""
+        """``(poses (n, K, 3), lifter output z-scored, sequence ids)`` of 2D input."""
         check_is_fitted(self)
         seq = sequence_ids(X, groups)
         X = validate_data(self, X, reset=False, dtype=np.float64, ensure_all_finite="allow-nan")
         V = self._view_points(X, seq)
-        inputs = self._align(V, seq)
-        inputs[:, self.zero_columns_] = 0.0
+        frame = self._frame(V, seq)
+        inputs = self._align(V, frame)
+        seen = self._seen(X) if self.missing == "mask" else None
         z = np.asarray(
-            self._call("predict", self.input_scaler_.transform(inputs), groups=seq), dtype=float
+            self._call("predict", self._lifter_inputs(inputs, seen), groups=seq), dtype=float
         ).reshape(len(X), -1)
-        depth = self.target_scaler_.inverse_transform(z)
-        P = np.empty(V.shape[:2] + (3,))
+        out = self.target_scaler_.inverse_transform(z)
         rotation, axes, target = _parse_view(self.view)
-        P[..., axes] = V
-        P[..., target] = depth
+        n, K = V.shape[:2]
+        if self.missing == "mask":
+            # Whole keypoints in the view's frame.  The view coordinates are the observed ones
+            # and, for a missing keypoint, its fill over time (measured closer than the lifted
+            # ones: benchmarks/bench_occlusion.py); the lifted ones only where nothing could
+            # be filled.
+            P = out.reshape(n, K, 3)
+            aligned = inputs.reshape(n, K, 2)
+            known = np.isfinite(aligned).all(axis=-1)
+            P[..., axes] = np.where(known[..., None], aligned, P[..., axes])
+        else:
+            P = np.empty((n, K, 3))
+            P[..., axes] = inputs.reshape(n, K, 2)
+            P[..., target] = out
+            seen = np.ones((n, K), dtype=bool)
         if rotation is not None:
             P = P @ rotation
+        if frame is not None:
+            P = _unapply(P, *frame)
         if self._camera_ is not None:
-            P[..., :2] = self._camera_.on_ray(V, depth)
+            on_ray = self._camera_.on_ray(np.nan_to_num(V), P[..., 2])
+            P[..., :2] = np.where(seen[..., None], on_ray, P[..., :2])
         return P, z, seq
 
     def predict(self, X, groups=None):
@@ -504,9 +637,20 @@ class ViewLifter(RegressorMixin, BaseEstimator):
     def _score_z(self, X, y, groups=None):
         """Negative MPJPE of the depth in z-units (the space of the lifter's loss)."""
         P, z, seq = self._lift(X, groups)
-        depth, _ = self._depth(self._check_y(y, P.shape[0]), seq)
-        depth[:, self._zero_mask(depth)] = 0.0
-        return -float(mpjpe(self.target_scaler_.transform(depth), z, n_dims=1))
+        V = self._view_points(
+            validate_data(self, X, reset=False, ensure_all_finite="allow-nan"), seq
+        )
+        truth = self._targets(self._check_y(y, P.shape[0]), seq, self._frame(V, seq))
+        truth = self.target_scaler_.transform(self._target_columns(truth))
+        if self.missing == "mask":  # the depth columns of the whole keypoints
+            target = _parse_view(self.view)[2]
+            truth, z = truth[:, target::3], z[:, target::3]
+        return -float(mpjpe(truth, z, n_dims=1))
+
+    def _depth(self, Y, groups):
+        """The true depth (n_frames, n_keypoints) in mm, as the lifter of ``fill`` learns it."""
+        P = self._targets(Y, groups, None)
+        return P[..., _parse_view(self.view)[2]], P
 
     def get_feature_names_out(self, input_features=None):
         """Names of the 3D pose columns of :meth:`predict`.

@@ -371,7 +371,10 @@ def _mean_pose_error(fitted, y, rows, groups):
     part = y.iloc[rows]
     seq = sequence_ids(part, None if groups is None else groups[rows])
     depth, _ = fitted._depth(fitted._check_y(part, len(rows)), seq)
-    return float(np.nanmean(np.abs(depth - fitted.target_scaler_.mean_)))
+    mean = fitted.target_scaler_.mean_
+    if fitted.missing == "mask":  # whole keypoints: the depth columns
+        mean = mean[COORDS_3D.index(_view_coords(fitted.view)[1]) :: 3]
+    return float(np.nanmean(np.abs(depth - mean)))
 
 
 def evaluate_scenarios(

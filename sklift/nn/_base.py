@@ -11,13 +11,18 @@ import torch
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import (
+    check_array,
+    check_consistent_length,
+    check_is_fitted,
+    validate_data,
+)
 from skorch import NeuralNetRegressor
 from skorch.callbacks import EarlyStopping, LRScheduler, ProgressBar
 
 from sklift.metrics._pose import mpjpe
 from sklift.nn._callbacks import BatchNormMomentumDecay, EpochProgressBar
-from sklift.nn._data import _batch_collate, _HoldOut
+from sklift.nn._data import _batch_collate, _HoldOut, _Occlusion
 from sklift.nn._modules import MPJPELoss
 from sklift.utils import parse_feature_names, sequence_ids
 
@@ -37,9 +42,30 @@ def _check_finite_frames(X):
         rows = np.flatnonzero(bad)
         raise ValueError(
             f"X contains NaN or inf in {rows.size} frame(s), first at rows {rows[:5].tolist()}. "
-            "The lifters need complete 2D poses: fill the gaps first (e.g. interpolate over "
-            "time) or drop those frames."
+            "With missing='error' the lifter needs complete 2D poses: fill the gaps first "
+            "(e.g. GapFiller), drop those frames, or pass missing='mask' to let the network "
+            "see which keypoints are missing."
         )
+
+
+def _masked_inputs(X, n_dims):
+    """``[coordinates with NaN keypoints as 0, visibility per keypoint]``, (n, F + F / n_dims)."""
+    if np.isinf(X).any():
+        rows = np.flatnonzero(np.isinf(X).any(axis=1))
+        raise ValueError(
+            f"X contains inf in {rows.size} frame(s), first at rows {rows[:5].tolist()}; a "
+            "missing keypoint is NaN."
+        )
+    n, n_features = X.shape
+    if n_features % n_dims:
+        raise ValueError(
+            f"missing='mask' needs X's columns keypoint-major with n_dims_input={n_dims} "
+            f"coordinates per keypoint; X has {n_features} columns."
+        )
+    V = X.reshape(n, n_features // n_dims, n_dims)
+    seen = np.isfinite(V).all(axis=-1)
+    coords = np.where(seen[..., None], V, 0.0).reshape(n, n_features)
+    return np.concatenate([coords, seen.astype(X.dtype)], axis=1)
 
 
 def _resolve_device(device):
@@ -95,6 +121,10 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         "validation_fraction": [Interval(Real, 0, 1, closed="neither")],
         "n_iter_no_change": [Interval(Integral, 1, None, closed="left")],
         "n_dims_target": [Interval(Integral, 1, None, closed="left"), None],
+        "missing": [StrOptions({"error", "mask"})],
+        "n_dims_input": [Interval(Integral, 1, None, closed="left")],
+        "keypoint_dropout": [Interval(Real, 0, 1, closed="left")],
+        "occlusion_length": [Interval(Integral, 1, None, closed="left")],
         "device": [StrOptions({"auto"}), str],
         "num_threads": [Interval(Integral, 1, None, closed="left"), None],
         "callbacks": [list, None],
@@ -191,17 +221,22 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         groups = sequence_ids(X, groups)
         momentum = self._check_bn_momentum()
         device = _resolve_device(self.device)
-        X, y = validate_data(
-            self,
-            X,
-            y,
-            multi_output=True,
-            y_numeric=True,
-            dtype=_FLOAT,
-            ensure_all_finite=False,
-            ensure_min_samples=2,
+        if y is None:
+            raise ValueError(
+                f"{type(self).__name__} requires y to be passed, but the target y is None."
+            )
+        # A NaN target is a missing keypoint, left out of the loss; scikit-learn's check_X_y
+        # would reject it, so y is checked on its own.
+        y = check_array(
+            y, dtype=_FLOAT, ensure_all_finite="allow-nan", ensure_2d=False, input_name="y"
         )
-        _check_finite_frames(X)
+        if np.isinf(y).any():
+            raise ValueError("Input y contains infinity; a missing target is NaN.")
+        if np.isnan(y).all():
+            raise ValueError("Input y contains NaN only: no target to train on.")
+        X = validate_data(self, X, dtype=_FLOAT, ensure_all_finite=False, ensure_min_samples=2)
+        check_consistent_length(X, y)
+        X = self._network_inputs(X)
         self._y_ndim = y.ndim
         y2 = y.reshape(len(y), -1)
         if y2.shape[1] % n_dims:
@@ -212,6 +247,19 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         self.n_dims_target_ = n_dims
         self.n_outputs_ = y2.shape[1]
         dataset = self._prepare(X, groups, y2)
+        if self.keypoint_dropout > 0:
+            if self.missing != "mask":
+                raise ValueError(
+                    f"keypoint_dropout={self.keypoint_dropout} hides keypoints in training, "
+                    "which needs missing='mask' (the visibility channel)."
+                )
+            dataset.occlusion = _Occlusion(
+                self.n_features_in_ // self.n_dims_input,
+                self.n_dims_input,
+                self.keypoint_dropout,
+                self.occlusion_length,
+            )
+        ignore_nan = bool(np.isnan(y2).any())
 
         rng = check_random_state(self.random_state)
         seed = int(rng.randint(0, 2**31 - 1))
@@ -241,6 +289,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             **module_params,
             criterion=MPJPELoss,
             criterion__n_dims=n_dims,
+            criterion__ignore_nan=ignore_nan,
             optimizer=torch.optim.Adam,
             **optimizer_params,
             lr=self.lr,
@@ -261,6 +310,13 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         self.n_params_ = sum(p.numel() for p in net.module_.parameters())
         return self
 
+    def _network_inputs(self, X):
+        """X as the network sees it: checked complete, or masked with a visibility channel."""
+        if self.missing == "mask":
+            return _masked_inputs(X, self.n_dims_input)
+        _check_finite_frames(X)
+        return X
+
     # -------------------------------------------------------------- predict
     def predict(self, X, groups=None):
         """Lift poses.
@@ -280,7 +336,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         check_is_fitted(self)
         groups = sequence_ids(X, groups)
         X = validate_data(self, X, reset=False, dtype=_FLOAT, ensure_all_finite=False)
-        _check_finite_frames(X)
+        X = self._network_inputs(X)
         module = self.net_.module_
         device = self.net_.device
         was_training = module.training

@@ -13,8 +13,47 @@ def _batch_collate(batch):
     return batch
 
 
+class _Occlusion:
+    """Hide random keypoints of a training batch of masked inputs ``[coords, visibility]``.
+
+    The inputs' last ``n_keypoints`` columns are the visibility channel (1 seen, 0 missing)
+    and the first ``n_keypoints * n_dims`` the coordinates (0 where missing).  A hidden
+    keypoint gets coordinates 0 and visibility 0, as a missing one does.  Frame batches
+    ``(batch, features)`` hide each keypoint with probability ``p``; window batches
+    ``(batch, window, features)`` hide each keypoint of a window with probability ``p``
+    over a run of ``length`` frames at a random place (``length=1``: frames independently).
+    Draws come from torch's global generator, which the lifters seed in ``fit``.
+    """
+
+    def __init__(self, n_keypoints, n_dims, p, length=1):
+        self.n_keypoints = n_keypoints
+        self.n_dims = n_dims
+        self.p = float(p)
+        self.length = int(length)
+
+    def __call__(self, x):
+        K, d = self.n_keypoints, self.n_dims
+        n_coords = K * d
+        lead = x.shape[:-1]
+        if x.dim() == 3 and self.length > 1:
+            batch, window = lead
+            start = torch.randint(1 - self.length, window, (batch, 1, K))
+            t = torch.arange(window)[None, :, None]
+            hide = (t >= start) & (t < start + self.length) & (torch.rand(batch, 1, K) < self.p)
+        else:
+            hide = torch.rand(*lead, K) < self.p
+        keep = (~hide).to(x.dtype)
+        coords = x[..., :n_coords].reshape(*lead, K, d) * keep[..., None]
+        return torch.cat([coords.reshape(*lead, n_coords), x[..., n_coords:] * keep], dim=-1)
+
+
 class _RowDataset(torch.utils.data.Dataset):
-    """Rows of ``inputs`` and ``targets``; ``__getitems__`` returns a whole batch at once."""
+    """Rows of ``inputs`` and ``targets``; ``__getitems__`` returns a whole batch at once.
+
+    ``occlusion`` (an :class:`_Occlusion` or None) hides random keypoints of every batch.
+    """
+
+    occlusion = None
 
     def __init__(self, inputs, targets):
         self.inputs = inputs
@@ -32,7 +71,10 @@ class _RowDataset(torch.utils.data.Dataset):
 
     def __getitems__(self, indices):
         idx = torch.as_tensor(indices, dtype=torch.int64)
-        return self._inputs(idx), self.targets[idx]
+        inputs = self._inputs(idx)
+        if self.occlusion is not None:
+            inputs = self.occlusion(inputs)
+        return inputs, self.targets[idx]
 
 
 class _WindowDataset(_RowDataset):

@@ -61,6 +61,21 @@ class LinearLifter(_BaseLifter):
         3), else 1 (every column its own coordinate: the loss is the mean absolute error).
         Set it when a 3D ``y`` reaches the lifter as an array, e.g. through a
         :class:`~sklearn.compose.TransformedTargetRegressor`.
+    missing : {"error", "mask"}, default="error"
+        What a NaN keypoint of ``X`` means.  ``"error"``: a clear error (fill the gaps
+        first).  ``"mask"``: the keypoint is missing: its coordinates enter the network as 0
+        and a visibility channel per keypoint (1 seen, 0 missing) is added to the inputs, so
+        the network knows what it did not see.  A NaN target is always left out of the loss
+        (a partly labelled frame still trains).
+    n_dims_input : int, default=2
+        Coordinates per keypoint of ``X`` (keypoint-major columns), which the visibility
+        channel of ``missing="mask"`` groups.
+    keypoint_dropout : float, default=0.0
+        Random occlusions in training (``missing="mask"`` only), drawn from
+        ``random_state``: per training frame: each keypoint is hidden with this probability, independently (``occlusion_length`` does not apply to a frame-wise model).
+    occlusion_length : int, default=1
+        Frames of each hidden run of ``keypoint_dropout`` (the temporal model; at 50 Hz, 25
+        frames is a paw hidden for 0.5 s).
     device : str, default="auto"
         Torch device: ``"auto"`` takes CUDA when available, else the CPU.
     num_threads : int, default=None
@@ -148,6 +163,10 @@ class LinearLifter(_BaseLifter):
         validation_fraction=0.1,
         n_iter_no_change=10,
         n_dims_target=None,
+        missing="error",
+        n_dims_input=2,
+        keypoint_dropout=0.0,
+        occlusion_length=1,
         device="auto",
         num_threads=None,
         callbacks=None,
@@ -166,6 +185,10 @@ class LinearLifter(_BaseLifter):
         self.validation_fraction = validation_fraction
         self.n_iter_no_change = n_iter_no_change
         self.n_dims_target = n_dims_target
+        self.missing = missing
+        self.n_dims_input = n_dims_input
+        self.keypoint_dropout = keypoint_dropout
+        self.occlusion_length = occlusion_length
         self.device = device
         self.num_threads = num_threads
         self.callbacks = callbacks

@@ -384,6 +384,9 @@ class MPJPELoss(nn.Module):
     n_dims : int, default=1
         Coordinates per keypoint in the keypoint-major target columns ``[k0_x, k0_y, k0_z,
         k1_x, ...]``: 3 for 3D poses, 1 for depth only (then MPJPE is the mean absolute error).
+    ignore_nan : bool, default=False
+        A keypoint with a NaN target coordinate is missing: left out of the mean (a partly
+        labelled frame still trains).  The lifters set it when ``y`` has NaN.
 
     Examples
     --------
@@ -391,11 +394,16 @@ class MPJPELoss(nn.Module):
     >>> from sklift.nn import MPJPELoss
     >>> MPJPELoss(n_dims=3)(torch.zeros(1, 6), torch.tensor([[3.0, 4.0, 0.0, 0.0, 0.0, 1.0]]))
     tensor(3.)
+    >>> nan = float("nan")
+    >>> MPJPELoss(n_dims=3, ignore_nan=True)(
+    ...     torch.zeros(1, 6), torch.tensor([[3.0, 4.0, 0.0, nan, 0.0, 1.0]]))
+    tensor(5.)
     """
 
-    def __init__(self, n_dims=1):
+    def __init__(self, n_dims=1, ignore_nan=False):
         super().__init__()
         self.n_dims = int(n_dims)
+        self.ignore_nan = bool(ignore_nan)
 
     def forward(self, y_pred, y_true):
         """MPJPE of a batch.
@@ -415,7 +423,17 @@ class MPJPELoss(nn.Module):
             predicted and true keypoints (the mean absolute error when ``n_dims=1``), in the
             targets' units.
         """
-        diff = y_pred - y_true.reshape(y_pred.shape)
+        y_true = y_true.reshape(y_pred.shape)
+        if self.ignore_nan:
+            true = y_true.reshape(y_pred.shape[0], -1, self.n_dims)
+            valid = torch.isfinite(true).all(dim=-1)
+            diff = (y_pred.reshape(true.shape) - torch.nan_to_num(true)) * valid[..., None]
+            if self.n_dims == 1:
+                dist = diff[..., 0].abs()
+            else:
+                dist = torch.linalg.vector_norm(diff, dim=-1)
+            return dist.sum() / valid.sum().clamp(min=1)
+        diff = y_pred - y_true
         if self.n_dims == 1:
             return diff.abs().mean()
         diff = diff.reshape(diff.shape[0], -1, self.n_dims)
