@@ -203,14 +203,14 @@ def test_evaluate_scenarios_table_shape(scenario_result):
     assert table.shape == (2, 4)
     assert list(table.index) == ["(x,y)->z", "(x,z)->y 45deg"]
     assert list(table.columns) == [
-        ("linear", "Train"),
+        ("linear", "Train loss (dropout on)"),
         ("linear", "Test"),
-        ("temporal", "Train"),
+        ("temporal", "Train loss (dropout on)"),
         ("temporal", "Test"),
     ]
     assert all("±" in cell for cell in table.to_numpy().ravel())
     mm = result.table("mm", train="eval")
-    assert mm.shape == (2, 4)
+    assert mm.shape == (2, 4) and ("linear", "Train") in mm.columns
     with pytest.raises(ValueError, match="units must be"):
         result.table("cm")
 
@@ -315,3 +315,29 @@ def test_evaluate_scenarios_scores_against_truth(mouse):
     assert "vs truth (mm)" in off.to_markdown(units=("mm",))
     with pytest.raises(ValueError, match="truth must have the shape"):
         evaluate_scenarios(poses, keypoints, truth=poses[:10], **kwargs)
+
+
+def test_evaluate_scenarios_blocked_protocol_holds_out_long_blocks():
+    from sklift.datasets import load_mouse3d
+
+    mouse = load_mouse3d()
+    kps = ["Nose", "Ear_L", "Ear_R", "Tail_0"]
+    result = evaluate_scenarios(
+        mouse.poses[:900],
+        mouse.keypoints,
+        scenarios=("xy",),
+        preset="small",
+        select=kps,
+        protocol="blocked",
+        verbose=0,
+    )
+    splits = result.splits
+    assert set(splits["protocol"]) == {"blocked"}
+    # One splitter for both models: the same blocks of 90 frames, a gap of the window (9).
+    assert splits["block_size"].unique().tolist() == [90]
+    assert splits["gap"].unique().tolist() == [PRESETS["small"]["temporal"]["window"]]
+    assert (splits["n_test"] == 180).all() and (splits["n_train"] == 900 - 180 - 4 * 9).all()
+    assert np.isfinite(splits["test_error_mean_pose"]).all()
+    assert result.protocol["protocol"] == "blocked"
+    with pytest.raises(ValueError, match="protocol must be"):
+        evaluate_scenarios(mouse.poses[:300], mouse.keypoints, protocol="shuffled", verbose=0)

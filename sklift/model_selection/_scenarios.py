@@ -238,7 +238,8 @@ class ScenarioResult:
         Returns
         -------
         table : DataFrame of str
-            Index: the scenarios (``"(x,y)->z"``, ...); columns ``(model, "Train" | "Test")``.
+            Index: the scenarios (``"(x,y)->z"``, ...); columns ``(model, "Train loss
+            (dropout on)" | "Test")``, or ``"Train"`` (evaluation mode) with ``train="eval"``.
         """
         if units not in ("z", "mm"):
             raise ValueError(f"units must be 'z' or 'mm', got {units!r}.")
@@ -249,8 +250,9 @@ class ScenarioResult:
         scenarios = list(dict.fromkeys(self.splits["scenario"]))
         models = list(dict.fromkeys(self.splits["model"]))
         data = {}
+        train_label = "Train loss (dropout on)" if train == "loss" else "Train"
         for model in models:
-            for label, col in (("Train", train_col), ("Test", test_col)):
+            for label, col in ((train_label, train_col), ("Test", test_col)):
                 cells = []
                 for scenario in scenarios:
                     key = (scenario, model)
