@@ -9,15 +9,15 @@ half a second); the 3D targets stay complete, as triangulated from other cameras
 
 - ``fill``: the missing 2D keypoints are filled over time (EWMA, span 5), the lifter infers
   the depth (the paper's pipeline);
-- ``mask``: ``missing="mask"``: zeros plus a visibility channel, the lifter infers whole
-  keypoints and trains with random occlusions (``keypoint_dropout=0.2`` over runs of 5
-  frames).
+- ``mask``: ``missing="mask"``: the filled inputs plus a visibility channel per keypoint,
+  the lifter infers whole keypoints, and trains on one more copy of the training frames with
+  20 % of the keypoints hidden in runs of 25 frames (``keypoint_dropout=0.2``).
 
 Test MPJPE (mm) of all keypoints' 3D poses, blocked protocol (``BlockShuffleSplit``: two
 held-out blocks of 10 % of the frames each, a gap of the window on each side), mean over the
 splits.  Writes ``benchmarks/results/occlusion.json`` and ``occlusion.png``.
 
-    PYTHONPATH=$PWD python benchmarks/bench_occlusion.py           # ~15 min on 2 CPU cores
+    PYTHONPATH=$PWD python benchmarks/bench_occlusion.py           # ~4 min on 2 CPU cores
 """
 
 from __future__ import annotations
@@ -41,11 +41,8 @@ KEYPOINTS = ["Nose", "Ear_L", "Ear_R", "Forepaw_L", "Forepaw_R", "MTP_L", "MTP_R
 FRACTIONS = (0.0, 0.1, 0.25, 0.5)
 RUN_LENGTH = 25
 SETTINGS = {
-    "fill": {"missing": "fill", "lifter": {}},
-    "mask": {
-        "missing": "mask",
-        "lifter": {"keypoint_dropout": 0.2, "occlusion_length": 5},
-    },
+    "fill": {"missing": "fill"},
+    "mask": {"missing": "mask", "keypoint_dropout": 0.2, "occlusion_length": 25},
 }
 
 
@@ -94,10 +91,8 @@ def main(argv=None):
         rng = np.random.default_rng(0)
         Xo, hidden = (X, 0.0) if fraction == 0 else occlude(X, fraction, pattern, rng)
         for name, setting in SETTINGS.items():
-            model = make_view_lifter(
-                "xy", "temporal", preset="quick", random_state=0, **params, **setting["lifter"]
-            )
-            model.set_params(missing=setting["missing"])
+            model = make_view_lifter("xy", "temporal", preset="quick", random_state=0, **params)
+            model.set_params(**setting, random_state=0)
             t = time.perf_counter()
             result = evaluate_lifter(model, Xo, Y, cv=cv, scoring="mpjpe", n_jobs=args.n_jobs)
             test = result.splits["test_error"]

@@ -171,6 +171,11 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         frames, filled as real gaps are (seeded by ``random_state``).
     occlusion_length : int, default=25
         Frames per hidden run of ``keypoint_dropout`` (25: half a second at 50 Hz).
+
+        On the bundled mouse (``benchmarks/bench_occlusion.py``, blocked protocol) the mask
+        is not better than the fill: 1.45 against 1.25 mm with 25 % of the keypoints
+        missing at random, 2.34 against 2.08 mm in runs of 25 frames, 1.43 against 1.19 mm
+        with none missing.
     random_state : int, RandomState instance or None, default=None
         Seeds the default lifter and the occlusions of ``keypoint_dropout``; a given
         ``lifter`` keeps its own ``random_state``.
@@ -555,9 +560,9 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         n, K = V.shape[:2]
         if self.missing == "mask":
             # Whole keypoints in the view's frame.  The view coordinates are the observed ones
-            # and, for a missing keypoint, its fill over time (measured closer than the lifted
-            # ones: benchmarks/bench_occlusion.py); the lifted ones only where nothing could
-            # be filled.
+            # and, for a missing keypoint, its fill over time (closer than the lifted ones in
+            # a trial on the bundled mouse); the lifted ones only where nothing could be
+            # filled.
             P = out.reshape(n, K, 3)
             aligned = inputs.reshape(n, K, 2)
             known = np.isfinite(aligned).all(axis=-1)
