@@ -136,6 +136,29 @@ def test_temporal_causal_prediction_ignores_future_frames():
     assert not np.allclose(a[150:], b[150:])
 
 
+@pytest.mark.parametrize("causal", [False, True])
+def test_temporal_training_windows_stay_within_their_sequence(causal):
+    # Every training window is made of rows of its own frame's sequence (edge-padded at the
+    # sequence's ends), and is centred (or ends, causal) on that frame.
+    X, y = _sequences(n=60)
+    groups = np.repeat([0, 1, 2], [25, 5, 30])  # one sequence shorter than the window
+    lifter = _small_temporal(causal=causal)
+    prepare, datasets = lifter._prepare, []
+    lifter._prepare = lambda *args: datasets.append(prepare(*args)) or datasets[-1]
+    lifter.fit(X, y, groups=groups)  # the windows that fit itself trains on
+    inputs, _ = datasets[0].__getitems__(list(range(len(X))))
+    rows = {tuple(np.round(row, 6)): i for i, row in enumerate(X.astype(np.float32))}
+    window = lifter.receptive_field_
+    centre = window - 1 if causal else window // 2
+    for frame in range(len(X)):
+        source = [rows[tuple(np.round(r, 6))] for r in inputs[frame].numpy()]
+        assert all(groups[s] == groups[frame] for s in source), frame
+        assert source[centre] == frame
+        seq = np.flatnonzero(groups == groups[frame])
+        expected = np.clip(np.arange(frame - centre, frame - centre + window), seq[0], seq[-1])
+        assert source == expected.tolist(), frame
+
+
 def test_temporal_symmetric_prediction_sees_future_frames():
     X, y = _sequences()
     lifter = _small_temporal().fit(X, y)
@@ -143,7 +166,8 @@ def test_temporal_symmetric_prediction_sees_future_frames():
     X2[150:] += 5.0
     a, b = lifter.predict(X), lifter.predict(X2)
     assert_array_equal(a[:146], b[:146])  # half a window (4 frames) before the change sees it
-    assert not np.allclose(a[146:150], b[146:150])
+    for frame in range(146, 150):  # each of those 4 frames sees it
+        assert not np.allclose(a[frame], b[frame]), frame
 
 
 def test_temporal_context_does_not_cross_groups():
