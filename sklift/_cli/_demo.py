@@ -43,7 +43,7 @@ with no download, and write the results and figures into a folder:
   7. write the 3D poses, the detections, the calibration and figures.
 
 {ORIGIN}.
-About 4 to 7 minutes on 2 CPU cores; --quick: about a minute (fewer frames, tiny lifters)."""
+About 5 minutes on 2 CPU cores; --quick: about a minute (fewer frames, tiny lifters)."""
 
 EXAMPLE = """\
 examples:
