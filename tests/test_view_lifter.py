@@ -646,3 +646,35 @@ def test_view_lifter_missing_error_rejects_nan(bottom):
         ViewLifter("xy", _linear(), missing="error").fit(_hide(X2d, 0.1), Y3d)
     model = ViewLifter("xy", _linear(), missing="error").fit(X2d.iloc[:300], Y3d.iloc[:300])
     assert np.isfinite(model.predict(X2d.iloc[300:])).all()
+
+
+# ------------------------------------------------------------------- corrupt values
+def test_one_huge_coordinate_is_a_clear_error_not_a_ruined_recording(bottom):
+    # A single 1e30 used to zero every frame's inputs; now it is named where it is.
+    from sklift.lifting import make_lifting_data
+
+    X2d, Y3d = bottom
+    bad_y = Y3d.copy()
+    bad_y.iloc[7, 4] = 1e30
+    with pytest.raises(ValueError, match=r"row 7, column 4 \(Ear_L_y\): 1e\+30"):
+        make_lifting_data(bad_y, scenario="xy")
+    with pytest.raises(ValueError, match=r"Y3d has 1 value\(s\) beyond"):
+        ViewLifter("xy", _linear()).fit(X2d, bad_y)
+    bad_x = X2d.copy()
+    bad_x.iloc[3, 0] = -1e12
+    with pytest.raises(ValueError, match=r"X2d has 1 value\(s\) beyond.*Nose_x"):
+        ViewLifter("xy", _linear()).fit(bad_x, Y3d)
+    model = ViewLifter("xy", _linear()).fit(X2d, Y3d)
+    with pytest.raises(ValueError, match="X2d has 1 value"):
+        model.predict(bad_x)
+    with pytest.raises(ValueError, match="beyond"):
+        _linear().fit(np.full((10, 2), 1e30), np.zeros(10))
+
+
+def test_a_cuda_device_without_cuda_is_a_clear_error():
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    with pytest.raises(ValueError, match="sees no CUDA device"):
+        _linear(device="cuda").fit(np.random.default_rng(0).normal(size=(20, 4)), np.zeros(20))

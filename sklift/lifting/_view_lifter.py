@@ -24,6 +24,7 @@ from sklift.preprocessing._gaps import _fill
 from sklift.preprocessing._views import SCENARIOS, _parse_view
 from sklift.utils import (
     COORDS_3D,
+    check_coordinate_bound,
     make_feature_names,
     parse_feature_names,
     sequence_ids,
@@ -318,6 +319,7 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         values = check_array(
             y, dtype=np.float64, ensure_all_finite="allow-nan", ensure_2d=False, input_name="Y3d"
         )
+        check_coordinate_bound(values, what="Y3d", columns=None if names is None else list(names))
         if values.ndim != 2 or values.shape[0] != n_frames:
             raise ValueError(
                 f"Y3d must be 3D poses of shape (n_frames, n_keypoints * 3) = ({n_frames}, "
@@ -488,6 +490,7 @@ class ViewLifter(RegressorMixin, BaseEstimator):
             ensure_all_finite="allow-nan",
             ensure_min_samples=2,
         )
+        check_coordinate_bound(X, what="X2d", columns=getattr(self, "feature_names_in_", None))
         coords = self._input_coords()
         self.keypoints_ = resolve_keypoints(
             X.shape[1],
@@ -548,6 +551,7 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         check_is_fitted(self)
         seq = sequence_ids(X, groups)
         X = validate_data(self, X, reset=False, dtype=np.float64, ensure_all_finite="allow-nan")
+        check_coordinate_bound(X, what="X2d", columns=getattr(self, "feature_names_in_", None))
         V = self._view_points(X, seq)
         frame = self._frame(V, seq)
         inputs = self._align(V, frame)

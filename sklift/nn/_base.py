@@ -24,7 +24,7 @@ from sklift.metrics._pose import mpjpe
 from sklift.nn._callbacks import BatchNormMomentumDecay, EpochProgressBar
 from sklift.nn._data import _batch_collate, _HoldOut, _Occlusion
 from sklift.nn._modules import MPJPELoss
-from sklift.utils import parse_feature_names, sequence_ids
+from sklift.utils import check_coordinate_bound, parse_feature_names, sequence_ids
 
 __all__ = []
 
@@ -46,6 +46,11 @@ def _check_finite_frames(X):
             "(e.g. GapFiller), drop those frames, or pass missing='mask' to let the network "
             "see which keypoints are missing."
         )
+
+
+def _check_bound(values, what):
+    """A clear error for values beyond :data:`sklift.utils.COORDINATE_BOUND` (NaN passes)."""
+    check_coordinate_bound(values, what=what)
 
 
 def _masked_inputs(X, n_dims):
@@ -72,11 +77,16 @@ def _resolve_device(device):
     if device == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
     try:
-        torch.device(device)
+        kind = torch.device(device).type
     except (RuntimeError, TypeError) as exc:
         raise ValueError(
             f"device must be 'auto' or a torch device such as 'cpu' or 'cuda:0', got {device!r}."
         ) from exc
+    if kind == "cuda" and not torch.cuda.is_available():
+        raise ValueError(
+            f"device={device!r}, but this torch ({torch.__version__}) sees no CUDA device; use "
+            "device='cpu', or 'auto' to take CUDA where there is one."
+        )
     return device
 
 
@@ -236,6 +246,8 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             raise ValueError("Input y contains NaN only: no target to train on.")
         X = validate_data(self, X, dtype=_FLOAT, ensure_all_finite=False, ensure_min_samples=2)
         check_consistent_length(X, y)
+        _check_bound(X, "X")
+        _check_bound(y, "y")
         X = self._network_inputs(X)
         self._y_ndim = y.ndim
         y2 = y.reshape(len(y), -1)
@@ -336,6 +348,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         check_is_fitted(self)
         groups = sequence_ids(X, groups)
         X = validate_data(self, X, reset=False, dtype=_FLOAT, ensure_all_finite=False)
+        _check_bound(X, "X")
         X = self._network_inputs(X)
         module = self.net_.module_
         device = self.net_.device

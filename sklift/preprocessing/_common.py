@@ -19,6 +19,7 @@ import pandas as pd
 
 from sklift.utils import (
     COORDS_3D,
+    check_coordinate_bound,
     check_keypoint_indices,
     make_feature_names,
     parse_feature_names,
@@ -283,6 +284,9 @@ def as_poses(poses, n_dims=None, keypoints=None, *, coords=None, who="poses"):
         )
     if np.isinf(values).any():
         raise ValueError(f"{who}: poses contain inf; use NaN for missing values.")
+    check_coordinate_bound(
+        values.reshape(len(values), -1), what=f"{who}: poses", columns=feature_names
+    )
     n_features = values.shape[1] * (1 if flat_input else values.shape[2])
     kps = resolve_keypoints(
         n_features, n_dims, feature_names=feature_names, keypoints=keypoints, coords=coords, who=who

@@ -2,9 +2,11 @@
 
 from sklift.utils._discovery import all_estimators
 from sklift.utils._validation import (
+    COORDINATE_BOUND,
     COORDS_2D,
     COORDS_3D,
     DETECTION_COORDS,
+    check_coordinate_bound,
     check_groups,
     check_keypoint_indices,
     check_multiview,
@@ -19,6 +21,8 @@ from sklift.utils._validation import (
 )
 
 __all__ = [
+    "COORDINATE_BOUND",
+    "check_coordinate_bound",
     "COORDS_2D",
     "COORDS_3D",
     "DETECTION_COORDS",

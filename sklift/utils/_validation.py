@@ -19,6 +19,8 @@ __all__ = [
     "COORDS_2D",
     "COORDS_3D",
     "DETECTION_COORDS",
+    "COORDINATE_BOUND",
+    "check_coordinate_bound",
     "check_groups",
     "check_keypoint_indices",
     "check_multiview",
@@ -276,6 +278,58 @@ def check_keypoint_indices(requested, keypoints, *, what="keypoint"):
         raise ValueError(f"Unknown {what}(s) {unknown}; expected one of {keypoints}.")
     idx = np.asarray([lookup[n] for n in names], dtype=int)
     return int(idx[0]) if single else idx
+
+
+COORDINATE_BOUND = 1e6
+"""Largest plausible absolute coordinate (mm or px): a value beyond it is a corrupt one."""
+
+
+def check_coordinate_bound(values, *, what="X", bound=COORDINATE_BOUND, columns=None):
+    """Raise a clear error for a finite coordinate beyond ``bound`` (NaN and inf pass here).
+
+    One corrupt value (say 1e30 in one keypoint of one frame) would otherwise dominate every
+    mean and scale computed from the data, and change every frame of the result.
+
+    Parameters
+    ----------
+    values : ndarray of shape (n_rows, n_columns) or (n_rows,)
+        Coordinates; NaN (missing) passes.
+    what : str, default="X"
+        The name in the message.
+    bound : float, default=COORDINATE_BOUND
+        The largest absolute value allowed (1e6 mm or px).
+    columns : sequence of str, default=None
+        Column names (``nose_x, ...``), to name the column in the message.
+
+    Raises
+    ------
+    ValueError
+        Naming the first row and column beyond the bound, and how many there are.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sklift.utils import check_coordinate_bound
+    >>> check_coordinate_bound(np.array([[1.0, np.nan], [3.0, 4.0]]))
+    >>> check_coordinate_bound(np.array([[1.0, 1e30]]))
+    Traceback (most recent call last):
+    ...
+    ValueError: X has 1 value(s) beyond +-1e+06 (mm or px), first at row 0, column 1: 1e+30. ...
+    """
+    values = np.asarray(values)
+    with np.errstate(invalid="ignore"):
+        bad = np.isfinite(values) & (np.abs(values) > bound)  # inf and NaN: other checks
+    if bad.any():
+        where = np.argwhere(bad)[0]
+        row, col = int(where[0]), int(where[-1]) if values.ndim > 1 else 0
+        name = f"column {col}"
+        if columns is not None and values.ndim == 2 and len(columns) == values.shape[1]:
+            name = f"column {col} ({columns[col]})"
+        raise ValueError(
+            f"{what} has {int(bad.sum())} value(s) beyond +-{bound:g} (mm or px), first at row "
+            f"{row}, {name}: {values[tuple(where)]:g}. Such a value is corrupt and would "
+            "dominate every mean and scale; mark it missing (NaN) or fix the input."
+        )
 
 
 def check_groups(groups, n_samples):
