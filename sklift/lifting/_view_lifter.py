@@ -13,14 +13,14 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.lifting._camera import _BottomView
 from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, _ZERO_RTOL, find_keypoint
-from sklift.lifting._presets import _check_model, _lifter_params, make_lifter
+from sklift.lifting._gaps import _fill_keep, _fill_missing, _hide_runs, _view_coords
+from sklift.lifting._presets import _lifter_params
 from sklift.metrics._pose import mpjpe
 from sklift.metrics._scorer import _has_explicit_param
 from sklift.nn import LinearLifter, TemporalConvLifter
 from sklift.preprocessing import PoseScaler
 from sklift.preprocessing._common import keypoint_index, resolve_keypoints
 from sklift.preprocessing._egocentric import _apply, _compute_transform, _unapply
-from sklift.preprocessing._gaps import _fill
 from sklift.preprocessing._views import SCENARIOS, _parse_view
 from sklift.utils import (
     COORDS_3D,
@@ -32,50 +32,7 @@ from sklift.utils import (
     to_pose_array,
 )
 
-__all__ = ["ViewLifter", "make_view_lifter", "view_coordinates"]
-
-# The gap filling of missing 2D keypoints: what `sklift lift` has always done.
-_FILL = {"method": "ewma", "span": 5, "max_gap": None}
-
-
-def _view_coords(view):
-    """Names of the view's two input coordinates and of the depth, e.g. (["x", "z"], "y")."""
-    _, inputs, target = _parse_view(view)
-    return [COORDS_3D[i] for i in inputs], COORDS_3D[target]
-
-
-def _fill_missing(values, groups, *, what):
-    """Fill NaN over time per sequence (EWMA); a keypoint never seen in a sequence is an error."""
-    flat = to_flat(values)
-    if np.isnan(flat).any():
-        flat = _fill(flat, groups, _FILL["method"], _FILL["span"], _FILL["max_gap"])
-        if np.isnan(flat).any():
-            columns = np.flatnonzero(np.isnan(flat).any(axis=0))
-            rows = np.flatnonzero(np.isnan(flat).any(axis=1))
-            raise ValueError(
-                f"{what} has column(s) {columns[:6].tolist()} without any value in a whole "
-                f"sequence (first at row {int(rows[0])}), so there is nothing to fill the gaps "
-                "from. Drop those keypoints or frames, or pass groups so that each sequence has "
-                "values."
-            )
-    return to_pose_array(flat, values.shape[-1])
-
-
-def _fill_keep(values, groups):
-    """Fill NaN over time per sequence (EWMA); what cannot be filled stays NaN."""
-    flat = to_flat(values)
-    if np.isnan(flat).any():
-        flat = _fill(flat, groups, _FILL["method"], _FILL["span"], _FILL["max_gap"])
-    return to_pose_array(flat, values.shape[-1])
-
-
-def _hide_runs(seen, fraction, length, rng):
-    """``seen`` with runs of ``length`` frames hidden at random: ``fraction`` of the frames."""
-    p = 1.0 - (1.0 - fraction) ** (1.0 / length)
-    starts = rng.random(seen.shape) < p
-    count = np.cumsum(starts, axis=0)
-    lagged = np.concatenate([np.zeros((length,) + seen.shape[1:], count.dtype), count[:-length]])
-    return seen & ((count - lagged[: len(count)]) == 0)
+__all__ = ["ViewLifter"]
 
 
 def _default_lifter(random_state=None):
@@ -547,7 +504,7 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         return self
 
     def _lift(self, X, groups):
-        """``(poses (n, K, 3), lifter output z-scored, sequence ids)`` of 2D input."""
+        """``(poses (n, K, 3), lifter output z-scored, sequence ids, body frame)`` of 2D input."""
         check_is_fitted(self)
         seq = sequence_ids(X, groups)
         X = validate_data(self, X, reset=False, dtype=np.float64, ensure_all_finite="allow-nan")
@@ -583,7 +540,7 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         if self._camera_ is not None:
             on_ray = self._camera_.on_ray(np.nan_to_num(V), P[..., 2])
             P[..., :2] = np.where(seen[..., None], on_ray, P[..., :2])
-        return P, z, seq
+        return P, z, seq, frame
 
     def predict(self, X, groups=None):
         """Lift 2D keypoints of the view to 3D poses.
@@ -639,17 +596,14 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         score : float
             ``-mpjpe(y, self.predict(X))``, in mm.
         """
-        P, _, seq = self._lift(X, groups)
+        P, _, seq, _ = self._lift(X, groups)
         Y = self._true_poses(y, seq, P.shape[0])
         return -float(mpjpe(Y, P, sample_weight=sample_weight))
 
     def _score_z(self, X, y, groups=None):
         """Negative MPJPE of the depth in z-units (the space of the lifter's loss)."""
-        P, z, seq = self._lift(X, groups)
-        V = self._view_points(
-            validate_data(self, X, reset=False, ensure_all_finite="allow-nan"), seq
-        )
-        truth = self._targets(self._check_y(y, P.shape[0]), seq, self._frame(V, seq))
+        P, z, seq, frame = self._lift(X, groups)
+        truth = self._targets(self._check_y(y, P.shape[0]), seq, frame)
         truth = self.target_scaler_.transform(self._target_columns(truth))
         if self.missing == "mask":  # the depth columns of the whole keypoints
             target = _parse_view(self.view)[2]
@@ -697,135 +651,3 @@ class ViewLifter(RegressorMixin, BaseEstimator):
             raise ValueError(f"transform must be 'default' or 'pandas', got {transform!r}.")
         self._sklearn_output_config = {"transform": transform}
         return self
-
-
-def view_coordinates(poses, view="xy", *, keypoints=None, nose=None, tail=None, camera=None):
-    """The 2D input of a :class:`ViewLifter` for a view, made from 3D poses.
-
-    - ``"xy"``: the floor positions ``x, y`` (mm, arena frame), what a calibrated bottom
-      camera gives; with ``camera``, the bottom camera's pixels of the 3D points.
-    - a side view (``"xz"``, ``"xz45"``, ``"zy"``): the view's two coordinates in the body
-      frame (the poses aligned egocentrically with their own heading), as in the paper.
-
-    Parameters
-    ----------
-    poses : DataFrame or array-like of shape (n_frames, n_keypoints * 3) or (n_frames, n_keypoints, 3)
-        3D poses in mm, z up.
-    view : str, default="xy"
-        A key of :data:`~sklift.preprocessing.SCENARIOS`.
-    keypoints : list of str, default=None
-        Keypoint names for array input.
-    nose, tail : str or int, default=None
-        The heading's keypoints (side views); None finds them by name.
-    camera : Camera, FloorHomography or OrthogonalTriangulator, default=None
-        Bottom view only: give pixels of this camera (see :class:`ViewLifter`).
-
-    Returns
-    -------
-    X2d : DataFrame or ndarray of shape (n_frames, n_keypoints * 2)
-        A DataFrame (the input's index, columns ``nose_x, nose_y, ...``) when the keypoints
-        are named, else an array.
-
-    See Also
-    --------
-    ViewLifter : Lifts these back to 3D.
-    sklift.preprocessing.split_view : The split of aligned poses.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from sklift.lifting import view_coordinates
-    >>> poses = np.array([[[10.0, 20.0, 5.0], [10.0, 0.0, 3.0]]])  # nose, tail base
-    >>> view_coordinates(poses, "xy", keypoints=["nose", "tailbase"]).to_numpy()
-    array([[10., 20., 10.,  0.]])
-    >>> view_coordinates(poses, "xz", keypoints=["nose", "tailbase"]).to_numpy().round(6)
-    array([[ 10.,   5., -10.,   3.]])
-    """
-    from sklift.preprocessing._common import as_poses
-
-    P, kps, named, _, index = as_poses(poses, 3, keypoints, who="view_coordinates")
-    coords, _ = _view_coords(view)
-    if camera is not None:
-        if coords != ["x", "y"]:
-            raise ValueError(f"camera needs view='xy', got view={view!r}.")
-        V = _BottomView(camera).project(P)
-    elif coords == ["x", "y"]:
-        V = P[..., :2]
-    else:
-        nose_i = keypoint_index(
-            find_keypoint(nose, kps, _NOSE_NAMES, "nose", who="view_coordinates"),
-            kps,
-            param="nose",
-        )
-        tail_i = keypoint_index(
-            find_keypoint(tail, kps, _TAIL_NAMES, "tail", who="view_coordinates"),
-            kps,
-            param="tail",
-        )
-        heading, offset = _compute_transform(P, nose_i, tail_i, None, "carry", None)
-        aligned = _apply(P, heading, offset)
-        rotation, axes, _ = _parse_view(view)
-        if rotation is not None:
-            aligned = aligned @ rotation.T
-        V = aligned[..., axes]
-        # The alignment puts the nose's and tail base's y at zero up to rounding noise.
-        V[np.abs(V) <= _ZERO_RTOL * max(1.0, float(np.nanmax(np.abs(aligned), initial=0)))] = 0
-    out = to_flat(V)
-    if named:
-        return pd.DataFrame(out, index=index, columns=make_feature_names(kps, coords))
-    return out
-
-
-def make_view_lifter(
-    view="xy",
-    model="temporal",
-    *,
-    preset="quick",
-    window=None,
-    nose=None,
-    tail=None,
-    keypoints=None,
-    camera=None,
-    random_state=None,
-    **params,
-):
-    """A :class:`ViewLifter` with the paper's lifter at a preset size.
-
-    Parameters
-    ----------
-    view : str, default="xy"
-        The camera view (see :class:`ViewLifter`).
-    model : {"temporal", "linear"}, default="temporal"
-        :class:`~sklift.nn.TemporalConvLifter` or :class:`~sklift.nn.LinearLifter`.
-    preset : {"quick", "paper", "small"}, default="quick"
-        Lifter size and training length (see :func:`make_lifter`).
-    window : int, default=None
-        Temporal window instead of the preset's; temporal model only.
-    nose, tail, keypoints, camera : object, default=None
-        As in :class:`ViewLifter`.
-    random_state : int, RandomState instance or None, default=None
-        The lifter's seed.
-    **params
-        Other lifter parameters (``max_epochs=50``, ``device="cuda"``, ``verbose=1``, ...).
-
-    Returns
-    -------
-    lifter : ViewLifter
-        Unfitted, with an explicit lifter: grid-search ``lifter__window``, ``lifter__lr``, ...
-
-    See Also
-    --------
-    ViewLifter : The estimator.
-    make_lifter : The lifter alone, for :func:`make_lifting_data`'s depth targets.
-
-    Examples
-    --------
-    >>> from sklift.lifting import make_view_lifter
-    >>> model = make_view_lifter("xy", "temporal", preset="small", random_state=0)
-    >>> model.get_params()["lifter__window"]
-    9
-    """
-    _check_model(model)
-    inner = make_lifter(model, preset=preset, window=window, random_state=random_state, **params)
-    lifter = inner.regressor.named_steps["lift"]
-    return ViewLifter(view, lifter, nose=nose, tail=tail, keypoints=keypoints, camera=camera)

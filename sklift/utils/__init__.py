@@ -1,21 +1,19 @@
 """Array conventions, validation helpers and estimator discovery."""
 
 from sklift.utils._discovery import all_estimators
+from sklift.utils._sequences import check_groups, sequence_bounds, sequence_ids
 from sklift.utils._validation import (
     COORDINATE_BOUND,
     COORDS_2D,
     COORDS_3D,
     DETECTION_COORDS,
     check_coordinate_bound,
-    check_groups,
     check_keypoint_indices,
     check_multiview,
     check_n_dims,
     make_feature_names,
     multiview_to_frame,
     parse_feature_names,
-    sequence_bounds,
-    sequence_ids,
     to_flat,
     to_pose_array,
 )

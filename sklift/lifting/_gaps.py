@@ -1,0 +1,54 @@
+"""Missing keypoints of a view: filled over time, or hidden at random for training."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sklift.preprocessing._gaps import _fill
+from sklift.preprocessing._views import _parse_view
+from sklift.utils import COORDS_3D, to_flat, to_pose_array
+
+__all__ = []
+
+# The gap filling of missing 2D keypoints: what `sklift lift` has always done.
+_FILL = {"method": "ewma", "span": 5, "max_gap": None}
+
+
+def _view_coords(view):
+    """Names of the view's two input coordinates and of the depth, e.g. (["x", "z"], "y")."""
+    _, inputs, target = _parse_view(view)
+    return [COORDS_3D[i] for i in inputs], COORDS_3D[target]
+
+
+def _fill_missing(values, groups, *, what):
+    """Fill NaN over time per sequence (EWMA); a keypoint never seen in a sequence is an error."""
+    flat = to_flat(values)
+    if np.isnan(flat).any():
+        flat = _fill(flat, groups, _FILL["method"], _FILL["span"], _FILL["max_gap"])
+        if np.isnan(flat).any():
+            columns = np.flatnonzero(np.isnan(flat).any(axis=0))
+            rows = np.flatnonzero(np.isnan(flat).any(axis=1))
+            raise ValueError(
+                f"{what} has column(s) {columns[:6].tolist()} without any value in a whole "
+                f"sequence (first at row {int(rows[0])}), so there is nothing to fill the gaps "
+                "from. Drop those keypoints or frames, or pass groups so that each sequence has "
+                "values."
+            )
+    return to_pose_array(flat, values.shape[-1])
+
+
+def _fill_keep(values, groups):
+    """Fill NaN over time per sequence (EWMA); what cannot be filled stays NaN."""
+    flat = to_flat(values)
+    if np.isnan(flat).any():
+        flat = _fill(flat, groups, _FILL["method"], _FILL["span"], _FILL["max_gap"])
+    return to_pose_array(flat, values.shape[-1])
+
+
+def _hide_runs(seen, fraction, length, rng):
+    """``seen`` with runs of ``length`` frames hidden at random: ``fraction`` of the frames."""
+    p = 1.0 - (1.0 - fraction) ** (1.0 / length)
+    starts = rng.random(seen.shape) < p
+    count = np.cumsum(starts, axis=0)
+    lagged = np.concatenate([np.zeros((length,) + seen.shape[1:], count.dtype), count[:-length]])
+    return seen & ((count - lagged[: len(count)]) == 0)
