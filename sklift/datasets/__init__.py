@@ -9,14 +9,17 @@ from sklift.datasets._simulate import (
     simulate_calibration_session,
     simulate_session,
 )
+from sklift.datasets._virtual import look_at, make_virtual_views
 
 __all__ = [
     "Rig",
     "coverage_report",
     "load_dannce_rig",
     "load_mouse3d",
+    "look_at",
     "make_rig",
     "make_rodent_motion",
+    "make_virtual_views",
     "simulate_calibration_session",
     "simulate_session",
 ]

@@ -1,0 +1,444 @@
+"""CameraLifter: 3D poses from the pixels of any calibrated camera, one model for a whole rig."""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+
+import numpy as np
+import pandas as pd
+from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
+from sklearn.preprocessing import StandardScaler
+from sklearn.utils import check_array, check_random_state
+from sklearn.utils._param_validation import HasMethods, Interval
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from sklift.cameras import Camera
+from sklift.datasets import look_at
+from sklift.lifting._camera_features import CameraGeometry, decode, encode_inputs, encode_targets
+from sklift.metrics._pose import mpjpe
+from sklift.metrics._scorer import _has_explicit_param
+from sklift.nn import LinearLifter
+from sklift.utils import (
+    COORDS_3D,
+    check_coordinate_bound,
+    make_feature_names,
+    parse_feature_names,
+    sequence_ids,
+    to_flat,
+    to_pose_array,
+)
+
+__all__ = ["CameraLifter"]
+
+
+def _default_lifter(random_state=None):
+    """A frame-wise residual MLP sized for tens of thousands of virtual-view frames."""
+    return LinearLifter(
+        hidden_size=512,
+        n_blocks=2,
+        dropout=0.1,
+        max_epochs=30,
+        batch_size=256,
+        lr=1e-3,
+        lr_decay=0.95,
+        random_state=random_state,
+    )
+
+
+def _check_camera(camera, what):
+    if not isinstance(camera, Camera):
+        raise TypeError(
+            f"{what} must be a sklift.cameras.Camera (e.g. from read_anipose_calibration or "
+            f"make_virtual_views); got {type(camera).__name__}."
+        )
+    return camera
+
+
+class CameraLifter(RegressorMixin, BaseEstimator):
+    """Lift the pixels of any calibrated camera to 3D poses in the arena frame.
+
+    One model serves every camera of a rig and cameras it has never seen: train it on 3D
+    poses seen through many virtual cameras (:func:`sklift.datasets.make_virtual_views`),
+    then ``predict(pixels, camera=...)`` with a real camera's calibration.  Inside:
+
+    1. the pixels become rays: intrinsics and distortion are removed
+       (:meth:`~sklift.cameras.Camera.normalize`) and the camera's roll about its optical axis
+       is turned away, so that the world's up points up the image;
+    2. each frame's rays are centred and divided by their spread ``s``; the lifter is given
+       that shape, a visibility channel per keypoint, the centre, ``log s``, and the
+       camera's pitch and height above the floor (known from its calibration);
+    3. the lifter infers each keypoint's ray (which fills a missing keypoint) and its depth
+       times ``s`` (about constant for an animal of a given size, however far the camera);
+    4. each keypoint is put on its line of sight at the lifted depth, and the camera's
+       extrinsics bring the pose to the arena frame.
+
+    Parameters
+    ----------
+    lifter : regressor, default=None
+        Maps the z-scored features ``(n_frames, 3 * n_keypoints + 5)`` to the z-scored targets
+        ``(n_frames, 3 * n_keypoints)``; cloned in :meth:`fit`.  ``groups`` reaches its
+        ``fit`` and ``predict`` when they take it (a :class:`~sklift.nn.TemporalConvLifter`
+        then sees each camera's frames as their own sequences).  None: a
+        :class:`~sklift.nn.LinearLifter` (512 units, 2 blocks, 30 epochs, batches of 256),
+        seeded by ``random_state``.
+    camera : :class:`~sklift.cameras.Camera`, default=None
+        The camera of ``X`` when :meth:`fit` or :meth:`predict` is not given one (a model for
+        one camera: ``CameraLifter(camera=cam).fit(X, y)``).
+    keypoints : list of str, default=None
+        Keypoint names for array input; default the names of a DataFrame's columns
+        (``nose_x, nose_y, ...``), else ``kp0, kp1, ...``.
+    keypoint_dropout : float, default=0.0
+        In :meth:`fit`, hide each keypoint of each frame with this probability (drawn from
+        ``random_state``), so that the model learns to lift frames with occluded keypoints.
+    random_state : int, RandomState instance or None, default=None
+        Seeds the default lifter and ``keypoint_dropout``.
+
+    Attributes
+    ----------
+    lifter_ : regressor
+        The fitted lifter.
+    input_scaler_, target_scaler_ : :class:`~sklearn.preprocessing.StandardScaler`
+        The z-scoring of the features and of the targets.
+    keypoints_ : list of str
+        The keypoints, in column order.
+    n_features_in_ : int
+        ``n_keypoints * 2``.
+    feature_names_in_ : ndarray of str
+        Column names of a DataFrame ``X``.
+
+    See Also
+    --------
+    sklift.datasets.make_virtual_views : Training data from 3D poses alone.
+    ViewLifter : The bottom camera (or a side view) of one rig, as in the paper.
+
+    Notes
+    -----
+    :meth:`score` is the negative MPJPE in mm of the arena-frame poses.  A frame with fewer
+    than two keypoints seen cannot be placed and predicts NaN.
+
+    Examples
+    --------
+    Real mouse (origin: github.com/talmolab/stac-mjx, BSD-3-Clause), tiny settings:
+
+    >>> from sklift.datasets import load_mouse3d, look_at, make_virtual_views
+    >>> from sklift.lifting import CameraLifter
+    >>> from sklift.nn import LinearLifter
+    >>> mouse = load_mouse3d()
+    >>> views = make_virtual_views(mouse.poses[:2000], n_views=4, random_state=0)
+    >>> model = CameraLifter(LinearLifter(hidden_size=32, max_epochs=2, random_state=0))
+    >>> model = model.fit(views.X, views.y, camera=views.cameras,
+    ...                   camera_index=views.camera_index)
+    >>> side = look_at([400.0, 0.0, 100.0], [0.0, 0.0, 20.0], size=(1280, 1024))
+    >>> poses = model.predict(side.project(mouse.poses[3000:]), camera=side)
+    >>> poses.shape
+    (600, 102)
+    """
+
+    _parameter_constraints: dict = {
+        "lifter": [HasMethods(["fit", "predict"]), None],
+        "camera": [Camera, None],
+        "keypoints": [list, tuple, None],
+        "keypoint_dropout": [Interval(numbers.Real, 0, 1, closed="left")],
+        "random_state": ["random_state"],
+    }
+
+    __metadata_request__fit = {"groups": True, "camera": True, "camera_index": True}
+    __metadata_request__predict = {"groups": True, "camera": True}
+    __metadata_request__score = {"groups": True, "camera": True}
+
+    def __init__(
+        self, lifter=None, *, camera=None, keypoints=None, keypoint_dropout=0.0, random_state=None
+    ):
+        self.lifter = lifter
+        self.camera = camera
+        self.keypoints = keypoints
+        self.keypoint_dropout = keypoint_dropout
+        self.random_state = random_state
+
+    @classmethod
+    def _test_instance(cls):
+        """A small, fast instance for scikit-learn's estimator checks."""
+        lifter = LinearLifter(hidden_size=16, n_blocks=1, max_epochs=2, num_threads=1)
+        cam = look_at([0.0, -500.0, 100.0], [0.0, 0.0, 0.0], size=(640, 480))
+        return cls(lifter, camera=cam, random_state=0)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.allow_nan = True
+        tags.target_tags.required = True
+        tags.target_tags.multi_output = True
+        tags.target_tags.single_output = False
+        tags.regressor_tags.poor_score = True  # score is the negative MPJPE (<= 0), not R^2
+        return tags
+
+    # ---------------------------------------------------------------- validation
+    def _cameras(self, camera, camera_index, n_frames):
+        """The cameras and each row's camera: (list of CameraGeometry, int array (n,))."""
+        camera = self.camera if camera is None else camera
+        if camera is None:
+            raise ValueError(
+                "CameraLifter needs the camera of X: pass camera=... (a Camera, or a list of "
+                "Cameras with camera_index, as make_virtual_views returns) to fit/predict, or "
+                "set CameraLifter(camera=...)."
+            )
+        cams = [camera] if isinstance(camera, Camera) else list(camera)
+        for i, c in enumerate(cams):
+            _check_camera(c, f"camera[{i}]" if len(cams) > 1 else "camera")
+        if camera_index is None:
+            if len(cams) != 1:
+                raise ValueError(
+                    f"camera holds {len(cams)} cameras: pass camera_index, the camera of each "
+                    "row of X (as make_virtual_views returns)."
+                )
+            index = np.zeros(n_frames, dtype=np.intp)
+        else:
+            index = np.asarray(camera_index)
+            if index.shape != (n_frames,) or not np.issubdtype(index.dtype, np.integer):
+                raise ValueError(
+                    f"camera_index must be integers of shape ({n_frames},), one per row of X; "
+                    f"got {index.dtype} of shape {index.shape}."
+                )
+            if n_frames and (index.min() < 0 or index.max() >= len(cams)):
+                raise ValueError(
+                    f"camera_index must lie in [0, {len(cams) - 1}] ({len(cams)} cameras); got "
+                    f"values in [{index.min()}, {index.max()}]."
+                )
+        return [CameraGeometry(c) for c in cams], index
+
+    def _check_X(self, X, reset):
+        values = validate_data(
+            self,
+            X,
+            reset=reset,
+            dtype=np.float64,
+            ensure_all_finite="allow-nan",
+            ensure_min_features=4,
+        )
+        if np.isinf(values).any():
+            raise ValueError("X holds inf: pixels must be finite, or NaN for a missing keypoint.")
+        check_coordinate_bound(values, what="X", columns=getattr(X, "columns", None))
+        if reset:
+            if values.shape[1] % 2:
+                raise ValueError(
+                    "X must be pixels with 2 columns (x, y) per keypoint, keypoint-major; got "
+                    f"{values.shape[1]} columns."
+                )
+            self.keypoints_ = self._keypoint_names(X, values.shape[1] // 2)
+        return to_pose_array(values, 2)
+
+    def _keypoint_names(self, X, n_keypoints):
+        if self.keypoints is not None:
+            names = [str(k) for k in self.keypoints]
+            if len(names) != n_keypoints:
+                raise ValueError(
+                    f"keypoints names {len(names)} keypoints, but X has {n_keypoints} "
+                    f"({2 * n_keypoints} columns)."
+                )
+            return names
+        if hasattr(self, "feature_names_in_"):
+            try:
+                return parse_feature_names(list(self.feature_names_in_), n_dims=2)[0]
+            except ValueError:
+                pass
+        return [f"kp{i}" for i in range(n_keypoints)]
+
+    def _check_y(self, y, n_frames):
+        if y is None:
+            raise ValueError(
+                "CameraLifter requires y to be passed, but the target y is None: pass the 3D "
+                "poses of the frames of X (arena frame, mm)."
+            )
+        values = check_array(
+            y, dtype=np.float64, ensure_all_finite="allow-nan", ensure_2d=False, input_name="y"
+        )
+        check_coordinate_bound(values, what="y", columns=getattr(y, "columns", None))
+        n_keypoints = len(self.keypoints_)
+        if values.ndim != 2 or values.shape != (n_frames, 3 * n_keypoints):
+            raise ValueError(
+                f"y must be 3D poses of shape (n_frames, n_keypoints * 3) = ({n_frames}, "
+                f"{3 * n_keypoints}): x, y, z per keypoint of X, one row per row of X; got "
+                f"shape {values.shape}."
+            )
+        if np.isinf(values).any():
+            raise ValueError("y holds inf: 3D poses must be finite, or NaN for a missing one.")
+        return to_pose_array(values, 3)
+
+    # ------------------------------------------------------------------ the steps
+    def _encode(self, pixels, geometries, index, seen, poses=None):
+        """Features (and targets) of all rows, each camera's rows at once."""
+        n, K = pixels.shape[:2]
+        features = np.empty((n, 3 * K + 5))
+        rays = np.empty((n, K, 2))
+        center, spread = np.empty((n, 2)), np.empty(n)
+        targets = None if poses is None else np.empty((n, 3 * K))
+        for c, geometry in enumerate(geometries):
+            rows = np.flatnonzero(index == c)
+            if rows.size == 0:
+                continue
+            f, r, m, s = encode_inputs(pixels[rows], geometry, seen[rows])
+            features[rows], rays[rows], center[rows], spread[rows] = f, r, m, s
+            if poses is not None:
+                targets[rows] = encode_targets(poses[rows], geometry, m, s)
+        return features, rays, center, spread, targets
+
+    @_fit_context(prefer_skip_nested_validation=False)
+    def fit(self, X, y, *, camera=None, camera_index=None, groups=None):
+        """Learn to lift the rays of any camera.
+
+        Parameters
+        ----------
+        X : DataFrame or array-like of shape (n_frames, n_keypoints * 2)
+            Pixels, keypoint-major (``nose_x, nose_y, ...``); NaN for a missing keypoint.
+        y : DataFrame or array-like of shape (n_frames, n_keypoints * 3)
+            3D poses of the same frames in the arena frame (mm, ``z`` up, the floor at
+            ``z = 0``), columns in the keypoint order of ``X``; NaN is left out of the loss.
+        camera : Camera or list of Camera, default=None
+            The camera of the rows (None: the ``camera`` parameter); a list with
+            ``camera_index``.
+        camera_index : array-like of int of shape (n_frames,), default=None
+            Each row's camera in ``camera``.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row (for a temporal lifter).
+
+        Returns
+        -------
+        self : CameraLifter
+            The fitted estimator.
+        """
+        if y is None:
+            self._check_y(y, 0)
+        seq = sequence_ids(X, groups)
+        pixels = self._check_X(X, reset=True)
+        poses = self._check_y(y, len(pixels))
+        geometries, index = self._cameras(camera, camera_index, len(pixels))
+        seen = np.isfinite(pixels).all(axis=2)
+        if self.keypoint_dropout > 0:
+            rng = check_random_state(self.random_state)
+            seen &= rng.random_sample(seen.shape) >= self.keypoint_dropout
+        features, _, _, spread, targets = self._encode(pixels, geometries, index, seen, poses)
+        ok = np.isfinite(spread)
+        if not ok.any():
+            raise ValueError("No frame of X has two or more keypoints seen: nothing to learn from.")
+        self.input_scaler_ = StandardScaler().fit(features[ok])
+        self.target_scaler_ = StandardScaler().fit(targets[ok])
+        # A constant feature (one camera's pitch and height) has scale 1: it stays 0.
+        Z = self.input_scaler_.transform(features[ok])
+        T = self.target_scaler_.transform(targets[ok])
+        lifter = _default_lifter(self.random_state) if self.lifter is None else clone(self.lifter)
+        params = {"groups": np.asarray(seq)[ok]} if _takes_groups(lifter, "fit") else {}
+        self.lifter_ = lifter.fit(Z, T, **params)
+        return self
+
+    def _lift(self, X, camera, groups):
+        check_is_fitted(self, "lifter_")
+        seq = sequence_ids(X, groups)
+        pixels = self._check_X(X, reset=False)
+        geometries, index = self._cameras(camera, None, len(pixels))
+        seen = np.isfinite(pixels).all(axis=2)
+        features, rays, center, spread, _ = self._encode(pixels, geometries, index, seen)
+        ok = np.isfinite(spread)
+        Z = self.input_scaler_.transform(np.where(ok[:, None], features, 0.0))
+        params = {"groups": seq} if _takes_groups(self.lifter_, "predict") else {}
+        T = self.target_scaler_.inverse_transform(self.lifter_.predict(Z, **params))
+        poses = decode(T, geometries[0], rays, center, spread)
+        if not ok.all():
+            warnings.warn(
+                f"{int((~ok).sum())} of {len(ok)} frames have fewer than two keypoints seen: "
+                "their poses are NaN.",
+                UserWarning,
+                stacklevel=3,
+            )
+        return poses
+
+    def predict(self, X, *, camera=None, groups=None):
+        """Lift a camera's pixels to 3D poses in the arena frame.
+
+        Parameters
+        ----------
+        X : DataFrame or array-like of shape (n_frames, n_keypoints * 2)
+            The camera's pixels, as in :meth:`fit`; NaN for a missing keypoint (lifted from
+            the others).
+        camera : Camera, default=None
+            The camera (its calibration, in the arena frame); None: the ``camera``
+            parameter.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row (for a temporal lifter).
+
+        Returns
+        -------
+        poses : ndarray or DataFrame of shape (n_frames, n_keypoints * 3)
+            3D poses in mm, ``nose_x, nose_y, nose_z, ...``; a DataFrame with ``X``'s index
+            after ``set_output(transform="pandas")``.
+        """
+        out = to_flat(self._lift(X, camera, groups))
+        if getattr(self, "_sklearn_output_config", {}).get("transform") == "pandas":
+            index = X.index if isinstance(X, pd.DataFrame) else None
+            return pd.DataFrame(out, index=index, columns=self.get_feature_names_out())
+        return out
+
+    def score(self, X, y, sample_weight=None, *, camera=None, groups=None):
+        """Negative MPJPE (mm) of the lifted 3D poses: greater is better, 0 is perfect.
+
+        Parameters
+        ----------
+        X : DataFrame or array-like of shape (n_frames, n_keypoints * 2)
+            The camera's pixels.
+        y : DataFrame or array-like of shape (n_frames, n_keypoints * 3)
+            True 3D poses (arena frame); NaN keypoints are left out.
+        sample_weight : array-like of shape (n_frames,), default=None
+            Weight of each frame.
+        camera : Camera, default=None
+            The camera; None: the ``camera`` parameter.
+        groups : array-like of shape (n_frames,), default=None
+            Sequence id of each row.
+
+        Returns
+        -------
+        score : float
+            ``-mpjpe(y, self.predict(X, camera=camera))``, in mm.
+        """
+        P = self._lift(X, camera, groups)
+        Y = self._check_y(y, len(P))
+        return -float(mpjpe(Y, P, sample_weight=sample_weight))
+
+    def get_feature_names_out(self, input_features=None):
+        """Names of the 3D pose columns of :meth:`predict`.
+
+        Parameters
+        ----------
+        input_features : array-like of str, default=None
+            Ignored: the output names come from the fitted keypoints.
+
+        Returns
+        -------
+        names : ndarray of str of shape (n_keypoints * 3,)
+            ``nose_x, nose_y, nose_z, ...``.
+        """
+        check_is_fitted(self, "keypoints_")
+        return make_feature_names(self.keypoints_, COORDS_3D)
+
+    def set_output(self, *, transform=None):
+        """Choose the container of :meth:`predict`: ``"pandas"`` for a DataFrame.
+
+        Parameters
+        ----------
+        transform : {"default", "pandas"}, default=None
+            ``"pandas"``: a DataFrame with the 3D feature names and the input's index;
+            ``"default"``: a numpy array; None: unchanged.
+
+        Returns
+        -------
+        self : CameraLifter
+            The estimator.
+        """
+        if transform is None:
+            return self
+        if transform not in ("default", "pandas"):
+            raise ValueError(f"transform must be 'default' or 'pandas', got {transform!r}.")
+        self._sklearn_output_config = {"transform": transform}
+        return self
+
+
+def _takes_groups(estimator, method):
+    return _has_explicit_param(getattr(estimator, method), "groups")
