@@ -1,3 +1,6 @@
+import os
+import warnings
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -161,8 +164,13 @@ def test_anipose_write_errors(tmp_path, rng):
         write_anipose_calibration([np.eye(3)], tmp_path / "x.toml")
     with pytest.raises(ValueError, match="Cannot write 'when'"):
         write_anipose_calibration(cams, tmp_path / "x.toml", metadata={"when": object()})
-    with pytest.raises(ValueError, match="metadata must be a dict"):
+    with pytest.raises(ValueError, match="'metadata' parameter of write_anipose_calibration"):
         write_anipose_calibration(cams, tmp_path / "x.toml", metadata=[1])
+    with pytest.raises(ValueError, match="focal lengths .* must be positive"):
+        write_anipose_calibration(
+            [cams[0].replace(K=np.diag([-900.0, 900.0, 1.0]))], tmp_path / "y.toml"
+        )
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
 def test_anipose_nested_metadata_round_trip(tmp_path, rng):
@@ -171,3 +179,130 @@ def test_anipose_nested_metadata_round_trip(tmp_path, rng):
     write_anipose_calibration(cams, tmp_path / "x.toml", metadata=meta)
     _, back = read_anipose_calibration(tmp_path / "x.toml", return_metadata=True)
     assert back == meta
+
+
+# ----------------------------------------------------------------------------------------------
+# Validation: copies, focal lengths, rotations, NaN
+# ----------------------------------------------------------------------------------------------
+
+
+def test_anipose_warns_about_a_copied_camera(tmp_path, rng):
+    """The real broken calibration: its ``side`` camera is a copy of ``top``."""
+    top, back, mid = make_cameras(3, rng)
+    top, back, mid = top.replace(name="top"), back.replace(name="back"), mid.replace(name="mid")
+    side = top.replace(name="side")
+    path = tmp_path / "calibration.toml"
+    write_anipose_calibration([back, mid, top, side], path)
+    with pytest.warns(
+        UserWarning, match="cameras 'top' and 'side' have the same intrinsics and extrinsics"
+    ) as record:
+        cams = read_anipose_calibration(path)
+    assert len(record) == 1 and record[0].filename == __file__  # reported at the caller
+    assert [c.name for c in cams] == ["back", "mid", "top", "side"]
+    # A camera that differs anywhere (here 1e-3 mm in t) is not a copy.
+    write_anipose_calibration([back, mid, top, side.replace(t=side.t + [0, 0, 1e-3])], path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        read_anipose_calibration(path)
+
+
+def _one_camera(**changes):
+    base = {"f": 1811.4, "rvec": [0.1, -0.2, 0.3], "tvec": [5.0, 5.4, 1000.0]}
+    base.update(changes)
+    return _section(0, "cam_a", base["rvec"], base["tvec"], f=base["f"])
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        (_one_camera(f=0), r"\[cam_0\] matrix: the focal lengths fx .* positive .* got fx=0"),
+        (_one_camera(f=-1811.4), r"\[cam_0\] matrix: .*fx=-1811.4"),
+        (_one_camera(f="nan"), r"\[cam_0\] matrix contains NaN"),
+        (_one_camera(f="inf"), r"\[cam_0\] matrix contains NaN or inf"),
+        (_one_camera(rvec=["nan", 0, 0]), r"\[cam_0\] rotation contains NaN"),
+        (
+            _one_camera().replace("distortions = [ -0.099,", "distortions = [ nan,"),
+            r"\[cam_0\] distortions contains NaN",
+        ),
+        (_one_camera().replace('name = "cam_a"', "name = 3"), r"name must be a non-empty string"),
+        (
+            _one_camera().replace("rotation = [ 0.1, -0.2, 0.3,]", 'rotation = "zero"'),
+            r"rotation must be a Rodrigues vector",
+        ),
+        (
+            _one_camera().replace(
+                "rotation = [ 0.1, -0.2, 0.3,]", "rotation = [[1, 0, 0], [0, 1, 0], [0, 0, 2]]"
+            ),
+            r"\[cam_0\] rotation is not a rotation matrix: .*det\(R\) = 2",
+        ),
+        (
+            _one_camera().replace(
+                "rotation = [ 0.1, -0.2, 0.3,]", "rotation = [[1, 0, 0], [0, 1, 0], [0, 0, -1]]"
+            ),
+            r"rotation is not a rotation matrix: .*det\(R\) = -1",
+        ),
+        ("", "is empty: expected an anipose calibration"),
+    ],
+    ids=[
+        "fx-zero",
+        "fx-negative",
+        "fx-nan",
+        "fx-inf",
+        "rotation-nan",
+        "dist-nan",
+        "name",
+        "rotation-text",
+        "rotation-scaled",
+        "rotation-reflection",
+        "empty",
+    ],
+)
+def test_anipose_invalid_values_name_the_camera_and_key(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        read_anipose_calibration(path)
+
+
+def test_anipose_reads_a_rotation_matrix(tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_rotvec([0.1, -0.2, 0.3]).as_matrix()
+    rows = ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]" for row in R)
+    text = _one_camera().replace("rotation = [ 0.1, -0.2, 0.3,]", f"rotation = [{rows}]")
+    path = tmp_path / "matrix.toml"
+    path.write_text(text)
+    (cam,) = read_anipose_calibration(path)
+    assert_allclose(cam.R, R, atol=1e-12)
+    assert_allclose(cam.rvec, [0.1, -0.2, 0.3], atol=1e-12)
+
+
+def test_anipose_missing_file_and_binary_are_one_line(tmp_path, rng):
+    with pytest.raises(FileNotFoundError, match="Calibration file not found"):
+        read_anipose_calibration(tmp_path / "nope.toml")
+    path = tmp_path / "random.toml"
+    path.write_bytes(rng.bytes(3000))
+    with pytest.raises(ValueError, match="not a text") as info:
+        read_anipose_calibration(path)
+    assert "\n" not in str(info.value)
+
+
+def test_anipose_write_is_atomic(tmp_path, rng, monkeypatch):
+    cams = make_cameras(2, rng)
+    path = tmp_path / "calibration.toml"
+    write_anipose_calibration(cams, path, metadata={"n": 1})
+    before = path.read_text()
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask  # not mkstemp's 0o600
+
+    def fail(self, *args, **kwargs):
+        self.open("w").write("[cam_0]\nname = ")  # half a file, then the disk is full
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("pathlib.Path.write_text", fail)
+    with pytest.raises(OSError, match="No space left"):
+        write_anipose_calibration(cams[:1], path)
+    monkeypatch.undo()
+    assert path.read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["calibration.toml"]

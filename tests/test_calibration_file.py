@@ -125,3 +125,116 @@ def test_read_calibration_overrides_parameters(calib, tmp_path):
     path = write_orthogonal_calibration(tri, tmp_path / "c.json")
     back = read_orthogonal_calibration(path, likelihood_threshold=0.5, fill=None)
     assert back.likelihood_threshold == 0.5 and back.fill is None
+
+
+# ----------------------------------------------------------------------------------------------
+# Invalid values: one clear line naming the key
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def valid_json(calib, tmp_path_factory):
+    """A calibration with every optional part: floor-map camera, bottom camera, positions."""
+    floor = fit_floor_homography(calib.floor_pixels, calib.floor_points, camera=calib.rig["bottom"])
+    positions = {c: calib.rig[c] for c in calib.camera_names[1:]}
+    heights = calibrate_heights(
+        calib.detections,
+        calib.heights,
+        floor,
+        distance="camera_distance",
+        camera_positions=positions,
+        cv=None,
+    )
+    tri = OrthogonalTriangulator(floor, heights.calibrators, bottom_camera=calib.rig["bottom"])
+    path = tmp_path_factory.mktemp("cal") / "calibration.json"
+    write_orthogonal_calibration(tri, path)
+    return json.loads(path.read_text())
+
+
+def _set(data, keys, value):
+    node = data
+    for k in keys[:-1]:
+        node = node[k]
+    node[keys[-1]] = value
+
+
+@pytest.mark.parametrize(
+    ("keys", "value", "message"),
+    [
+        (("floor_map", "camera", "K"), [[0, 0, 640], [0, 900, 512], [0, 0, 1]], "focal lengths"),
+        (("floor_map", "camera", "K"), [[-900, 0, 640], [0, 900, 512], [0, 0, 1]], "fx=-900"),
+        (("bottom_camera", "camera", "K"), [[900, 0, 640], [0, 0, 512], [0, 0, 1]], "fy=0"),
+        (
+            ("height_calibrators", "side1", "camera_position", "camera", "K"),
+            [[900, 0, 640], [0, -1, 512], [0, 0, 1]],
+            "height_calibrators.side1.camera_position (camera 'side1') K matrix: the focal",
+        ),
+        (("height_calibrators", "side2", "scale"), [0.0, 0.0], "side2.scale must be positive"),
+        (("height_calibrators", "side2", "scale"), [1.0, -2.0], "side2.scale must be positive"),
+        (("height_calibrators", "side3", "coef", 2), None, "side3.coef must be finite numbers"),
+        (("height_calibrators", "side3", "mean", 0), None, "side3.mean must be finite"),
+        (
+            ("height_calibrators", "side3", "coef", 0),
+            "1.5",
+            "side3.coef must be an array of numbers",
+        ),
+        (("height_calibrators", "side1", "degree"), "two", "side1.degree must be an integer >= 1"),
+        (("height_calibrators", "side1", "degree"), 0, "got int 0"),
+        (("height_calibrators", "side1", "degree"), 1, "term of degree 2 above degree 1"),
+        (("height_calibrators", "side1", "distance"), "far", "side1.distance must be one of"),
+        (("height_calibrators", "side1"), [1, 2], "side1 must be a JSON object"),
+        (("height_calibrators", "side1", "powers", 0, 0), -1, "powers must be integers >= 0"),
+        (("height_calibrators", "side1", "rmse_mm"), "small", "rmse_mm must be a number"),
+        (("triangulator",), [1, 2], "triangulator must be a JSON object ({...}), got list"),
+        (
+            ("triangulator", "likelihood_treshold"),
+            0.9,
+            "unknown setting(s) ['likelihood_treshold']",
+        ),
+        (("triangulator", "likelihood_threshold"), 1.5, "'likelihood_threshold' parameter of"),
+        (("triangulator", "fill"), "spline", "'fill' parameter of"),
+        (("version",), "1", "must be an integer >= 1 (e.g. 1, not \"1\"), got str '1'"),
+        (("version",), True, "got bool True"),
+        (("floor_map", "H", 1, 1), None, "floor_map.H must be finite numbers"),
+        (("floor_map", "H"), [[1, 0, 0], [0, 1, 0], [0, 0, 0]], "floor_map.H: H is singular"),
+        (("floor_map",), "H", "floor_map must be a JSON object"),
+        (("bottom",), 3, "bottom must be the bottom camera's name"),
+        (("metadata",), [1], "metadata must be a JSON object"),
+    ],
+)
+def test_read_calibration_invalid_values_name_the_key(valid_json, tmp_path, keys, value, message):
+    data = json.loads(json.dumps(valid_json))
+    _set(data, keys, value)
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError) as info:
+        read_orthogonal_calibration(path)
+    assert type(info.value) is ValueError
+    assert message in str(info.value) and str(path) in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_read_calibration_valid_json_still_reads(valid_json, tmp_path, calib, detections):
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps(valid_json))
+    tri = read_orthogonal_calibration(path)
+    assert np.isfinite(tri.fit_transform(detections)).any()
+
+
+@pytest.mark.parametrize("kind", ["empty", "truncated", "random"])
+def test_read_calibration_corrupt_file_is_one_line(calib, tmp_path, rng, kind):
+    tri = OrthogonalTriangulator.from_calibration(calib)
+    path = Path(write_orthogonal_calibration(tri, tmp_path / "c.json"))
+    text = path.read_bytes()
+    data = {"empty": b"", "truncated": text[: len(text) // 2], "random": rng.bytes(2000)}[kind]
+    path.write_bytes(data)
+    with pytest.raises(ValueError, match="is not an sklift calibration file") as info:
+        read_orthogonal_calibration(path)
+    assert "\n" not in str(info.value)
+
+
+def test_write_calibration_is_atomic(calib, tmp_path):
+    tri = OrthogonalTriangulator.from_calibration(calib)
+    write_orthogonal_calibration(tri, tmp_path / "c.json")
+    write_orthogonal_calibration(tri, tmp_path / "c.json")  # overwritten in place
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.json"]

@@ -3,7 +3,7 @@ import pandas as pd
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from sklift.io import from_movement, read_dlc, read_sleap, to_movement
+from sklift.io import from_movement, read_dlc, read_sleap, to_movement, write_dlc
 from sklift.utils import make_feature_names, multiview_to_frame, to_flat
 
 xr = pytest.importorskip("xarray")
@@ -119,14 +119,17 @@ def test_round_trip_keeps_frame_numbers(rng):
 def test_to_movement_from_arrays(rng):
     P = rng.normal(size=(8, 3, 3))
     kps = ["nose", "ear", "tail"]
-    flat = to_movement(to_flat(P), keypoints=kps, individual="mouse", source_software="me")
+    flat = to_movement(
+        to_flat(P), keypoints=kps, individual="mouse", source_software="me", dims="singular"
+    )
     assert_array_equal(flat.position.values[..., 0], P.transpose(0, 2, 1))
     assert flat["individual"].values.tolist() == ["mouse"]
     assert flat.attrs["source_software"] == "me"
     xr.testing.assert_identical(
-        to_movement(P, keypoints=kps, individual="mouse", source_software="me"), flat
+        to_movement(P, keypoints=kps, individual="mouse", source_software="me", dims="singular"),
+        flat,
     )
-    default = to_movement(P[..., :2])
+    default = to_movement(P[..., :2], dims="singular")
     assert default["keypoint"].values.tolist() == ["keypoint_0", "keypoint_1", "keypoint_2"]
     assert default["space"].values.tolist() == ["x", "y"]
     # set_output(transform="pandas") columns: nose_x, nose_y, nose_z, ...
@@ -201,10 +204,12 @@ def test_sleap_file_to_movement_matches_movements_reading(tmp_path, rng):
         f.create_dataset("point_scores", data=scores)
         f.create_dataset("node_names", data=[b"a", b"b", b"c", b"d"])
         f.create_dataset("track_names", data=[b"m1", b"m2"])
-    ds = to_movement(read_sleap(tmp_path / "a.analysis.h5"), source_software="SLEAP")
+    df = read_sleap(tmp_path / "a.analysis.h5")
+    ds = to_movement(df, source_software="SLEAP", dims="singular")
     assert_array_equal(ds.position.values, tracks.transpose(3, 1, 2, 0))
     assert_array_equal(ds.confidence.values, scores.T)
     assert ds["individual"].values.tolist() == ["m1", "m2"]
+    assert ds.attrs["source_file"] == str(tmp_path / "a.analysis.h5")
 
 
 def test_to_movement_errors_are_clear(rng):
@@ -223,7 +228,7 @@ def test_to_movement_errors_are_clear(rng):
         to_movement(np.ones((4, 6)), keypoints=list("abcd"))
     with pytest.raises(ValueError, match="2D or 3D positions; got 1"):
         to_movement(np.ones((4, 3, 1)))
-    with pytest.raises(ValueError, match="dims must be 'singular' or 'plural'"):
+    with pytest.raises(ValueError, match="dims must be 'auto', 'singular' or 'plural'"):
         to_movement(np.ones((4, 3, 2)), dims="keypoints")
     with pytest.raises(ValueError, match="fps must be a positive number"):
         to_movement(np.ones((4, 3, 2)), fps=-1)
@@ -245,3 +250,94 @@ def test_from_movement_errors_are_clear(rng):
     assert from_movement(mixed).shape == (10, 2 * 3 * 3)  # either naming, per dimension
     no_conf = from_movement(ds.drop_vars("confidence"))
     assert no_conf.xs("likelihood", axis=1, level="coord").isna().all().all()
+
+
+# ----------------------------------------------------------------------------------------------
+# The installed movement's convention, and round trips through movement's own loaders/savers
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("version", "dims"),
+    [("0.15.0", "plural"), ("0.16.2", "plural"), ("0.17.0", "singular"), ("1.0.1", "singular")],
+)
+def test_to_movement_follows_the_installed_movement(rng, monkeypatch, version, dims):
+    from sklift.io import _movement
+
+    monkeypatch.setattr(_movement.metadata, "version", lambda name: version)
+    ds = to_movement(detections(rng))
+    assert ds.position.dims[2:] == DIMS[dims]
+
+
+def test_to_movement_without_movement_uses_the_singular_dims(rng, monkeypatch):
+    from sklift.io import _movement
+
+    def missing(name):
+        raise _movement.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(_movement.metadata, "version", missing)
+    assert to_movement(detections(rng)).position.dims[2:] == DIMS["singular"]
+
+
+@pytest.fixture(scope="module")
+def movement_io():
+    pytest.importorskip("movement")
+    from movement.io import load_poses, save_poses
+
+    return load_poses, save_poses
+
+
+def _installed_dims():
+    from importlib.metadata import version
+
+    major, minor = (int(p) for p in version("movement").split(".")[:2])
+    return DIMS["plural"] if (major, minor) < (0, 17) else DIMS["singular"]
+
+
+def test_movement_saves_what_to_movement_makes(movement_io, dlc_frame, tmp_path):
+    """movement's own to_dlc_file and to_sleap_analysis_file take sklift's Dataset."""
+    load_poses, save_poses = movement_io
+    ds = to_movement(dlc_frame, fps=30)
+    assert ds.position.dims[2:] == _installed_dims()
+    save_poses.to_dlc_file(ds, tmp_path / "out.h5", split_individuals=False)
+    back = read_dlc(tmp_path / "out.h5", individual="id_0")
+    assert_allclose(back.to_numpy(), dlc_frame.to_numpy())
+    assert back.columns.equals(dlc_frame.columns)
+    save_poses.to_sleap_analysis_file(ds, tmp_path / "out.analysis.h5")
+    sleap = read_sleap(tmp_path / "out.analysis.h5")
+    assert_allclose(sleap.xs("x", axis=1, level="coord"), dlc_frame.xs("x", axis=1, level="coord"))
+
+
+def test_movement_loads_what_sklift_writes(movement_io, dlc_frame, tmp_path):
+    load_poses, _ = movement_io
+    (path,) = write_dlc(dlc_frame, tmp_path / "cam.h5")
+    ds = load_poses.from_dlc_file(path, fps=30)
+    df = from_movement(ds)
+    assert_allclose(df.to_numpy(), dlc_frame.to_numpy())
+    assert df.columns.equals(dlc_frame.columns)
+    assert df.attrs["source"] == "deeplabcut" and df.attrs["fps"] == 30.0
+    # and movement's loader agrees with sklift's reader
+    pd.testing.assert_frame_equal(
+        from_movement(to_movement(read_dlc(path))), read_dlc(path), check_dtype=False
+    )
+
+
+def test_movement_round_trip_of_a_sleap_labels_file(movement_io, tmp_path, rng):
+    sio = pytest.importorskip("sleap_io")
+    load_poses, _ = movement_io
+    points = rng.uniform(0, 500, size=(10, 2, 3, 3))
+    points[..., 2] = rng.uniform(0.1, 1.2, size=(10, 2, 3))
+    labels = sio.Labels.from_numpy(
+        points,
+        videos=[sio.Video(filename="cam.mp4", open_backend=False)],
+        skeletons=sio.Skeleton(["a", "b", "c"]),
+        tracks=[sio.Track("m1"), sio.Track("m2")],
+        return_confidence=True,
+    )
+    sio.save_slp(labels, str(tmp_path / "cam.slp"))
+    ours = read_sleap(tmp_path / "cam.slp")
+    theirs = from_movement(load_poses.from_sleap_file(tmp_path / "cam.slp"))
+    assert theirs.attrs["source"] == "sleap"
+    assert_allclose(theirs.to_numpy(), ours.to_numpy(), rtol=1e-6)
+    ds = to_movement(ours, source_software="SLEAP")
+    assert ds.position.dims[2:] == _installed_dims()

@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -84,7 +85,8 @@ def test_read_sleap_single_track_values(tmp_path, rng):
     assert df.dtypes.eq(np.float64).all()
     assert isinstance(df.index, pd.RangeIndex)
     assert df.attrs["scorer"] == "SLEAP"
-    assert df.attrs["source"] == str(path)
+    assert df.attrs["source"] == "sleap" and df.attrs["path"] == str(path)
+    assert df.attrs["sleap_file"] == "analysis"
     assert df.attrs["video_path"] == "/videos/bottom.mp4"
     assert df.attrs["labels_path"] == "/project/labels.v001.slp"
     assert df.attrs["track"] == "m"
@@ -159,11 +161,14 @@ def test_read_sleap_accepts_string_names(tmp_path, rng):
 
 
 def test_read_sleap_rejects_other_files(tmp_path, rng):
-    with pytest.raises(FileNotFoundError, match="SLEAP analysis file not found"):
+    with pytest.raises(FileNotFoundError, match="SLEAP file not found"):
         read_sleap(tmp_path / "nope.h5")
     (tmp_path / "text.h5").write_text("not hdf5")
     with pytest.raises(ValueError, match="not a SLEAP analysis file: it is not an HDF5 file"):
         read_sleap(tmp_path / "text.h5")
+    (tmp_path / "empty.slp").write_bytes(b"")
+    with pytest.raises(ValueError, match="it is not an HDF5 file \\(it is empty\\)"):
+        read_sleap(tmp_path / "empty.slp")
     cols = pd.MultiIndex.from_product([["nose"], ["x", "y", "likelihood"]])
     write_dlc(pd.DataFrame(np.ones((3, 3)), columns=cols), tmp_path / "dlc.h5")
     with pytest.raises(ValueError, match="expected a 'tracks' dataset.*use sklift.io.read_dlc"):
@@ -171,7 +176,7 @@ def test_read_sleap_rejects_other_files(tmp_path, rng):
     with h5py.File(tmp_path / "labels.slp", "w") as f:
         f.create_dataset("pred_points", data=np.zeros(3))
         f.create_dataset("metadata", data=0)
-    with pytest.raises(ValueError, match="SLEAP labels .* file: export an analysis file"):
+    with pytest.raises(ValueError, match="or a SLEAP labels file .*found \\['metadata'"):
         read_sleap(tmp_path / "labels.slp")
     with h5py.File(
         tmp_path / "rowmajor.h5", "w"
@@ -229,3 +234,94 @@ def test_read_sleap_to_dlc_files(two_mice, tmp_path):
     back = read_dlc(out)
     assert back.columns.equals(df.columns)
     assert_allclose(back.to_numpy(), df.to_numpy())
+
+
+# ----------------------------------------------------------------------------------------------
+# Labels files (.slp), through sleap-io
+# ----------------------------------------------------------------------------------------------
+
+
+def _slp(path, points, track_names=("m1", "m2"), nodes=NODES, user=None):
+    """A SLEAP labels file of predictions (n_frames, n_tracks, n_nodes, 3: x, y, score)."""
+    sio = pytest.importorskip("sleap_io")
+    video = sio.Video(filename=f"/videos/{Path(path).stem}.mp4", open_backend=False)
+    skeleton = sio.Skeleton(list(nodes))
+    tracks = [sio.Track(t) for t in track_names]
+    labels = sio.Labels.from_numpy(
+        points, videos=[video], skeletons=skeleton, tracks=tracks, return_confidence=True
+    )
+    for frame, track, xy in user or ():
+        lf = next(lf for lf in labels.labeled_frames if lf.frame_idx == frame)
+        lf.instances.append(sio.Instance.from_numpy(xy, skeleton=skeleton, track=tracks[track]))
+    sio.save_slp(labels, str(path))
+    return path
+
+
+def _predictions(rng, n_frames=12, n_tracks=2, n_nodes=4):
+    points = rng.uniform(0, 640, size=(n_frames, n_tracks, n_nodes, 3))
+    points[..., 2] = rng.uniform(0.1, 1.4, size=(n_frames, n_tracks, n_nodes))  # scores > 1 too
+    return points
+
+
+def test_read_slp_matches_its_predictions(tmp_path, rng):
+    points = _predictions(rng)
+    points[4, 0, 1, :2] = np.nan  # a node not found
+    path = _slp(tmp_path / "bottom.slp", points)
+    df = read_sleap(path)
+    assert df.columns.names == ["individual", "keypoint", "coord"]
+    assert df.shape == (12, 2 * 4 * 3)
+    for t, track in enumerate(["m1", "m2"]):
+        for j, node in enumerate(NODES):
+            for k, coord in enumerate(("x", "y", "likelihood")):
+                want = points[:, t, j, k].copy()
+                want[np.isnan(points[:, t, j, 0])] = np.nan
+                assert_allclose(df[track, node, coord], want, rtol=1e-6)  # SLEAP keeps float32
+    assert df.attrs["source"] == "sleap" and df.attrs["sleap_file"] == "labels"
+    assert df.attrs["video_path"] == "/videos/bottom.mp4"
+    assert df.attrs["labels_path"] == str(path)
+    assert df.xs("likelihood", axis=1, level="coord").max().max() > 1  # scores are kept
+    one = read_sleap(path, track="m2")
+    pd.testing.assert_frame_equal(one, df["m2"], check_names=False)
+    assert one.attrs["track"] == "m2"
+
+
+def test_read_slp_prefers_user_instances(tmp_path, rng):
+    points = _predictions(rng, n_tracks=1)
+    user_xy = rng.uniform(0, 640, size=(4, 2))
+    path = _slp(tmp_path / "proofread.slp", points, track_names=["m"], user=[(3, 0, user_xy)])
+    df = read_sleap(path)
+    assert df.columns.names == ["keypoint", "coord"]
+    assert_allclose(df.xs("x", axis=1, level="coord").iloc[3], user_xy[:, 0], rtol=1e-6)
+    assert (df.xs("likelihood", axis=1, level="coord").iloc[3] == 1.0).all()
+
+
+def test_read_sleap_tells_the_format_from_the_content(tmp_path, rng):
+    """An analysis file named .slp and a labels file named .h5 are still read right."""
+    mats = make_matrices(rng, n_tracks=1)
+    analysis = write_analysis(tmp_path / "analysis.slp", *mats, ["m"])
+    labels = _slp(tmp_path / "labels.h5", _predictions(rng, n_tracks=1), track_names=["m"])
+    assert read_sleap(analysis).attrs["sleap_file"] == "analysis"
+    assert read_sleap(labels).attrs["sleap_file"] == "labels"
+    views = read_sleap({"bottom": analysis, "side1": tmp_path / "analysis.slp"})
+    assert views.shape == (30, 2 * 4 * 3)
+
+
+@pytest.mark.parametrize("kind", ["truncated", "random"])
+def test_read_slp_corrupt_file_is_one_line(tmp_path, rng, kind):
+    path = _slp(tmp_path / "bad.slp", _predictions(rng))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2] if kind == "truncated" else rng.bytes(len(data)))
+    with pytest.raises(ValueError) as info:
+        read_sleap(path)
+    assert type(info.value) is ValueError and "\n" not in str(info.value)
+    assert str(path) in str(info.value)
+
+
+def test_read_slp_with_several_videos_is_clear(tmp_path, rng):
+    sio = pytest.importorskip("sleap_io")
+    path = _slp(tmp_path / "two.slp", _predictions(rng))
+    labels = sio.load_slp(str(path), open_videos=False)
+    labels.videos.append(sio.Video(filename="/videos/other.mp4", open_backend=False))
+    sio.save_slp(labels, str(tmp_path / "two_videos.slp"))
+    with pytest.raises(ValueError, match="holds 2 videos.*one camera's video per file"):
+        read_sleap(tmp_path / "two_videos.slp")

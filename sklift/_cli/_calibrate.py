@@ -30,10 +30,11 @@ Calibrate cameras and write a calibration file for `sklift triangulate`.
 CYLINDER_DESCRIPTION = """\
 The paper's height calibration for the orthogonal method.
 
-DETECTIONS are DeepLabCut files (one per camera, camera=file) of a recording of the
-calibration cylinder: keypoint `base` (its foot on the floor, seen by the bottom camera)
-and one keypoint per marker (`marker_0`, `marker_1`, ... by default: every keypoint but
-the base, in the file's order), at the heights given by --heights, in that order.
+DETECTIONS are detection files (one per camera, camera=file: DeepLabCut .h5/.csv, hand
+labels, SLEAP .h5/.slp, told from their content) of a recording of the calibration
+cylinder: keypoint `base` (its foot on the floor, seen by the bottom camera) and one
+keypoint per marker (`marker_0`, `marker_1`, ... by default: every keypoint but the base,
+in the file's order), at the heights given by --heights, in that order.
 
 MARKS.csv holds floor marks seen by the bottom camera, one per row, with the header
     u,v,x,y
@@ -83,7 +84,7 @@ def add_parser(sub):
         "detections",
         nargs="+",
         metavar="CAMERA=FILE",
-        help="DeepLabCut files of the cylinder recording, one per camera",
+        help="detection files of the cylinder recording, one per camera",
     )
     c.add_argument(
         "--heights",
@@ -112,9 +113,11 @@ def add_parser(sub):
     c.add_argument(
         "--likelihood-threshold",
         type=float,
-        default=0.95,
+        default=None,
         metavar="P",
-        help="calibration detections at or below it are not used",
+        help="calibration detections at or below it are not used; a number in [0, 1] "
+        "(default: 0.95 for DeepLabCut files, 0 for SLEAP files, whose scores are not "
+        "probabilities)",
     )
     c.add_argument(
         "--bottom-center",
@@ -255,18 +258,36 @@ def calibrate_cylinder(
     return tri, floor, result.report
 
 
+_CYLINDER_THRESHOLD = {"deeplabcut": 0.95, "labels": 0.95, "sleap": 0.0}
+
+
+def _cylinder_threshold(given, sources):
+    """``--likelihood-threshold``, or the default for these files' sources."""
+    if given is not None:
+        return given
+    kinds = {s for s in sources.values() if s != "labels"}
+    if len(kinds) > 1:
+        raise CommandError(
+            f"the files mix sources {sources}, whose confidences mean different things (SLEAP's "
+            "scores are not probabilities); pass --likelihood-threshold P"
+        )
+    return _CYLINDER_THRESHOLD.get(next(iter(kinds), "deeplabcut"), 0.95)
+
+
 def run_cylinder(args):
-    from sklift.io import read_dlc, write_orthogonal_calibration
+    from sklift._cli._triangulate import _read_detections, check_probability
+    from sklift.io import write_orthogonal_calibration
 
     progress = Progress(3)
     out = check_output(args.out, force=args.force, suffixes=(".json",))
+    check_probability(args.likelihood_threshold, "--likelihood-threshold")
+    if args.degree < 1:
+        raise CommandError(f"--degree must be a positive integer, got {args.degree}")
     files = parse_camera_files(args.detections)
     pixels, points = read_floor_marks(args.floor_marks)
-    with progress.step(f"reading {len(files)} DeepLabCut file(s)"):
-        try:
-            detections = read_dlc({c: str(p) for c, p in files.items()})
-        except (ValueError, OSError) as exc:
-            raise CommandError(str(exc)) from exc
+    with progress.step(f"reading {len(files)} detection file(s)"):
+        detections = _read_detections(files)
+    threshold = _cylinder_threshold(args.likelihood_threshold, detections.attrs["source"])
     with progress.step(f"fitting the floor map and {len(files) - 1} height polynomial(s)"):
         tri, floor, report = calibrate_cylinder(
             detections,
@@ -277,7 +298,7 @@ def run_cylinder(args):
             base=args.base,
             markers=args.markers,
             degree=args.degree,
-            likelihood_threshold=args.likelihood_threshold,
+            likelihood_threshold=threshold,
             bottom_center=args.bottom_center,
         )
     metadata = {
@@ -328,6 +349,8 @@ def run_board(args):
             f"cameras have different numbers of images: {counts}; image i of every camera "
             "must show the same board pose"
         )
+    if not (np.isfinite(args.square) and args.square > 0):
+        raise CommandError(f"--square must be a positive length in mm, got {args.square:g}")
     try:
         board = Checkerboard(*args.board, square_size=args.square)
     except ValueError as exc:

@@ -1,7 +1,9 @@
-"""``sklift triangulate``: one DeepLabCut file per camera + a calibration -> a 3D file."""
+"""``sklift triangulate``: one detection file per camera + a calibration -> a 3D file."""
 
 from __future__ import annotations
 
+import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,13 +16,19 @@ from sklift._cli._common import (
     atomic_path,
     check_input,
     check_output,
+    check_probability,
+    comma_list,
     format_table,
     parse_camera_files,
     poses_frame,
 )
 
 DESCRIPTION = """\
-Triangulate 2D detections (one DeepLabCut .h5/.csv file per camera) into 3D poses in mm.
+Triangulate 2D detections (one file per camera) into 3D poses in mm.
+
+Each camera's file may be DeepLabCut output (.h5 or .csv), DeepLabCut or Lightning Pose
+hand labels (CollectedData .csv, read with likelihood 1), a SLEAP analysis file (.h5) or a
+SLEAP labels file (.slp); the format is read from the file's content, not its name.
 
 Two methods:
   orthogonal  the paper's method: x, y from the bottom camera through the floor map, z from
@@ -30,21 +38,31 @@ Two methods:
   dlt         classic multi-view triangulation (likelihood-weighted DLT). Needs an anipose
               calibration TOML (made by anipose or `sklift calibrate board`).
 The method defaults to the calibration file's kind (.toml: dlt, otherwise orthogonal).
+--cameras uses a subset of the calibration's cameras, e.g. to leave out a broken one.
+
+Confidence: a DeepLabCut likelihood is a probability (checked to lie in [0, 1]); a SLEAP
+point score is not (good detections often score well below 1, some above 1). So the
+default threshold depends on the files: for SLEAP files 0, which keeps every detected point
+(a point SLEAP did not find is missing anyway), for every camera; for DeepLabCut files 0.5
+(dlt) or the calibration file's thresholds (orthogonal: 0.95 for the side cameras, 0.6 for
+the bottom one). Cameras that mix SLEAP and DeepLabCut files need --likelihood-threshold.
 
 The output is a DeepLabCut-style file with coords x, y, z per keypoint, plus
 n_side_cameras and filled (1 where the point was filled) for the orthogonal method, or
 error (reprojection, px) and ncams for DLT. The coverage report is printed."""
 
 EXAMPLE = """\
-example:
+examples:
   sklift triangulate bottom=bottom.h5 side1=side1.h5 side2=side2.h5 \\
-      --calibration calibration.json --out poses3d.h5"""
+      --calibration calibration.json --out poses3d.h5
+  sklift triangulate back=back.analysis.h5 mid=mid.slp top=top.h5 side=side.h5 \\
+      --calibration calibration.toml --cameras back,mid,top --out poses3d.h5"""
 
 
 def add_parser(sub):
     p = sub.add_parser(
         "triangulate",
-        help="per-camera DeepLabCut files + calibration -> 3D poses",
+        help="per-camera detection files (DeepLabCut, SLEAP) + calibration -> 3D poses",
         description=DESCRIPTION,
         epilog=EXAMPLE,
         formatter_class=HelpFormatter,
@@ -53,7 +71,8 @@ def add_parser(sub):
         "detections",
         nargs="+",
         metavar="CAMERA=FILE",
-        help="one DeepLabCut file per camera, e.g. bottom=bottom.h5 side1=side1.h5",
+        help="one detection file per camera (DeepLabCut .h5/.csv, hand labels, SLEAP "
+        ".h5/.slp), e.g. bottom=bottom.h5 side1=side1.slp",
     )
     p.add_argument(
         "--calibration",
@@ -67,15 +86,24 @@ def add_parser(sub):
         default=None,
         help="triangulation method (default: from the calibration file)",
     )
+    p.add_argument(
+        "--cameras",
+        type=comma_list,
+        default=None,
+        metavar="CAM1,CAM2,...",
+        help="use only these cameras of the calibration (and their files); the others are "
+        "left out (default: all; the orthogonal method needs its bottom camera)",
+    )
     p.add_argument("--out", required=True, metavar="OUT.h5|OUT.csv", help="the 3D file to write")
     p.add_argument(
         "--likelihood-threshold",
         type=float,
         default=None,
         metavar="P",
-        help="detections at or below it are not used (default: 0.95 for the side "
-        "cameras of the orthogonal method, as in the paper, or the calibration "
-        "file's; 0.5 for dlt)",
+        help="detections with a lower likelihood are not used (orthogonal: at or below "
+        "it); a number in [0, 1] (default: 0 for "
+        "SLEAP files; for DeepLabCut files 0.5 for dlt, and for the orthogonal method the "
+        "calibration file's, 0.95 for the side cameras as in the paper)",
     )
     p.add_argument(
         "--no-fill",
@@ -109,51 +137,183 @@ def add_parser(sub):
     return p
 
 
+# ----------------------------------------------------------------------------------------------
+# Options
+# ----------------------------------------------------------------------------------------------
+
+
+def _check_options(args, method):
+    check_probability(args.likelihood_threshold, "--likelihood-threshold")
+    if args.outlier_threshold is not None and not (
+        math.isfinite(args.outlier_threshold) and args.outlier_threshold > 0
+    ):
+        raise CommandError(
+            f"--outlier-threshold must be a positive number of mm, got {args.outlier_threshold:g}"
+        )
+    if args.jobs is not None and args.jobs == 0:
+        raise CommandError("--jobs must be a positive number of threads or -1 (all cores)")
+    wrong = {
+        "orthogonal": [("--refine", args.refine), ("--jobs", args.jobs is not None)],
+        "dlt": [
+            ("--no-fill", args.no_fill),
+            ("--outlier-threshold", args.outlier_threshold is not None),
+        ],
+    }[method]
+    given = [name for name, used in wrong if used]
+    if given:
+        other = "dlt" if method == "orthogonal" else "orthogonal"
+        raise CommandError(
+            f"{', '.join(given)} applies to the {other} method only; this run uses {method}"
+        )
+
+
 def _method(args, calibration):
     if args.method is not None:
         return args.method
     return "dlt" if calibration.suffix.lower() == ".toml" else "orthogonal"
 
 
-def _read_detections(files):
-    from sklift.io import read_dlc
-
-    try:
-        return read_dlc({c: str(p) for c, p in files.items()})
-    except (ValueError, OSError) as exc:
-        raise CommandError(str(exc)) from exc
+def _refuse_overwriting_inputs(out, inputs):
+    target = Path(out).resolve()
+    for path in inputs:
+        if Path(path).resolve() == target:
+            raise CommandError(f"--out {str(out)!r} is one of the inputs; write elsewhere")
 
 
-def _check_cameras(needed, present, calibration):
+# ----------------------------------------------------------------------------------------------
+# Cameras
+# ----------------------------------------------------------------------------------------------
+
+
+def select_cameras(requested, known, calibration, *, method, bottom=None):
+    """The calibration's cameras to use: all, or the ``--cameras`` subset (calibration order)."""
+    if requested is None:
+        return list(known)
+    dupes = sorted({c for c in requested if requested.count(c) > 1})
+    if dupes:
+        raise CommandError(f"--cameras names {dupes} more than once")
+    unknown = [c for c in requested if c not in known]
+    if unknown:
+        raise CommandError(
+            f"--cameras: unknown camera(s) {unknown}; the calibration {str(calibration)!r} has "
+            f"cameras {list(known)}"
+        )
+    used = [c for c in known if c in requested]
+    if method == "orthogonal":
+        if bottom not in used:
+            raise CommandError(
+                f"--cameras must include the bottom camera {bottom!r}: the orthogonal method "
+                "takes x, y from it"
+            )
+        if len(used) < 2:
+            raise CommandError(
+                "--cameras must include at least one side camera: the orthogonal method takes "
+                f"z from them (the calibration has {[c for c in known if c != bottom]})"
+            )
+    elif len(used) < 2:
+        raise CommandError(f"--cameras must name at least 2 cameras for dlt, got {used}")
+    return used
+
+
+def _check_cameras(needed, present, calibration, *, method, bottom=None):
+    """Every camera used has a file; return the files' cameras that are not used."""
     missing = [c for c in needed if c not in present]
     if missing:
+        rest = [c for c in needed if c not in missing]
+        valid_rest = (
+            (bottom in rest and len(rest) >= 2) if method == "orthogonal" else len(rest) >= 2
+        )
+        leave_out = f", or leave them out with --cameras {','.join(rest)}" if valid_rest else ""
         raise CommandError(
             f"camera(s) {missing} of the calibration {str(calibration)!r} have no detections; "
-            f"got detections for {present} (pass e.g. {missing[0]}=FILE)"
+            f"got detections for {present} (pass e.g. {missing[0]}=FILE{leave_out})"
         )
     return [c for c in present if c not in needed]
 
 
-def triangulate_orthogonal_files(
-    detections, calibration, *, likelihood_threshold=None, fill=True, outlier_threshold=None
-):
+# ----------------------------------------------------------------------------------------------
+# Detections and their confidence
+# ----------------------------------------------------------------------------------------------
+
+
+def _read_detections(files):
+    from sklift.io import read_detections
+
+    try:
+        detections = read_detections({c: str(p) for c, p in files.items()})
+    except (ValueError, OSError, ImportError) as exc:
+        raise CommandError(str(exc)) from exc
+    if len(detections) == 0:
+        raise CommandError(
+            f"the detection files have no frames: {[str(p) for p in files.values()]}"
+        )
+    return detections
+
+
+def likelihood_threshold(given, sources):
+    """The threshold to use for these files' sources, and why, as ``(threshold, reason)``.
+
+    ``threshold`` is None where the method's own default (DeepLabCut's) applies.
+    """
+    from sklift.io._detections import DEFAULT_LIKELIHOOD_THRESHOLD
+
+    if given is not None:
+        return given, f"{given:g} (--likelihood-threshold)"
+    by_kind = {}
+    for camera, source in sources.items():
+        by_kind.setdefault(source, []).append(camera)
+    if "sleap" in by_kind and "deeplabcut" in by_kind:
+        raise CommandError(
+            f"camera(s) {by_kind['sleap']} have SLEAP files and {by_kind['deeplabcut']} "
+            "DeepLabCut files, whose confidences mean different things (SLEAP's scores are "
+            "not probabilities); pass --likelihood-threshold P to use one threshold for all"
+        )
+    if "sleap" in by_kind:
+        value = DEFAULT_LIKELIHOOD_THRESHOLD["sleap"]
+        return value, f"{value:g} (SLEAP scores are not probabilities: every detected point)"
+    return None, None
+
+
+# ----------------------------------------------------------------------------------------------
+# The two methods
+# ----------------------------------------------------------------------------------------------
+
+
+def _read_orthogonal(calibration, args):
     from sklift.io import read_orthogonal_calibration
 
     params = {}
-    if likelihood_threshold is not None:
-        params["likelihood_threshold"] = likelihood_threshold
-    if not fill:
+    if args.no_fill:
         params["fill"] = None
-    if outlier_threshold is not None:
-        if not outlier_threshold > 0:
-            raise CommandError(f"--outlier-threshold must be > 0 mm, got {outlier_threshold}")
-        params["outlier_threshold"] = outlier_threshold
+    if args.outlier_threshold is not None:
+        params["outlier_threshold"] = args.outlier_threshold
     try:
-        tri = read_orthogonal_calibration(calibration, **params)
+        return read_orthogonal_calibration(calibration, **params)
     except (ValueError, OSError) as exc:
         raise CommandError(str(exc)) from exc
-    present = list(dict.fromkeys(detections.columns.get_level_values(0)))
-    extra = _check_cameras([tri.bottom, *tri.height_calibrators], present, calibration)
+
+
+def _read_anipose(calibration):
+    try:
+        from sklift.io import read_anipose_calibration
+    except ImportError as exc:  # pragma: no cover - until the DLT method is installed
+        raise CommandError(f"the dlt method is not available in this sklift: {exc}") from exc
+    try:
+        return read_anipose_calibration(calibration)
+    except (ValueError, OSError) as exc:
+        raise CommandError(str(exc)) from exc
+
+
+def triangulate_orthogonal(tri, detections, cameras, *, threshold=None, sleap=False):
+    """Fit and run the orthogonal triangulator on ``cameras``; -> (frame, result, coverage)."""
+    params = {
+        "height_calibrators": {c: h for c, h in tri.height_calibrators.items() if c in cameras}
+    }
+    if threshold is not None:
+        params["likelihood_threshold"] = threshold
+        if sleap:  # the file's bottom threshold is one for DeepLabCut's probabilities
+            params["bottom_threshold"] = threshold
+    tri = tri.set_params(**params)
     result = tri.fit(detections).triangulate(detections)
     frame = poses_frame(
         result.poses,
@@ -163,52 +323,57 @@ def triangulate_orthogonal_files(
             "filled": result.filled.astype(float),
         },
     )
-    return frame, result, result.coverage, extra
+    return frame, result, result.coverage
 
 
-def triangulate_dlt_files(
-    detections, calibration, *, likelihood_threshold=None, refine=False, n_jobs=None
-):
-    try:
-        from sklift.io import read_anipose_calibration
-        from sklift.triangulation import DLTTriangulator
-    except ImportError as exc:  # pragma: no cover - until the DLT method is installed
-        raise CommandError(f"the dlt method is not available in this sklift: {exc}") from exc
-    try:
-        cameras = read_anipose_calibration(calibration)
-    except (ValueError, OSError) as exc:
-        raise CommandError(str(exc)) from exc
+def triangulate_dlt(cameras, detections, *, threshold=None, refine=False, n_jobs=None):
+    """Fit and run the DLT triangulator on ``cameras``; -> (frame, result, coverage table)."""
+    import pandas as pd
+
+    from sklift.triangulation import DLTTriangulator
+
     names = [c.name for c in cameras]
-    present = list(dict.fromkeys(detections.columns.get_level_values(0)))
-    extra = _check_cameras(names, present, calibration)
     detections = detections.loc[:, names]
-    params = {} if likelihood_threshold is None else {"likelihood_threshold": likelihood_threshold}
-    if n_jobs == 0:
-        raise CommandError("--jobs must be a positive number of threads or -1 (all cores)")
-    tri = DLTTriangulator(cameras, refine=refine, n_jobs=n_jobs, **params).fit(detections)
+    # Only the options given reach the triangulator: its own defaults apply otherwise.
+    params = {} if threshold is None else {"likelihood_threshold": threshold}
+    if refine:
+        params["refine"] = True
+    if n_jobs is not None:
+        params["n_jobs"] = n_jobs
+    tri = DLTTriangulator(list(cameras), **params).fit(detections)
     result = tri.triangulate(detections)
     frame = poses_frame(
         result.points,
         result.keypoints,
         {"error": result.reprojection_error, "ncams": result.n_cameras.astype(float)},
     )
-    import pandas as pd
-
     ok = np.isfinite(result.points).all(axis=-1)
     err = np.where(ok, result.reprojection_error, np.nan)
-    with np.errstate(invalid="ignore"):
+    ncams = np.where(ok, result.n_cameras, np.nan)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a keypoint never triangulated
         table = pd.DataFrame(
             {
                 "triangulated": np.append(ok.mean(axis=0), ok.mean()),
-                "mean_cameras": np.append(
-                    np.nanmean(np.where(ok, result.n_cameras, np.nan), axis=0),
-                    np.nanmean(np.where(ok, result.n_cameras, np.nan)),
-                ),
+                "mean_cameras": np.append(np.nanmean(ncams, axis=0), np.nanmean(ncams)),
                 "median_error_px": np.append(np.nanmedian(err, axis=0), np.nanmedian(err)),
             },
             index=pd.Index([*result.keypoints, "(all)"], name="keypoint"),
         )
-    return frame, result, table, extra
+    return frame, result, table
+
+
+# ----------------------------------------------------------------------------------------------
+# The command
+# ----------------------------------------------------------------------------------------------
+
+
+def _sources_line(detections):
+    names = {"deeplabcut": "DeepLabCut", "sleap": "SLEAP", "labels": "hand labels"}
+    by_kind = {}
+    for camera, source in detections.attrs.get("source", {}).items():
+        by_kind.setdefault(names.get(source, str(source)), []).append(camera)
+    return "; ".join(f"{kind} {cams}" for kind, cams in by_kind.items())
 
 
 def run(args):
@@ -216,33 +381,56 @@ def run(args):
     out = check_output(args.out, force=args.force, suffixes=DLC_SUFFIXES)
     calibration = check_input(args.calibration, "calibration file")
     files = parse_camera_files(args.detections)
+    _refuse_overwriting_inputs(out, [calibration, *files.values()])
     method = _method(args, calibration)
-    with progress.step(f"reading {len(files)} DeepLabCut file(s)"):
-        detections = _read_detections(files)
-    with progress.step(f"triangulating {len(detections)} frames ({method})"):
-        if method == "orthogonal":
-            frame, _, table, extra = triangulate_orthogonal_files(
-                detections,
-                calibration,
-                likelihood_threshold=args.likelihood_threshold,
-                fill=not args.no_fill,
-                outlier_threshold=args.outlier_threshold,
-            )
-        else:
-            frame, _, table, extra = triangulate_dlt_files(
-                detections,
-                calibration,
-                likelihood_threshold=args.likelihood_threshold,
-                refine=args.refine,
-                n_jobs=args.jobs,
-            )
+    _check_options(args, method)
+    if method == "orthogonal":
+        tri = _read_orthogonal(calibration, args)
+        bottom = tri.bottom
+        known = [bottom, *tri.height_calibrators]
+    else:
+        cameras = _read_anipose(calibration)
+        bottom = None
+        known = [c.name for c in cameras]
+    used = select_cameras(args.cameras, known, calibration, method=method, bottom=bottom)
+    extra = _check_cameras(used, list(files), calibration, method=method, bottom=bottom)
+    with progress.step(f"reading {len(used)} detection file(s)"):
+        detections = _read_detections({c: files[c] for c in used})
+    sources = detections.attrs["source"]
+    threshold, reason = likelihood_threshold(args.likelihood_threshold, sources)
+    with progress.step(f"triangulating {len(detections)} frames ({method}, cameras {used})"):
+        try:
+            if method == "orthogonal":
+                frame, _, table = triangulate_orthogonal(
+                    tri,
+                    detections,
+                    used,
+                    threshold=threshold,
+                    sleap="sleap" in sources.values(),
+                )
+            else:
+                frame, _, table = triangulate_dlt(
+                    [c for c in cameras if c.name in used],
+                    detections,
+                    threshold=threshold,
+                    refine=args.refine,
+                    n_jobs=args.jobs,
+                )
+        except ValueError as exc:
+            raise CommandError(str(exc)) from exc
     with progress.step(f"writing {out}"):
         from sklift.io import write_dlc
 
         with atomic_path(out) as tmp:
             write_dlc(frame, tmp)
+    print(f"Detections: {_sources_line(detections)}")
+    if reason is not None:
+        print(f"Likelihood threshold: {reason}")
     if extra:
-        print(f"Cameras not in the calibration, not used: {extra}")
+        print(f"Cameras with a file but not used: {extra}")
+    left_out = [c for c in known if c not in used]
+    if left_out:
+        print(f"Calibrated cameras left out (--cameras): {left_out}")
     print(f"Coverage ({method}, fractions of frames per keypoint):")
     print(format_table(table))
     print(f"Wrote {len(frame)} frames x {frame.columns.levshape[0]} keypoints to {Path(out)}")

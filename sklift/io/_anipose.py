@@ -15,11 +15,14 @@ import numbers
 import os
 import re
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
+from sklearn.utils._param_validation import validate_params
 
 from sklift.cameras._camera import Camera
+from sklift.io._files import atomic_write
 
 if sys.version_info >= (3, 11):  # pragma: no cover - depends on the interpreter
     import tomllib
@@ -30,8 +33,13 @@ __all__ = ["read_anipose_calibration", "write_anipose_calibration"]
 
 _CAM_SECTION = re.compile(r"^cam_(\d+)$")
 _REQUIRED = ("name", "matrix", "distortions", "rotation", "translation")
+_ROTATION_TOL = 1e-6  # as sklift.cameras.Camera checks R
 
 
+@validate_params(
+    {"path": [str, os.PathLike], "return_metadata": ["boolean"]},
+    prefer_skip_nested_validation=True,
+)
 def read_anipose_calibration(path, *, return_metadata=False):
     """Read the cameras of an anipose / aniposelib calibration TOML file.
 
@@ -55,9 +63,23 @@ def read_anipose_calibration(path, *, return_metadata=False):
 
     Raises
     ------
+    FileNotFoundError
+        If the file does not exist.
     ValueError
-        If the file is not TOML, has no ``[cam_N]`` section, a section lacks a key, a value has
-        the wrong shape, a camera is a fisheye camera, or two cameras share a name.
+        If the file is empty, not text or not TOML, has no ``[cam_N]`` section, a section
+        lacks a key, a value has the wrong shape or type, is NaN or infinite, a focal length
+        (``matrix[0][0]``, ``matrix[1][1]``) is not positive, a ``rotation`` given as a 3x3
+        matrix is not a rotation (orthonormal with determinant +1, to 1e-6), a camera is a
+        fisheye camera, or two cameras share a name.  The message names the camera's section
+        and the key.
+
+    Warns
+    -----
+    UserWarning
+        If two cameras have the same intrinsics and extrinsics (matrix, distortions, rotation
+        and translation): one is then a copy of the other, a broken calibration that
+        triangulates as if one camera were seen twice.  The warning names both; leave one
+        out (``sklift triangulate --cameras``) or calibrate again.
 
     See Also
     --------
@@ -79,10 +101,16 @@ def read_anipose_calibration(path, *, return_metadata=False):
     ('top', (640, 480), True)
     """
     path = Path(os.fspath(path))
+    if not path.is_file():
+        raise FileNotFoundError(f"Calibration file not found: {str(path)!r}.")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path} is not a text (TOML) file: {exc}.") from exc
+    if "\x00" in text:
+        raise ValueError(f"{path} is not a text (TOML) file: it holds NUL bytes.")
+    if not text.strip():
+        raise ValueError(f"{path} is empty: expected an anipose calibration TOML file.")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -110,10 +138,67 @@ def read_anipose_calibration(path, *, return_metadata=False):
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise ValueError(f"{path}: camera name(s) {dupes} appear in more than one section.")
+    _warn_copies(cameras, path)
     if return_metadata:
         metadata = data.get("metadata", {})
         return cameras, dict(metadata) if isinstance(metadata, dict) else {"metadata": metadata}
     return cameras
+
+
+def _warn_copies(cameras, path):
+    """Warn about cameras with the same intrinsics and extrinsics (a copied entry)."""
+    if len(cameras) < 2:
+        return
+    params = np.stack([np.concatenate([c.K.ravel(), c.dist, c.R.ravel(), c.t]) for c in cameras])
+    tol = 1e-9 * np.maximum(1.0, np.abs(params))
+    same = (np.abs(params[:, None] - params[None]) <= tol[None]).all(axis=-1)
+    for i, j in zip(*np.nonzero(np.triu(same, k=1)), strict=True):
+        warnings.warn(
+            f"{path}: cameras {cameras[i].name!r} and {cameras[j].name!r} have the same "
+            "intrinsics and extrinsics (matrix, distortions, rotation, translation): one is "
+            "probably a copy of the other, and triangulating with both counts one view twice. "
+            "Leave one out (sklift triangulate --cameras ...) or calibrate again.",
+            UserWarning,
+            stacklevel=4,
+        )
+
+
+def check_focal_lengths(K, where):
+    """Raise unless ``K``'s focal lengths ``fx = K[0, 0]``, ``fy = K[1, 1]`` are positive."""
+    fx, fy = float(K[0, 0]), float(K[1, 1])
+    if not (np.isfinite(fx) and np.isfinite(fy) and fx > 0 and fy > 0):
+        raise ValueError(
+            f"{where} matrix: the focal lengths fx = matrix[0][0] and fy = matrix[1][1] must be "
+            f"positive and finite (px), got fx={fx:g}, fy={fy:g}."
+        )
+
+
+def _rotation(value, where):
+    """A Rodrigues vector (3,), as anipose writes it, or a rotation matrix (3, 3)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{where} rotation must be a Rodrigues vector of 3 numbers (or a 3x3 rotation "
+            f"matrix), got {value!r}."
+        ) from exc
+    if arr.shape not in ((3,), (3, 3)):
+        raise ValueError(
+            f"{where} rotation must have shape (3,) (a Rodrigues vector) or (3, 3) (a "
+            f"rotation matrix), got {arr.shape}."
+        )
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{where} rotation contains NaN or inf: {arr.tolist()}.")
+    if arr.shape == (3, 3):
+        ortho = float(np.abs(arr @ arr.T - np.eye(3)).max())
+        det = float(np.linalg.det(arr))
+        if ortho > _ROTATION_TOL or abs(det - 1) > _ROTATION_TOL:
+            raise ValueError(
+                f"{where} rotation is not a rotation matrix: expected R @ R.T = I and det(R) = "
+                f"+1 (to {_ROTATION_TOL:g}), got max |R @ R.T - I| = {ortho:.3g} and det(R) = "
+                f"{det:.6g}."
+            )
+    return arr
 
 
 def _camera_from_table(table, where):
@@ -127,9 +212,13 @@ def _camera_from_table(table, where):
         raise ValueError(
             f"{where} lacks key(s) {missing}; an anipose camera has {list(_REQUIRED)} and 'size'."
         )
+    if not isinstance(table["name"], str) or not table["name"]:
+        raise ValueError(f"{where} name must be a non-empty string, got {table['name']!r}.")
     fields = {}
-    for key, shape in (("matrix", (3, 3)), ("rotation", (3,)), ("translation", (3,))):
+    for key, shape in (("matrix", (3, 3)), ("translation", (3,))):
         fields[key] = _numeric(table[key], shape, key, where)
+    check_focal_lengths(fields["matrix"], where)
+    fields["rotation"] = _rotation(table["rotation"], where)
     dist = np.ravel(_numeric(table["distortions"], None, "distortions", where))
     if dist.size not in (4, 5) and not (dist.size > 5 and np.all(dist[5:] == 0)):
         raise ValueError(
@@ -156,6 +245,8 @@ def _camera_from_table(table, where):
 
 
 def _numeric(value, shape, key, where):
+    if isinstance(value, (str, bool)):
+        raise ValueError(f"{where} {key} must be numbers, got {value!r}.")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -168,11 +259,18 @@ def _numeric(value, shape, key, where):
     return arr
 
 
+@validate_params(
+    {"cameras": "no_validation", "path": [str, os.PathLike], "metadata": [dict, None]},
+    prefer_skip_nested_validation=True,
+)
 def write_anipose_calibration(cameras, path, metadata=None):
     """Write cameras as an anipose / aniposelib calibration TOML file.
 
     The file has the layout of aniposelib's ``CameraGroup.dump``, so ``anipose`` and
     ``aniposelib.cameras.CameraGroup.load`` read it.
+
+    The file is written to a temporary file in the same folder and renamed: an error leaves
+    no partial file and no temporary file behind.
 
     Parameters
     ----------
@@ -183,6 +281,12 @@ def write_anipose_calibration(cameras, path, metadata=None):
     metadata : dict, default=None
         Written as the ``[metadata]`` table. Values must be TOML-representable: str, bool,
         int, float, lists of these, or dicts of these (written as sub-tables).
+
+    Raises
+    ------
+    ValueError
+        If there is no camera, an object is not a Camera, a focal length is not positive, or
+        a metadata value cannot be written as TOML.
 
     See Also
     --------
@@ -217,6 +321,8 @@ def write_anipose_calibration(cameras, path, metadata=None):
         raise ValueError(f"Expected sklift.cameras.Camera objects, got {bad}.")
     if metadata is not None and not isinstance(metadata, dict):
         raise ValueError(f"metadata must be a dict or None, got {type(metadata).__name__}.")
+    for cam in cameras:
+        check_focal_lengths(cam.K, f"Camera {cam.name!r}")
     lines = []
     for i, cam in enumerate(cameras):
         lines.append(f"[cam_{i}]")
@@ -229,7 +335,8 @@ def write_anipose_calibration(cameras, path, metadata=None):
         lines.append(f"translation = {_toml_value(cam.t.tolist(), 'translation')}")
         lines.append("")
     _write_table(lines, "metadata", {} if metadata is None else metadata)
-    Path(os.fspath(path)).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with atomic_write(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def _write_table(lines, name, table):

@@ -36,10 +36,19 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import os
 from pathlib import Path
 
 import numpy as np
+from sklearn.utils._param_validation import (
+    InvalidParameterError,
+    validate_parameter_constraints,
+    validate_params,
+)
+
+from sklift.io._anipose import check_focal_lengths
+from sklift.io._files import atomic_write
 
 __all__ = ["read_orthogonal_calibration", "write_orthogonal_calibration"]
 
@@ -78,14 +87,46 @@ def _nan(value):
     return np.nan if value is None else value
 
 
-def _array(value, where, ndim):
+def _array(value, where, ndim, *, finite=False):
+    if not isinstance(value, list) or _has_non_number(value):
+        raise ValueError(f"{where} must be an array of numbers, got {_short(value)}.")
     try:
         arr = np.array(_nan(value), dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where} must be an array of numbers, got {value!r}.") from exc
+        raise ValueError(f"{where} must be an array of numbers, got {_short(value)}.") from exc
     if arr.ndim != ndim:
         raise ValueError(f"{where} must be a {ndim}-D array, got shape {arr.shape}.")
+    if finite and not np.isfinite(arr).all():
+        raise ValueError(f"{where} must be finite numbers, got NaN or inf: {_short(value)}.")
     return arr
+
+
+def _has_non_number(value):
+    """True if a nested list holds something other than numbers or null (a str, a bool, ...)."""
+    if isinstance(value, list):
+        return any(_has_non_number(v) for v in value)
+    return value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real))
+
+
+def _short(value, n=80):
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _table(value, where):
+    if not isinstance(value, dict):
+        raise ValueError(
+            f"{where} must be a JSON object ({{...}}), got {type(value).__name__} {_short(value)}."
+        )
+    return value
+
+
+def _integer(value, where, minimum):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise ValueError(
+            f"{where} must be an integer >= {minimum}, got {type(value).__name__} {value!r}."
+        )
+    return int(value)
 
 
 def _unfreeze(calibrator):
@@ -110,17 +151,23 @@ def _position_from_json(value, where):
     if isinstance(value, dict) and "camera" in value:
         return _camera(value["camera"], where)
     if isinstance(value, dict) and "position" in value:
-        return _array(value["position"], f"{where}.position", 1)
+        return _array(value["position"], f"{where}.position", 1, finite=True)
     raise ValueError(f"{where} must be null, {{'camera': ...}} or {{'position': [x, y]}}.")
 
 
 def _camera(d, where):
     from sklift.cameras import Camera
 
+    if not isinstance(d, dict):
+        raise ValueError(
+            f"{where} must be a camera object (name, K, dist, R, t, size), got {_short(d)}."
+        )
     try:
-        return Camera.from_dict(d)
+        camera = Camera.from_dict(d)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{where} is not a camera (name, K, dist, R, t, size): {exc}") from exc
+    check_focal_lengths(camera.K, f"{where} (camera {camera.name!r}) K")
+    return camera
 
 
 def _calibrator_to_json(name, calibrator):
@@ -155,18 +202,35 @@ def _calibrator_from_json(name, d, where):
 
     from sklift.cameras import HeightCalibrator
 
+    _table(d, where)
     missing = [k for k in ("degree", "distance", "mean", "scale", "powers", "coef") if k not in d]
     if missing:
         raise ValueError(f"{where} lacks {missing}.")
+    degree = _integer(d["degree"], f"{where}.degree", 1)
+    distances = ("floor_position", "camera_distance")
+    if d["distance"] not in distances:
+        raise ValueError(f"{where}.distance must be one of {distances}, got {d['distance']!r}.")
     model = HeightCalibrator(
-        degree=int(d["degree"]),
-        distance=str(d["distance"]),
+        degree=degree,
+        distance=d["distance"],
         camera_position=_position_from_json(d.get("camera_position"), f"{where}.camera_position"),
     )
-    mean = _array(d["mean"], f"{where}.mean", 1)
-    scale = _array(d["scale"], f"{where}.scale", 1)
-    powers = np.asarray(_array(d["powers"], f"{where}.powers", 2), dtype=int)
-    coef = _array(d["coef"], f"{where}.coef", 1)
+    mean = _array(d["mean"], f"{where}.mean", 1, finite=True)
+    scale = _array(d["scale"], f"{where}.scale", 1, finite=True)
+    if not (scale > 0).all():
+        raise ValueError(
+            f"{where}.scale must be positive (each input is divided by it), got {scale.tolist()}."
+        )
+    powers_f = _array(d["powers"], f"{where}.powers", 2, finite=True)
+    if (powers_f < 0).any() or (powers_f != np.round(powers_f)).any():
+        raise ValueError(f"{where}.powers must be integers >= 0, got {_short(d['powers'])}.")
+    powers = powers_f.astype(int)
+    if powers.size and powers.sum(axis=1).max() > degree:
+        raise ValueError(
+            f"{where}.powers has a term of degree {int(powers.sum(axis=1).max())} above "
+            f"degree {degree}."
+        )
+    coef = _array(d["coef"], f"{where}.coef", 1, finite=True)
     n_inputs = 2 if model.distance == "camera_distance" else mean.size
     if not (
         mean.size == scale.size == powers.shape[1] == n_inputs and powers.shape[0] == coef.size
@@ -177,10 +241,13 @@ def _calibrator_from_json(name, d, where):
         )
     if model.distance == "camera_distance" and model.camera_position is None:
         raise ValueError(f"{where}: distance 'camera_distance' needs camera_position.")
+    rmse = d.get("rmse_mm")
+    if rmse is not None and (isinstance(rmse, bool) or not isinstance(rmse, numbers.Real)):
+        raise ValueError(f"{where}.rmse_mm must be a number or null, got {rmse!r}.")
     model.mean_, model.scale_, model.powers_, model.coef_ = mean, scale, powers, coef
-    model.rank_ = int(d.get("rank", coef.size))
-    model.residuals_ = np.asarray(_nan(d.get("residuals_mm", [])), dtype=float)
-    model.rmse_ = float(d.get("rmse_mm", math.nan))
+    model.rank_ = _integer(d.get("rank", coef.size), f"{where}.rank", 0)
+    model.residuals_ = _array(d.get("residuals_mm", []), f"{where}.residuals_mm", 1)
+    model.rmse_ = math.nan if rmse is None else float(rmse)
     model.n_features_in_ = 3 if model.distance == "camera_distance" else int(mean.size)
     return FrozenEstimator(model)
 
@@ -284,15 +351,15 @@ def write_orthogonal_calibration(triangulator, path, *, metadata=None, force=Tru
             f"The calibration (or its metadata) is not JSON-serialisable: {exc}"
         ) from exc
     path = Path(os.fspath(path))
-    if not force and path.exists():
-        raise FileExistsError(f"{str(path)!r} exists; pass force=True to overwrite it.")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(text + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    with atomic_write(path, force=force) as tmp:
+        tmp.write_text(text + "\n", encoding="utf-8")
     return str(path)
 
 
+@validate_params(
+    {"path": [str, os.PathLike], "return_metadata": ["boolean"]},
+    prefer_skip_nested_validation=True,
+)
 def read_orthogonal_calibration(path, *, return_metadata=False, **params):
     """Read sklift's JSON calibration file into an orthogonal triangulator.
 
@@ -320,8 +387,12 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
     FileNotFoundError
         If the file does not exist.
     ValueError
-        If it is not JSON, not an sklift orthogonal calibration, written by a newer sklift, or
-        inconsistent.
+        If it is empty, not text or not JSON, not an sklift orthogonal calibration, written by
+        a newer sklift, or a value is of the wrong type or out of range: ``version`` not an
+        integer, a table (``triangulator``, a height calibrator) not an object, ``degree`` not
+        an integer >= 1, a polynomial ``scale`` not positive, NaN or inf in ``H``, ``mean``,
+        ``scale`` or ``coef``, a camera's focal length not positive, an unknown or invalid
+        ``triangulator`` setting.  The message names the file and the key.
 
     See Also
     --------
@@ -345,11 +416,19 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
     from sklift.triangulation import OrthogonalTriangulator
 
     path = Path(os.fspath(path))
-    if not path.exists():
+    if not path.is_file():
         raise FileNotFoundError(f"Calibration file not found: {str(path)!r}.")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{str(path)!r} is not an sklift calibration file (JSON): it is not text ({exc})."
+        ) from exc
+    if not text.strip():
+        raise ValueError(f"{str(path)!r} is not an sklift calibration file (JSON): it is empty.")
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
         raise ValueError(
             f"{str(path)!r} is not an sklift calibration file (JSON): {exc}. A DLT calibration "
             "is an anipose TOML file instead."
@@ -361,7 +440,12 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
             f"{FORMAT!r}, got {got!r}."
         )
     version = data.get("version")
-    if not isinstance(version, int) or version > VERSION:
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise ValueError(
+            f'{str(path)!r}: "version" must be an integer >= 1 (e.g. 1, not "1"), got '
+            f"{type(version).__name__} {version!r}."
+        )
+    if version > VERSION:
         raise ValueError(
             f"{str(path)!r} has calibration format version {version!r}; this sklift reads "
             f"version {VERSION} or older. Upgrade sklift."
@@ -370,13 +454,25 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
     if missing:
         raise ValueError(f"{str(path)!r} lacks {missing}.")
     where = str(path)
-    fm = data["floor_map"]
-    if not isinstance(fm, dict) or "H" not in fm:
+    if not isinstance(data["bottom"], str) or not data["bottom"]:
+        raise ValueError(
+            f"{where}: bottom must be the bottom camera's name, got {data['bottom']!r}."
+        )
+    fm = _table(data["floor_map"], f"{where} floor_map")
+    if "H" not in fm:
         raise ValueError(f"{where}: floor_map must hold the homography 'H'.")
     floor_camera = None if fm.get("camera") is None else _camera(fm["camera"], f"{where} floor_map")
-    floor = FloorHomography(
-        _array(fm["H"], f"{where} floor_map.H", 2), camera=floor_camera, rmse=fm.get("rmse_mm")
-    )
+    rmse = fm.get("rmse_mm")
+    if rmse is not None and (isinstance(rmse, bool) or not isinstance(rmse, numbers.Real)):
+        raise ValueError(f"{where} floor_map.rmse_mm must be a number or null, got {rmse!r}.")
+    try:
+        floor = FloorHomography(
+            _array(fm["H"], f"{where} floor_map.H", 2, finite=True), camera=floor_camera, rmse=rmse
+        )
+    except ValueError as exc:
+        if str(exc).startswith(where):
+            raise
+        raise ValueError(f"{where} floor_map.H: {exc}") from exc
     cals = data["height_calibrators"]
     if not isinstance(cals, dict) or not cals:
         raise ValueError(f"{where}: height_calibrators must be a non-empty table per side camera.")
@@ -390,20 +486,39 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
     elif isinstance(bc, dict) and "camera" in bc:
         bottom_camera = _camera(bc["camera"], f"{where} bottom_camera")
     elif isinstance(bc, dict) and "center" in bc:
-        bottom_camera = _array(bc["center"], f"{where} bottom_camera.center", 1)
+        bottom_camera = _array(bc["center"], f"{where} bottom_camera.center", 1, finite=True)
     else:
         raise ValueError(
             f"{where}: bottom_camera must be null, {{'camera': ...}} or {{'center': ...}}."
         )
-    settings = {k: v for k, v in data.get("triangulator", {}).items() if k in _TRIANGULATOR_PARAMS}
-    settings.update(params)
+    stored = data.get("triangulator")
+    stored = {} if stored is None else _table(stored, f"{where} triangulator")
+    unknown = sorted(k for k in stored if k not in _TRIANGULATOR_PARAMS)
+    if unknown:
+        raise ValueError(
+            f"{where} triangulator has unknown setting(s) {unknown}; expected some of "
+            f"{list(_TRIANGULATOR_PARAMS)}."
+        )
+    constraints = OrthogonalTriangulator._parameter_constraints
+    try:
+        validate_parameter_constraints(
+            {k: constraints[k] for k in stored if k in constraints},
+            stored,
+            caller_name=f"{where} triangulator",
+        )
+    except InvalidParameterError as exc:
+        raise ValueError(str(exc)) from exc
+    metadata = data.get("metadata")
+    if metadata is not None:
+        _table(metadata, f"{where} metadata")
+    settings = {**stored, **params}
     tri = OrthogonalTriangulator(
         floor,
         calibrators,
-        bottom=str(data["bottom"]),
+        bottom=data["bottom"],
         bottom_camera=bottom_camera,
         **settings,
     )
     if return_metadata:
-        return tri, dict(data.get("metadata") or {})
+        return tri, dict(metadata or {})
     return tri

@@ -3,12 +3,16 @@
 movement (neuroinformatics-unit) is not a dependency: only ``xarray`` is needed, imported when a
 function runs.  A movement poses Dataset has the data variables ``position`` (dims ``time, space,
 keypoint, individual``) and ``confidence`` (``time, keypoint, individual``); movement before 0.17
-called the last two dims ``keypoints`` and ``individuals``.
+(0.15 and 0.16 are the last releases for Python 3.11) called the last two dims ``keypoints`` and
+``individuals``, and its savers fail on the singular names.  :func:`to_movement` follows the
+installed movement (read from its package metadata, without importing it).
 """
 
 from __future__ import annotations
 
 import numbers
+import re
+from importlib import metadata
 
 import numpy as np
 import pandas as pd
@@ -23,6 +27,24 @@ _DIMS = {
 }
 _SPACE = ("x", "y", "z")
 _ALLOWED_COORDS = ("x", "y", "z", "likelihood")
+# movement's source_software -> what the confidence means (attrs["source"] of sklift's readers)
+_SOURCES = {"sleap": "sleap", "deeplabcut": "deeplabcut", "lightningpose": "deeplabcut"}
+
+
+def installed_movement_dims():
+    """``"plural"`` for an installed movement before 0.17, else ``"singular"``.
+
+    Without movement (or with a version that cannot be parsed) the dims are movement 0.17's.
+    """
+    try:
+        version = metadata.version("movement")
+    except metadata.PackageNotFoundError:
+        return "singular"
+    match = re.match(r"(\d+)\.(\d+)", version)
+    if match is None:
+        return "singular"
+    major, minor = int(match.group(1)), int(match.group(2))
+    return "plural" if (major, minor) < (0, 17) else "singular"
 
 
 def _import_xarray():
@@ -111,7 +133,7 @@ def to_movement(
     individual=None,
     fps=None,
     source_software="sklift",
-    dims="singular",
+    dims="auto",
 ):
     """Make a movement poses Dataset from detections or poses.
 
@@ -135,9 +157,10 @@ def to_movement(
         Frames per second.  With it, ``time`` is in seconds; without, in frames.
     source_software : str, default="sklift"
         The Dataset's ``source_software`` attribute.
-    dims : {"singular", "plural"}, default="singular"
+    dims : {"auto", "singular", "plural"}, default="auto"
         Dimension names: ``keypoint, individual`` (movement >= 0.17) or ``keypoints,
-        individuals`` (movement < 0.17).
+        individuals`` (movement 0.15 and 0.16, whose ``save_poses`` needs them).  ``"auto"``
+        follows the installed movement, and movement 0.17's names without movement.
 
     Returns
     -------
@@ -148,7 +171,7 @@ def to_movement(
         given), ``space`` (``["x", "y"]`` or ``["x", "y", "z"]``), keypoint and individual
         names; attrs ``source_software``, ``ds_type="poses"``, ``fps`` (only when given),
         ``time_unit`` (``"frames"`` or ``"seconds"``) and ``source_file`` when the DataFrame's
-        ``attrs`` name one file.
+        ``attrs["path"]`` names one file (as :func:`read_detections` sets it).
 
     Raises
     ------
@@ -166,15 +189,19 @@ def to_movement(
     --------
     >>> import numpy as np
     >>> from sklift.io import to_movement
-    >>> ds = to_movement(np.zeros((10, 2 * 3)), keypoints=["nose", "tailbase"], fps=50)
+    >>> ds = to_movement(
+    ...     np.zeros((10, 2 * 3)), keypoints=["nose", "tailbase"], fps=50, dims="singular"
+    ... )
     >>> dict(ds.position.sizes)
     {'time': 10, 'space': 3, 'keypoint': 2, 'individual': 1}
     >>> ds.attrs["time_unit"], ds.attrs["ds_type"]
     ('seconds', 'poses')
     """
     xr = _import_xarray()
+    if dims == "auto":
+        dims = installed_movement_dims()
     if dims not in _DIMS:
-        raise ValueError(f"dims must be 'singular' or 'plural', got {dims!r}.")
+        raise ValueError(f"dims must be 'auto', 'singular' or 'plural', got {dims!r}.")
     kp_dim, ind_dim = _DIMS[dims]
     fps = _check_fps(fps)
     if source_software is not None and not isinstance(source_software, str):
@@ -255,7 +282,7 @@ def to_movement(
         time = frames / fps
         attrs["fps"] = fps
         attrs["time_unit"] = "seconds"
-    source = attrs_in.get("source") if isinstance(attrs_in, dict) else None
+    source = attrs_in.get("path") if isinstance(attrs_in, dict) else None
     if isinstance(source, str):
         attrs["source_file"] = source
     return xr.Dataset(
@@ -311,7 +338,10 @@ def from_movement(ds, *, individual=None):
         none), ``x, y, z`` for 3D (with ``likelihood`` too when ``confidence`` holds any
         value).  float64, rows in ``time`` order; the index is the frame number (``time``
         times ``fps`` for a Dataset in seconds).  ``attrs`` holds ``scorer`` (the
-        ``source_software``), ``source`` (the ``source_file``) and ``fps``.
+        ``source_software``), ``source`` (what the likelihood means, as
+        :func:`read_detections` gives it: ``"sleap"`` or ``"deeplabcut"`` for a Dataset that
+        movement loaded from SLEAP, DeepLabCut or LightningPose files, otherwise
+        ``"movement"``), ``path`` (the ``source_file``, or None) and ``fps``.
 
     Raises
     ------
@@ -403,9 +433,11 @@ def from_movement(ds, *, individual=None):
             [individuals, keypoints, coords], names=["individual", "keypoint", "coord"]
         )
     df = pd.DataFrame(values.reshape(n_frames, -1), index=index, columns=columns)
+    software = ds.attrs.get("source_software") or "movement"
     df.attrs = {
-        "scorer": ds.attrs.get("source_software") or "movement",
-        "source": ds.attrs.get("source_file", "movement"),
+        "scorer": software,
+        "source": _SOURCES.get(str(software).lower().replace(" ", ""), "movement"),
+        "path": ds.attrs.get("source_file"),
         "fps": float(fps) if fps else None,
     }
     return df

@@ -1,0 +1,158 @@
+"""What the readers and writers of :mod:`sklift.io` share.
+
+- :func:`sniff` tells a file's kind from its first bytes (HDF5, text, empty or other binary),
+  so that a reader can say what a file is instead of passing it to a parser that fails deep
+  inside HDF5 or a codec;
+- :func:`hdf5_layout` opens an HDF5 file once and tells which program wrote it (pandas, as
+  DeepLabCut does; SLEAP's analysis export; a SLEAP labels ``.slp`` file);
+- :func:`atomic_write` (from :mod:`sklift.utils._files`, the one atomic writer that every
+  output of sklift goes through) gives a temporary path beside the output that replaces it
+  only when the write succeeded.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from sklift.utils._files import atomic_write
+
+__all__ = ["atomic_write", "hdf5_layout", "one_line", "sniff"]
+
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+# The HDF5 superblock sits at byte 0, or after a user block of 512 * 2**k bytes.
+_HDF5_OFFSETS = (0, 512, 1024, 2048, 4096, 8192)
+_SNIFF_BYTES = 8192
+
+
+def sniff(path):
+    """The kind of a file from its first bytes: ``"hdf5"``, ``"text"``, ``"empty"`` or ``"binary"``.
+
+    Parameters
+    ----------
+    path : path-like
+        An existing file.
+
+    Returns
+    -------
+    kind : str
+        ``"hdf5"`` when an HDF5 signature is where HDF5 puts it; ``"text"`` when the first
+        8 KiB decode as UTF-8 (a multi-byte character cut at the end is allowed) and hold no NUL
+        byte; ``"empty"`` for a file of 0 bytes; ``"binary"`` otherwise.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        If the path is a folder.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"File not found: {str(path)!r}.")
+    if path.is_dir():
+        raise ValueError(f"{str(path)!r} is a folder, not a file.")
+    with path.open("rb") as f:
+        head = f.read(_SNIFF_BYTES)
+        if not head:
+            return "empty"
+        for offset in _HDF5_OFFSETS:
+            if offset == 0:
+                chunk = head[:8]
+            else:
+                f.seek(offset)
+                chunk = f.read(8)
+            if chunk == HDF5_SIGNATURE:
+                return "hdf5"
+    if b"\x00" in head:
+        return "binary"
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        # A character cut by the 8 KiB limit is fine; a bad byte before it is not.
+        if exc.start < len(head) - 3 or len(head) < _SNIFF_BYTES:
+            return "binary"
+    return "text"
+
+
+def one_line(exc):
+    """The first line of an exception's message (HDF5 errors carry a C back-trace)."""
+    text = str(exc).strip().splitlines()
+    return text[0].strip() if text else type(exc).__name__
+
+
+def _h5py():
+    try:
+        import h5py
+    except ImportError:
+        return None
+    return h5py
+
+
+def hdf5_layout(path):
+    """Which program wrote an HDF5 file, from its top-level nodes.
+
+    Parameters
+    ----------
+    path : path-like
+        A file that :func:`sniff` calls ``"hdf5"``.
+
+    Returns
+    -------
+    layout : {"pandas", "sleap_analysis", "sleap_labels", "other"}
+        ``"pandas"``: a pandas ``HDFStore`` (DeepLabCut's ``.h5``: key ``df_with_missing``);
+        ``"sleap_analysis"``: a ``tracks`` dataset (SLEAP's analysis export);
+        ``"sleap_labels"``: SLEAP's labels file (``metadata`` and ``frames`` or
+        ``videos_json``).
+    keys : list of str
+        The top-level nodes, sorted.
+
+    Raises
+    ------
+    ValueError
+        If the file cannot be opened (truncated or corrupt): one line naming it.
+    ImportError
+        If neither ``h5py`` nor ``tables`` is installed.
+    """
+    path = Path(path)
+    h5py = _h5py()
+    pandas_keys = []
+    if h5py is not None:
+        try:
+            with h5py.File(path, "r") as f:
+                keys = sorted(f.keys())
+                pandas_keys = [
+                    k
+                    for k in keys
+                    if isinstance(f.get(k, getlink=True), h5py.HardLink)
+                    and "pandas_type" in f[k].attrs
+                ]
+        except (OSError, RuntimeError, ValueError, KeyError) as exc:
+            raise ValueError(
+                f"{str(path)!r} is an HDF5 file that cannot be read (truncated or corrupt?): "
+                f"{one_line(exc)}."
+            ) from exc
+    else:
+        try:
+            import tables
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError(
+                "Reading .h5 files needs 'tables' (DeepLabCut files) or 'h5py' (SLEAP files): "
+                "pip install tables h5py."
+            ) from exc
+        try:
+            with tables.open_file(str(path), "r") as f:
+                children = f.root._v_children
+                keys = sorted(children)
+                pandas_keys = [k for k in keys if "pandas_type" in children[k]._v_attrs]
+        except (OSError, RuntimeError, ValueError, KeyError, tables.HDF5ExtError) as exc:
+            raise ValueError(
+                f"{str(path)!r} is an HDF5 file that cannot be read (truncated or corrupt?): "
+                f"{one_line(exc)}."
+            ) from exc
+    if pandas_keys:
+        return "pandas", keys
+    if "tracks" in keys:
+        return "sleap_analysis", keys
+    if "metadata" in keys and ("frames" in keys or "videos_json" in keys):
+        return "sleap_labels", keys
+    return "other", keys
