@@ -11,6 +11,13 @@ from sklearn.utils import check_array, check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from sklift.lifting._augment import (
+    augmented_copies,
+    check_augment,
+    mirror_axes,
+    mirror_permutation,
+    stack_sequences,
+)
 from sklift.lifting._camera import _BottomView
 from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, _ZERO_RTOL, find_keypoint
 from sklift.lifting._gaps import _fill_keep, _fill_missing, _hide_runs, _view_coords
@@ -134,8 +141,18 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         is not better than the fill: 1.45 against 1.25 mm with 25 % of the keypoints
         missing at random, 2.34 against 2.08 mm in runs of 25 frames, 1.43 against 1.19 mm
         with none missing.
+    augment : tuple of {"mirror", "scale"}, default=()
+        More copies of the training frames: ``"mirror"``, the mirror image (each left
+        keypoint swapped with its right twin, the body frame's lateral axis negated; views
+        along the body frame's axes); ``"scale"``, the animal 0.9 to 1.1 times as large (one
+        factor per 250 frames, drawn from ``random_state``).  See the Notes for what each
+        does on the bundled mouse.
+    mirror_pairs : list of (str, str), default=None
+        The (left, right) keypoint pairs of ``"mirror"``; None finds them from the names
+        (``Ear_L``/``Ear_R``, ``left_ear``/``right_ear``, ``EarL``/``EarR``, ...).
     random_state : int, RandomState instance or None, default=None
-        Seeds the default lifter and the occlusions of ``keypoint_dropout``; a given
+        Seeds the default lifter, the occlusions of ``keypoint_dropout`` and the sizes of
+        ``augment``; a given
         ``lifter`` keeps its own ``random_state``.
 
     Attributes
@@ -201,6 +218,8 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         "missing": [StrOptions({"fill", "mask", "error"})],
         "keypoint_dropout": [Interval(numbers.Real, 0, 1, closed="left")],
         "occlusion_length": [Interval(numbers.Integral, 1, None, closed="left")],
+        "augment": [tuple, list, str],
+        "mirror_pairs": [list, tuple, None],
         "random_state": ["random_state"],
     }
 
@@ -222,6 +241,8 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         missing="fill",
         keypoint_dropout=0.0,
         occlusion_length=25,
+        augment=(),
+        mirror_pairs=None,
         random_state=None,
     ):
         self.view = view
@@ -233,6 +254,8 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         self.missing = missing
         self.keypoint_dropout = keypoint_dropout
         self.occlusion_length = occlusion_length
+        self.augment = augment
+        self.mirror_pairs = mirror_pairs
         self.random_state = random_state
 
     @classmethod
@@ -412,6 +435,24 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         V[~seen] = np.nan
         return to_flat(V), seen
 
+    def _augmented(self, inputs, targets, seen, seq, Z, T):
+        """Z and T with the copies of ``augment`` appended, and the copies' sequence ids."""
+        augment = check_augment(self.augment)
+        rotation, axes, target = _parse_view(self.view)
+        order = mirror_permutation(self.keypoints_, self.mirror_pairs)
+        mirror = (
+            mirror_axes(rotation, axes, target, self.missing == "mask")
+            if "mirror" in augment
+            else None
+        )
+        rng = check_random_state(self.random_state)
+        copies = augmented_copies(
+            inputs, targets, seen, seq, augment=augment, order=order, axes=mirror, rng=rng
+        )
+        Z = np.concatenate([Z] + [self._lifter_inputs(c[0], c[2]) for c in copies])
+        T = np.concatenate([T] + [self.target_scaler_.transform(c[1]) for c in copies])
+        return Z, T, [seq] + [c[3] for c in copies]
+
     # ----------------------------------------------------------------------- API
     @_fit_context(prefer_skip_nested_validation=False)
     def fit(self, X, y, groups=None):
@@ -487,6 +528,9 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         seen = self._seen(X) if self.missing == "mask" else None
         Z = self._lifter_inputs(inputs, seen)
         T = self.target_scaler_.transform(targets)
+        parts = [seq]
+        if self.augment:
+            Z, T, parts = self._augmented(inputs, targets, seen, seq, Z, T)
         if self.missing == "mask" and self.keypoint_dropout > 0:
             # One more copy of the training frames with random occlusions, filled and aligned
             # as real ones are, each of its sequences a sequence of its own.
@@ -497,8 +541,8 @@ class ViewLifter(RegressorMixin, BaseEstimator):
             To[:, self._zero_mask(targets)] = 0.0
             Z = np.concatenate([Z, self._lifter_inputs(self._align(Vo, frame_o), seen_o)])
             T = np.concatenate([T, self.target_scaler_.transform(To)])
-            runs = np.concatenate([[0], np.cumsum(seq[1:] != seq[:-1])])
-            seq = np.concatenate([runs, runs + runs[-1] + 1])
+            parts.append(seq)
+        seq = stack_sequences(parts)
         self.lifter_ = lifter
         self._call("fit", Z, T, groups=seq)
         return self
