@@ -1,13 +1,14 @@
 """
-Train once, save with joblib, lift new sessions from the bottom camera alone
-============================================================================
+Train once, save safely, lift new sessions from the bottom camera alone
+=======================================================================
 
 The paper's use case: a five-camera rig gives triangulated 3D poses to train a lift-pose model;
 later experiments film with the bottom camera only, and the model restores the height of every
 keypoint.  This example trains a :class:`~sklift.lifting.ViewLifter` on the bottom camera's
-pixels, saves it with :mod:`joblib` (the model holds the bottom camera's calibration), and then
-runs the analysis script a lab would run on a new session: load the file, read a DeepLabCut
-file of the bottom camera, lift, and get 3D poses in the arena.
+pixels, saves it with :func:`sklift.utils.save_model` (the model holds the bottom camera's
+calibration) in a file that loading cannot run code from, and then runs the analysis script a
+lab would run on a new session: load the file, read a DeepLabCut file of the bottom camera,
+lift, and get 3D poses in the arena.
 
 Both sessions are simulated (:func:`sklift.datasets.simulate_session`), so the true 3D poses of
 the new session are known.
@@ -19,22 +20,17 @@ the new session are known.
 # The rig is calibrated on a cylinder recording, then a 3000-frame session (a minute at 50 Hz)
 # is triangulated.  The bottom camera's centre, measured once with a ruler, turns on the
 # parallax correction: a keypoint above the floor is seen away from the point below it.
-import json
 import tempfile
 from pathlib import Path
 
-import joblib
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-import sklearn
-import torch
 
-import sklift
 from sklift.datasets import simulate_calibration_session, simulate_session
 from sklift.lifting import make_view_lifter
 from sklift.triangulation import OrthogonalTriangulator
-from sklift.utils import make_feature_names
+from sklift.utils import make_feature_names, save_model
 
 calib = simulate_calibration_session(random_state=0)
 tri = OrthogonalTriangulator.from_calibration(
@@ -77,10 +73,11 @@ print(f"{X2d.isna().to_numpy().mean():.1%} of the bottom camera's detections are
 # a :class:`~sklift.nn.TemporalConvLifter` (small here, to train in seconds).  With
 # ``camera=tri`` it reads the bottom camera's pixels: it maps them to the floor with the
 # triangulator's floor map and puts each lifted keypoint back on its line of sight.  So the
-# one fitted estimator is everything the analysis needs, and one joblib file holds it.
+# one fitted estimator is everything the analysis needs, and one file holds it.
 #
-# A pickle holds the objects, not the code: load it with the same versions of sklift,
-# scikit-learn and torch it was saved with.  Record them next to the file.
+# :func:`~sklift.utils.save_model` writes a ``.skops`` file: a zip of a JSON description and
+# numpy arrays, the network's weights included, and the versions of sklift, scikit-learn and
+# torch that wrote it.  It is written whole or not at all.
 model = make_view_lifter(
     "xy",
     "temporal",
@@ -95,15 +92,9 @@ model = make_view_lifter(
 model.fit(X2d, Y3d)
 
 folder = Path(tempfile.mkdtemp())
-path = folder / "bottom_lifter.joblib"
-joblib.dump(model, path, compress=3)
-versions = {
-    "sklift": sklift.__version__,
-    "sklearn": sklearn.__version__,
-    "torch": torch.__version__,
-}
-(folder / "bottom_lifter.versions.json").write_text(json.dumps(versions, indent=1))
-print(f"saved {path.name}: {path.stat().st_size / 1e6:.2f} MB, {versions}")
+path = save_model(model, folder / "bottom_lifter.skops")
+size = Path(path).stat().st_size
+print(f"saved {Path(path).name}: {size / 1e6:.2f} MB, {model.lifter_.n_params_} weights")
 
 # %%
 # The file holds one fitted :class:`~sklift.lifting.ViewLifter`, the format that the command
@@ -122,15 +113,15 @@ write_dlc(new_session.detections["bottom"], folder / "session7_bottom.h5")
 # The analysis script
 # -------------------
 # Everything below needs only the two files: the saved model and the DeepLabCut output.
-# **Loading a joblib file runs code**, as any pickle does: load only files you (or your lab)
-# wrote.  The model fills the gaps over time, aligns each frame from the 2D keypoints, lifts
-# the heights and returns 3D poses in the arena, in mm.  A model trained on a GPU loads here
-# too, on the CPU.
-import joblib
-
+# :func:`~sklift.utils.load_model` checks every type the file names before it builds
+# anything, and builds only scikit-learn's and sklift's classes: a model file from a
+# colleague cannot run code on this machine.  The model fills the gaps over time, aligns each
+# frame from the 2D keypoints, lifts the heights and returns 3D poses in the arena, in mm.  A
+# model trained on a GPU loads here too, on the CPU.
 from sklift.io import read_dlc
+from sklift.utils import load_model
 
-model = joblib.load(folder / "bottom_lifter.joblib")
+model = load_model(folder / "bottom_lifter.skops")
 keypoints = model.keypoints_
 
 bottom = read_dlc(folder / "session7_bottom.h5")  # columns (keypoint, coord)
@@ -139,6 +130,21 @@ model.set_output(transform="pandas")
 poses3d = model.predict(X_new)  # nose_x, nose_y, nose_z, ... in mm
 print(poses3d.shape)
 print(poses3d.iloc[:3, :6].round(1))
+
+# %%
+# A pickle is refused
+# -------------------
+# ``joblib.dump`` still saves any sklift model, and ``joblib.load`` loads it, but **loading a
+# pickle runs code**: whatever its author put in it runs the moment it is loaded.  Use joblib
+# only for files you (or your lab) wrote.  :func:`~sklift.utils.load_model` tells a pickle
+# from its first bytes, whatever its name, and refuses it without reading it.
+import joblib
+
+joblib.dump(model, folder / "bottom_lifter.joblib")
+try:
+    load_model(folder / "bottom_lifter.joblib")
+except ValueError as error:
+    print(error)
 
 # %%
 # How good are the lifted poses?

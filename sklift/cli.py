@@ -3,14 +3,19 @@
 ``sklift <command> --help`` describes each command with an example.  Every command exits
 with status 0 on success, 1 with one line ``sklift <command>: error: ...`` on bad input (a
 missing or unreadable file, cameras missing from the detections, an output that exists
-without ``--force``, ...), and 2 on a usage error.  Outputs are written to a temporary file and
-renamed, so a failed command leaves no partial file.
+without ``--force``, ...), 2 on a usage error, 130 on Ctrl+C and 143 on SIGTERM.  Every output
+is written whole or not at all: to a temporary file (or folder) with a unique name beside it,
+renamed when complete, removed on an error, Ctrl+C or SIGTERM.  An ``--out`` that is one of
+the inputs is refused, even with ``--force``; an ``--out`` that did not exist is created
+exclusively, so two runs writing it at once never silently replace each other's result.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
 __all__ = ["main"]
 
@@ -25,9 +30,13 @@ examples:
   sklift calibrate cylinder bottom=cb.h5 side1=cs1.h5 --heights 10,40,70 \\
       --floor-marks marks.csv --out calibration.json
   sklift triangulate bottom=b.h5 side1=s1.h5 --calibration calibration.json --out poses3d.h5
-  sklift fit poses3d.h5 --view xy --model temporal --out lifter.joblib
-  sklift lift lifter.joblib bottom.h5 --calibration calibration.json --out lifted.h5
-  sklift evaluate poses3d.h5 --scenarios xy,xz45"""
+  sklift fit poses3d.h5 --view xy --model temporal --out lifter.skops
+  sklift lift lifter.skops bottom.h5 --out lifted.h5
+  sklift evaluate poses3d.h5 --scenarios xy,xz45
+
+model files: `sklift fit` writes a .skops file, which `sklift lift` loads without running
+any code from it. A joblib/pickle file runs code when loaded: `sklift lift` refuses one
+unless --trust-pickle is given (only for a file you trust)."""
 
 
 def _parser():
@@ -64,7 +73,8 @@ def main(argv=None):
     Returns
     -------
     status : int
-        0 on success, 1 on an error in the input, 2 on a usage error (as argparse).
+        0 on success, 1 on an error in the input, 2 on a usage error (as argparse), 130
+        on Ctrl+C and 143 on SIGTERM (each removes the command's temporary outputs).
 
     Examples
     --------
@@ -72,6 +82,7 @@ def main(argv=None):
     >>> main(["triangulate", "bottom=missing.h5", "--calibration", "c.json", "--out", "o.h5"])
     1
     """
+    from sklift._cli import _common
     from sklift._cli._common import CommandError
 
     parser = _parser()
@@ -80,14 +91,55 @@ def main(argv=None):
     except SystemExit as exc:  # --help, --version and usage errors
         return exc.code if isinstance(exc.code, int) else 2
     command = args.command + (f" {args.kind}" if getattr(args, "kind", None) else "")
+    _common._NEW_OUTPUTS.clear()
     try:
-        return args.func(args)
+        with _signals_raise():
+            return args.func(args)
     except (CommandError, FileNotFoundError, FileExistsError, ValueError, OSError) as exc:
         print(f"sklift {command}: error: {_one_line(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"sklift {command}: interrupted", file=sys.stderr)
+        print(f"sklift {command}: interrupted; no partial output was left", file=sys.stderr)
         return 130
+    except _Stopped as exc:
+        what = "interrupted" if exc.code == 128 + signal.SIGINT else "terminated"
+        print(f"sklift {command}: {what}; no partial output was left", file=sys.stderr)
+        return exc.code
+    finally:
+        _common._NEW_OUTPUTS.clear()
+
+
+class _Stopped(SystemExit):
+    """Ctrl+C or SIGTERM in a running command; its code is ``128 + signal``.
+
+    It unwinds the command, so every temporary output is removed.  A SystemExit rather than
+    a KeyboardInterrupt: skorch catches KeyboardInterrupt to end training early and returns
+    as if done, and `sklift fit` would go on to save the half-trained model.
+    """
+
+
+def _raise_stopped(signum, frame):
+    signal.signal(signum, signal.SIG_IGN)  # a second signal does not cut the cleanup short
+    raise _Stopped(128 + signum)
+
+
+class _signals_raise:
+    """While a command runs, SIGINT and SIGTERM raise :class:`_Stopped` (main thread only)."""
+
+    def __enter__(self):
+        self.previous = {}
+        if threading.current_thread() is threading.main_thread():
+            for name in ("SIGINT", "SIGTERM"):
+                signum = getattr(signal, name, None)
+                # A signal the caller ignores (nohup, a background job) stays ignored.
+                if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:
+                    self.previous[signum] = signal.signal(signum, _raise_stopped)
+        return self
+
+    def __exit__(self, *exc):
+        for signum, handler in self.previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+        return False
 
 
 if __name__ == "__main__":  # pragma: no cover

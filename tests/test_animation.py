@@ -253,6 +253,32 @@ def test_animate_poses_failure_leaves_no_file(tmp_path, poses):
     assert plt.get_fignums() == []
 
 
+@pytest.mark.parametrize(("mask", "mode"), [(0o022, 0o644), (0o027, 0o640)])
+def test_animate_poses_file_follows_the_umask(tmp_path, poses, mask, mode):
+    truth, lifted = poses
+    old = os.umask(mask)
+    try:
+        out = animate_poses(truth, lifted, tmp_path / "a.gif", frames=[0], dpi=DPI)
+    finally:
+        os.umask(old)
+    assert os.stat(out).st_mode & 0o777 == mode  # not the 0o600 of a temporary file
+
+
+def test_animate_poses_interrupted_leaves_no_temporary(tmp_path, poses):
+    class _InterruptedWriter(manimation.PillowWriter):
+        """Ctrl+C after the first frame (Pillow's writer cannot finish with no frame)."""
+
+        def grab_frame(self, **savefig_kwargs):
+            if self._frames:
+                raise KeyboardInterrupt
+            super().grab_frame(**savefig_kwargs)
+
+    truth, lifted = poses
+    with pytest.raises(KeyboardInterrupt):
+        animate_poses(truth, lifted, tmp_path / "a.gif", writer=_InterruptedWriter(fps=5))
+    assert os.listdir(tmp_path) == []
+
+
 def test_animate_poses_mp4_without_ffmpeg(tmp_path, poses, monkeypatch):
     truth, lifted = poses
     real = manimation.writers.is_available

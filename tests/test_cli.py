@@ -14,6 +14,7 @@ from sklift.cli import main
 from sklift.datasets import simulate_calibration_session, simulate_session
 from sklift.io import read_dlc, read_orthogonal_calibration, write_dlc
 from sklift.triangulation import OrthogonalTriangulator
+from sklift.utils import load_model
 
 REPO = Path(__file__).resolve().parents[1]
 CAMERAS = ("bottom", "side1", "side2", "side3", "side4")
@@ -59,7 +60,7 @@ def calibration(files):
 
 @pytest.fixture(scope="module")
 def model(files):
-    out = files["root"] / "model.joblib"
+    out = files["root"] / "model.skops"
     args = ["fit", str(files["root"] / "truth3d.h5"), "--view", "xy", "--out", str(out), *TINY]
     assert main(args) == 0
     return out
@@ -112,7 +113,7 @@ def test_cli_entry_point_runs_as_a_program(tmp_path):
             "-m",
             "sklift.cli",
             "lift",
-            str(tmp_path / "none.joblib"),
+            str(tmp_path / "none.skops"),
             "x.h5",
             "--out",
             str(tmp_path / "o.h5"),
@@ -124,9 +125,7 @@ def test_cli_entry_point_runs_as_a_program(tmp_path):
         timeout=120,
     )
     assert proc.returncode == 1
-    assert (
-        proc.stderr.strip() == f"sklift lift: error: model file not found: {tmp_path}/none.joblib"
-    )
+    assert proc.stderr.strip() == f"sklift lift: error: model file not found: {tmp_path}/none.skops"
     proc = subprocess.run(
         [sys.executable, "-m", "sklift.cli", "--version"],
         capture_output=True,
@@ -316,7 +315,7 @@ def _python_lifted(files):
 def test_fit_then_lift_gives_the_python_api_numbers(files, model, tmp_path, capsys):
     from sklift.lifting import ViewLifter
 
-    saved = joblib.load(model)
+    saved = load_model(model)
     assert isinstance(saved, ViewLifter)  # the file holds exactly one fitted ViewLifter
     assert saved.view == "xy" and saved.keypoints_ == files["session"].keypoints
     assert saved.keypoints_[saved.nose_index_] == "nose"
@@ -339,7 +338,7 @@ def test_fit_then_lift_gives_the_python_api_numbers(files, model, tmp_path, caps
 
 
 def test_fit_with_calibration_lifts_bottom_pixels(files, calibration, tmp_path):
-    model = tmp_path / "pixels.joblib"
+    model = tmp_path / "pixels.skops"
     args = ["fit", str(files["root"] / "truth3d.h5"), "--calibration", str(calibration)]
     assert main([*args, "--out", str(model), *TINY]) == 0
     out = tmp_path / "lifted.csv"
@@ -351,7 +350,7 @@ def test_fit_with_calibration_lifts_bottom_pixels(files, calibration, tmp_path):
 
 def test_fit_calibration_needs_the_bottom_view(files, calibration, tmp_path, capsys):
     args = ["fit", str(files["root"] / "truth3d.h5"), "--view", "xz", "--calibration"]
-    assert main([*args, str(calibration), "--out", str(tmp_path / "m.joblib"), *TINY]) == 1
+    assert main([*args, str(calibration), "--out", str(tmp_path / "m.skops"), *TINY]) == 1
     assert "it needs --view xy" in _error_line(capsys, "fit")
 
 
@@ -363,11 +362,48 @@ def test_lift_several_inputs_need_a_stem(files, model, tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["l_truth3d.h5", "l_truth_xy.h5"]
 
 
+def _sleap_analysis_file(path, poses, keypoints, score):
+    """A SLEAP analysis .h5 of one track: x, y of ``poses``, every point scored ``score``."""
+    import h5py
+
+    n_frames, n_nodes = poses.shape[:2]
+    with h5py.File(path, "w") as f:
+        f.create_dataset("tracks", data=poses[..., :2].transpose(2, 1, 0)[None])
+        f.create_dataset("node_names", data=[k.encode() for k in keypoints])
+        f.create_dataset("point_scores", data=np.full((1, n_nodes, n_frames), score))
+    return path
+
+
+def test_lift_reads_sleap_with_threshold_0_by_default(files, model, tmp_path, capsys):
+    session = files["session"]
+    sleap = _sleap_analysis_file(tmp_path / "bottom.h5", session.poses, session.keypoints, 0.3)
+    from_labels, from_sleap = tmp_path / "labels.h5", tmp_path / "sleap.h5"
+    assert (
+        main(["lift", str(model), str(files["root"] / "truth_xy.csv"), "--out", str(from_labels)])
+        == 0
+    )
+    # SLEAP scores are not probabilities: 0.3 is a good point, kept by the default threshold 0.
+    assert main(["lift", str(model), str(sleap), "--out", str(from_sleap)]) == 0
+    assert_allclose(read_dlc(from_sleap).to_numpy(), read_dlc(from_labels).to_numpy())
+    out = tmp_path / "o.h5"
+    assert (
+        main(["lift", str(model), str(sleap), "--likelihood-threshold", "0.6", "--out", str(out)])
+        == 1
+    )
+    assert "have no reliable value in any frame" in _error_line(capsys, "lift")
+    assert (
+        main(["lift", str(model), str(sleap), "--likelihood-threshold", "60", "--out", str(out)])
+        == 1
+    )
+    assert "must be a number in [0, 1], got 60 (a percentage?" in _error_line(capsys, "lift")
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     ("case", "message"),
     [
         ("text", "is not an sklift model"),
-        ("other_pickle", "not a fitted ViewLifter"),
+        ("other_pickle", "pass --trust-pickle"),
         ("missing", "model file not found"),
         ("missing_keypoint", "lacks keypoint(s) ['tailbase']"),
         ("exists", "exists; pass --force"),
@@ -377,13 +413,13 @@ def test_lift_bad_input(files, model, tmp_path, capsys, case, message):
     model_path, data = model, files["root"] / "truth3d.h5"
     out = tmp_path / "out.h5"
     if case == "text":
-        model_path = tmp_path / "m.joblib"
+        model_path = tmp_path / "m.skops"
         model_path.write_text("hello")
     elif case == "other_pickle":
         model_path = tmp_path / "m.joblib"
         joblib.dump({"estimator": None}, model_path)
     elif case == "missing":
-        model_path = tmp_path / "none.joblib"
+        model_path = tmp_path / "none.skops"
     elif case == "missing_keypoint":
         data = tmp_path / "no_tail.h5"
         write_dlc(read_dlc(files["root"] / "truth3d.h5").drop(columns="tailbase", level=0), data)
@@ -396,7 +432,7 @@ def test_lift_bad_input(files, model, tmp_path, capsys, case, message):
 
 
 def test_lift_refuses_2d_input_for_a_side_view_model(files, tmp_path, capsys):
-    model = tmp_path / "side.joblib"
+    model = tmp_path / "side.skops"
     args = ["fit", str(files["root"] / "truth3d.h5"), "--view", "xz45", "--model", "linear"]
     assert main([*args, "--out", str(model), *TINY]) == 0
     out = tmp_path / "o.h5"
@@ -417,14 +453,14 @@ def test_lift_refuses_2d_input_for_a_side_view_model(files, tmp_path, capsys):
     ],
 )
 def test_fit_bad_input(files, tmp_path, capsys, args, message):
-    out = tmp_path / "m.joblib"
+    out = tmp_path / "m.skops"
     assert main(["fit", str(files["root"] / "truth3d.h5"), *args, "--out", str(out), *TINY]) == 1
     assert message in _error_line(capsys, "fit")
     assert not out.exists()
 
 
 def test_fit_refuses_a_2d_file(files, tmp_path, capsys):
-    out = tmp_path / "m.joblib"
+    out = tmp_path / "m.skops"
     assert main(["fit", str(files["root"] / "truth_xy.csv"), "--out", str(out), *TINY]) == 1
     assert "is not a 3D pose file" in _error_line(capsys, "fit")
 
@@ -460,7 +496,7 @@ def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
     assert "blocked / paper" in text
     assert "github.com/talmolab/stac-mjx" in text
     for name in (
-        "bottom_lifter.joblib",
+        "bottom_lifter.skops",
         "poses3d_real_mouse.h5",
         "calibration/calibration.json",
         "results.md",
@@ -481,7 +517,7 @@ def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
         main(
             [
                 "lift",
-                str(out / "bottom_lifter.joblib"),
+                str(out / "bottom_lifter.skops"),
                 str(out / "poses3d_real_mouse.h5"),
                 "--out",
                 str(lifted),

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -16,8 +15,10 @@ import numpy as np
 __all__ = [
     "CommandError",
     "Progress",
+    "atomic_folder",
     "atomic_path",
     "check_output",
+    "check_probability",
     "comma_floats",
     "comma_list",
     "format_table",
@@ -105,15 +106,62 @@ def check_input(path, what="file"):
     return p
 
 
-def check_output(path, *, force, suffixes=None, what="output"):
-    """Check an output path before any long work: suffix, existing file, writable folder."""
+def check_probability(value, option):
+    """A threshold option in [0, 1] (None passes), else a one-line error naming the option."""
+    if value is None:
+        return None
+    if not (math.isfinite(value) and 0 <= value <= 1):
+        hint = " (a percentage? divide it by 100)" if 1 < value <= 100 else ""
+        raise CommandError(f"{option} must be a number in [0, 1], got {value:g}{hint}")
+    return float(value)
+
+
+# ----------------------------------------------------------------------------------------------
+# Outputs: checked before any long work, written whole or not at all
+# ----------------------------------------------------------------------------------------------
+
+# The outputs that did not exist when :func:`check_output` checked them (absolute paths): the
+# command creates them exclusively, so that a concurrent run that created one meanwhile makes
+# this one fail instead of being silently replaced.  ``main`` clears it around each command.
+_NEW_OUTPUTS = set()
+
+
+def _key(path):
+    return os.path.abspath(os.fspath(path))
+
+
+def _same_file(a, b):
+    """Whether two paths name one file (the same name, a symlink or a hard link to it)."""
+    if Path(a).resolve() == Path(b).resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_output(path, *, force, suffixes=None, what="output", inputs=()):
+    """Check an output path before any long work.
+
+    Its suffix, that it is none of ``inputs`` (refused even with ``force``: writing it would
+    destroy an input), that it does not exist unless ``force``, and that its folder is
+    writable.  A path that does not exist yet is remembered: :func:`atomic_path` creates it
+    exclusively.
+    """
     p = Path(path)
     if suffixes is not None and p.suffix.lower() not in suffixes:
         raise CommandError(
             f"{what} {str(p)!r} must end in {' or '.join(suffixes)}, got "
             f"{p.suffix or 'no extension'!r}"
         )
-    if p.exists() and not force:
+    for source in inputs:
+        if source is not None and _same_file(p, source):
+            raise CommandError(
+                f"{what} {str(p)!r} is the input {str(source)!r}; writing it would destroy the "
+                "input (refused even with --force): write elsewhere"
+            )
+    exists = p.exists() or p.is_symlink()
+    if exists and not force:
         raise CommandError(f"{what} {str(p)!r} exists; pass --force to overwrite it")
     if p.is_dir() and suffixes is not None:
         raise CommandError(f"{what} {str(p)!r} is a folder")
@@ -123,53 +171,67 @@ def check_output(path, *, force, suffixes=None, what="output"):
         probe = probe.parent
     if not os.access(probe, os.W_OK):
         raise CommandError(f"cannot write {what} {str(p)!r}: {probe} is not writable")
+    if exists:
+        _NEW_OUTPUTS.discard(_key(p))
+    else:
+        _NEW_OUTPUTS.add(_key(p))
     return p
 
 
+def _created_meanwhile(path, what):
+    return CommandError(
+        f"{what} {str(path)!r} was created by another process while this command ran; it was "
+        "not replaced (run again with --force to replace it)"
+    )
+
+
 @contextlib.contextmanager
-def atomic_path(path):
+def atomic_path(path, *, exclusive=None):
     """A temporary path beside ``path`` that becomes ``path`` only if the block succeeds.
 
-    The temporary name keeps the suffix (``.x.h5`` -> ``..x.h5.<random>.part.h5``), so writers
-    that look at it (DeepLabCut's ``.h5`` / ``.csv``) pick the right format.
+    The temporary name is unique (:func:`sklift.utils._files.atomic_write`) and keeps the
+    suffix (``x.h5`` -> ``.x.h5.<random>.part.h5``), so writers that look at it (DeepLabCut's
+    ``.h5`` / ``.csv``) pick the right format.  ``exclusive`` (default: whether
+    :func:`check_output` found no ``path``) never replaces a file that appeared meanwhile.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent
-    )
-    os.close(fd)
-    tmp = Path(tmp)
+    from sklift.utils._files import atomic_write
+
+    if exclusive is None:
+        exclusive = _key(path) in _NEW_OUTPUTS
+    state = "before"
     try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        for leftover in (tmp, tmp.with_name(tmp.name + ".part")):
-            if leftover.exists():
-                leftover.unlink()
+        with atomic_write(path, force=not exclusive) as tmp:
+            state = "writing"
+            yield tmp
+            state = "written"
+    except FileExistsError:
+        if state == "writing":  # the writer's own error, not the output's
+            raise
+        raise _created_meanwhile(path, "output") from None
 
 
 @contextlib.contextmanager
 def atomic_folder(path, *, force):
-    """A temporary folder beside ``path`` that replaces ``path`` only if the block succeeds."""
+    """A temporary folder beside ``path`` that replaces ``path`` only if the block succeeds.
+
+    ``force`` replaces a folder that exists; without it, a folder that appeared meanwhile (a
+    concurrent run) makes the command fail instead of being replaced.
+    """
+    from sklift.utils._files import atomic_write
+
     path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".part", dir=parent))
+    if not force and (path.exists() or path.is_symlink()):
+        raise CommandError(f"output folder {str(path)!r} exists; pass --force")
+    state = "before"
     try:
-        yield tmp
-        if path.exists():
-            if not force:
-                raise CommandError(f"output folder {str(path)!r} exists; pass --force")
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=parent))
-            os.replace(path, old / path.name)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        with atomic_write(path, force=force, folder=True) as tmp:
+            state = "writing"
+            yield tmp
+            state = "written"
+    except FileExistsError:
+        if state == "writing":
+            raise
+        raise _created_meanwhile(path, "output folder") from None
 
 
 # ----------------------------------------------------------------------------------------------

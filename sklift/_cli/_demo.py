@@ -451,7 +451,7 @@ def _final_model(result, session, s, folder):
     model = make_view_lifter("xy", "temporal", preset="quick", random_state=0, verbose=1, **params)
     model.fit(X.iloc[train], Y.iloc[train])
     model.lifter_.set_params(verbose=0)
-    save_model(folder / "bottom_lifter.joblib", model)
+    save_model(folder / "bottom_lifter.skops", model)
 
     lifted = model.predict(X.iloc[test]).reshape(len(test), -1, 3)
     truth = session.poses[test]
@@ -512,8 +512,9 @@ def _readme(summary, out):
         detections/<camera>.h5     the real mouse filmed by each camera (DeepLabCut files)
         poses3d_real_mouse.h5      triangulated 3D poses (x, y, z mm, n_side_cameras, filled)
         poses3d_synthetic.h5       the same for the synthetic mouse
-        bottom_lifter.joblib       the temporal ViewLifter for the bottom view, trained on the
+        bottom_lifter.skops        the temporal ViewLifter for the bottom view, trained on the
                                    first 80 % of the real mouse's frames; `sklift lift` reads it
+                                   (a safe model file: loading it runs no code from it)
         figures/                   calibration, rig, pose_lifted, error_per_keypoint,
                                    coverage, lifting (PNG); lifted.gif, the held-out frames
 
@@ -525,8 +526,8 @@ def _readme(summary, out):
             f"--floor-marks {out}/calibration/floor_marks.csv --out calibration.json",
             f"  sklift triangulate {det} --calibration {out}/calibration/calibration.json "
             "--out poses3d.h5",
-            f"  sklift fit {out}/poses3d_real_mouse.h5 --view xy --out lifter.joblib",
-            f"  sklift lift {out}/bottom_lifter.joblib {out}/poses3d_real_mouse.h5 --out lifted.h5",
+            f"  sklift fit {out}/poses3d_real_mouse.h5 --view xy --out lifter.skops",
+            f"  sklift lift {out}/bottom_lifter.skops {out}/poses3d_real_mouse.h5 --out lifted.h5",
             f"  sklift evaluate {out}/poses3d_real_mouse.h5 --scenarios xy,xz45",
             "",
         ]

@@ -120,7 +120,9 @@ def run(args):
 
     out = None
     if args.out is not None:
-        out = check_output(args.out, force=args.force, suffixes=(".md", ".csv", ".json"))
+        out = check_output(
+            args.out, force=args.force, suffixes=(".md", ".csv", ".json"), inputs=args.poses3d
+        )
     bad = [s for s in args.scenarios if s not in SCENARIOS]
     if bad:
         raise CommandError(f"unknown scenario(s) {bad}; choose among {list(SCENARIOS)}")

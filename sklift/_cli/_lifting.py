@@ -1,8 +1,10 @@
 """``sklift fit`` and ``sklift lift``: train a ViewLifter on 3D files, apply it to one camera's file.
 
-A saved model is a joblib file holding exactly one fitted :class:`sklift.lifting.ViewLifter`,
-which knows its view, keypoints, alignment keypoints and (bottom view) camera; ``sklift lift``
-loads it and calls ``predict``.  joblib files are pickles: load only models you trust.
+A saved model is a ``.skops`` file (:func:`sklift.utils.save_model`) holding exactly one fitted
+:class:`sklift.lifting.ViewLifter`, which knows its view, keypoints, alignment keypoints and
+(bottom view) camera; ``sklift lift`` loads it (:func:`sklift.utils.load_model`, which runs no
+code from the file) and calls ``predict``.  A joblib or pickle model file is refused unless
+``--trust-pickle`` is given: loading a pickle runs code from it.
 """
 
 from __future__ import annotations
@@ -20,16 +22,19 @@ from sklift._cli._common import (
     atomic_path,
     check_input,
     check_output,
+    check_probability,
     comma_list,
     poses_frame,
     read_poses3d,
 )
 
-MODEL_SUFFIXES = (".joblib", ".pkl")
+DEFAULT_LIFT_THRESHOLD = 0.6  # DeepLabCut likelihoods; SLEAP scores get 0 (lift_threshold)
+MODEL_SUFFIXES = (".skops",)
+PICKLE_SUFFIXES = (".joblib", ".pkl", ".pickle")
 VIEWS = ("xy", "xz", "xz45", "zy")
 
 FIT_DESCRIPTION = """\
-Train a lifter for one camera view on 3D poses and save it (a sklift ViewLifter, joblib).
+Train a lifter for one camera view on 3D poses and save it (a sklift ViewLifter, .skops).
 
 POSES3D are DeepLabCut-style 3D files (coords x, y, z per keypoint, as `sklift
 triangulate` writes), each one continuous recording. The model learns to lift the view's
@@ -52,23 +57,29 @@ lines of sight. Without it, the model lifts from floor positions in mm.
 --preset sets the size (quick: minutes on a laptop CPU; paper: the paper's 1024 channels,
 window 135, 150 epochs, a GPU job; small: seconds, for tests); --window, --epochs,
 --channels, --hidden and --batch-size override it. Missing points are filled over time
-(EWMA) inside the model."""
+(EWMA) inside the model.
+
+The model file (MODEL.skops) holds the estimator as data (a skops zip of JSON and numpy
+arrays): loading it runs no code from the file, unlike a joblib/pickle file."""
 
 FIT_EXAMPLE = """\
 examples:
   sklift fit poses3d.h5 --view xy --model temporal --window 27 --epochs 20 \\
-      --out bottom_lifter.joblib
-  sklift fit poses3d.h5 --view xy --calibration calibration.json --out pixel_lifter.joblib"""
+      --out bottom_lifter.skops
+  sklift fit poses3d.h5 --view xy --calibration calibration.json --out pixel_lifter.skops"""
 
 LIFT_DESCRIPTION = """\
 Apply a saved lifter (from `sklift fit`) to one camera's 2D poses -> 3D poses in mm.
 
 What DETECTIONS must hold:
-  - a bottom-view (xy) model: a DeepLabCut or 2D file of the bottom camera. Its x, y are
-    floor positions in mm for a model fitted without --calibration (for instance the x, y
-    of `sklift triangulate`'s output), or the bottom camera's pixels for a model fitted
-    with --calibration. Detections with a likelihood at or below --likelihood-threshold
-    are dropped and filled over time. The output is in the arena's frame.
+  - a bottom-view (xy) model: a 2D file of the bottom camera: DeepLabCut output (.h5 or
+    .csv), hand labels, or a SLEAP analysis (.h5) or labels (.slp) file; the format is read
+    from the file's content. Its x, y are floor positions in mm for a model fitted without
+    --calibration (for instance the x, y of `sklift triangulate`'s output), or the bottom
+    camera's pixels for a model fitted with --calibration. Detections with a likelihood at
+    or below --likelihood-threshold are dropped and filled over time (default 0.6 for
+    DeepLabCut files; 0 for SLEAP files, whose point scores are not probabilities). The
+    output is in the arena's frame.
   - any model: a 3D file (coords x, y, z). The view's 2D input is made from it as in
     training (for a pixel model, the 3D points seen through its camera) and lifted; the
     3D error against the file's own poses is printed (a check on held-out 3D data).
@@ -76,12 +87,18 @@ A side-view model (xz, xz45, zy) needs the view's coordinates in the body frame,
 single side camera does not give: use a 3D file. A side-view model's output is in the
 body frame.
 
-The output is a DeepLabCut-style 3D file (coords x, y, z per keypoint)."""
+The output is a DeepLabCut-style 3D file (coords x, y, z per keypoint).
+
+MODEL is a .skops file from `sklift fit`: loading it constructs only sklift's and
+scikit-learn's classes and runs no code from the file. A joblib/pickle model file (as
+older sklift versions wrote) is refused: loading a pickle runs whatever code it holds.
+--trust-pickle loads it with joblib anyway: only for a file you (or your lab) wrote."""
 
 LIFT_EXAMPLE = """\
 examples:
-  sklift lift bottom_lifter.joblib bottom_mm.h5 --out lifted3d.h5
-  sklift lift pixel_lifter.joblib bottom.h5 --out lifted3d.h5"""
+  sklift lift bottom_lifter.skops bottom_mm.h5 --out lifted3d.h5
+  sklift lift pixel_lifter.skops bottom.h5 --out lifted3d.h5
+  sklift lift --trust-pickle old_lifter.joblib bottom.h5 --out lifted3d.h5  # runs its code"""
 
 
 def add_parsers(sub):
@@ -143,7 +160,9 @@ def add_parsers(sub):
         help="torch CPU threads (default: torch's; 1 is best for small models on a busy machine)",
     )
     f.add_argument("--random-state", type=int, default=0, help="seed of the training")
-    f.add_argument("--out", required=True, metavar="MODEL.joblib", help="the model to write")
+    f.add_argument(
+        "--out", required=True, metavar="MODEL.skops", help="the model file to write (.skops)"
+    )
     f.add_argument("--force", action="store_true", help="overwrite the output")
     f.set_defaults(func=run_fit)
 
@@ -154,19 +173,22 @@ def add_parsers(sub):
         epilog=LIFT_EXAMPLE,
         formatter_class=HelpFormatter,
     )
-    lift.add_argument("model", metavar="MODEL.joblib", help="a model saved by `sklift fit`")
+    lift.add_argument("model", metavar="MODEL.skops", help="a model saved by `sklift fit`")
     lift.add_argument(
         "detections",
         nargs="+",
         metavar="DETECTIONS",
-        help="DeepLabCut file(s) of one camera, or 3D files; one recording each",
+        help="detection file(s) of one camera (DeepLabCut .h5/.csv, hand labels, SLEAP "
+        ".h5/.slp), or 3D files; one recording each",
     )
     lift.add_argument(
         "--likelihood-threshold",
         type=float,
-        default=0.6,
+        default=None,
         metavar="P",
-        help="2D detections at or below it are dropped and filled",
+        help="2D detections with a likelihood at or below it are dropped and filled; a "
+        f"number in [0, 1] (default: {DEFAULT_LIFT_THRESHOLD:g} for DeepLabCut files, 0 for "
+        "SLEAP files, whose scores are not probabilities: every point SLEAP found is kept)",
     )
     lift.add_argument(
         "--out",
@@ -176,6 +198,12 @@ def add_parsers(sub):
         "'{stem}' in the name is replaced by the input's name)",
     )
     lift.add_argument("--force", action="store_true", help="overwrite the output")
+    lift.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="load a joblib/pickle model file (older sklift); this RUNS CODE from the file: "
+        "only for files you trust",
+    )
     lift.set_defaults(func=run_lift)
     return f, lift
 
@@ -186,35 +214,72 @@ def add_parsers(sub):
 
 
 def save_model(path, model):
-    """Write a fitted ViewLifter atomically (joblib)."""
-    import joblib
+    """Write a fitted ViewLifter atomically in sklift's safe model format (a skops zip)."""
+    from sklift.utils import save_model as _save
 
-    with atomic_path(path) as tmp:
-        joblib.dump(model, tmp, compress=3)
+    try:
+        with atomic_path(path) as tmp:  # the commands' one atomic writer (cleanup, signals)
+            _save(model, tmp)
+    except TypeError as exc:
+        raise CommandError(str(exc)) from exc
     return str(path)
 
 
-def load_model(path):
-    """Read and check a model written by :func:`save_model`: one fitted ViewLifter."""
-    import joblib
+def load_model(path, *, trust_pickle=False):
+    """Read and check a model written by :func:`save_model`: one fitted ViewLifter.
 
+    The format is read from the file's first bytes, not its name.  A pickle (joblib) file is
+    refused unless ``trust_pickle``: loading it runs code from the file.
+    """
     from sklift.lifting import ViewLifter
+    from sklift.utils import load_model as _load
+    from sklift.utils._persistence import model_file_format
 
     p = check_input(path, "model file")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = joblib.load(p)
-    except Exception as exc:  # a file that is not a joblib pickle fails in many ways
+    kind = model_file_format(p)
+    what = f"{str(p)!r} is not an sklift model (made by `sklift fit`)"
+    if kind == "pickle" and not trust_pickle:
         raise CommandError(
-            f"{str(p)!r} is not an sklift model (made by `sklift fit`): {type(exc).__name__}"
-        ) from exc
-    if not isinstance(model, ViewLifter) or not hasattr(model, "lifter_"):
-        raise CommandError(
-            f"{str(p)!r} is not an sklift model (made by `sklift fit`): it holds a "
-            f"{type(model).__name__}, not a fitted ViewLifter"
+            f"{str(p)!r} is a joblib/pickle model file, which sklift does not load: loading a "
+            "pickle runs code from it. Refit it with `sklift fit` (which writes .skops), or "
+            "pass --trust-pickle if you trust whoever wrote it"
         )
+    if kind is None:
+        raise CommandError(f"{what}: it is neither a .skops model file nor a pickle")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if kind == "pickle":
+            try:
+                model = _load_pickle(p)
+            except Exception as exc:  # a damaged pickle fails in many ways
+                raise CommandError(f"{what}: {type(exc).__name__}: {exc}") from exc
+        else:
+            try:
+                model = _load(p)
+            except ValueError as exc:  # not a model, untrusted types, damaged: one clear line
+                raise CommandError(str(exc)) from exc
+    if not isinstance(model, ViewLifter) or not hasattr(model, "lifter_"):
+        raise CommandError(f"{what}: it holds a {type(model).__name__}, not a fitted ViewLifter")
     return model
+
+
+def _load_pickle(path):
+    """joblib.load: runs code from the file (``--trust-pickle`` only)."""
+    import joblib
+
+    return joblib.load(path)
+
+
+def _check_model_out(path, force, inputs=()):
+    """The model's output path: a ``.skops`` file (a pickle name gets a clear error)."""
+    suffix = Path(path).suffix.lower()
+    if suffix in PICKLE_SUFFIXES:
+        raise CommandError(
+            f"--out {str(path)!r}: sklift fit writes the safe model format, whose files end in "
+            f".skops, not a {suffix} pickle (loading a pickle runs code from it); use --out "
+            f"{Path(path).with_suffix('.skops')}"
+        )
+    return check_output(path, force=force, suffixes=MODEL_SUFFIXES, inputs=inputs)
 
 
 def _lifter_overrides(args):
@@ -304,7 +369,7 @@ def run_fit(args):
     from sklift.lifting import make_view_lifter, view_coordinates
 
     progress = Progress(3)
-    out = check_output(args.out, force=args.force, suffixes=MODEL_SUFFIXES)
+    out = _check_model_out(args.out, args.force, inputs=[*args.poses3d, args.calibration])
     params = _lifter_overrides(args)
     camera = None if args.calibration is None else _read_camera(args.calibration, args.view)
     with progress.step(f"reading {len(args.poses3d)} 3D file(s)"):
@@ -362,21 +427,42 @@ def run_fit(args):
 # ----------------------------------------------------------------------------------------------
 
 
-def _read_input(path, model, *, likelihood_threshold):
-    """``(X2d, Y3d or None)`` of one input file, as the model's ``predict`` takes them."""
+def lift_threshold(given, source):
+    """The likelihood threshold for one input file: ``--likelihood-threshold``, else by source.
+
+    DeepLabCut's likelihood is a probability: 0.6, as the paper's bottom camera.  A SLEAP point
+    score is not one (it can exceed 1): 0, which keeps every point SLEAP found.
+    """
+    from sklift.io._detections import DEFAULT_LIKELIHOOD_THRESHOLD
+
+    if given is not None:
+        return given
+    if source == "sleap":
+        return DEFAULT_LIKELIHOOD_THRESHOLD["sleap"]
+    return DEFAULT_LIFT_THRESHOLD
+
+
+def _read_input(path, model, *, likelihood_threshold=None):
+    """``(X2d, Y3d or None)`` of one input file, as the model's ``predict`` takes them.
+
+    Any detection file :func:`sklift.io.read_detections` reads (DeepLabCut, hand labels,
+    SLEAP), or a 3D file (coords x, y, z).
+    """
     import pandas as pd
 
-    from sklift.io import read_dlc
+    from sklift.io import read_detections
     from sklift.lifting import view_coordinates
     from sklift.utils import make_feature_names
 
     p = check_input(path, "input file")
     try:
-        df = read_dlc(p)
-    except (ValueError, OSError) as exc:
+        df = read_detections(p)
+    except (ValueError, OSError, ImportError) as exc:
         raise CommandError(str(exc)) from exc
     if df.columns.nlevels != 2:
         raise CommandError(f"{str(p)!r} holds several individuals; give one file per animal")
+    if len(df) == 0:
+        raise CommandError(f"{str(p)!r} has no frames")
     kps = list(dict.fromkeys(df.columns.get_level_values(0)))
     coords = list(dict.fromkeys(df.columns.get_level_values(1)))
     needed = list(model.keypoints_)
@@ -387,8 +473,6 @@ def _read_input(path, model, *, likelihood_threshold):
         )
     if not {"x", "y"} <= set(coords):
         raise CommandError(f"{str(p)!r} has no x, y coords (got {coords})")
-    if len(df) == 0:
-        raise CommandError(f"{str(p)!r} has no frames")
     nose, tail = needed[model.nose_index_], needed[model.tail_index_]
     index = pd.RangeIndex(len(df), name="frame")
     if "z" in coords:
@@ -407,18 +491,20 @@ def _read_input(path, model, *, likelihood_threshold):
         )
     xy = df.loc[:, [(k, c) for k in needed for c in ("x", "y")]].to_numpy(float)
     if "likelihood" in coords:
+        threshold = lift_threshold(likelihood_threshold, df.attrs.get("source"))
         lik = df.loc[:, [(k, "likelihood") for k in needed]].to_numpy(float)
         with np.errstate(invalid="ignore"):
-            keep = np.repeat(lik > likelihood_threshold, 2, axis=1)
+            keep = np.repeat(lik > threshold, 2, axis=1)
         xy = np.where(keep, xy, np.nan)
     _check_complete(xy.reshape(len(df), len(needed), 2), needed, path)
     X = pd.DataFrame(xy, index=index, columns=make_feature_names(needed, ("x", "y")))
     return X, None
 
 
-def _out_paths(template, inputs, *, force):
+def _out_paths(template, inputs, *, force, model=None):
+    sources = [*inputs, model]
     if len(inputs) == 1:
-        return [check_output(template, force=force, suffixes=DLC_SUFFIXES)]
+        return [check_output(template, force=force, suffixes=DLC_SUFFIXES, inputs=sources)]
     if "{stem}" not in template:
         raise CommandError(
             f"{len(inputs)} inputs need one output each: put '{{stem}}' in --out, e.g. "
@@ -427,15 +513,16 @@ def _out_paths(template, inputs, *, force):
     paths = [template.replace("{stem}", Path(p).stem) for p in inputs]
     if len(set(paths)) != len(paths):
         raise CommandError("two inputs have the same name; '{stem}' cannot tell them apart")
-    return [check_output(p, force=force, suffixes=DLC_SUFFIXES) for p in paths]
+    return [check_output(p, force=force, suffixes=DLC_SUFFIXES, inputs=sources) for p in paths]
 
 
 def run_lift(args):
     from sklift.io import write_dlc
 
     progress = Progress(3)
-    outs = _out_paths(args.out, args.detections, force=args.force)
-    model = load_model(args.model)
+    check_probability(args.likelihood_threshold, "--likelihood-threshold")
+    outs = _out_paths(args.out, args.detections, force=args.force, model=args.model)
+    model = load_model(args.model, trust_pickle=args.trust_pickle)
     with progress.step(f"reading {len(args.detections)} file(s)"):
         inputs = [
             _read_input(p, model, likelihood_threshold=args.likelihood_threshold)

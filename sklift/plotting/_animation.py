@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numbers
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +11,7 @@ import numpy as np
 from sklift.plotting._base import check_matplotlib, set_equal_3d
 from sklift.plotting._pose import _check_bones
 from sklift.preprocessing._common import as_poses
+from sklift.utils._files import atomic_write
 
 __all__ = ["animate_poses"]
 
@@ -116,13 +116,6 @@ def _get_writer(writer, suffix, fps, caller):
             f"writer instance; got {type(writer).__name__}."
         )
     return writer
-
-
-def _file_mode():
-    """Permissions of a new file under the current umask (mkstemp's file has 0o600)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
 
 
 def animate_poses(
@@ -288,16 +281,9 @@ def animate_poses(
         animation = FuncAnimation(
             fig, update, frames=len(index), interval=1000.0 / fps, blit=False, repeat=False
         )
-        fd, tmp = tempfile.mkstemp(suffix=target.suffix, prefix=f".{target.stem}.", dir=folder)
-        os.close(fd)
-        try:
-            animation.save(tmp, writer=movie_writer, dpi=dpi)
-            os.chmod(tmp, _file_mode())
-            os.replace(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        # Written whole or not at all: a unique temporary file beside the target, renamed.
+        with atomic_write(target) as tmp:
+            animation.save(str(tmp), writer=movie_writer, dpi=dpi)
     finally:
         plt.close(fig)
     return target

@@ -1,6 +1,7 @@
-"""Array conventions, validation helpers and estimator discovery."""
+"""Array conventions, validation helpers, estimator discovery and safe model files."""
 
 from sklift.utils._discovery import all_estimators
+from sklift.utils._persistence import TRUSTED_TYPES, load_model, save_model
 from sklift.utils._sequences import check_groups, sequence_bounds, sequence_ids
 from sklift.utils._validation import (
     COORDINATE_BOUND,
@@ -24,14 +25,17 @@ __all__ = [
     "COORDS_2D",
     "COORDS_3D",
     "DETECTION_COORDS",
+    "TRUSTED_TYPES",
     "all_estimators",
     "check_groups",
     "check_keypoint_indices",
     "check_multiview",
     "check_n_dims",
+    "load_model",
     "make_feature_names",
     "multiview_to_frame",
     "parse_feature_names",
+    "save_model",
     "sequence_bounds",
     "sequence_ids",
     "to_flat",

@@ -40,6 +40,9 @@ COORDS_2D = ("x", "y")
 DETECTION_COORDS = ("x", "y", "likelihood")
 """Coordinate names of 2D detections, as DeepLabCut writes them."""
 
+CONFIDENCE_ALIASES = ("prob", "probability", "score", "scores", "confidence", "conf", "p")
+"""Coord names of a detection confidence other than ``likelihood``: refused, never ignored."""
+
 
 def check_n_dims(n_dims):
     """Check that ``n_dims`` is a positive integer and return it as ``int``.
@@ -353,7 +356,9 @@ def check_multiview(detections, *, cameras=None, keypoints=None, require_likelih
         Keypoint names for an array input (default ``kp0, ...``), or the keypoints to select
         from a DataFrame.
     require_likelihood : bool, default=True
-        Whether a DataFrame must have a ``likelihood`` coord.
+        Whether a DataFrame must have a ``likelihood`` coord.  Without it, a confidence coord
+        under another name (``prob``, ``score``, ``confidence``, ...) is an error rather than
+        ignored.
 
     Returns
     -------
@@ -394,6 +399,15 @@ def check_multiview(detections, *, cameras=None, keypoints=None, require_likelih
         coords_in = set(cols.get_level_values(2))
         if not {"x", "y"} <= coords_in:
             raise _detection_error(f"got coords {sorted(coords_in)}.")
+        if "likelihood" not in coords_in:
+            # A confidence under another name would silently count as likelihood 1.
+            aliases = sorted(c for c in map(str, coords_in) if c.lower() in CONFIDENCE_ALIASES)
+            if aliases:
+                raise _detection_error(
+                    f"got coord {aliases[0]!r} where sklift expects 'likelihood' (coords "
+                    f"{sorted(coords_in)}): rename it to 'likelihood' if it is a probability "
+                    "in [0, 1], or drop it to weigh every detected point 1."
+                )
         if require_likelihood and "likelihood" not in coords_in:
             raise _detection_error(
                 f"got coords {sorted(coords_in)} without 'likelihood'; DeepLabCut files have one."
