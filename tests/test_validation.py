@@ -163,3 +163,11 @@ def test_sequence_ids_from_a_frame_index():
     assert sequence_ids(np.zeros((3, 1)), groups=[1, 1, 2]).tolist() == [1, 1, 2]
     named = pd.DataFrame({"a": range(3)}, index=["x", "y", "z"])
     assert sequence_ids(named).tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("coord", ["prob", "score"])
+def test_check_multiview_refuses_a_confidence_under_another_name(coord):
+    cols = pd.MultiIndex.from_product([["bottom", "side1"], ["nose"], ["x", "y", coord]])
+    df = pd.DataFrame(np.ones((3, 6)), columns=cols)
+    with pytest.raises(ValueError, match=f"got coord '{coord}' where sklift expects 'likelihood'"):
+        check_multiview(df, require_likelihood=False)

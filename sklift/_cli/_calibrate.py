@@ -10,8 +10,10 @@ from sklift._cli._common import (
     CommandError,
     HelpFormatter,
     Progress,
+    atomic_path,
     check_input,
     check_output,
+    check_probability,
     comma_floats,
     comma_list,
     format_table,
@@ -275,15 +277,17 @@ def _cylinder_threshold(given, sources):
 
 
 def run_cylinder(args):
-    from sklift._cli._triangulate import _read_detections, check_probability
+    from sklift._cli._triangulate import _read_detections
     from sklift.io import write_orthogonal_calibration
 
     progress = Progress(3)
-    out = check_output(args.out, force=args.force, suffixes=(".json",))
     check_probability(args.likelihood_threshold, "--likelihood-threshold")
     if args.degree < 1:
         raise CommandError(f"--degree must be a positive integer, got {args.degree}")
     files = parse_camera_files(args.detections)
+    out = check_output(
+        args.out, force=args.force, suffixes=(".json",), inputs=[*files.values(), args.floor_marks]
+    )
     pixels, points = read_floor_marks(args.floor_marks)
     with progress.step(f"reading {len(files)} detection file(s)"):
         detections = _read_detections(files)
@@ -315,8 +319,8 @@ def run_cylinder(args):
         },
         "sources": {c: str(p) for c, p in files.items()},
     }
-    with progress.step(f"writing {out}"):
-        write_orthogonal_calibration(tri, out, metadata=metadata)
+    with progress.step(f"writing {out}"), atomic_path(out) as tmp:
+        write_orthogonal_calibration(tri, tmp, metadata=metadata)
     print(f"Floor map: {len(pixels)} marks, RMS error {floor.rmse:.3f} mm")
     print("Height residuals per side camera (mm; cv_*: on cylinder positions left out):")
     print(format_table(report, floatfmt="{:.3f}"))
@@ -337,7 +341,6 @@ def run_board(args):
         from sklift.io import write_anipose_calibration
     except ImportError as exc:  # pragma: no cover - until the OpenCV route is installed
         raise CommandError(f"board calibration is not available in this sklift: {exc}") from exc
-    from sklift._cli._common import atomic_path
 
     progress = Progress(2)
     out = check_output(args.out, force=args.force, suffixes=(".toml",))

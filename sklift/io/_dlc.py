@@ -261,7 +261,7 @@ def _with_likelihood(df, path):
     x = df.loc[:, [(*p, "x") for p in prefixes]].to_numpy(dtype=float)
     y = df.loc[:, [(*p, "y") for p in prefixes]].to_numpy(dtype=float)
     lik = np.where(np.isfinite(x) & np.isfinite(y), 1.0, np.nan)
-    values = np.stack([x, y, lik], axis=-1).reshape(len(df), -1)
+    values = np.stack([x, y, lik], axis=-1).reshape(len(df), 3 * len(prefixes))
     columns = pd.MultiIndex.from_tuples(
         [(*p, c) for p in prefixes for c in ("x", "y", "likelihood")], names=df.columns.names
     )
