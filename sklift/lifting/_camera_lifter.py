@@ -117,6 +117,13 @@ class CameraLifter(RegressorMixin, BaseEstimator):
     :meth:`score` is the negative MPJPE in mm of the arena-frame poses.  A frame with fewer
     than two keypoints seen cannot be placed and predicts NaN.
 
+    On the bundled mouse put in the arena of DANNCE's real six-camera rig, trained on 24
+    virtual cameras and the first 80 % of the recording, tested on the last 20 % through each
+    real camera (``benchmarks/bench_cameras.py``), one model lifts every camera with 0.94 to
+    1.15 times the error of the same network trained for that camera (11.2 to 19.0 mm in
+    the arena frame), and with a smaller pose error on every camera (4.9 to 7.8 mm against
+    7.8 to 16.0 mm, relative to the centroid).
+
     Examples
     --------
     Real mouse (origin: github.com/talmolab/stac-mjx, BSD-3-Clause), tiny settings:

@@ -1,0 +1,172 @@
+"""One view-invariant model against a model per camera, on the six real cameras of DANNCE.
+
+The bundled real mouse (``load_mouse3d``, origin github.com/talmolab/stac-mjx, BSD-3-Clause;
+the 8 keypoints of ``benchmarks/paper.py``) is put in the middle of the arena of the real
+six-camera rig of DANNCE (``load_dannce_rig``, github.com/spoonsso/dannce, MIT): both are in
+mm with the floor at z = 0.  Blocked protocol: every model trains on the first 80 % of the
+recording and is tested on the last 20 %, a stretch it did not train near.  Every camera sees
+the frames with its real lens distortion and 1 px of Gaussian detection noise.
+
+- ``invariant``: one :class:`~sklift.lifting.CameraLifter` trained on the training frames
+  seen through ``--views`` virtual cameras (``make_virtual_views``: random azimuth, elevation
+  from -90 to 85 degrees, the rig's range of distances and focal lengths), never through the
+  real cameras; it lifts every real camera with that camera's calibration.
+- ``per_camera``: for each real camera, a CameraLifter with the same network trained on the
+  training frames seen through that one camera (100 epochs: converged).
+- ``mean``: for each real camera, the mean of the training targets (a DummyRegressor in
+  place of the network): each keypoint on its line of sight at the mean relative depth.
+
+Error: MPJPE (mm) of the lifted keypoints in the arena frame (``error``), and of the poses
+relative to their centroid (``pose_error``: the shape, without the distance along the line
+of sight).  Writes ``benchmarks/results/cameras.json`` and ``cameras.md``.
+
+    PYTHONPATH=$PWD python benchmarks/bench_cameras.py             # ~14 min on 2 CPU cores
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+from sklearn.dummy import DummyRegressor
+
+from sklift.datasets import load_dannce_rig, load_mouse3d, make_virtual_views
+from sklift.lifting import CameraLifter
+from sklift.nn import LinearLifter
+
+REPO = Path(__file__).resolve().parents[1]
+KEYPOINTS = ["Nose", "Ear_L", "Ear_R", "Forepaw_L", "Forepaw_R", "MTP_L", "MTP_R", "Tail_0"]
+NOISE_PX = 1.0
+
+
+def lifter(max_epochs, hidden):
+    return LinearLifter(
+        hidden_size=hidden,
+        n_blocks=2,
+        dropout=0.1,
+        max_epochs=max_epochs,
+        batch_size=256,
+        num_threads=1,  # one thread: the machine's cores run other jobs too
+        random_state=0,
+    )
+
+
+def errors(P, truth):
+    error = np.linalg.norm(P - truth, axis=-1).mean()
+    centred = (P - P.mean(axis=1, keepdims=True)) - (truth - truth.mean(axis=1, keepdims=True))
+    return float(error), float(np.linalg.norm(centred, axis=-1).mean())
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--views", type=int, default=24)
+    parser.add_argument("--epochs", type=int, default=20)
+    parser.add_argument("--per-camera-epochs", type=int, default=100)
+    parser.add_argument("--hidden", type=int, default=512)
+    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+
+    rig = load_dannce_rig()
+    mouse = load_mouse3d()
+    poses = mouse.poses[:, [mouse.keypoints.index(k) for k in KEYPOINTS]].copy()
+    arena = np.nanmean(rig.labels3d, axis=(0, 1))
+    poses[..., :2] += arena[:2] - poses[..., :2].mean(axis=(0, 1))
+    cut = int(0.8 * len(poses))
+    train, test = poses[:cut], poses[cut:]
+    rng = np.random.default_rng(0)
+
+    def seen_by(cam, P):
+        pixels = cam.project(P) + rng.normal(scale=NOISE_PX, size=P.shape[:2] + (2,))
+        return pixels.reshape(len(P), -1)
+
+    views = make_virtual_views(
+        train, n_views=args.views, cameras=rig.cameras, noise=NOISE_PX, random_state=0
+    )
+    t = time.perf_counter()
+    invariant = CameraLifter(lifter(args.epochs, args.hidden), keypoints=KEYPOINTS)
+    invariant.fit(views.X, views.y, camera=views.cameras, camera_index=views.camera_index)
+    fit_time = time.perf_counter() - t
+    print(f"view-invariant model: {len(views.X)} rows, {fit_time:.0f} s", flush=True)
+
+    rows = []
+    y_train = train.reshape(len(train), -1)
+    for cam in rig.cameras:
+        X_train, X_test = seen_by(cam, train), seen_by(cam, test)
+        offset = cam.center - arena
+        row = {
+            "camera": cam.name,
+            "elevation_deg": float(np.degrees(np.arcsin(offset[2] / np.linalg.norm(offset)))),
+            "distance_mm": float(np.linalg.norm(offset)),
+        }
+        row["error_invariant"], row["pose_error_invariant"] = errors(
+            invariant.predict(X_test, camera=cam).reshape(test.shape), test
+        )
+        t = time.perf_counter()
+        per = CameraLifter(lifter(args.per_camera_epochs, args.hidden), camera=cam)
+        per.fit(X_train, y_train)
+        row["per_camera_fit_s"] = round(time.perf_counter() - t, 1)
+        row["error_per_camera"], row["pose_error_per_camera"] = errors(
+            per.predict(X_test).reshape(test.shape), test
+        )
+        # Its error on its own training frames: a model that fits them well but not the
+        # held-out stretch did not generalise to where the animal went next.
+        row["train_error_per_camera"] = errors(per.predict(X_train).reshape(train.shape), train)[0]
+        mean = CameraLifter(DummyRegressor(), camera=cam).fit(X_train, y_train)
+        row["error_mean"], row["pose_error_mean"] = errors(
+            mean.predict(X_test).reshape(test.shape), test
+        )
+        row["ratio"] = row["error_invariant"] / row["error_per_camera"]
+        rows.append(row)
+        print({k: round(v, 2) if isinstance(v, float) else v for k, v in row.items()}, flush=True)
+
+    table = pd.DataFrame(rows).set_index("camera")
+    payload = {
+        "command": "benchmarks/bench_cameras.py "
+        + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "out"),
+        "data": "load_mouse3d() (github.com/talmolab/stac-mjx, BSD-3-Clause), keypoints "
+        f"{KEYPOINTS}, in the arena of load_dannce_rig() (github.com/spoonsso/dannce, MIT)",
+        "protocol": "train on frames 0-2879, test on frames 2880-3599; 1 px detection noise; "
+        "MPJPE (mm) in the arena frame (error) and relative to the centroid (pose_error)",
+        "virtual_views": args.views,
+        "training_rows_invariant": len(views.X),
+        "invariant_fit_s": round(fit_time, 1),
+        "lifter": lifter(args.epochs, args.hidden).get_params(),
+        "per_camera_max_epochs": args.per_camera_epochs,
+        "rows": rows,
+        "max_ratio": float(table["ratio"].max()),
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "torch": torch.__version__,
+            "load_average_at_end": os.getloadavg(),
+        },
+        "total_wall_time_s": round(time.perf_counter() - t0, 1),
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "cameras.json").write_text(json.dumps(payload, indent=1, default=str) + "\n")
+    columns = {
+        "elevation_deg": "elevation (deg)",
+        "error_invariant": "one model, all cameras (mm)",
+        "error_per_camera": "a model per camera (mm)",
+        "ratio": "ratio",
+        "error_mean": "mean pose (mm)",
+        "pose_error_invariant": "pose error, one model (mm)",
+        "pose_error_per_camera": "pose error, per camera (mm)",
+        "train_error_per_camera": "per camera, on its training frames (mm)",
+    }
+    md = table[list(columns)].rename(columns=columns).to_markdown(floatfmt=".2f")
+    (args.out / "cameras.md").write_text(md + "\n")
+    print(md)
+    print(f"wrote {args.out / 'cameras.json'} and cameras.md")
+
+
+if __name__ == "__main__":
+    main()
