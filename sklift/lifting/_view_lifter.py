@@ -145,8 +145,14 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         More copies of the training frames: ``"mirror"``, the mirror image (each left
         keypoint swapped with its right twin, the body frame's lateral axis negated; views
         along the body frame's axes); ``"scale"``, the animal 0.9 to 1.1 times as large (one
-        factor per 250 frames, drawn from ``random_state``).  See the Notes for what each
-        does on the bundled mouse.
+        factor per 250 frames, drawn from ``random_state``).
+
+        On the bundled mouse (``benchmarks/bench_augment.py``, bottom view, blocked
+        protocol, the "quick" temporal lifter) ``"mirror"`` lowers the test error from 1.19
+        to 1.10 mm (better on both splits), ``"scale"`` raises it to 1.24 mm, both give 1.13
+        mm.  The default stays none: it is the paper's pipeline, whose published figures
+        it reproduces, and the mirror needs left/right keypoint names; pass
+        ``augment=("mirror",)`` for new models.
     mirror_pairs : list of (str, str), default=None
         The (left, right) keypoint pairs of ``"mirror"``; None finds them from the names
         (``Ear_L``/``Ear_R``, ``left_ear``/``right_ear``, ``EarL``/``EarR``, ...).
