@@ -116,3 +116,21 @@ def test_pipeline_lifts_depth_end_to_end_and_maps_back_to_arena_mm(mouse):
     # A perfect depth gives the arena poses back.
     exact = aligner.inverse_transform(merge_view(X2d[test], y[test], "xz45"), h, o)
     assert_allclose(exact, X[test], atol=1e-9)
+
+
+@pytest.mark.parametrize("threshold", [-1.0, 1.5, 95])
+def test_confidence_threshold_outside_zero_one_is_a_clear_error(threshold):
+    from sklift.preprocessing import ConfidenceFilter, filter_by_confidence
+
+    X = np.array([[10.0, 20.0, 0.99, 30.0, 40.0, 0.5]])
+    with pytest.raises(ValueError, match=r"threshold"):
+        filter_by_confidence(X, threshold=threshold)
+    with pytest.raises(ValueError, match=r"threshold"):
+        ConfidenceFilter(threshold=threshold).fit(X)
+
+
+def test_align_egocentric_with_one_keypoint_as_nose_and_tail_is_an_error():
+    from sklift.preprocessing import align_egocentric
+
+    with pytest.raises(ValueError, match="same keypoint"):
+        align_egocentric(np.zeros((2, 3, 3)), nose=0, tail=0)

@@ -74,7 +74,8 @@ def filter_by_confidence(detections, threshold=0.95):
         coord in ``x, y, likelihood``, or the 4D array) or one camera's flat detections with
         columns ``[k_x, k_y, k_likelihood, ...]``.
     threshold : float, default=0.95
-        Detections with ``likelihood < threshold`` become NaN.
+        Detections with ``likelihood < threshold`` become NaN; in [0, 1] (0 keeps every
+        detected point, as suits SLEAP scores, which are not probabilities).
 
     Returns
     -------
@@ -93,8 +94,15 @@ def filter_by_confidence(detections, threshold=0.95):
     >>> filter_by_confidence(np.array([[10.0, 20.0, 0.99, 30.0, 40.0, 0.5]]))
     array([[10.  , 20.  ,  0.99,   nan,   nan,  0.5 ]])
     """
-    if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real):
-        raise ValueError(f"threshold must be a number, got {threshold!r}.")
+    if (
+        isinstance(threshold, bool)
+        or not isinstance(threshold, numbers.Real)
+        or not 0 <= threshold <= 1
+    ):
+        raise ValueError(
+            "threshold must be a number in [0, 1] (a likelihood; 0 keeps every detected point, "
+            f"as suits SLEAP's scores), got {threshold!r}."
+        )
     if _is_multiview_frame(detections):
         check_multiview(detections)
         values = detections.apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
@@ -150,7 +158,7 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
     ----------
     threshold : float, default=0.95
         Detections with ``likelihood < threshold`` become NaN (the paper keeps ``p > 0.95``).
-        A NaN likelihood counts as below.
+        A NaN likelihood counts as below.  In [0, 1]: 0 keeps every detected point.
 
     Attributes
     ----------
@@ -181,7 +189,7 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
     array([[10.  , 20.  ,  0.99,   nan,   nan,  0.5 ]])
     """
 
-    _parameter_constraints = {"threshold": [Interval(numbers.Real, None, None, closed="neither")]}
+    _parameter_constraints = {"threshold": [Interval(numbers.Real, 0, 1, closed="both")]}
 
     def __init__(self, threshold=0.95):
         self.threshold = threshold

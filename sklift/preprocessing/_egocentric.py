@@ -231,6 +231,11 @@ def align_egocentric(
         raise ValueError(f"align_egocentric works on 2D or 3D poses, got n_dims={P.shape[2]}.")
     nose_i = keypoint_index(nose, kps, param="nose")
     tail_i = keypoint_index(tail, kps, param="tail")
+    if nose_i == tail_i:
+        raise ValueError(
+            f"nose and tail are the same keypoint {kps[nose_i]!r}: the heading needs two "
+            "different keypoints (the nose and the tail base)."
+        )
     center_idx = _resolve_center(center, kps, nose_i, tail_i)
     heading, offset = _compute_transform(P, nose_i, tail_i, center_idx, missing, groups)
     aligned = restore(_apply(P, heading, offset))
