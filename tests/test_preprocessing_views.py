@@ -179,3 +179,17 @@ def test_view_selector_names_after_a_rotator(poses):
     ]
     with pytest.raises(ValueError, match="view must be one of"):
         ViewSelector("q").fit(to_flat(poses))
+
+
+def test_shuffled_pose_columns_are_an_error_not_taken_by_position():
+    import pandas as pd
+
+    from sklift.preprocessing import ViewRotator, ViewSelector
+
+    cols = ["nose_x", "nose_y", "nose_z", "tail_x", "tail_y", "tail_z"]
+    df = pd.DataFrame(np.arange(30.0).reshape(5, 6), columns=cols)
+    shuffled = df[["nose_z", "nose_x", "nose_y", "tail_y", "tail_x", "tail_z"]]
+    for est in (ViewRotator(), ViewSelector()):
+        with pytest.raises(ValueError, match="never taken by position"):
+            est.fit(shuffled)
+        est.fit(df)  # in order: fine

@@ -13,6 +13,7 @@ that cannot pass, with the reason; ``tests/test_common.py`` collects it.
 from __future__ import annotations
 
 import numbers
+import re
 
 import numpy as np
 import pandas as pd
@@ -154,6 +155,18 @@ def resolve_keypoints(
             names, found = parse_feature_names(list(feature_names), n_dims=n_dims)
         except ValueError:
             names = None
+            columns = [str(c) for c in feature_names]
+            if all(re.fullmatch(r".+_[xyz]", c) for c in columns):
+                # Pose names out of order: taking the columns by position would mix the
+                # coordinates of different keypoints or axes.
+                expected = list(COORDS_3D[:n_dims] if coords is None else coords)
+                raise ValueError(
+                    f"{who} takes keypoint-major columns ({', '.join(expected)} of each "
+                    f"keypoint in turn); X's columns {columns[:6]} are pose names in another "
+                    "order. Select and order them, e.g. "
+                    f"X[make_feature_names(keypoints, {tuple(expected)})]; columns are never "
+                    "taken by position when they are named."
+                ) from None
         if names is not None:
             expected = list(COORDS_3D[:n_dims] if coords is None else coords)
             if set(found) <= set(COORDS_3D) and found != expected:
