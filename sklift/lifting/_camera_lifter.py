@@ -137,7 +137,8 @@ class CameraLifter(RegressorMixin, BaseEstimator):
     >>> model = model.fit(views.X, views.y, camera=views.cameras,
     ...                   camera_index=views.camera_index)
     >>> side = look_at([400.0, 0.0, 100.0], [0.0, 0.0, 20.0], size=(1280, 1024))
-    >>> poses = model.predict(side.project(mouse.poses[3000:]), camera=side)
+    >>> pixels = side.project(mouse.poses[3000:]).reshape(600, -1)   # (frames, keypoints * 2)
+    >>> poses = model.predict(pixels, camera=side)
     >>> poses.shape
     (600, 102)
     """
