@@ -132,7 +132,7 @@ class CameraLifter(RegressorMixin, BaseEstimator):
     >>> from sklift.lifting import CameraLifter
     >>> from sklift.nn import LinearLifter
     >>> mouse = load_mouse3d()
-    >>> views = make_virtual_views(mouse.poses[:2000], n_views=4, random_state=0)
+    >>> views = make_virtual_views(mouse.poses[:800], n_views=3, random_state=0)
     >>> model = CameraLifter(LinearLifter(hidden_size=32, max_epochs=2, random_state=0))
     >>> model = model.fit(views.X, views.y, camera=views.cameras,
     ...                   camera_index=views.camera_index)
