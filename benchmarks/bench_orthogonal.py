@@ -1,20 +1,26 @@
-"""Accuracy of the paper's orthogonal method on the simulated rig (numbers for the docs).
+"""Accuracy and speed of the paper's orthogonal method on the simulated rig (for the docs).
 
 Run from the repository root::
 
-    PYTHONPATH=$PWD python benchmarks/bench_orthogonal.py
+    PYTHONPATH=$PWD python benchmarks/bench_orthogonal.py [--frames 1000000]
 
 Prints the floor-map error, the height-calibration residuals, the 3D error of measured and
 filled points with and without the parallax correction (all frames and rearing frames), a sweep
-of the bottom camera's likelihood threshold, and the error on the real mouse's poses, and writes
-the same figures to ``benchmarks/results/orthogonal.json``. Each triangulation runs without
-and with the parallax correction, and with it and ``outlier_threshold=5`` (mm): side views
-that disagree are left out.
+of the bottom camera's likelihood threshold, the error on the real mouse's poses, the
+bottom-view outlier tests (``side_tolerance``, ``max_speed``: what they catch, what they reject
+wrongly, the error), and the throughput at 1e6 frames x 8 keypoints x 5 cameras, and writes the
+same figures to ``benchmarks/results/orthogonal.json``. Each triangulation runs the paper's
+method (no outlier test), then the defaults (bottom-view outliers rejected) without and with
+the parallax correction, and with it and ``outlier_threshold=5`` (mm): side views that disagree
+are left out.
 """
 
+import argparse
 import json
+import os
 import platform
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -104,13 +110,20 @@ def triangulation(calib, session, label, **params):
     names = list(session.camera_names)
     side = [i for i, c in enumerate(names) if c != "bottom"]
     near_outlier = session.outliers[:, side].any(axis=1)
-    for parallax, outliers in ((False, None), (True, None), (True, 5.0)):
+    bottom_outlier = session.outliers[:, 0]
+    configs = (
+        ("paper (no outlier test)", True, None, {"side_tolerance": None, "max_speed": None}),
+        ("parallax_correction=False", False, None, {}),
+        ("parallax_correction=True", True, None, {}),
+        ("parallax_correction=True, outlier_threshold=5", True, 5.0, {}),
+    )
+    for config, parallax, outliers, extra in configs:
         tri = OrthogonalTriangulator.from_calibration(
             calib,
             parallax_correction=parallax,
             bottom_camera=calib.rig["bottom"] if parallax else None,
             outlier_threshold=outliers,
-            **params,
+            **{**params, **extra},
         )
         t0 = time.perf_counter()
         r = tri.fit(session.detections).triangulate(session.detections)
@@ -118,15 +131,19 @@ def triangulation(calib, session, label, **params):
         err = np.linalg.norm(r.poses - session.poses, axis=-1)
         ez = np.abs(r.poses[..., 2] - session.poses[..., 2])
         m = r.measured
-        config = f"parallax_correction={parallax}"
-        if outliers is not None:
-            config += f", outlier_threshold={outliers:g}"
         print(f"  {config} ({dt:.2f} s)")
         section = f"{label} | {config}"
         record(section, "measured", err[m])
         if near_outlier.any():
             record(section, "measured_side_outlier", err[m & near_outlier])
             print(f"    side outlier  {stats(err[m & near_outlier])}")
+        if bottom_outlier.any():
+            record(section, "bottom_outlier", err[bottom_outlier])
+            print(f"    bottom outlier {stats(err[bottom_outlier])}")
+        RESULTS[section]["bottom_rejected"] = {
+            "side": int(r.bottom_rejected_side.sum()),
+            "speed": int(r.bottom_rejected_speed.sum()),
+        }
         record(section, "measured_z", ez[m])
         record(section, "filled", err[r.filled])
         record(section, "all", err)
@@ -173,7 +190,281 @@ def threshold_sweep(calib):
         )
 
 
-def main():
+def bottom_outliers():
+    """What side_tolerance and max_speed catch on simulated and real motion, and at what cost.
+
+    ``caught``: the simulator's confident bottom outliers (a left/right swap or a jump of 20 to
+    60 px, likelihood 0.96 to 1) that are rejected; ``occluded``: the occluded guesses above
+    the bottom threshold (15 px off) that are rejected; ``false``: rejected detections that are
+    neither (visible, no outlier).
+    """
+    print("Bottom-view outliers (default thresholds otherwise, no parallax correction):")
+    calib = simulate_calibration_session(random_state=0)
+    jitter = make_rig(random_state=3)
+    mouse = load_mouse3d()
+    cases = {
+        "simulated, 4000 frames": (calib, simulate_session(n_frames=4000, random_state=0)),
+        "hand-built rig, 4000 frames": (
+            simulate_calibration_session(jitter, random_state=0),
+            simulate_session(rig=jitter, n_frames=4000, random_state=0),
+        ),
+        "real mouse motion (load_mouse3d), 34 keypoints": (
+            calib,
+            simulate_session(mouse.poses, keypoints=mouse.keypoints, random_state=0),
+        ),
+        "noise-free, no outliers, 4000 frames": (
+            simulate_calibration_session(noise_px=0.0, random_state=0),
+            simulate_session(n_frames=4000, noise_px=0.0, outlier_fraction=0.0, random_state=0),
+        ),
+    }
+    settings = [
+        ("paper", None, None),
+        ("side_tolerance=5", 5.0, None),
+        ("side_tolerance=7.5", 7.5, None),
+        ("side_tolerance=10", 10.0, None),
+        ("max_speed=15", None, 15.0),
+        ("max_speed=25", None, 25.0),
+        ("defaults (7.5, 25)", 7.5, 25.0),
+    ]
+    out = RESULTS.setdefault("bottom_outliers", {})
+    for name, (cal, s) in cases.items():
+        print(f"  {name}")
+        for label, tol, speed in settings:
+            tri = OrthogonalTriangulator.from_calibration(cal, side_tolerance=tol, max_speed=speed)
+            r = tri.fit(s.detections).triangulate(s.detections)
+            err = np.linalg.norm(r.poses - s.poses, axis=-1)
+            reliable = r.xy_measured | r.bottom_rejected_side | r.bottom_rejected_speed
+            wrong = s.outliers[:, 0] & reliable
+            occluded = ~s.visible[:, 0] & reliable & ~wrong
+            good = reliable & ~wrong & ~occluded
+            rejected = r.bottom_rejected_side | r.bottom_rejected_speed
+            row = {
+                "n_bottom_outliers": int(wrong.sum()),
+                "caught": float(rejected[wrong].mean()) if wrong.any() else None,
+                "caught_by_side": float(r.bottom_rejected_side[wrong].mean())
+                if wrong.any()
+                else None,
+                "caught_by_speed": float(r.bottom_rejected_speed[wrong].mean())
+                if wrong.any()
+                else None,
+                "occluded_rejected": float(rejected[occluded].mean()),
+                "false_rejected": float(rejected[good].mean()),
+                "n_false_rejected": int(rejected[good].sum()),
+                "all_mean_mm": float(err.mean()),
+                "all_p95_mm": float(np.percentile(err, 95)),
+                "all_p99_mm": float(np.percentile(err, 99)),
+                "bottom_outlier_median_mm": float(np.median(err[wrong])) if wrong.any() else None,
+            }
+            out.setdefault(name, {})[label] = row
+            caught = "" if row["caught"] is None else f"caught {row['caught']:.2f}, "
+            print(
+                f"    {label:20s} {caught}false {100 * row['false_rejected']:.2f} %, "
+                f"occluded {row['occluded_rejected']:.2f}; all mean {row['all_mean_mm']:.2f} "
+                f"p95 {row['all_p95_mm']:.2f} mm"
+                + (
+                    f"; outlier points median {row['bottom_outlier_median_mm']:.2f} mm"
+                    if row["bottom_outlier_median_mm"] is not None
+                    else ""
+                )
+            )
+
+
+def far_jumps():
+    """Bottom detections moved onto another keypoint's pixel (60 to 100 mm away) for 1 to 3
+    frames, likelihood kept: a detector that jumps to another body part."""
+    print("Far jumps (bottom detection onto another keypoint, 1 to 3 frames, noise-free):")
+    calib = simulate_calibration_session(noise_px=0.0, random_state=0)
+    s = simulate_session(n_frames=4000, noise_px=0.0, outlier_fraction=0.0, random_state=1)
+    det = s.detections.copy()
+    values = det.to_numpy(copy=True).reshape(len(det), 5, len(s.keypoints), 3)
+    rng = np.random.default_rng(0)
+    visible = s.visible[:, 0] & (values[:, 0, :, 2] > 0.6)
+    hit = np.zeros(visible.shape, dtype=bool)
+    nose, tail = s.keypoints.index("nose"), s.keypoints.index("tailbase")
+    for start in rng.choice(np.arange(10, len(det) - 10), size=150, replace=False):
+        length = int(rng.integers(1, 4))
+        frames = np.arange(start, start + length)
+        k, other = (nose, tail) if rng.random() < 0.5 else (tail, nose)
+        if visible[frames, k].all() and visible[frames, other].all():
+            values[frames, 0, k, :2] = values[frames, 0, other, :2]
+            hit[frames, k] = True
+    det[:] = values.reshape(len(det), -1)
+    out = RESULTS.setdefault("far_jumps", {"n_moved": int(hit.sum())})
+    for label, tol, speed in (
+        ("paper", None, None),
+        ("side_tolerance=7.5", 7.5, None),
+        ("max_speed=25", None, 25.0),
+        ("defaults (7.5, 25)", 7.5, 25.0),
+    ):
+        tri = OrthogonalTriangulator.from_calibration(calib, side_tolerance=tol, max_speed=speed)
+        r = tri.fit(det).triangulate(det)
+        err = np.linalg.norm(r.poses - s.poses, axis=-1)
+        rejected = r.bottom_rejected_side | r.bottom_rejected_speed
+        row = {
+            "caught": float(rejected[hit].mean()),
+            "caught_by_speed": float(r.bottom_rejected_speed[hit].mean()),
+            "moved_median_mm": float(np.median(err[hit])),
+            "moved_p95_mm": float(np.percentile(err[hit], 95)),
+            "false_rejected": int(rejected[~hit & s.visible[:, 0]].sum()),
+        }
+        out[label] = row
+        print(
+            f"  {label:20s} caught {row['caught']:.2f} (speed {row['caught_by_speed']:.2f}), "
+            f"moved points median {row['moved_median_mm']:.1f} p95 {row['moved_p95_mm']:.1f} mm"
+            f", visible detections rejected {row['false_rejected']}"
+        )
+    print(f"  ({out['n_moved']} detections moved)")
+
+
+def models_and_speeds():
+    """What fit learns per side camera, and how fast keypoints really move (for max_speed)."""
+    print("Side position models (fit on 2000 frames) and keypoint speeds:")
+    out = RESULTS.setdefault("side_position_models", {})
+    for name, rig in (("simulated rig", None), ("hand-built rig", make_rig(random_state=3))):
+        calib = simulate_calibration_session(rig, random_state=0)
+        session = simulate_session(rig=rig, n_frames=2000, random_state=0)
+        tri = OrthogonalTriangulator.from_calibration(calib).fit(session.detections)
+        out[name] = {
+            cam: {"median_error_mm": m["median_error_mm"], "n_pairs": m["n_pairs"]}
+            for cam, m in tri.side_position_models_.items()
+        }
+        errs = [m["median_error_mm"] for m in tri.side_position_models_.values()]
+        print(f"  {name}: median error across the side views {min(errs):.2f} to {max(errs):.2f} mm")
+    speeds = RESULTS.setdefault("speeds", {})
+    mouse = load_mouse3d()
+    sim = simulate_session(n_frames=20_000, random_state=0).poses
+    for name, poses in (
+        ("load_mouse3d, 3600 frames, 34 keypoints", mouse.poses),
+        ("simulated motion, 20000 frames, 8 keypoints", sim),
+    ):
+        step = np.linalg.norm(np.diff(np.asarray(poses, dtype=float), axis=0), axis=-1)
+        step = step[np.isfinite(step)]
+        speeds[name] = {
+            "median_mm_per_frame": float(np.median(step)),
+            "p999_mm_per_frame": float(np.percentile(step, 99.9)),
+            "max_mm_per_frame": float(step.max()),
+        }
+        print(
+            f"  {name}: keypoint step median {np.median(step):.2f}, p99.9 "
+            f"{np.percentile(step, 99.9):.1f}, max {step.max():.1f} mm per frame"
+        )
+
+
+def _tiled(n_frames, n_base=10_000):
+    """A simulated session of ``n_base`` frames tiled to ``n_frames`` (flat float64), and one
+    sequence id per tile."""
+    base = simulate_session(n_frames=n_base, random_state=0).detections
+    X = np.empty((n_frames, base.shape[1]))
+    for a in range(0, n_frames, n_base):  # tiles
+        b = min(a + n_base, n_frames)
+        X[a:b] = base.to_numpy()[: b - a]
+    return X, np.arange(n_frames) // n_base
+
+
+def _reference_add():
+    """CPU ns per element of a numpy add of two float64 vectors of 65536 (in cache): how fast
+    this machine is at the moment of the run, since it is shared."""
+    a, b, c = np.random.default_rng(0).random((3, 1 << 16))
+    t0 = time.process_time()
+    for _ in range(2000):  # repeats
+        np.add(a, b, out=c)
+    return (time.process_time() - t0) / 2000 / (1 << 16) * 1e9
+
+
+def throughput(n_frames):
+    """fit and transform at ``n_frames`` x 8 keypoints x 5 cameras, wall and CPU time."""
+    print(f"Throughput, {n_frames} frames x 8 keypoints x 5 cameras (flat float64):")
+    calib = simulate_calibration_session(random_state=0)
+    X, groups = _tiled(n_frames)
+    n_points = n_frames * 8
+    out = RESULTS.setdefault(
+        "throughput",
+        {
+            "n_frames": n_frames,
+            "n_points": n_points,
+            "input": "flat float64 array, a simulated 10000-frame session tiled, groups per tile",
+            "cpu_count": os.cpu_count(),
+            "load_average_before": os.getloadavg(),
+            "reference_add_ns_per_element_before": _reference_add(),
+        },
+    )
+    configs = {
+        "defaults": {},
+        "defaults, n_jobs=-1": {"n_jobs": -1},
+        "parallax_correction (bottom Camera: undistorted floor map)": {
+            "parallax_correction": True,
+            "bottom_camera": calib.rig["bottom"],
+        },
+        "paper (no outlier test)": {"side_tolerance": None, "max_speed": None},
+    }
+    for name, params in configs.items():
+        tri = OrthogonalTriangulator.from_calibration(calib, **params)
+        t0, c0 = time.perf_counter(), time.process_time()
+        tri.fit(X)
+        fit_s, fit_cpu = time.perf_counter() - t0, time.process_time() - c0
+        best = None
+        for _ in range(2):  # the better of two runs: the machine is shared
+            t0, c0 = time.perf_counter(), time.process_time()
+            tri.transform(X, groups=groups)
+            run = (time.perf_counter() - t0, time.process_time() - c0)
+            best = run if best is None or run[0] < best[0] else best
+        out[name] = {
+            "fit_s": fit_s,
+            "fit_cpu_s": fit_cpu,
+            "transform_s": best[0],
+            "transform_cpu_s": best[1],
+            "transform_points_per_s": n_points / best[0],
+            "fit_transform_points_per_s": n_points / (fit_s + best[0]),
+        }
+        print(
+            f"  {name:55s} fit {fit_s:5.2f} s, transform {best[0]:5.2f} s wall "
+            f"({best[1]:5.2f} s CPU): {n_points / best[0] / 1e6:.2f} M points/s"
+        )
+    out["load_average_after"] = os.getloadavg()
+    out["reference_add_ns_per_element_after"] = _reference_add()
+    print(
+        f"  (load average {out['load_average_before'][0]:.1f} before, "
+        f"{out['load_average_after'][0]:.1f} after; a numpy add took "
+        f"{out['reference_add_ns_per_element_before']:.2f} and "
+        f"{out['reference_add_ns_per_element_after']:.2f} ns per element)"
+    )
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=1_000_000, help="for the throughput")
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        default=None,
+        help="sections: accuracy outliers jumps models throughput",
+    )
+    args = parser.parse_args(argv)
+    sections = set(args.only or ["accuracy", "outliers", "jumps", "models", "throughput"])
+    if RESULTS_PATH.is_file() and args.only:
+        RESULTS.update(json.loads(RESULTS_PATH.read_text()))
+    warnings.simplefilter("ignore", UserWarning)  # occluded-keypoint warnings of fit
+    if "accuracy" in sections:
+        accuracy()
+    if "outliers" in sections:
+        bottom_outliers()
+    if "jumps" in sections:
+        far_jumps()
+    if "models" in sections:
+        models_and_speeds()
+    if "throughput" in sections:
+        throughput(args.frames)
+    RESULTS["machine"] = {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "cpu_count": os.cpu_count(),
+    }
+    RESULTS_PATH.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS_PATH.write_text(json.dumps(RESULTS, indent=2))
+    print(f"wrote {RESULTS_PATH}")
+
+
+def accuracy():
     calib = simulate_calibration_session(random_state=0)
     floor_error(calib)
     height_residuals(calib)
@@ -197,10 +488,6 @@ def main():
     mouse = load_mouse3d()
     real = simulate_session(mouse.poses, keypoints=mouse.keypoints, random_state=0)
     triangulation(calib, real, "Real mouse (load_mouse3d, 3600 frames, 34 keypoints)")
-    RESULTS["machine"] = {"python": platform.python_version(), "numpy": np.__version__}
-    RESULTS_PATH.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS_PATH.write_text(json.dumps(RESULTS, indent=2))
-    print(f"wrote {RESULTS_PATH}")
 
 
 if __name__ == "__main__":

@@ -6,8 +6,9 @@ Where every camera sees the animal from its own angle and all are calibrated tog
 checkerboard or a ChArUco board, :func:`sklift.cameras.calibrate_cameras`, or by anipose), a
 point seen by two or more cameras is triangulated by the direct linear transform:
 :class:`~sklift.triangulation.DLTTriangulator` weights each view by its detection likelihood,
-solves every frame and keypoint at once, and can refine the points on the reprojection error
-with a robust loss.
+solves every frame and keypoint at once, and by default refines the points on the reprojection
+error with a robust (Huber) loss and leaves out a view that stays far from the point (a
+confident wrong detection).
 
 The rig is real: the six calibrated cameras of DANNCE's demo, with 91 hand-labelled frames of
 22 keypoints (:func:`sklift.datasets.load_dannce_rig`; origin: github.com/spoonsso/dannce,
@@ -98,8 +99,11 @@ def detect(noise_px, lost=0.25, outliers=0.03):
 
 
 detections = detect(2.0)
-plain = DLTTriangulator(rig.cameras).fit(detections).triangulate(detections)
-robust = DLTTriangulator(rig.cameras, refine=True, loss="soft_l1", f_scale=2.0)
+# The plain DLT: no refinement, no outlier rejection (the fastest option).
+plain_dlt = DLTTriangulator(rig.cameras, refine=False, outlier_threshold=None)
+plain = plain_dlt.fit(detections).triangulate(detections)
+# The default: robust refinement, and views further than 15 px from the point left out.
+robust = DLTTriangulator(rig.cameras)
 refined = robust.fit(detections).triangulate(detections)
 
 
@@ -117,35 +121,47 @@ def summary(points):
 
 print(
     pd.DataFrame(
-        {"DLT": summary(plain.points), "DLT + robust refinement": summary(refined.points)}
+        {"plain DLT": summary(plain.points), "default (robust)": summary(refined.points)}
     ).round(3)
 )
 
 # %%
 # The report of ``triangulate`` gives, per point, the number of cameras used and the
-# reprojection error.  Points that fewer than two cameras see reliably are not triangulated
-# (NaN): most of them are the keypoints that were never labelled.
-used = pd.Series(plain.n_cameras.ravel()).value_counts().sort_index()
+# reprojection error, and per view whether it was used (``views_used``) or left out as an
+# outlier (``views_rejected``).  Points that fewer than two cameras see reliably are not
+# triangulated (NaN): most of them are the keypoints that were never labelled.
+used = pd.Series(refined.n_cameras.ravel()).value_counts().sort_index()
 print(used.rename_axis("cameras used").rename("points"))
 print(
-    f"mean reprojection error: DLT {np.nanmean(plain.reprojection_error):.2f} px, "
-    f"refined {np.nanmean(refined.reprojection_error):.2f} px"
+    f"mean reprojection error: plain {np.nanmean(plain.reprojection_error):.2f} px, "
+    f"default {np.nanmean(refined.reprojection_error):.2f} px over the views it used; "
+    f"{refined.views_rejected.sum()} views rejected"
 )
 
 # %%
 # Error against detector noise
 # ----------------------------
-# The 3D error of both methods as the pixel noise grows.  The robust refinement down-weights
-# the outliers, which the plain DLT averages into the point: its mean error stays lower at
-# every noise level, most of all when the noise is small and the outliers dominate.
+# The 3D error as the pixel noise grows.  The default leaves the outliers out (and
+# down-weights what is left of them), which the plain DLT averages into the point; its mean
+# error is lower up to 4 px of noise, most of all when the noise is small and the outliers
+# dominate.  Its ``f_scale`` (3 px) and ``outlier_threshold`` (15 px) suit a detector that errs
+# by a few px: at 8 px per coordinate they cut into the good views, and the default falls
+# behind the plain DLT.  Scaled to the noise (``f_scale`` 1.5 and ``outlier_threshold`` 5 times
+# the error per coordinate) the robust triangulation stays ahead at every level.
 levels = [0.5, 1.0, 2.0, 4.0, 8.0]
 rows = []
 for noise in levels:
     det = detect(noise)
-    for name, tri_ in [("DLT", DLTTriangulator(rig.cameras)), ("DLT + robust refinement", robust)]:
+    scaled = DLTTriangulator(rig.cameras, f_scale=1.5 * noise, outlier_threshold=5 * noise)
+    for name, tri_ in [
+        ("plain DLT", plain_dlt),
+        ("default (robust)", robust),
+        ("robust, scaled to the noise", scaled),
+    ]:
         points = tri_.fit(det).transform(det).reshape(truth.shape)
         rows.append({"noise (px)": noise, "method": name, **summary(points)})
 sweep = pd.DataFrame(rows)
+print(sweep.pivot(index="noise (px)", columns="method", values="mean (mm)").round(3))
 
 fig, ax = plt.subplots(figsize=(6.5, 4), layout="constrained")
 for name, part in sweep.groupby("method", sort=False):

@@ -127,6 +127,37 @@ for name, res in (("average of all side views", result), ("outlier_threshold=5",
 print(f"side views left out: {int(robust.n_side_rejected.sum())}")
 
 # %%
+# Bottom views that the side cameras or the speed contradict
+# ----------------------------------------------------------
+# The bottom camera's detector makes the same kind of confident mistakes, and a wrong ``x, y``
+# moves the point by centimetres.  By default the triangulator rejects a bottom detection
+# that the side cameras put elsewhere (``side_tolerance``, mm across their lines of sight:
+# ``fit`` learns where across each side view a point on the floor appears) or that jumps away
+# and back faster than an animal moves (``max_speed``, mm per frame), and fills it like a
+# missing one.  ``side_tolerance=None, max_speed=None`` is the paper's method.
+paper = (
+    OrthogonalTriangulator.from_calibration(
+        calib,
+        bottom_camera=session.rig["bottom"],
+        parallax_correction=True,
+        side_tolerance=None,
+        max_speed=None,
+    )
+    .fit(detections)
+    .triangulate(detections)
+)
+wrong_xy = session.outliers[:, session.camera_names.index("bottom")]
+for name, res in (("paper's method", paper), ("bottom outliers rejected", result)):
+    err = np.linalg.norm(res.poses[wrong_xy] - session.poses[wrong_xy], axis=-1)
+    print(f"{name:26s}: median {np.median(err):.2f} mm, p95 {np.percentile(err, 95):.2f} mm")
+print(
+    f"bottom detections rejected: {int(result.bottom_rejected_side.sum())} by the side "
+    f"cameras, {int(result.bottom_rejected_speed.sum())} as jumps (the simulator made "
+    f"{int(wrong_xy.sum())} confident bottom outliers; the side test also rejects occluded "
+    "guesses that pass the likelihood threshold)"
+)
+
+# %%
 # The nose over ten seconds: measured stretches follow the truth within a millimetre or two;
 # while the mouse rears (between 3 and 6 s) the bottom camera loses the nose, and its ``x, y``
 # are interpolated, as the straight dashed stretches show.

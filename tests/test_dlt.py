@@ -1,11 +1,12 @@
 import pickle
+import tracemalloc
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer
@@ -15,7 +16,7 @@ from sklift.cameras import Camera, cameras_from_projection_matrices
 from sklift.io import write_anipose_calibration
 from sklift.triangulation import DLTTriangulator, triangulate_dlt
 from sklift.triangulation._common import EXPECTED_FAILED_CHECKS
-from sklift.triangulation._dlt import _block_scratch, _Views
+from sklift.triangulation._dlt_linear import Views, block_scratch
 from sklift.utils import multiview_to_frame
 
 # ../shared/data beside the repository (or beside the folder of worktrees).
@@ -29,6 +30,8 @@ DATA = next(
     _ROOT.parent / "shared" / "data",
 )
 DANNCE = DATA / "dannce_mouse2_calibration_labels.npz"
+# The plain DLT: no refinement, no outlier rejection.
+PLAIN = {"refine": False, "outlier_threshold": None}
 
 
 def look_at(name, center, target=(0.0, 0.0, 0.0), f=1000.0, dist=None, size=(1280, 1024)):
@@ -57,6 +60,21 @@ def project_all(cams, points):
     return np.concatenate([px, np.ones(px.shape[:-1] + (1,))], axis=-1)
 
 
+def with_outliers(det, rng, fraction=0.08, noise=1.0):
+    """Detections with Gaussian noise and confident outliers 20 to 60 px off; and their mask."""
+    det = det.copy()
+    det[..., :2] += rng.normal(scale=noise, size=det[..., :2].shape)
+    bad = rng.random(det.shape[:3]) < fraction
+    angle = rng.uniform(-np.pi, np.pi, bad.sum())
+    jump = rng.uniform(20.0, 60.0, bad.sum())[:, None]
+    det[..., :2][bad] += jump * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    return det, bad
+
+
+def mean_error(points, truth):
+    return np.nanmean(np.linalg.norm(points - truth, axis=-1))
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
@@ -83,46 +101,60 @@ def dannce():
 # ---------------------------------------------------------------- real 6-camera rig (DANNCE)
 
 
+@pytest.mark.parametrize(
+    "options", [{}, PLAIN, {"loss": "cauchy"}], ids=["default", "plain", "cauchy"]
+)
 @pytest.mark.parametrize("solver", ["linear", "eigh", "svd"])
-def test_triangulate_dlt_dannce_labels_exact(dannce, solver):
+def test_triangulate_dlt_dannce_labels_exact(dannce, solver, options):
     cams, labels3d, labels2d, _ = dannce
-    result = triangulate_dlt(labels2d, cams, solver=solver)
+    result = triangulate_dlt(labels2d, cams, solver=solver, **options)
     labelled = np.isfinite(labels3d).all(axis=-1)
     assert_allclose(result.points[labelled], labels3d[labelled], atol=1e-6)
     assert np.isnan(result.points[~labelled]).all()
     assert (result.n_cameras[~labelled] == 0).all()
     assert (result.n_cameras[labelled] == 6).all()
+    assert result.views_used.transpose(0, 2, 1)[labelled].all()
+    assert not result.views_rejected.any()
     assert np.nanmax(result.reprojection_error) < 1e-6
 
 
-def test_triangulate_dlt_dannce_noise_sub_mm_and_refine_not_worse(dannce, rng):
+def test_triangulate_dlt_dannce_noise_default_as_good_as_plain(dannce, rng):
+    """On Gaussian noise the Huber default is the least-squares point: no loss of accuracy."""
     cams, labels3d, labels2d, _ = dannce
     noisy = labels2d + rng.normal(size=labels2d.shape)
-    errors = {}
-    for name, kw in {
-        "dlt": {},
-        "refine_linear": {"refine": True, "loss": "linear"},
-        "refine_soft_l1": {"refine": True},
-    }.items():
-        r = triangulate_dlt(noisy, cams, **kw)
-        errors[name] = np.nanmean(np.linalg.norm(r.points - labels3d, axis=-1))
-    assert errors["dlt"] < 0.5
-    # The reweighted linear solution is already close to the maximum-likelihood one.
-    assert errors["refine_linear"] <= errors["dlt"] * 1.001
-    # The robust loss gives up a little on pure Gaussian noise.
-    assert errors["refine_soft_l1"] <= errors["dlt"] * 1.03
+    errors = {
+        name: mean_error(triangulate_dlt(noisy, cams, **kw).points, labels3d)
+        for name, kw in {
+            "plain": PLAIN,
+            "default": {},
+            "soft_l1": {"loss": "soft_l1", "f_scale": 2.0},
+        }.items()
+    }
+    assert errors["plain"] < 0.5
+    assert errors["default"] <= errors["plain"] * 1.005
+    # A loss that down-weights every view gives up a little on pure Gaussian noise.
+    assert errors["soft_l1"] <= errors["plain"] * 1.03
 
 
-def test_triangulate_dlt_dannce_refine_rejects_outliers(dannce, rng):
+def test_triangulate_dlt_dannce_outliers_rejected(dannce, rng):
     cams, labels3d, labels2d, _ = dannce
-    noisy = labels2d + rng.normal(size=labels2d.shape)
-    wrong = rng.random(labels2d.shape[:3]) < 0.1
-    noisy[wrong] += 30 * rng.normal(size=(wrong.sum(), 2))
-    plain = triangulate_dlt(noisy, cams)
-    robust = triangulate_dlt(noisy, cams, refine=True)
-    e_plain = np.nanmean(np.linalg.norm(plain.points - labels3d, axis=-1))
-    e_robust = np.nanmean(np.linalg.norm(robust.points - labels3d, axis=-1))
-    assert e_robust < 0.5 * e_plain
+    det = np.concatenate([labels2d, np.ones(labels2d.shape[:-1] + (1,))], axis=-1)
+    noisy, bad = with_outliers(det, rng, fraction=0.1)
+    plain = triangulate_dlt(noisy, cams, **PLAIN)
+    refined = triangulate_dlt(noisy, cams, outlier_threshold=None)
+    robust = triangulate_dlt(noisy, cams)
+    e_plain, e_refined, e_robust = (
+        mean_error(r.points, labels3d) for r in (plain, refined, robust)
+    )
+    assert e_robust < 0.25 * e_plain
+    assert e_robust < 0.8 * e_refined
+    assert e_robust < 0.3
+    # The views it leaves out are the outliers, and it finds nearly all of them.
+    labelled = np.isfinite(labels3d).all(axis=-1)[:, None, :] & np.ones((1, 6, 1), bool)
+    rejected = robust.views_rejected
+    assert (rejected & bad).sum() >= 0.98 * rejected.sum()
+    assert (rejected & bad).sum() >= 0.9 * (bad & labelled).sum()
+    assert_array_equal(robust.n_cameras, robust.views_used.sum(axis=1))
 
 
 def test_dlt_triangulator_dannce_dataframe(dannce):
@@ -148,10 +180,70 @@ def test_triangulate_dlt_synthetic_exact_and_sub_mm(synthetic, rng):
     assert_allclose(triangulate_dlt(det, cams).points, points, atol=1e-6)
     noisy = det.copy()
     noisy[..., :2] += rng.normal(size=noisy[..., :2].shape)
-    for refine in (False, True):
-        r = triangulate_dlt(noisy, cams, refine=refine)
+    for options in (PLAIN, {}):
+        r = triangulate_dlt(noisy, cams, **options)
         assert np.linalg.norm(r.points - points, axis=-1).mean() < 1.0
         assert 0.5 < np.nanmean(r.reprojection_error) < 1.5
+
+
+@pytest.mark.parametrize("loss", ["linear", "soft_l1", "huber", "cauchy"])
+@pytest.mark.parametrize("solver", ["linear", "eigh", "svd"])
+@pytest.mark.parametrize("refine", [True, False])
+def test_triangulate_dlt_exact_projections_recovered(synthetic, loss, solver, refine):
+    cams, points, det = synthetic
+    r = triangulate_dlt(det, cams, loss=loss, solver=solver, refine=refine, f_scale=0.5)
+    assert_allclose(r.points, points, atol=1e-6)
+    assert r.views_used.all() and not r.views_rejected.any()
+
+
+def test_triangulate_dlt_injected_outlier_view_is_rejected_and_reported(synthetic):
+    cams, points, det = synthetic
+    bad = det.copy()
+    bad[:10, 2, 0, :2] += [40.0, -25.0]  # camera 2 confidently wrong on keypoint 0
+    r = triangulate_dlt(bad, cams)
+    assert_allclose(r.points, points, atol=1e-6)
+    assert not r.views_used[:10, 2, 0].any()
+    expected = np.zeros(det.shape[:3], dtype=bool)
+    expected[:10, 2, 0] = True
+    assert_array_equal(r.views_rejected, expected)
+    assert_array_equal(r.views_used, ~expected)
+    assert (r.n_cameras[:10, 0] == 4).all() and (r.n_cameras[10:] == 5).all()
+    assert np.nanmax(r.reprojection_error) < 1e-6
+    # Without the rejection the view stays in: the robust loss only limits its pull.
+    kept = triangulate_dlt(bad, cams, outlier_threshold=None)
+    assert kept.views_used.all() and not kept.views_rejected.any()
+    e_kept = np.linalg.norm(kept.points[:10, 0] - points[:10, 0], axis=-1)
+    e_plain = np.linalg.norm(
+        triangulate_dlt(bad, cams, **PLAIN).points[:10, 0] - points[:10, 0], axis=-1
+    )
+    assert (e_kept > 1e-3).all() and (e_kept < e_plain).all()
+
+
+def test_triangulate_dlt_two_outlier_views_rejected(rng):
+    cams = ring_rig(6)
+    points = rng.uniform(-30, 30, size=(20, 3, 3))
+    det = project_all(cams, points)
+    det[:, 1, 1, :2] += [50.0, 10.0]
+    det[:, 4, 1, :2] += [-20.0, 45.0]
+    for refine in (True, False):
+        r = triangulate_dlt(det, cams, refine=refine)
+        assert_allclose(r.points, points, atol=1e-6)
+        assert r.views_rejected[:, [1, 4], 1].all()
+        assert r.views_rejected.sum() == 2 * len(points)
+
+
+def test_triangulate_dlt_rejection_keeps_min_cameras(rng):
+    cams = ring_rig(3)
+    points = rng.uniform(-30, 30, size=(5, 2, 3))
+    det = project_all(cams, points)
+    det[:, 0, 0, :2] += 40.0
+    r = triangulate_dlt(det, cams)
+    assert r.views_rejected[:, 0, 0].all() and (r.n_cameras[:, 0] == 2).all()
+    assert_allclose(r.points, points, atol=1e-6)
+    # min_cameras=3 leaves no view to spare: the view stays in, and no more rejection with
+    # two cameras only.
+    for kept in (triangulate_dlt(det, cams, min_cameras=3), triangulate_dlt(det[:, :2], cams[:2])):
+        assert not kept.views_rejected.any() and kept.views_used.all()
 
 
 def test_triangulate_dlt_likelihood_below_threshold_excluded(synthetic):
@@ -163,10 +255,33 @@ def test_triangulate_dlt_likelihood_below_threshold_excluded(synthetic):
         r = triangulate_dlt(bad, cams, likelihood_threshold=0.5)
     assert_allclose(r.points, points, atol=1e-6)
     assert (r.n_cameras == 4).all()
-    # Below the threshold of 0.2 it counts again, and spoils the points.
+    assert not r.views_used[:, 0].any() and not r.views_rejected.any()
+    # Below the threshold of 0.2 it counts again: the default rejects it as an outlier, the
+    # plain DLT averages it into the points.
     r = triangulate_dlt(bad, cams, likelihood_threshold=0.2)
+    assert r.views_rejected[:, 0].all() and (r.n_cameras == 4).all()
+    assert_allclose(r.points, points, atol=1e-6)
+    r = triangulate_dlt(bad, cams, likelihood_threshold=0.2, **PLAIN)
     assert (r.n_cameras == 5).all()
     assert np.abs(r.points - points).max() > 1.0
+
+
+def test_triangulate_dlt_seeded_results_repeat(rng, monkeypatch):
+    """The same detections give the same points, in any blocks, on any number of threads."""
+    import sklift.triangulation._dlt_pipeline as dlt
+
+    cams = ring_rig()
+    points = rng.uniform(-40, 40, size=(50, 6, 3))
+    det, _ = with_outliers(project_all(cams, points), np.random.default_rng(1))
+    first = triangulate_dlt(det, cams)
+    again = triangulate_dlt(det, cams)
+    for key in ("points", "reprojection_error", "views_used", "n_cameras"):
+        assert_array_equal(first[key], again[key])
+    monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 7 * 5 * 6)  # blocks of 7 frames
+    for n_jobs in (None, 2):
+        other = triangulate_dlt(det, cams, n_jobs=n_jobs)
+        assert_allclose(other.points, first.points, atol=1e-9)
+        assert_array_equal(other.views_used, first.views_used)
 
 
 def test_triangulate_dlt_weights_replace_likelihood(synthetic):
@@ -242,65 +357,114 @@ def test_triangulate_dlt_camera_without_detections_warns(synthetic):
 
 def test_triangulate_dlt_bad_arguments(synthetic):
     cams, _, det = synthetic
-    with pytest.raises(ValueError, match="min_cameras must be >= 2"):
-        triangulate_dlt(det, cams, min_cameras=1)
-    with pytest.raises(ValueError, match="loss must be one of"):
-        triangulate_dlt(det, cams, loss="l2")
+    for kw, match in [
+        ({"min_cameras": 1}, "'min_cameras' parameter of triangulate_dlt must be an int"),
+        ({"loss": "l2"}, "'loss' parameter of triangulate_dlt must be a str among"),
+        ({"outlier_threshold": 0.0}, "'outlier_threshold' parameter of triangulate_dlt"),
+        ({"outlier_threshold": "high"}, "'outlier_threshold' parameter of triangulate_dlt"),
+        ({"f_scale": -1.0}, "'f_scale' parameter of triangulate_dlt must be a float"),
+        ({"max_iter": 0}, "'max_iter' parameter of triangulate_dlt must be an int"),
+        ({"refine": "yes"}, "'refine' parameter of triangulate_dlt must be an instance of"),
+        ({"n_jobs": 0}, "n_jobs must be None or a non-zero integer"),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            triangulate_dlt(det, cams, **kw)
     with pytest.raises(ValueError, match="at least 2 cameras"):
         triangulate_dlt(det[:, :1], cams[:1])
     with pytest.raises(ValueError, match="single Camera"):
         triangulate_dlt(det, cams[0])
     with pytest.raises(ValueError, match="5 camera names for an array with 4 cameras"):
         triangulate_dlt(det[:, :4], cams)
+    with pytest.raises(ValueError, match="got an array of shape"):
+        triangulate_dlt(det[0], cams)
+    with pytest.raises(ValueError, match="got an array of dtype"):
+        triangulate_dlt(det.astype(str), cams)
+    weights = np.ones(det.shape[:-1])
+    weights[3, 1, 2] = -1.0
+    with pytest.raises(ValueError, match="weights must be non-negative"):
+        triangulate_dlt(det, cams, weights=weights)
+    weights[3, 1, 2] = np.inf
+    with pytest.raises(ValueError, match="weights contain inf"):
+        triangulate_dlt(det, cams, weights=weights)
+    inf_lik = det.copy()
+    inf_lik[0, 0, 0, 2] = np.inf
+    with pytest.raises(ValueError, match="likelihoods contain inf"):
+        triangulate_dlt(inf_lik, cams)
 
 
-def test_project_jacobian_matches_finite_differences(rng):
-    """The camera-major projection (all cameras at once) is Camera.project, and its Jacobian
-    with respect to the world point matches central differences, with skew and distortion."""
+def test_views_project_matches_camera_project(rng):
+    """The camera-major projection (all cameras at once) is Camera.project, with skew and
+    distortion."""
     cams = [c.replace(K=np.array(c.K) + [[0, 2.0, 0], [0, 0, 0], [0, 0, 0]]) for c in ring_rig()]
-    views = _Views(cams)
     X = rng.uniform(-40, 40, size=(3, 20))
-    scratch = _block_scratch(len(cams), 20, refine=True)
-
-    def pixels(points):
-        u, v, _ = views.project(points, scratch)
-        return np.stack([u, v], axis=-1).copy()  # (C, n, 2)
-
-    u, v, z, Ju, Jv = (a.copy() for a in views.project(X, scratch, jacobian=True))
+    u, v = Views(cams).project(X, block_scratch(len(cams), 20))
     expected = np.stack([c.project(X.T) for c in cams])
     assert_allclose(np.stack([u, v], axis=-1), expected, atol=1e-9)
-    assert_allclose(z, np.stack([c.to_camera_frame(X.T)[:, 2] for c in cams]))
-    h = 1e-5
-    for i in range(3):
-        d = np.zeros((3, 1))
-        d[i] = h
-        numeric = (pixels(X + d) - pixels(X - d)) / (2 * h)
-        assert_allclose(Ju[i], numeric[..., 0], rtol=1e-6, atol=1e-6)
-        assert_allclose(Jv[i], numeric[..., 1], rtol=1e-6, atol=1e-6)
 
 
 # ---------------------------------------------------------------- the transformer
 
 
-def test_dlt_triangulator_input_layouts_agree(synthetic):
+def test_dlt_triangulator_input_layouts_agree(synthetic, rng):
+    """4D, flat (C or F order), DataFrame and float32 detections give the same poses: the
+    float32 ones those of their float64 cast, bit for bit."""
     cams, points, det = synthetic
+    det, _ = with_outliers(det, rng)
     names = [c.name for c in cams]
     kps = [f"k{i}" for i in range(points.shape[1])]
     flat = det.reshape(det.shape[0], -1)
     frame = multiview_to_frame(det, names, kps)
-    out = []
-    for X in (det, flat, frame, pd.DataFrame(flat)):
+    shuffled = frame[
+        [(c, k, q) for c in names[::-1] for k in kps[::-1] for q in ("likelihood", "y", "x")]
+    ]
+    reference = DLTTriangulator(cams).fit(flat).transform(flat)
+    for X in (det, np.asfortranarray(flat), frame, shuffled, pd.DataFrame(flat)):
         tri = DLTTriangulator(cams).fit(X)
-        out.append(tri.transform(X))
-    for o in out[1:]:
-        assert_allclose(o, out[0])
-    assert_allclose(out[0].reshape(points.shape), points, atol=1e-6)
+        out = tri.transform(X)
+        if X is shuffled:
+            out = out.reshape(len(out), -1, 3)[:, ::-1].reshape(len(out), -1)
+        assert_array_equal(out, reference)
+    det32 = det.astype(np.float32)
+    reference32 = DLTTriangulator(cams).fit(det32.astype(float)).transform(det32.astype(float))
+    frame32 = multiview_to_frame(det32, names, kps).astype(np.float32)
+    for X in (det32, det32.reshape(len(det32), -1), frame32):
+        assert_array_equal(DLTTriangulator(cams).fit(X).transform(X), reference32)
+    assert mean_error(reference.reshape(points.shape), points) < 1.0
     tri = DLTTriangulator(cams, keypoints=kps).fit(flat)
     assert tri.get_feature_names_out()[:3].tolist() == ["k0_x", "k0_y", "k0_z"]
     with pytest.raises(ValueError, match="not a multiple of 15"):
         DLTTriangulator(cams).fit(flat[:, :-1])
     with pytest.raises(ValueError, match="3 keypoint names for X with 8 keypoints"):
         DLTTriangulator(cams, keypoints=["a", "b", "c"]).fit(flat)
+
+
+@pytest.mark.parametrize("kind", ["4d", "4d float32", "flat float32", "frame", "frame float32"])
+def test_dlt_triangulator_transform_does_not_copy_its_input(rng, kind):
+    """transform reads the detections block by block: beyond its output and one block's scratch
+    it allocates a small fraction of the input, whatever its layout or dtype."""
+    import sklift.triangulation._dlt_pipeline as dlt
+
+    cams = ring_rig()
+    det = project_all(cams, rng.uniform(-40, 40, size=(20_000, 8, 3)))
+    dtype = np.float32 if "float32" in kind else np.float64
+    if kind.startswith("frame"):
+        X = multiview_to_frame(det, [c.name for c in cams], [f"k{i}" for i in range(8)])
+        X = X.astype(dtype)
+    elif kind.startswith("flat"):
+        X = det.reshape(len(det), -1).astype(dtype)
+    else:
+        X = det.astype(dtype)
+    tri = DLTTriangulator(cams).fit(X)
+    scratch = block_scratch(5, (dlt._BLOCK_VIEWS // 40) * 8)._arena.nbytes
+    tracemalloc.start()
+    try:
+        out = tri.transform(X)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < out.nbytes + scratch + 0.2 * det.nbytes
+    # float32 pixels are rounded to about 3e-5 px: 1e-5 mm here.
+    assert_allclose(out[:5], tri.transform(det[:5]), atol=1e-3)
 
 
 def test_dlt_triangulator_checks_camera_names(synthetic):
@@ -324,7 +488,7 @@ def test_dlt_triangulator_checks_camera_names(synthetic):
     assert_allclose(sub.transform(frame).reshape(-1, 2, 3), points[:, [3, 1]], atol=1e-6)
 
 
-def test_dlt_triangulator_report_and_no_mutation(synthetic):
+def test_dlt_triangulator_report_and_no_mutation(synthetic, rng):
     cams, points, det = synthetic
     tri = DLTTriangulator(cams).fit(det)
     before = pickle.dumps(tri)
@@ -332,13 +496,64 @@ def test_dlt_triangulator_report_and_no_mutation(synthetic):
     assert result.points.shape == points.shape
     assert result.reprojection_error.shape == points.shape[:2]
     assert result.n_cameras.shape == points.shape[:2]
+    assert result.views_used.shape == result.views_rejected.shape == det.shape[:3]
     assert np.nanmax(result.reprojection_error) < 1e-6
     assert result.keypoints == tri.keypoints_
     tri.transform(det)
     assert pickle.dumps(tri) == before
-    copy = det.copy()
-    tri.transform(det)
-    assert_allclose(det, copy)
+    noisy, _ = with_outliers(det, rng)
+    names, kps = [c.name for c in cams], list(tri.keypoints_)
+    for X in (noisy, noisy.astype(np.float32), multiview_to_frame(noisy, names, kps)):
+        copy = X.copy()
+        result = tri.triangulate(X)
+        assert result.views_rejected.any()
+        if isinstance(X, pd.DataFrame):
+            pd.testing.assert_frame_equal(X, copy)
+        else:
+            assert_array_equal(X, copy)
+
+
+def test_dlt_triangulator_parameter_validation(synthetic):
+    cams, _, det = synthetic
+    with pytest.raises(ValueError, match="min_cameras"):
+        DLTTriangulator(cams, min_cameras=1).fit(det)
+    with pytest.raises(ValueError, match="likelihood_threshold"):
+        DLTTriangulator(cams, likelihood_threshold=2.0).fit(det)
+    with pytest.raises(ValueError, match="outlier_threshold"):
+        DLTTriangulator(cams, outlier_threshold=-5.0).fit(det)
+    with pytest.raises(ValueError, match="loss"):
+        DLTTriangulator(cams, loss="tukey").fit(det)
+    with pytest.raises(ValueError, match="n_jobs must be None or a non-zero integer"):
+        DLTTriangulator(cams, n_jobs=0).fit(det)
+    with pytest.raises(ValueError, match="cameras mixes Camera objects"):
+        DLTTriangulator([cams[0], np.eye(3, 4)]).fit(det)
+
+
+def test_triangulate_dlt_threads_give_same_points(synthetic, monkeypatch):
+    import sklift.triangulation._dlt_pipeline as dlt
+
+    cams, points, det = synthetic
+    monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 64)  # several blocks for the threads to share
+    one = triangulate_dlt(det, cams)
+    two = triangulate_dlt(det, cams, n_jobs=2)
+    # Threads take larger blocks; Newton's iteration count follows each block's worst point,
+    # so the results agree to rounding (noise-free: errors of 1e-11 px), not bit for bit.
+    assert_allclose(two.points, one.points, atol=1e-9)
+    assert_allclose(two.reprojection_error, one.reprojection_error, atol=1e-9)
+
+
+def test_triangulate_dlt_rejects_inf_pixels(synthetic):
+    cams, _, det = synthetic
+    bad = det.copy()
+    bad[2, 1, 3, 0] = np.inf
+    with pytest.raises(ValueError, match="inf pixel coordinates"):
+        triangulate_dlt(bad, cams)
+    tri = DLTTriangulator(cams).fit(det)
+    for X in (bad, bad.reshape(len(bad), -1)):
+        with pytest.raises(ValueError, match="inf pixel coordinates"):
+            tri.transform(X)
+        with pytest.raises(ValueError, match="contain inf"):
+            DLTTriangulator(cams).fit(X)
 
 
 def test_dlt_triangulator_clone_pickle_pipeline(synthetic):
@@ -358,16 +573,6 @@ def test_dlt_triangulator_clone_pickle_pipeline(synthetic):
     assert pipe.fit_transform(flat).shape == (flat.shape[0], points.shape[1] * 3)
 
 
-def test_dlt_triangulator_parameter_validation(synthetic):
-    cams, _, det = synthetic
-    with pytest.raises(ValueError, match="min_cameras"):
-        DLTTriangulator(cams, min_cameras=1).fit(det)
-    with pytest.raises(ValueError, match="likelihood_threshold"):
-        DLTTriangulator(cams, likelihood_threshold=2.0).fit(det)
-    with pytest.raises(ValueError, match="cameras mixes Camera objects"):
-        DLTTriangulator([cams[0], np.eye(3, 4)]).fit(det)
-
-
 @parametrize_with_checks(
     [DLTTriangulator._test_instance()],
     expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS.get(type(est).__name__, {}),
@@ -378,25 +583,10 @@ def test_sklearn_compatible_dlt_triangulator(estimator, check):
         check(estimator)
 
 
-def test_triangulate_dlt_threads_give_same_points(synthetic, monkeypatch):
-    import sklift.triangulation._dlt as dlt
-
-    cams, points, det = synthetic
-    monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 64)  # several blocks for the threads to share
-    one = triangulate_dlt(det, cams, refine=True)
-    two = triangulate_dlt(det, cams, refine=True, n_jobs=2)
-    # Threads take larger blocks; Newton's iteration count follows each block's worst point,
-    # so the results agree to rounding (noise-free: errors of 1e-11 px), not bit for bit.
-    assert_allclose(two.points, one.points, atol=1e-9)
-    assert_allclose(two.reprojection_error, one.reprojection_error, atol=1e-9)
-    with pytest.raises(ValueError, match="n_jobs must be None or a non-zero integer"):
-        triangulate_dlt(det, cams, n_jobs=0)
-
-
 def test_blocks_and_skew_give_the_same_report(rng, monkeypatch):
     """Many small blocks (the last one partial) give what one block gives, and the report's
     reprojection error is the mean over the used views of |Camera.project(X) - detection|."""
-    import sklift.triangulation._dlt as dlt
+    import sklift.triangulation._dlt_pipeline as dlt
 
     cams = [c.replace(K=np.array(c.K) + [[0, 3.0, 0], [0, 0, 0], [0, 0, 0]]) for c in ring_rig()]
     points = rng.uniform(-40, 40, size=(37, 5, 3))
@@ -425,16 +615,6 @@ def test_blocks_and_skew_give_the_same_report(rng, monkeypatch):
     assert np.isnan(whole.points[4, 0]).all() and np.isfinite(whole.points[5, 1]).all()
 
 
-def test_triangulate_dlt_rejects_inf_pixels(synthetic):
-    cams, _, det = synthetic
-    bad = det.copy()
-    bad[2, 1, 3, 0] = np.inf
-    with pytest.raises(ValueError, match="inf pixel coordinates"):
-        triangulate_dlt(bad, cams)
-    with pytest.raises(ValueError, match="infinity"):
-        DLTTriangulator(cams).fit(det).transform(bad.reshape(len(bad), -1))
-
-
 def test_undistort_float32_start_matches_exact_newton(dannce, rng):
     """The triangulator's undistortion (float32 Newton, then a float64 chord step) agrees with
     the float64 Newton inversion to 1e-10 on the real rig's lenses, over the whole image."""
@@ -455,3 +635,40 @@ def test_undistort_float32_start_matches_exact_newton(dannce, rng):
     for c, cam in enumerate(cams):
         xn = np.stack([exact[0][c], exact[1][c]], axis=-1)
         assert_allclose(cam._distort_normalized(xn), np.stack([u[c], v[c]], axis=-1), atol=1e-8)
+
+
+def test_warnings_point_at_the_callers_line(synthetic):
+    """A warning names the user's line, not a line inside sklift or scikit-learn."""
+    cams, _, det = synthetic
+    det = det.copy()
+    det[:, 2, :, 2] = 0.0
+    tri = DLTTriangulator(cams).set_output(transform="pandas").fit(det)
+    a = look_at("a", [400, 0, 100])
+    b = look_at("b", [400, 0, 100], target=[0, 20, 0])
+    for call in (
+        lambda: triangulate_dlt(det, cams),
+        lambda: tri.transform(det.reshape(len(det), -1)),
+        lambda: triangulate_dlt(det[:, :3], [a, b, cams[2]]),
+    ):
+        with pytest.warns(UserWarning) as record:
+            call()
+        assert {Path(r.filename).name for r in record} == {Path(__file__).name}
+
+
+def test_triangulate_dlt_points_do_not_depend_on_their_block(rng, monkeypatch):
+    """Points that need the robust stage are finished with other blocks' (or in their own
+    block when many do): the same points either way."""
+    import sklift.triangulation._dlt_pipeline as dlt
+
+    cams = ring_rig()
+    points = rng.uniform(-40, 40, size=(300, 6, 3))
+    det, bad = with_outliers(project_all(cams, points), np.random.default_rng(2), fraction=0.01)
+    whole = triangulate_dlt(det, cams)
+    monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 7 * 5 * 6)  # blocks of 7 frames, 42 points
+    blocks = triangulate_dlt(det, cams)
+    assert_allclose(blocks.points, whole.points, atol=1e-9)
+    assert_allclose(blocks.reprojection_error, whole.reprojection_error, atol=1e-9)
+    for key in ("views_used", "views_rejected", "n_cameras"):
+        assert_array_equal(blocks[key], whole[key])
+    assert whole.views_rejected[bad].mean() > 0.9
+    assert mean_error(whole.points, points) < 0.5

@@ -134,7 +134,9 @@ def test_orthogonal_filled_points_error_is_larger_but_bounded(results, session):
 def test_orthogonal_coverage_matches_simulator_truth(results, session):
     result = results[False]
     lik = _likelihoods(session)
-    assert_array_equal(result.xy_measured, lik[:, 0] > 0.6)
+    rejected = result.bottom_rejected_side | result.bottom_rejected_speed
+    assert_array_equal(result.xy_measured, (lik[:, 0] > 0.6) & ~rejected)
+    assert not (rejected & ~(lik[:, 0] > 0.6)).any()
     assert_array_equal(result.z_measured, (lik[:, 1:] > 0.95).any(axis=1))
     assert_array_equal(result.n_side_cameras, (lik[:, 1:] > 0.95).sum(axis=1))
     cov = result.coverage
@@ -394,3 +396,261 @@ def test_orthogonal_outlier_threshold_leaves_out_disagreeing_side_views(calib):
     assert_allclose(twin.poses, robust.poses)
     with pytest.raises(ValueError, match="outlier_threshold"):
         OrthogonalTriangulator.from_calibration(calib, outlier_threshold=-1.0).fit(det)
+
+
+# ----------------------------------------------------------------------------------------------
+# Bottom-view outliers
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def clean_calib():
+    return simulate_calibration_session(noise_px=0.0, random_state=0)
+
+
+@pytest.fixture(scope="module")
+def clean():
+    """Noise-free detections without confident outliers, and the truth."""
+    return simulate_session(n_frames=600, noise_px=0.0, outlier_fraction=0.0, random_state=3)
+
+
+def _bottom_points(result, session, n, rng, *, margin=5, run=1):
+    """``n`` points with a measured, visible bottom view for ``run`` frames in a row and the
+    frames either side, away from the recording's ends."""
+    good = result.measured & session.visible[:, 0]
+    ok = good.copy()
+    for shift in range(-1, run + 1):
+        ok &= np.roll(good, -shift, axis=0)
+    ok[:margin] = ok[-margin:] = False
+    frames, kps = np.nonzero(ok)
+    pick = rng.choice(frames.size, size=n, replace=False)
+    return frames[pick], kps[pick]
+
+
+def _move_bottom(detections, keypoints, frames, kps, dx_px, dy_px=0.0):
+    det = detections.copy()
+    for f, k in zip(frames, kps, strict=True):
+        for coord, d in (("x", dx_px), ("y", dy_px)):
+            det.iloc[f, det.columns.get_loc(("bottom", keypoints[k], coord))] += d
+    return det
+
+
+def test_orthogonal_outlier_tests_leave_clean_data_alone(clean_calib, clean):
+    result = (
+        OrthogonalTriangulator.from_calibration(clean_calib)
+        .fit(clean.detections)
+        .triangulate(clean.detections)
+    )
+    visible = clean.visible[:, 0]
+    assert not (result.bottom_rejected_side & visible).any()
+    assert not (result.bottom_rejected_speed & visible).any()
+    # What the side cameras reject are occluded guesses of the bottom detector (15 px off).
+    assert result.bottom_rejected_side.sum() > 0
+    cov = result.coverage.loc["(all)"]
+    assert cov["bottom_rejected_side"] == result.bottom_rejected_side.mean()
+    assert cov["bottom_rejected_speed"] == 0.0
+
+
+def test_orthogonal_side_position_models_learned_in_fit(calib, session):
+    tri = OrthogonalTriangulator.from_calibration(calib).fit(session.detections)
+    assert sorted(tri.side_position_models_) == ["side1", "side2", "side3", "side4"]
+    for model in tri.side_position_models_.values():
+        # 1 px of noise in both views is about 0.45 mm across a side view.
+        assert model["median_error_mm"] < 0.8
+        assert model["n_pairs"] > 1000
+    few = session.detections.iloc[:20]
+    with pytest.warns(UserWarning, match=r"see fewer than 220 points.*\(side_tolerance\)"):
+        clone(tri).fit(few)
+
+
+def test_orthogonal_bottom_jump_is_rejected_and_filled(clean_calib, clean):
+    """A confident bottom detection 40 mm off for one frame, or for two frames in a row, is
+    out of reach of its neighbours at max_speed and is filled; the paper's method keeps it."""
+    rng = np.random.default_rng(0)
+    paper = OrthogonalTriangulator.from_calibration(
+        clean_calib, side_tolerance=None, max_speed=None
+    )
+    base = paper.fit(clean.detections).triangulate(clean.detections)
+    frames, kps = _bottom_points(base, clean, 12, rng, run=2)
+    frames = np.concatenate([frames, frames + 1])  # runs of two frames
+    kps = np.concatenate([kps, kps])
+    det = _move_bottom(clean.detections, clean.keypoints, frames, kps, 80.0)  # 0.5 mm per px
+    speed = clone(paper).set_params(max_speed=25.0).fit(det).triangulate(det)
+    kept = paper.fit(det).triangulate(det)
+    hit = (frames, kps)
+    assert speed.bottom_rejected_speed[hit].all()
+    assert not speed.xy_measured[hit].any() and speed.filled[hit].all()
+    assert speed.bottom_rejected_speed.sum() == len(frames)
+    err_kept = np.linalg.norm(kept.poses[hit] - clean.poses[hit], axis=-1)
+    err = np.linalg.norm(speed.poses[hit] - clean.poses[hit], axis=-1)
+    assert np.median(err_kept) > 30.0
+    assert np.median(err) < 3.0
+
+
+def test_orthogonal_bottom_disagreeing_with_side_views_is_rejected(clean_calib, clean):
+    """A bottom detection 18 mm off (below the speed bound) is put elsewhere by the side
+    cameras' horizontal pixel: side_tolerance rejects and fills it."""
+    rng = np.random.default_rng(1)
+    paper = OrthogonalTriangulator.from_calibration(
+        clean_calib, side_tolerance=None, max_speed=None
+    )
+    base = paper.fit(clean.detections).triangulate(clean.detections)
+    frames, kps = _bottom_points(base, clean, 25, rng)
+    det = _move_bottom(clean.detections, clean.keypoints, frames, kps, 30.0, 20.0)
+    tri = OrthogonalTriangulator.from_calibration(clean_calib, side_tolerance=7.5, max_speed=None)
+    result = tri.fit(det).triangulate(det)
+    hit = (frames, kps)
+    assert result.bottom_rejected_side[hit].mean() > 0.9
+    assert not result.bottom_rejected_speed.any()
+    err = np.linalg.norm(result.poses[hit] - clean.poses[hit], axis=-1)
+    err_paper = np.linalg.norm(
+        paper.fit(det).triangulate(det).poses[hit] - clean.poses[hit], axis=-1
+    )
+    assert np.median(err_paper) > 10.0
+    assert np.median(err) < 3.0
+
+
+def test_orthogonal_speed_test_never_crosses_a_sequence(clean_calib, clean):
+    # Two frames of another moment, the mouse elsewhere, between two halves of a recording:
+    # a jump away and back as one sequence, a sequence of its own with groups.
+    X = clean.detections
+    far = int(np.argmax(np.linalg.norm(clean.poses[:, 0, :2] - clean.poses[149, 0, :2], axis=-1)))
+    far = min(far, len(X) - 2)
+    det = pd.concat([X.iloc[:150], X.iloc[[far, far + 1]], X.iloc[150:300]], ignore_index=True)
+    groups = np.repeat([0, 1, 2], [150, 2, 150])
+    tri = OrthogonalTriangulator.from_calibration(clean_calib, side_tolerance=None).fit(det)
+    step = np.linalg.norm(clean.poses[[far, far + 1]] - clean.poses[[149, 150]], axis=-1)
+    jumped = (step > 40.0).all(axis=0) & clean.visible[[far, far + 1], 0].all(axis=0)
+    assert jumped.sum() >= 3
+    one = tri.triangulate(det)
+    apart = tri.triangulate(det, groups=groups)
+    assert one.bottom_rejected_speed[150:152][:, jumped].mean() > 0.8
+    assert not apart.bottom_rejected_speed.any()
+
+
+# ----------------------------------------------------------------------------------------------
+# Streaming: blocks, threads, input types
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {},
+        {"parallax_correction": True, "outlier_threshold": 5.0, "max_gap": 4},
+        {"fill": "linear", "span": 3},
+    ],
+    ids=["default", "parallax", "linear"],
+)
+def test_orthogonal_blocked_equals_unblocked(calib, session, params):
+    """Blocks of any size (the speed test's neighbours and the fills cross them) and threads
+    give the unblocked result to the bit."""
+    if params.get("parallax_correction"):
+        params = {**params, "bottom_camera": calib.rig["bottom"].center}
+    X = session.detections.iloc[:400]
+    groups = np.repeat([0, 1, 2], [130, 3, 267])
+    tri = OrthogonalTriangulator.from_calibration(calib, block_size=400, **params).fit(X)
+    whole = tri.triangulate(X, groups=groups)
+    for block_size, n_jobs in ((1, None), (7, None), (64, 2), (129, 3)):
+        part = clone(tri).set_params(block_size=block_size, n_jobs=n_jobs).fit(X)
+        blocked = part.triangulate(X, groups=groups)
+        for key in ("poses", "xy_measured", "z_measured", "filled", "n_side_cameras"):
+            assert_array_equal(blocked[key], whole[key], err_msg=f"{key}, {block_size}")
+        assert_array_equal(blocked.bottom_rejected_side, whole.bottom_rejected_side)
+        assert_array_equal(blocked.bottom_rejected_speed, whole.bottom_rejected_speed)
+        pd.testing.assert_frame_equal(blocked.coverage, whole.coverage)
+
+
+def test_orthogonal_stream_fill_is_fill_gaps():
+    """The blocked fill is :func:`sklift.preprocessing.fill_gaps` (pandas' EWMA) up to
+    rounding, and the same for every chunk size."""
+    from sklift.preprocessing import fill_gaps
+    from sklift.triangulation._orthogonal_fill import fill_over_time
+    from sklift.utils import sequence_bounds
+
+    rng = np.random.default_rng(0)
+    n, k = 900, 4
+    values = rng.normal(size=(n, k, 2)).cumsum(axis=0)
+    valid = rng.random((n, k)) > 0.3
+    valid[100:300, 1] = False  # a long gap
+    valid[:40, 2] = False  # a gap at the start
+    valid[:, 3] = False  # nothing observed
+    groups = np.repeat([0, 1, 2], [400, 1, 499])
+    bounds = sequence_bounds(groups, n)
+    for method, max_gap in (("ewma", None), ("ewma", 5), ("linear", 3)):
+        gaps = np.where(valid[..., None], values, np.nan)
+        expected = fill_gaps(
+            gaps.reshape(n, -1), method=method, span=5, max_gap=max_gap, groups=groups
+        ).reshape(n, k, 2)
+        outs = []
+        for chunk in (1, 7, 1000):
+            out = np.ascontiguousarray(gaps.transpose(1, 2, 0))  # time last, as the output
+            fill_over_time(
+                out, valid.T.copy(), bounds, method=method, span=5, max_gap=max_gap, chunk=chunk
+            )
+            outs.append(out.transpose(2, 0, 1))
+        assert_allclose(outs[0], expected, rtol=1e-12, atol=1e-12)
+        assert_array_equal(np.isnan(outs[0]), np.isnan(expected))
+        for out in outs[1:]:
+            assert_array_equal(out, outs[0])
+
+
+def test_orthogonal_input_types_give_one_result_and_stay_unchanged(calib, session):
+    X = session.detections.iloc[:300]
+    tri = OrthogonalTriangulator.from_calibration(calib, block_size=64).fit(X)
+    expected = tri.transform(X)
+    flat = X.to_numpy(dtype=np.float64)
+    values = flat.reshape(len(X), 5, 8, 3)
+    inputs = {"flat": flat, "4D": values, "frame": X, "4D F-order": np.asfortranarray(values)}
+    before = {name: a.copy() for name, a in inputs.items()}
+    for name, a in inputs.items():
+        assert_array_equal(clone(tri).fit(a).transform(a), expected, err_msg=name)
+    # float32: what the detections are once rounded to float32, through every layout.
+    rounded = flat.astype(np.float32)
+    expected32 = clone(tri).fit(rounded.astype(np.float64)).transform(rounded.astype(np.float64))
+    frame32 = pd.DataFrame(rounded, columns=X.columns)
+    for name, a in {"flat": rounded, "4D": rounded.reshape(values.shape), "frame": frame32}.items():
+        out = clone(tri).fit(a).transform(a)
+        assert out.dtype == np.float64
+        assert_array_equal(out, expected32, err_msg=f"float32 {name}")
+    for name, a in inputs.items():
+        if isinstance(a, pd.DataFrame):
+            pd.testing.assert_frame_equal(a, before[name])
+        else:
+            assert_array_equal(a, before[name])
+    # A 4D array with x, y only: likelihood 1 where both are finite.
+    xy = values[..., :2]
+    no_lik = values.copy()
+    no_lik[..., 2] = np.where(np.isfinite(xy).all(axis=-1), 1.0, 0.0)
+    assert_array_equal(clone(tri).fit(xy).transform(xy), clone(tri).fit(no_lik).transform(no_lik))
+
+
+def test_orthogonal_transform_output_is_a_view_of_the_poses(calib, session):
+    X = session.detections.to_numpy()
+    tri = OrthogonalTriangulator.from_calibration(calib).fit(X)
+    result = tri.triangulate(X)
+    poses = tri.transform(X)
+    assert poses.shape == (len(X), 24) and poses.dtype == np.float64
+    assert_array_equal(poses, to_flat(np.ascontiguousarray(result.poses)))
+    assert np.shares_memory(result.poses, to_flat(result.poses))  # no copy for the flat view
+
+
+def test_orthogonal_bad_detections_are_clear_errors(calib, session):
+    X = session.detections.iloc[:50].copy()
+    tri = OrthogonalTriangulator.from_calibration(calib, side_tolerance=None).fit(X)
+    bad = X.copy()
+    bad.iloc[17, bad.columns.get_loc(("side3", "tailbase", "y"))] = np.inf
+    for a in (bad, bad.to_numpy(), bad.to_numpy().reshape(50, 5, 8, 3)):
+        with pytest.raises(
+            ValueError, match=r"inf pixel.*camera 'side3', keypoint 'tailbase', row 17"
+        ):
+            tri.transform(a)
+        with pytest.raises(ValueError, match=r"inf pixel.*'side3'"):
+            clone(tri).fit(a)
+    text = X.astype(object)
+    text.iloc[3, 0] = "n/a"
+    with pytest.raises(ValueError, match="could not convert|must be numeric"):
+        clone(tri).fit(text.to_numpy())
+    for name, value in (("side_tolerance", 0.0), ("max_speed", -1.0), ("block_size", 0)):
+        with pytest.raises(ValueError, match=name):
+            clone(tri).set_params(**{name: value}).fit(X)

@@ -1,15 +1,27 @@
-"""What the triangulators share: the cameras argument and the checks they cannot pass."""
+"""What the triangulators share: cameras, block-wise detections, the checks they cannot pass."""
 
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 
 import numpy as np
+import pandas as pd
 
 from sklift.cameras._camera import Camera
+from sklift.utils._validation import _detection_error
 
-__all__ = ["EXPECTED_FAILED_CHECKS", "check_cameras", "flat_to_multiview", "resolve_keypoints"]
+__all__ = [
+    "EXPECTED_FAILED_CHECKS",
+    "DetectionBlocks",
+    "check_cameras",
+    "detection_blocks",
+    "flat_detection_blocks",
+    "flat_to_multiview",
+    "resolve_keypoints",
+    "user_stacklevel",
+]
 
 
 # scikit-learn's checks feed arbitrary numeric X with 1 to 10 columns. A triangulator reads its
@@ -66,6 +78,28 @@ EXPECTED_FAILED_CHECKS = {
         ),
     },
 }
+
+
+def user_stacklevel():
+    """``stacklevel`` for ``warnings.warn`` that names the first caller outside sklift.
+
+    Counted from the function that calls this one; frames in sklift and in scikit-learn (whose
+    ``validate_params`` and ``set_output`` wrap sklift's functions and methods) are skipped,
+    so that a warning points at the user's line.
+
+    Returns
+    -------
+    stacklevel : int
+    """
+    import sklearn
+
+    import sklift
+
+    skip = tuple(os.path.dirname(m.__file__) + os.sep for m in (sklift, sklearn))
+    frame, level = sys._getframe(1), 1
+    while frame is not None and frame.f_code.co_filename.startswith(skip):
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 def check_cameras(cameras, *, min_cameras=2, what="cameras"):
@@ -140,7 +174,7 @@ def check_cameras(cameras, *, min_cameras=2, what="cameras"):
             f"Camera pair(s) {pairs} share an optical centre; a point seen by only such a pair "
             "cannot be triangulated and comes out NaN (degenerate).",
             UserWarning,
-            stacklevel=3,
+            stacklevel=user_stacklevel(),
         )
     return out
 
@@ -214,3 +248,190 @@ def resolve_keypoints(estimator, X, n_keypoints, reset, frame_keypoints=None):
     if len(names) != n_keypoints:
         raise ValueError(f"Got {len(names)} keypoint names for X with {n_keypoints} keypoints.")
     return names
+
+
+class DetectionBlocks:
+    """Multi-view detections read a block of frames at a time, never copied whole.
+
+    Made by :func:`detection_blocks` from an array ``(n_frames, n_cameras, n_keypoints, 2 or
+    3)`` (any real dtype, any strides: it is kept as it is, a view of the caller's memory) or a
+    DataFrame with column MultiIndex ``(camera, keypoint, coord)`` (kept as one array per
+    column, views of the DataFrame's own arrays where their dtype is a numpy number; other
+    columns are converted, one at a time). :meth:`read` casts one block to float64.
+
+    Attributes
+    ----------
+    n_frames, n_cameras, n_keypoints : int
+        The detections' shape.
+    cameras, keypoints : list of str
+        Names along the camera and keypoint axes.
+    has_likelihood : bool
+        False for pixels without a likelihood (taken as 1 where the pixels are finite).
+    """
+
+    def __init__(self, source, n_frames, cameras, keypoints, has_likelihood):
+        self._source = source
+        self.n_frames = n_frames
+        self.cameras = list(cameras)
+        self.keypoints = list(keypoints)
+        self.n_cameras = len(self.cameras)
+        self.n_keypoints = len(self.keypoints)
+        self.has_likelihood = has_likelihood
+
+    @property
+    def n_features(self):
+        """Flat width ``n_cameras * n_keypoints * 3`` of these detections."""
+        return self.n_cameras * self.n_keypoints * 3
+
+    def check_finite(self, block_frames=1 << 14):
+        """Raise a ValueError if a pixel or a likelihood is infinite (read block by block)."""
+        if isinstance(self._source, np.ndarray):
+            arrays = [self._source] if self._source.dtype.kind == "f" else []
+        else:
+            arrays = [col for coord in self._source for cam in coord for col in cam]
+            arrays = [a for a in arrays if a.dtype.kind == "f"]
+        for a in arrays:
+            for start in range(0, len(a), block_frames):
+                if np.isinf(a[start : start + block_frames]).any():
+                    raise ValueError(
+                        "Detections contain inf pixel coordinates or likelihoods; use NaN for "
+                        "a missing point."
+                    )
+
+    def read(self, start, stop, x, y, likelihood=None):
+        """Write frames ``start:stop`` camera-major into ``x``, ``y`` and ``likelihood``.
+
+        Parameters
+        ----------
+        start, stop : int
+            The frames.
+        x, y, likelihood : ndarray of float64 of shape (n_cameras, stop - start, n_keypoints)
+            Filled with the pixels and the likelihoods (``likelihood`` is left alone, and may
+            be None, when the detections have none).
+        """
+        targets = [x, y] + ([likelihood] if self.has_likelihood and likelihood is not None else [])
+        if isinstance(self._source, np.ndarray):
+            block = self._source[start:stop]
+            for coord, out in enumerate(targets):
+                np.copyto(out, block[..., coord].transpose(1, 0, 2), casting="unsafe")
+            return
+        for coord, out in enumerate(targets):
+            for c, columns in enumerate(self._source[coord]):
+                for k, column in enumerate(columns):
+                    np.copyto(out[c, :, k], column[start:stop], casting="unsafe")
+
+
+def detection_blocks(detections, cameras, keypoints=None):
+    """Wrap detections for block-wise reading, checked against the calibration's cameras.
+
+    Parameters
+    ----------
+    detections : DataFrame or array-like of shape (n_frames, n_cameras, n_keypoints, 2 or 3)
+        A DataFrame has column MultiIndex ``(camera, keypoint, coord)`` with coords ``x, y``
+        and optionally ``likelihood``; its cameras must be exactly ``cameras`` (in any order;
+        they are read in the order of ``cameras``). An array's cameras are in the order of
+        ``cameras``; a last axis of 2 means no likelihood.
+    cameras : list of str
+        The calibration's camera names.
+    keypoints : sequence of str, default=None
+        The keypoints to read from a DataFrame, in this order (default all, in its order), or
+        the names of an array's keypoints (default ``kp0, kp1, ...``).
+
+    Returns
+    -------
+    blocks : DetectionBlocks
+        Nothing of the input is copied (but DataFrame columns of a non-numeric dtype).
+    """
+    cameras = [str(c) for c in cameras]
+    if isinstance(detections, pd.DataFrame):
+        return _frame_blocks(detections, cameras, keypoints)
+    values = np.asarray(detections)
+    if values.dtype.kind not in "biuf" or values.ndim != 4 or values.shape[-1] not in (2, 3):
+        shape = f"an array of dtype {values.dtype}" if values.dtype.kind not in "biuf" else None
+        raise _detection_error(f"got {shape or f'an array of shape {values.shape}'}.")
+    n_frames, n_cams, n_kps, n_coords = values.shape
+    if n_cams != len(cameras):
+        raise ValueError(
+            f"Got {len(cameras)} camera names for an array with {n_cams} cameras: the "
+            f"calibration has {cameras}, the detections have shape {values.shape} (axis 1 is the "
+            "camera)."
+        )
+    kps = [f"kp{i}" for i in range(n_kps)] if keypoints is None else [str(k) for k in keypoints]
+    if len(kps) != n_kps:
+        raise ValueError(f"Got {len(kps)} keypoint names for an array with {n_kps} keypoints.")
+    return DetectionBlocks(values, n_frames, cameras, kps, has_likelihood=n_coords == 3)
+
+
+def flat_detection_blocks(flat, cameras, keypoints=None):
+    """:func:`detection_blocks` of flat camera-major detections (a view, never a copy).
+
+    Parameters
+    ----------
+    flat : ndarray of shape (n_frames, n_cameras * n_keypoints * 3)
+        x, y, likelihood per camera and keypoint, camera-major (any real dtype and strides).
+    cameras : list of str
+        The cameras, in the column order.
+    keypoints : sequence of str, default=None
+        Keypoint names (default ``kp0, kp1, ...``).
+
+    Returns
+    -------
+    blocks : DetectionBlocks
+    """
+    return detection_blocks(flat_to_multiview(flat, cameras, clean=False), cameras, keypoints)
+
+
+def _frame_blocks(frame, cameras, keypoints):
+    cols = frame.columns
+    if not isinstance(cols, pd.MultiIndex) or cols.nlevels != 3:
+        raise _detection_error(
+            f"got a DataFrame with {cols.nlevels} column level(s) {list(cols.names)}. "
+            "Use sklift.io.read_dlc with a dict {camera: path} to build one."
+        )
+    cols = cols.remove_unused_levels()
+    cams_in = list(dict.fromkeys(cols.get_level_values(0)))
+    missing = [c for c in cameras if c not in cams_in]
+    extra = [c for c in cams_in if c not in cameras]
+    if missing or extra:
+        raise ValueError(
+            f"The detections' cameras {cams_in} do not match the calibration's {cameras}: "
+            f"missing from the detections: {missing}; not in the calibration: {extra}."
+        )
+    kps_in = list(dict.fromkeys(cols.get_level_values(1)))
+    kps = kps_in if keypoints is None else [str(k) for k in keypoints]
+    unknown = [k for k in kps if k not in kps_in]
+    if unknown:
+        raise ValueError(
+            f"Keypoint(s) {unknown} are not in the detections, which have keypoints {kps_in}."
+        )
+    coords_in = set(cols.get_level_values(2))
+    if not {"x", "y"} <= coords_in:
+        raise _detection_error(f"got coords {sorted(coords_in)}.")
+    coords = ["x", "y"] + (["likelihood"] if "likelihood" in coords_in else [])
+    position = {key: i for i, key in enumerate(frame.columns)}
+    absent = [
+        (c, k)
+        for c in cameras
+        for k in kps
+        if (c, k, "x") not in position or (c, k, "y") not in position
+    ]
+    if absent:
+        raise ValueError(
+            f"Every camera must have every keypoint; missing (camera, keypoint) pairs: "
+            f"{absent[:5]}{' ...' if len(absent) > 5 else ''}."
+        )
+    source = [
+        [[_column(frame, position.get((c, k, coord))) for k in kps] for c in cameras]
+        for coord in coords
+    ]
+    return DetectionBlocks(source, len(frame), cameras, kps, has_likelihood=len(coords) == 3)
+
+
+def _column(frame, j):
+    """Column ``j`` of a DataFrame as a float-castable 1D array, a view where it can be."""
+    if j is None:  # a keypoint without a likelihood in a frame whose others have one: 1
+        return np.broadcast_to(1.0, (len(frame),))
+    column = frame.iloc[:, j]
+    if isinstance(column.dtype, np.dtype) and column.dtype.kind in "biuf":
+        return column.to_numpy()
+    return pd.to_numeric(column, errors="coerce").to_numpy(dtype=float, na_value=np.nan)

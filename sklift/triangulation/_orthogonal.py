@@ -1,17 +1,21 @@
-"""The paper's orthogonal triangulation: x, y from the bottom camera, z from the side cameras."""
+"""The paper's orthogonal triangulation: x, y from the bottom camera, z from the side cameras.
+
+The estimator lives here; the streamed computation in ``_orthogonal_core`` (the passes over the
+detections), ``_orthogonal_blocks`` (reading the input a block at a time),
+``_orthogonal_fill`` (gap filling over time), ``_orthogonal_heights`` (heights and the
+parallax) and ``_orthogonal_outliers`` (bottom-view outliers); the checks in
+``_orthogonal_checks``.
+"""
 
 from __future__ import annotations
 
 import numbers
-import warnings
 
 import numpy as np
-import pandas as pd
+from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
-from sklearn.exceptions import NotFittedError
-from sklearn.utils import Bunch
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
-from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
+from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
 
 from sklift.cameras._camera import Camera
 from sklift.cameras._height import (
@@ -20,283 +24,23 @@ from sklift.cameras._height import (
     calibrate_heights,
     fit_floor_homography,
 )
-from sklift.preprocessing import fill_gaps
-from sklift.triangulation._common import flat_to_multiview, resolve_keypoints
-from sklift.utils import check_groups, check_multiview, make_feature_names, to_flat
+from sklift.triangulation._orthogonal_blocks import default_block_size
+from sklift.triangulation._orthogonal_checks import (
+    check_calibrators,
+    check_center,
+    detection_source,
+)
+from sklift.triangulation._orthogonal_core import coverage_table, triangulate_blocks
+from sklift.triangulation._orthogonal_fit import (
+    fit_side_models,
+    scan_detections,
+    triangulation_setup,
+)
+from sklift.triangulation._orthogonal_function import triangulate_orthogonal
+from sklift.utils import check_groups, make_feature_names, to_flat
 from sklift.utils._threads import one_blas_thread
 
 __all__ = ["OrthogonalTriangulator", "triangulate_orthogonal"]
-
-# The parallax correction iterates x, y <- ray(z), z <- heights(x, y).  Each round shrinks the
-# change by about |dz/dxy| * |dxy/dz| ~ 0.06 * 0.3 with the simulated rig, so a few rounds reach
-# the tolerance.
-_PARALLAX_TOL = 1e-3  # mm
-_PARALLAX_MAX_ITER = 10
-
-
-# --------------------------------------------------------------------------------------------
-# The geometry, on validated arrays
-# --------------------------------------------------------------------------------------------
-
-
-def _fill(a, fill, span, max_gap, groups):
-    """Fill NaN runs of ``a`` (n_frames, ...) over time, per sequence; ``fill=None``: as is."""
-    if fill is None:
-        return a
-    flat = a.reshape(a.shape[0], -1)
-    return fill_gaps(flat, method=fill, span=span, max_gap=max_gap, groups=groups).reshape(a.shape)
-
-
-def _predict(calibrator, v, xy):
-    """Heights from one calibrator for rows ``[v, x, y]``."""
-    X = np.column_stack([v, xy])
-    names = getattr(calibrator, "feature_names_in_", None)
-    if names is not None:
-        X = pd.DataFrame(X, columns=names)
-    return np.asarray(calibrator.predict(X), dtype=float).reshape(-1)
-
-
-def _side_heights(v, side_ok, xy, calibrators, outlier_threshold=None):
-    """Mean height over the side cameras with a reliable view.
-
-    Parameters
-    ----------
-    v : ndarray of shape (n_frames, n_side, n_keypoints)
-        Pixel rows in the side cameras.
-    side_ok : ndarray of shape (n_frames, n_side, n_keypoints), bool
-        Reliable side views.
-    xy : ndarray of shape (n_frames, n_keypoints, 2)
-        Floor positions used by the calibrators (NaN: no height).
-    calibrators : list of fitted regressors, one per side camera
-        Height calibrators on ``[v, x, y]``.
-    outlier_threshold : float, default=None
-        With three or more views, a view whose height is further than this (mm) from their
-        median is left out; two views further apart than this are both left out.
-
-    Returns
-    -------
-    z : ndarray of shape (n_frames, n_keypoints)
-        NaN where no side camera gives a height.
-    used : ndarray of shape (n_frames, n_side, n_keypoints), bool
-        Which camera gave a height.
-    rejected : ndarray of shape (n_frames, n_side, n_keypoints), bool
-        Reliable views left out as outliers.
-    """
-    has_xy = np.isfinite(xy).all(axis=-1)
-    used = side_ok & has_xy[:, None]
-    heights = np.zeros(used.shape)
-    for s, calibrator in enumerate(calibrators):  # a loop over the side cameras only
-        ok = used[:, s]
-        if ok.any():
-            heights[:, s][ok] = _predict(calibrator, v[:, s][ok], xy[ok])
-    rejected = np.zeros(used.shape, dtype=bool)
-    count = used.sum(axis=1)
-    if outlier_threshold is not None and np.any(count >= 2):
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN slices: no view
-            median = np.nanmedian(np.where(used, heights, np.nan), axis=1)
-            deviation = np.abs(heights - median[:, None])
-        # Two views: each lies half their difference from the median.
-        limit = np.where(count >= 3, outlier_threshold, outlier_threshold / 2)
-        rejected = used & (count >= 2)[:, None] & (deviation > limit[:, None])
-        used = used & ~rejected
-        count = used.sum(axis=1)
-    total = np.where(used, heights, 0.0).sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        z = np.where(count > 0, total / np.maximum(count, 1), np.nan)
-    return z, used, rejected
-
-
-def _parallax(floor, z, center):
-    """Points at height ``z`` on the bottom camera's rays through the floor points ``floor``.
-
-    The ray from the camera centre ``c`` through the floor point ``p`` (``z = 0``) reaches height
-    ``z`` at ``c + (p - c) (z - c_z) / (0 - c_z)``.  Where ``z`` is NaN the floor point is kept.
-    """
-    scale = (z - center[2]) / (-center[2])
-    scale = np.where(np.isfinite(scale), scale, 1.0)
-    return center[:2] + (floor - center[:2]) * scale[..., None]
-
-
-def _orthogonal(
-    values,
-    bottom_index,
-    side_index,
-    floor_map,
-    calibrators,
-    *,
-    likelihood_threshold,
-    bottom_threshold,
-    fill,
-    span,
-    max_gap,
-    groups,
-    center,
-    outlier_threshold=None,
-):
-    """Orthogonal triangulation of validated detections (n_frames, n_cameras, n_keypoints, 3)."""
-    n_frames, _, n_kp, _ = values.shape
-    bottom = values[:, bottom_index]  # (F, K, 3)
-    with np.errstate(invalid="ignore"):
-        xy_ok = (bottom[..., 2] > bottom_threshold) & np.isfinite(bottom[..., :2]).all(axis=-1)
-    floor = np.asarray(floor_map.transform(bottom[..., :2]), dtype=float).reshape(n_frames, n_kp, 2)
-    xy_ok &= np.isfinite(floor).all(axis=-1)
-    floor = np.where(xy_ok[..., None], floor, np.nan)
-    floor = _fill(floor, fill, span, max_gap, groups)
-
-    side = values[:, side_index]  # (F, S, K, 3)
-    with np.errstate(invalid="ignore"):
-        side_ok = (side[..., 2] > likelihood_threshold) & np.isfinite(side[..., :2]).all(axis=-1)
-    v = side[..., 1]
-
-    xy = floor
-    z_meas, used, rejected = _side_heights(v, side_ok, xy, calibrators, outlier_threshold)
-    z = _fill(z_meas, fill, span, max_gap, groups)
-    n_iter = 0
-    while center is not None and n_iter < _PARALLAX_MAX_ITER:
-        xy_new = _parallax(floor, z, center)
-        delta = np.nanmax(np.abs(xy_new - xy), initial=0.0)
-        xy = xy_new
-        z_meas, used, rejected = _side_heights(v, side_ok, xy, calibrators, outlier_threshold)
-        z = _fill(z_meas, fill, span, max_gap, groups)
-        n_iter += 1
-        if not delta > _PARALLAX_TOL:
-            break
-    poses = np.concatenate([xy, z[..., None]], axis=-1)
-    z_ok = np.isfinite(z_meas)
-    measured = xy_ok & z_ok
-    finite = np.isfinite(poses).all(axis=-1)
-    return Bunch(
-        poses=poses,
-        measured=measured,
-        xy_measured=xy_ok,
-        z_measured=z_ok,
-        filled=finite & ~measured,
-        n_side_cameras=used.sum(axis=1),
-        n_side_rejected=rejected.sum(axis=1),
-        side_used=used,
-        n_parallax_iterations=n_iter,
-    )
-
-
-def _coverage(result, keypoints, side_cameras):
-    """The coverage table of a triangulation result."""
-    columns = {
-        "xy_measured": result.xy_measured,
-        "z_measured": result.z_measured,
-        "measured": result.measured,
-        "filled": result.filled,
-        "missing": ~np.isfinite(result.poses).all(axis=-1),
-        "side_rejected": result.n_side_rejected > 0,
-    }
-    for s, cam in enumerate(side_cameras):
-        columns[f"z_from_{cam}"] = result.side_used[:, s]
-    n_frames = result.poses.shape[0]
-    data = {
-        name: np.append(mask.mean(axis=0), mask.mean()) if n_frames else np.nan
-        for name, mask in columns.items()
-    }
-    return pd.DataFrame(data, index=pd.Index([*keypoints, "(all)"], name="keypoint"))
-
-
-# --------------------------------------------------------------------------------------------
-# Validation of the calibration and the detections
-# --------------------------------------------------------------------------------------------
-
-
-def _check_calibrators(height_calibrators, bottom):
-    if not isinstance(height_calibrators, dict) or not height_calibrators:
-        raise ValueError(
-            "height_calibrators must be a non-empty dict {side camera name: fitted "
-            f"HeightCalibrator}}, got {height_calibrators!r}."
-        )
-    names = [str(k) for k in height_calibrators]
-    if bottom in names:
-        raise ValueError(
-            f"The bottom camera {bottom!r} cannot also be a side camera in height_calibrators."
-        )
-    calibrators = list(height_calibrators.values())
-    for name, cal in zip(names, calibrators, strict=True):
-        if not hasattr(cal, "predict"):
-            raise ValueError(
-                f"height_calibrators[{name!r}] must be a fitted regressor (HeightCalibrator), "
-                f"got {type(cal).__name__}."
-            )
-        try:
-            check_is_fitted(cal)
-        except NotFittedError as err:
-            raise ValueError(
-                f"height_calibrators[{name!r}] is not fitted. Fit it on calibration data "
-                "(calibrate_heights). A clone of a triangulator copies its calibrators unfitted "
-                "unless they are wrapped in sklearn.frozen.FrozenEstimator, as "
-                "calibrate_heights and OrthogonalTriangulator.from_calibration do."
-            ) from err
-        n_in = getattr(cal, "n_features_in_", 3)
-        if n_in != 3:
-            raise ValueError(
-                f"height_calibrators[{name!r}] was fitted on {n_in} column(s); the triangulator "
-                "gives it the 3 columns [v, x, y] (pixel row, floor position in mm)."
-            )
-    return names, calibrators
-
-
-def _check_center(bottom_camera, parallax_correction):
-    if bottom_camera is None:
-        if parallax_correction:
-            raise ValueError(
-                "parallax_correction=True needs bottom_camera: the bottom camera (a Camera) or "
-                "its optical centre (x, y, z) in mm in the floor's frame."
-            )
-        return None
-    center = (
-        bottom_camera.center
-        if isinstance(bottom_camera, Camera)
-        else np.asarray(bottom_camera, dtype=float).ravel()
-    )
-    if center.shape != (3,) or not np.isfinite(center).all():
-        raise ValueError(
-            "bottom_camera must be a Camera or the camera centre (x, y, z) in mm, got "
-            f"{bottom_camera!r}."
-        )
-    if not center[2] < 0:
-        raise ValueError(
-            f"The bottom camera's centre must be below the floor (z < 0), got z = {center[2]}."
-        )
-    return np.array(center, dtype=float) if parallax_correction else None
-
-
-def _resolve_layout(X, cameras, bottom, side, keypoints, fitted_keypoints=None):
-    """Detections -> (values (F, C, K, 3) with cameras [bottom, *side], keypoints, flat)."""
-    wanted = [bottom, *side]
-    kps = fitted_keypoints if fitted_keypoints is not None else keypoints
-    if isinstance(X, pd.DataFrame) and isinstance(X.columns, pd.MultiIndex):
-        present = list(dict.fromkeys(X.columns.remove_unused_levels().get_level_values(0)))
-        missing = [c for c in wanted if c not in present]
-        if missing:
-            raise ValueError(
-                f"Camera(s) {missing} of the calibration (bottom {bottom!r}, side cameras "
-                f"{side}) are not in the detections, which have cameras {present}."
-            )
-        values, _, kps = check_multiview(X, cameras=wanted, keypoints=kps)
-        return values, list(kps), values.reshape(values.shape[0], -1)
-    names = wanted if cameras is None else [str(c) for c in cameras]
-    missing = [c for c in wanted if c not in names]
-    if missing:
-        raise ValueError(
-            f"Camera(s) {missing} of the calibration (bottom {bottom!r}, side cameras {side}) are "
-            f"not among cameras={names}, the names of the detections' camera axis."
-        )
-    if isinstance(X, pd.DataFrame):
-        ndim = 2
-    else:
-        ndim = X.ndim if hasattr(X, "ndim") else np.asarray(X).ndim
-    if ndim == 4:
-        values, _, _ = check_multiview(X, cameras=names)
-        flat = values.reshape(values.shape[0], -1)
-    else:
-        flat = X
-        values = None
-    return values, kps, flat
 
 
 class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
@@ -305,7 +49,8 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
     For every frame and keypoint:
 
     - ``x, y``: the bottom camera's detection, mapped to the floor by ``floor_map``, if its
-      likelihood exceeds ``bottom_threshold``;
+      likelihood exceeds ``bottom_threshold`` and, beyond the paper, neither the side cameras
+      contradict it (``side_tolerance``) nor it jumps away and back (``max_speed``);
     - ``z``: each side camera whose detection's likelihood exceeds ``likelihood_threshold``
       (the paper: ``p > 0.95``) turns its pixel row into a height with its calibrator, given
       ``x, y``; the heights are averaged over those cameras;
@@ -318,14 +63,37 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
     so ``x, y`` taken on the floor are off by the parallax (a point at height ``z`` and
     distance ``r`` from the camera's axis lies ``r z / h`` further out, ``h`` the camera's
     depth below the floor: 2.5 mm for ``r = 100`` mm, ``z = 15`` mm, ``h = 600`` mm).
-    ``parallax_correction=True`` moves each point along the bottom camera's ray to its height,
-    and iterates, since the height depends on ``x, y`` through the calibration.  It needs the
+    ``parallax_correction=True`` moves each point along the bottom camera's ray to the height
+    at which the ray meets the side cameras' height (which depends on ``x, y`` through the
+    calibration: solved per point by Newton's method).  It needs the
     bottom camera's optical centre (``bottom_camera``), which the floor homography alone
     cannot give for a camera that looks straight at the floor (focal length and distance
     trade off).
 
+    A confident wrong bottom detection (a left/right swap, a jump to another body part)
+    passes any likelihood threshold and moves ``x, y`` by centimetres.  Two tests reject it,
+    and the point is filled like a missing one.  The side cameras: a side camera's
+    horizontal pixel ``u`` says where across its view the point stands; ``fit`` learns, per
+    side camera, ``u`` as a function of the floor position and the side view's pixel row,
+    ``u = N(x, y, v) / D(x, y, v)`` with ``N`` and ``D`` in the span of ``1, x, y, v, v x,
+    v y`` (exact for a pinhole camera), from the reliable pairs of the detections; a bottom
+    detection that at least as many side views put further than ``side_tolerance`` mm from
+    their line of sight as within is rejected.  The speed: a run of up to three bottom
+    detections entered and left by steps faster than ``max_speed`` mm per frame, between two
+    detections within reach of each other, is rejected (per sequence).  On the simulator
+    (4000 frames, 0.5 % confident outliers per view, no parallax correction) the defaults
+    reject 88 % of the confident bottom outliers and 0.43 % of the other reliable bottom
+    detections (none of noise-free visible ones), and take the error of the outlier points
+    from 22.7 to 3.5 mm median, and of all points from 2.85 to 2.66 mm mean (p95 9.69 to
+    8.63 mm); with the real mouse's motion (:func:`~sklift.datasets.load_mouse3d`, 34
+    keypoints) 89 %, 0.58 %, 22.6 to 1.7 mm and 3.62 to 3.21 mm (p95 13.48 to 11.29 mm).  A
+    bottom detection moved onto another keypoint (60 to 100 mm) for one to three frames is
+    rejected 99 % of the time, and its point's error goes from 86.9 to 2.3 mm median
+    (``benchmarks/bench_orthogonal.py``).  ``side_tolerance=None, max_speed=None`` is the
+    paper's method.
+
     ``transform`` returns the poses; :meth:`triangulate` also returns which points were
-    measured and filled and a coverage table; neither changes the fitted state.
+    measured, rejected and filled and a coverage table; neither changes the fitted state.
 
     Parameters
     ----------
@@ -351,11 +119,11 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         The paper states none.  With the simulated detector, a low-likelihood bottom detection
         is mostly an occluded guess about 15 px (7 mm) off, worse than a fill, while a hard
         detection (likelihood 0.5 to 0.95, three times the noise, e.g. a fast paw) is still
-        better than a fill.  Over three simulated sessions of 2000 frames (parallax corrected)
-        the mean 3D error over all points was 1.84, 1.48, 1.46, 1.49, 1.59 and 1.64 mm for
-        thresholds 0, 0.5, 0.6, 0.7, 0.8 and 0.95 (p95 9.4, 5.3, 5.1, 5.0, 5.1 and 5.6 mm;
-        ``benchmarks/bench_orthogonal.py``), hence 0.6.  ``None`` uses
-        ``likelihood_threshold``.
+        better than a fill.  Over three simulated sessions of 2000 frames (parallax corrected,
+        the bottom-view outlier tests on) the mean 3D error over all points was 1.33, 1.26,
+        1.31, 1.41, 1.45 and 1.51 mm for thresholds 0, 0.5, 0.6, 0.7, 0.8 and 0.95 (p95 5.01,
+        4.15, 4.18, 4.27, 4.51 and 4.89 mm; ``benchmarks/bench_orthogonal.py``): 0.5 and 0.6
+        are about even.  ``None`` uses ``likelihood_threshold``.
     fill : {"ewma", "linear"} or None, default="ewma"
         How points without a reliable view are filled over time; None leaves them NaN.
     span : float, default=5
@@ -375,9 +143,35 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         likelihood threshold, and averaging spreads it over the point. None (the paper's
         method) averages every reliable view.  On the simulator (2000 frames, 0.5 % confident
         outliers, parallax corrected), 5 mm takes the error of the points that a side camera
-        got wrong from 2.74 to 0.91 mm median (p95 10.2 to 3.0 mm), and of all measured
-        points from 2.07 to 1.81 mm p95, with no view left out of noise-free detections
+        got wrong from 2.74 to 0.81 mm median (p95 8.53 to 2.20 mm), and of all measured
+        points from 1.79 to 1.64 mm p95; on noise-free detections nothing changes
         (``benchmarks/bench_orthogonal.py``).
+    side_tolerance : float or None, default=7.5
+        Reject a reliable bottom detection that at least as many reliable side views put
+        further than this (mm) from their line of sight as within (a view sees an error only
+        across its line of sight, so a tie rejects; one wrong side view among several does
+        not).  None keeps them.  On the simulator 5, 7.5 and 10 mm reject 91, 88 and 81 % of
+        the confident bottom outliers and 0.48, 0.43 and 0.35 % of the other reliable bottom
+        detections; with the real mouse's motion the mean error over all points is 3.49, 3.22
+        and 3.24 mm (``benchmarks/bench_orthogonal.py``), hence 7.5.  Side cameras that see
+        fewer than 220 points together with the bottom camera in ``fit`` are not used for it
+        (a warning says so).
+    max_speed : float or None, default=25.0
+        Fastest movement of a keypoint, in mm per frame: a run of up to three bottom
+        detections that jumps away and back faster is rejected; None keeps them.  25 mm per
+        frame is 1.25 m/s at the paper's 50 Hz, above the fastest keypoint of the real mouse
+        of :func:`~sklift.datasets.load_mouse3d` (22.2 mm between two frames, 99.9 % of steps
+        below 10.4 mm; the simulator's 11.3 mm): a genuine fast movement must never look like
+        a jump.  It judges points that no side camera sees, and far jumps: alone, it rejects
+        97 % of the bottom detections moved onto another keypoint and none of the noise-free
+        simulator's visible detections (``benchmarks/bench_orthogonal.py``).
+    block_size : int, default=None
+        Frames read and processed at a time; None: about 32 000 points (4096 frames of 8
+        keypoints).  It sets the memory only: any block size gives the same result, to the
+        bit.
+    n_jobs : int, default=None
+        Threads that process blocks (numpy releases the GIL); None is 1, -1 is every core.
+        It does not change the result.
 
     Attributes
     ----------
@@ -389,6 +183,12 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         Keypoint names of the output.
     bottom_center_ : ndarray of shape (3,) or None
         The centre used for the parallax correction.
+    side_position_models_ : dict of str to dict or None
+        Per side camera, where across its view a floor point appears (for
+        ``side_tolerance``): ``mean``, ``scale`` (of ``x, y, v``), ``num``, ``den`` (the
+        coefficients of ``N`` and ``D``), ``n_pairs``, ``median_error_mm`` (across the view,
+        on the pairs kept: 0.43 to 0.46 mm with the simulator's 1 px noise) and
+        ``min_gradient``; None for a camera with too few pairs.
     n_features_in_ : int
     feature_names_in_ : ndarray of str
         Only for a flat DataFrame X with string column names.
@@ -407,6 +207,16 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
     3)``, or a flat array ``(n_frames, n_cameras * n_keypoints * 3)`` in the DataFrame's column
     order.  Rows are frames in time order; ``groups`` (a sequence id per row) is passed to
     :meth:`transform`; with metadata routing enabled, ``transform`` requests it by default.
+
+    The detections are read ``block_size`` frames at a time, twice (the floor positions, then
+    the heights), and never copied whole, whatever their type (a flat or a 4D array, float32
+    or float64, a DataFrame); besides the input, the memory is the output, two masks and a
+    block: at 1e6 frames x 8 keypoints x 5 cameras ``fit`` then ``transform`` add 260 to
+    268 MB to the peak for every input type, the 183 MB output included
+    (``benchmarks/bench_memory.py``).  The result does not depend on ``block_size`` or
+    ``n_jobs``: the speed test reads a few frames beyond each block and the gap filling
+    carries its state from block to block.  ``transform``'s output is column-major (time
+    contiguous), ``triangulate``'s ``poses`` a view of it.
 
     Examples
     --------
@@ -439,6 +249,10 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         "parallax_correction": ["boolean"],
         "bottom_camera": [Camera, "array-like", None],
         "outlier_threshold": [Interval(numbers.Real, 0, None, closed="neither"), None],
+        "side_tolerance": [Interval(numbers.Real, 0, None, closed="neither"), None],
+        "max_speed": [Interval(numbers.Real, 0, None, closed="neither"), None],
+        "block_size": [Interval(numbers.Integral, 1, None, closed="left"), None],
+        "n_jobs": [numbers.Integral, None],
     }
 
     # Sequence ids reach transform whenever metadata routing passes them: a fill must never
@@ -461,6 +275,10 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         parallax_correction=False,
         bottom_camera=None,
         outlier_threshold=None,
+        side_tolerance=7.5,
+        max_speed=25.0,
+        block_size=None,
+        n_jobs=None,
     ):
         self.floor_map = floor_map
         self.height_calibrators = height_calibrators
@@ -475,6 +293,10 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         self.parallax_correction = parallax_correction
         self.bottom_camera = bottom_camera
         self.outlier_threshold = outlier_threshold
+        self.side_tolerance = side_tolerance
+        self.max_speed = max_speed
+        self.block_size = block_size
+        self.n_jobs = n_jobs
 
     @classmethod
     def _test_instance(cls):
@@ -611,40 +433,19 @@ default=None
         )
 
     def _check_setup(self):
-        side, calibrators = _check_calibrators(self.height_calibrators, self.bottom)
-        center = _check_center(self.bottom_camera, self.parallax_correction)
+        side, calibrators = check_calibrators(self.height_calibrators, self.bottom)
+        center = check_center(self.bottom_camera, self.parallax_correction)
         return side, calibrators, center
 
-    def _validate(self, X, reset, side):
-        """Detections -> (values (F, 1 + n_side, K, 3), keypoints); sets n_features_in_."""
-        kp_param = None if self.keypoints is None else [str(k) for k in self.keypoints]
-        wanted = [self.bottom, *side]
-        names = wanted if self.cameras is None else [str(c) for c in self.cameras]
-        values, kps, flat = _resolve_layout(
-            X,
-            self.cameras,
-            self.bottom,
-            side,
-            kp_param,
-            fitted_keypoints=None if reset else self.keypoints_,
-        )
-        is_frame = isinstance(X, pd.DataFrame) and isinstance(X.columns, pd.MultiIndex)
-        if values is None:  # flat 2D input
-            flat = validate_data(
-                self, flat, reset=reset, ensure_all_finite="allow-nan", dtype=np.float64
-            )
-            values = flat_to_multiview(flat, names)
-        else:
-            validate_data(self, flat, reset=reset, ensure_all_finite="allow-nan")
-        if not is_frame:
-            values = values[:, [names.index(c) for c in wanted]]
-        return values, resolve_keypoints(
-            self, X, values.shape[2], reset, frame_keypoints=kps if is_frame else None
-        )
+    def _bottom_threshold(self):
+        return self.likelihood_threshold if self.bottom_threshold is None else self.bottom_threshold
 
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None):
         """Check the calibration and the detections against each other.
+
+        Also learns, per side camera, where across its view a point on the floor appears
+        (``side_position_models_``), for ``side_tolerance``.
 
         Parameters
         ----------
@@ -659,49 +460,40 @@ default=None
             The fitted estimator.
         """
         side, _, center = self._check_setup()
-        values, keypoints = self._validate(X, reset=True, side=side)
-        if not np.isfinite(values[:, 0, :, :2]).any():
-            raise ValueError(
-                f"The bottom camera {self.bottom!r} has no detection at all (every x, y is "
-                "NaN); the orthogonal method takes x, y from it."
-            )
-        threshold = self._bottom_threshold()
-        with np.errstate(invalid="ignore"):
-            if not (values[:, 0, :, 2] > threshold).any():
-                warnings.warn(
-                    f"No detection of the bottom camera {self.bottom!r} has a likelihood above "
-                    f"bottom_threshold={threshold}; every x, y will be NaN.",
-                    UserWarning,
-                    stacklevel=2,
-                )
-            reliable = (values[:, 1:, :, 2] > self.likelihood_threshold).any(axis=(0, 2))
-        silent = [c for c, ok in zip(side, reliable, strict=True) if not ok]
-        if silent:
-            warnings.warn(
-                f"Side camera(s) {silent} have no detection with a likelihood above "
-                f"likelihood_threshold={self.likelihood_threshold}; they give no height (the "
-                "coverage table of triangulate shows z_from_<camera> = 0).",
-                UserWarning,
-                stacklevel=2,
-            )
+        source, keypoints = detection_source(self, X, side, reset=True)
+        silent = scan_detections(self, source, side)
+        with one_blas_thread():
+            self.side_position_models_ = fit_side_models(self, source, side, silent)
         self.side_cameras_ = side
         self.camera_names_ = [self.bottom, *side]
         self.bottom_center_ = center
         self.keypoints_ = keypoints
         return self
 
-    def _bottom_threshold(self):
-        return self.likelihood_threshold if self.bottom_threshold is None else self.bottom_threshold
+    def _run(self, X, groups, details):
+        check_is_fitted(self)
+        side = self.side_cameras_
+        source, keypoints = detection_source(self, X, side, reset=False)
+        groups = check_groups(groups, source.n_frames)
+        _, calibrators = check_calibrators(self.height_calibrators, self.bottom)
+        setup = triangulation_setup(self, side, calibrators)
+        size = default_block_size(self.block_size, source.n_keypoints)
+        with one_blas_thread():
+            n_workers = effective_n_jobs(self.n_jobs)
+            result = triangulate_blocks(
+                source, setup, groups, block_size=size, n_workers=n_workers, details=details
+            )
+        return result, keypoints
 
     def triangulate(self, X, groups=None):
-        """Triangulate, and report what was measured and what was filled.
+        """Triangulate, and report what was measured, rejected and filled.
 
         Parameters
         ----------
         X : DataFrame or array-like of shape (n_frames, n_cameras * n_keypoints * 3)
             Detections as in :meth:`fit`.
         groups : array-like of shape (n_frames,), default=None
-            Sequence id per row; no fill crosses a sequence boundary.
+            Sequence id per row; no fill and no speed test crosses a sequence boundary.
 
         Returns
         -------
@@ -711,39 +503,26 @@ default=None
             - ``xy_measured``, ``z_measured``: the same per coordinate (``z`` is measured when a
               side camera gives it, also on filled ``x, y``).
             - ``filled``: finite but not fully measured.
+            - ``bottom_rejected_side``, ``bottom_rejected_speed``: (n_frames, n_keypoints)
+              bool, reliable bottom detections left out (and filled) because the side cameras
+              put the point elsewhere (``side_tolerance``) or because it jumped
+              (``max_speed``).
             - ``n_side_cameras``: (n_frames, n_keypoints) int, side cameras averaged for ``z``.
             - ``n_side_rejected``: (n_frames, n_keypoints) int, reliable side views left out as
               outliers (``outlier_threshold``).
             - ``coverage``: DataFrame indexed by keypoint and ``"(all)"`` (all points pooled),
               columns ``xy_measured, z_measured, measured, filled, missing`` (fractions of
               frames; the last three add up to 1), ``side_rejected`` (some side view left
-              out) and ``z_from_<camera>`` per side camera.
-            - ``keypoints``, ``side_cameras``, ``n_parallax_iterations``.
+              out), ``bottom_rejected_side``, ``bottom_rejected_speed`` and
+              ``z_from_<camera>`` per side camera.
+            - ``keypoints``, ``side_cameras``, ``n_parallax_iterations`` (the most rounds any
+              point took).
         """
-        check_is_fitted(self)
-        values, kps = self._validate(X, reset=False, side=self.side_cameras_)
-        groups = check_groups(groups, values.shape[0])
-        _, calibrators = _check_calibrators(self.height_calibrators, self.bottom)
-        with one_blas_thread():
-            result = _orthogonal(
-                values,
-                0,
-                list(range(1, values.shape[1])),
-                self.floor_map,
-                calibrators,
-                likelihood_threshold=self.likelihood_threshold,
-                bottom_threshold=self._bottom_threshold(),
-                fill=self.fill,
-                span=self.span,
-                max_gap=self.max_gap,
-                groups=groups,
-                center=self.bottom_center_,
-                outlier_threshold=self.outlier_threshold,
-            )
-        result.coverage = _coverage(result, kps, self.side_cameras_)
-        result.keypoints = list(kps)
+        result, keypoints = self._run(X, groups, details=True)
+        result.coverage = coverage_table(result, keypoints, self.side_cameras_)
+        result.keypoints = list(keypoints)
         result.side_cameras = list(self.side_cameras_)
-        del result["side_used"]
+        del result["side_counts"]
         return result
 
     def transform(self, X, groups=None):
@@ -761,7 +540,7 @@ default=None
         poses : ndarray of shape (n_frames, n_keypoints * 3)
             ``[kp_x, kp_y, kp_z, ...]`` in mm.
         """
-        return to_flat(self.triangulate(X, groups=groups).poses)
+        return to_flat(self._run(X, groups, details=False)[0].poses)
 
     def fit_transform(self, X, y=None, groups=None):
         """Fit, then triangulate.
@@ -804,102 +583,3 @@ default=None
         tags.input_tags.allow_nan = True
         tags.requires_fit = True
         return tags
-
-
-def triangulate_orthogonal(
-    detections,
-    floor_map,
-    height_calibrators,
-    *,
-    bottom="bottom",
-    cameras=None,
-    keypoints=None,
-    likelihood_threshold=0.95,
-    bottom_threshold=0.6,
-    fill="ewma",
-    span=5,
-    max_gap=None,
-    parallax_correction=False,
-    bottom_camera=None,
-    outlier_threshold=None,
-    groups=None,
-):
-    """Orthogonal triangulation of multi-view detections (the function twin).
-
-    Parameters
-    ----------
-    detections : DataFrame or array-like of shape (n_frames, n_cameras, n_keypoints, 3)
-        Multi-view detections, see :class:`OrthogonalTriangulator`.
-    floor_map : FloorHomography
-        Bottom-camera pixels to floor ``x, y`` in mm (any object with ``transform``).
-    height_calibrators : dict of str to fitted HeightCalibrator
-        One per side camera, keyed by camera name, such as
-        ``calibrate_heights(...).calibrators``.
-    bottom : str, default="bottom"
-        Name of the bottom camera.
-    cameras : sequence of str, default=None
-        Names of the cameras on the camera axis of array input (default
-        ``[bottom, *height_calibrators]``); ignored for a DataFrame.
-    keypoints : sequence of str, default=None
-        Keypoint names for array input (default ``kp0, kp1, ...``), or the keypoints to use
-        from a DataFrame (default all).
-    likelihood_threshold : float in [0, 1], default=0.95
-        A side-camera detection is used when its likelihood exceeds it.
-    bottom_threshold : float in [0, 1], default=0.6
-        A bottom-camera detection is used when its likelihood exceeds it; None uses
-        ``likelihood_threshold`` (see :class:`OrthogonalTriangulator` for the choice of 0.6).
-    fill : {"ewma", "linear"} or None, default="ewma"
-        How points without a reliable view are filled over time; None leaves them NaN.
-    span : float, default=5
-        Span in frames of the EWMA.
-    max_gap : int, default=None
-        Longest gap (frames) that is filled; None fills all.
-    parallax_correction : bool, default=False
-        Correct ``x, y`` for the bottom camera's parallax; needs ``bottom_camera``.
-    bottom_camera : Camera or array-like of shape (3,), default=None
-        The bottom camera, or its optical centre in mm (floor ``z = 0``, ``z`` up); only the
-        centre is used, for the parallax correction.
-    outlier_threshold : float, default=None
-        Leave out side views whose heights disagree by more than this (mm); see
-        :class:`OrthogonalTriangulator`.
-    groups : array-like of shape (n_frames,), default=None
-        Sequence id per row.
-
-    Returns
-    -------
-    result : :class:`~sklearn.utils.Bunch`
-        See :meth:`OrthogonalTriangulator.triangulate`.
-
-    See Also
-    --------
-    OrthogonalTriangulator : The transformer.
-
-    Examples
-    --------
-    >>> from sklift.cameras import calibrate_heights, fit_floor_homography
-    >>> from sklift.datasets import simulate_calibration_session, simulate_session
-    >>> from sklift.triangulation import triangulate_orthogonal
-    >>> calib = simulate_calibration_session(random_state=0)
-    >>> floor = fit_floor_homography(calib.floor_pixels, calib.floor_points)
-    >>> heights = calibrate_heights(calib.detections, calib.heights, floor).calibrators
-    >>> session = simulate_session(n_frames=100, random_state=1)
-    >>> result = triangulate_orthogonal(session.detections, floor, heights)
-    >>> result.poses.shape
-    (100, 8, 3)
-    """
-    tri = OrthogonalTriangulator(
-        floor_map,
-        height_calibrators,
-        bottom=bottom,
-        cameras=cameras,
-        keypoints=keypoints,
-        likelihood_threshold=likelihood_threshold,
-        bottom_threshold=bottom_threshold,
-        fill=fill,
-        span=span,
-        max_gap=max_gap,
-        parallax_correction=parallax_correction,
-        bottom_camera=bottom_camera,
-        outlier_threshold=outlier_threshold,
-    )
-    return tri.fit(detections).triangulate(detections, groups=groups)

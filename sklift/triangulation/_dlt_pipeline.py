@@ -1,0 +1,305 @@
+"""The DLT's block pipeline: detections read block by block, solved, refined and reported."""
+
+from __future__ import annotations
+
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from joblib import effective_n_jobs
+from sklearn.utils import Bunch
+
+from sklift.triangulation._common import user_stacklevel
+from sklift.triangulation._dlt_linear import (
+    Views,
+    block_scratch,
+    linear_start,
+    normal_basis,
+    normalized_projections,
+    world_normalization,
+)
+from sklift.triangulation._dlt_robust import (
+    RobustFit,
+    finish_points,
+    irls,
+    robust_points,
+    view_worst,
+)
+from sklift.utils._threads import one_blas_thread
+
+__all__ = []
+
+# Views (cameras x points) per block: large enough that numpy's cost per call is small against
+# the arithmetic, small enough that a block's scratch arrays stay in cache. Threads take blocks
+# twice as large: every numpy call hands the GIL over, and larger blocks make fewer calls per
+# point.
+_BLOCK_VIEWS = 6 << 13
+_THREAD_BLOCK_FACTOR = 2
+# A refinement step below 1e-5 of the rig's size (10 um for a 1 m rig) ends a point.
+_XTOL = 1e-5
+
+
+class _Stash:
+    """Points of several blocks gathered for the robust stage, up to ``capacity`` of them.
+
+    ``add`` copies the chosen points' arrays (views and points side by side, one column
+    each); when they would not fit, ``flush`` (a callable) empties the stash first.
+    """
+
+    def __init__(self, capacity, flush):
+        self.capacity = capacity
+        self._flush = flush
+        self._parts = []
+        self.size = 0
+
+    def add(self, offset, todo, X, *arrays):
+        """Gather the points ``todo`` of a block whose first point is ``offset``."""
+        keep = np.flatnonzero(todo)
+        if self.size + keep.size > self.capacity:
+            self._flush()
+        worst = arrays[-1]
+        views = [a[:, keep] for a in (X, *arrays[:-1])]
+        self._parts.append((offset + keep, *views, worst[keep]))
+        self.size += keep.size
+
+    def take(self):
+        """All gathered points' arrays, concatenated, and an empty stash."""
+        parts, self._parts, self.size = self._parts, [], 0
+        return [np.concatenate(a, axis=-1) for a in zip(*parts, strict=True)]
+
+
+def check_weights(weights, shape):
+    """User weights (n_frames, n_cameras, n_keypoints), as given: read block by block."""
+    weights = np.asarray(weights)
+    if weights.dtype.kind not in "biuf":
+        raise ValueError(f"weights must be numbers, got an array of dtype {weights.dtype}.")
+    if weights.shape != shape:
+        raise ValueError(
+            f"weights must have shape (n_frames, n_cameras, n_keypoints) = {shape}, got "
+            f"{weights.shape}."
+        )
+    return weights
+
+
+def triangulate_blocks(
+    blocks,
+    cameras,
+    *,
+    weights=None,
+    likelihood_threshold,
+    min_cameras,
+    solver,
+    refine,
+    loss,
+    f_scale,
+    outlier_threshold,
+    max_iter,
+    report=True,
+    n_jobs=None,
+):
+    """Core on :class:`DetectionBlocks`: the Bunch of (n_frames, n_keypoints, ...) arrays.
+
+    The detections are only read, in blocks of whole frames with about ``_BLOCK_VIEWS`` views
+    each: each block is turned camera-major and cast to float64, its weights computed (the
+    likelihood, or ``weights``; zero below the threshold or for NaN pixels), its pixels
+    undistorted for all cameras at once, its points solved, refined and checked for outlier
+    views, in scratch arrays that stay in cache. ``report=False`` returns the points only.
+    """
+    n_frames, n_cams, n_kps = blocks.n_frames, blocks.n_cameras, blocks.n_keypoints
+    n_points = n_frames * n_kps
+    c0, s = world_normalization(cameras)
+    P = normalized_projections(cameras, c0, s)
+    views = Views(cameras)
+    basis = normal_basis(P, full=False)
+    basis_full = normal_basis(P, full=True) if solver != "linear" else None
+    fit = RobustFit(P, basis, views.f2, loss, f_scale, max_iter, _XTOL)
+    min_views = max(2, min_cameras)
+    with_lik = weights is not None or blocks.has_likelihood
+
+    points = np.empty((n_points, 3))
+    if report:
+        err = np.empty(n_points)
+        n_used = np.empty(n_points, dtype=np.intp)
+        degenerate = np.empty(n_points, dtype=bool)
+        views_used = np.empty((n_frames, n_cams, n_kps), dtype=bool)
+        views_rejected = np.empty((n_frames, n_cams, n_kps), dtype=bool)
+    jobs = effective_n_jobs(n_jobs)
+    block_views = _BLOCK_VIEWS * (_THREAD_BLOCK_FACTOR if jobs > 1 else 1)
+    frames = max(1, block_views // max(n_cams * n_kps, 1))
+    starts = range(0, n_frames, frames)
+    seen = np.zeros((len(starts), n_cams), dtype=bool)
+
+    rejecting = outlier_threshold is not None
+
+    def block(i, scratch, stash):
+        f0 = starts[i]
+        f1 = min(f0 + frames, n_frames)
+        n = (f1 - f0) * n_kps
+        cn, c3 = (n_cams, n), (n_cams, f1 - f0, n_kps)
+        get = scratch.get
+        u, v, w = get("u", cn), get("v", cn), get("w", cn)
+        ok, spare = get("ok_views", cn, bool), get("spare", cn, bool)
+        lik = get("lik", cn) if with_lik else None
+        # Camera-major: each camera's views contiguous, points frame-major.
+        blocks.read(f0, f1, u.reshape(c3), v.reshape(c3), None if lik is None else lik.reshape(c3))
+        if weights is not None:
+            np.copyto(lik.reshape(c3), weights[f0:f1].transpose(1, 0, 2), casting="unsafe")
+        # Without inf, u + v is finite exactly where both are.
+        tmp = get("tmp", cn)
+        np.add(u, v, out=tmp)
+        np.isfinite(tmp, out=ok)
+        missing = None
+        if not ok.all():
+            missing = np.logical_not(ok, out=get("missing", cn, bool))
+            if np.isinf(u[missing]).any() or np.isinf(v[missing]).any():
+                raise ValueError(
+                    "Detections contain inf pixel coordinates; use NaN for missing points."
+                )
+        if lik is not None:
+            if weights is not None and (lik < 0).any():
+                raise ValueError("weights must be non-negative.")
+            # A used view needs likelihood >= threshold and > 0 (NaN compares False).
+            if likelihood_threshold > 0:
+                ok &= np.greater_equal(lik, likelihood_threshold, out=spare)
+            else:
+                ok &= np.greater(lik, 0.0, out=spare)
+            # w = lik where ok, else 0: NaN * 0 is NaN, which fmax turns into 0.
+            np.multiply(lik, ok, out=w)
+            np.fmax(w, 0.0, out=w)
+            if not np.isfinite(np.add.reduce(w, axis=None)):
+                what = "weights" if weights is not None else "Detections' likelihoods"
+                raise ValueError(f"{what} contain inf; use NaN or 0 for a missing point.")
+        else:
+            np.copyto(w, ok)
+        seen[i] = ok.any(axis=1)
+        counts = np.count_nonzero(ok, axis=0)
+        xyq = get("xyq", (3 * n_cams, n))
+        x, y, q = xyq[:n_cams], xyq[n_cams : 2 * n_cams], xyq[2 * n_cams :]
+        views.normalize(u, v, scratch, x, y, missing)
+        np.multiply(x, x, out=q)
+        np.multiply(y, y, out=tmp)
+        q += tmp
+        w2 = np.multiply(w, views.f2, out=get("w2", cn))
+        X = get("X", (4, n))
+        X[3] = 1.0
+        _, deg = linear_start(xyq, w2, basis, basis_full, solver, scratch, X[:3])
+        bad = np.less(counts, min_cameras, out=get("bad", (n,), bool))
+        deg = deg & ~bad
+        bad |= deg
+        active = np.logical_not(bad, out=get("active", (n,), bool))
+        # The homogeneous solvers' plain result is the textbook DLT, without reweighting.
+        if refine or solver == "linear":
+            irls(fit, X, xyq, w2, active, scratch, loss="linear", max_iter=1)
+        if refine or rejecting:
+            xy32 = get("xy32", (2 * n_cams, n), np.float32)
+            np.copyto(xy32, xyq[: 2 * n_cams], casting="same_kind")
+            used = np.greater(w2, 0.0, out=get("used", cn, bool))
+            worst = view_worst(fit, X, xy32, used, scratch)
+            todo = robust_points(fit, worst, active, refine, outlier_threshold)
+            n_todo = np.count_nonzero(todo)
+            if n_todo > stash.capacity // 4:
+                finish(X, xyq, xy32, w2, used, todo, worst, scratch)
+            elif n_todo:
+                # A few points: gathered with other blocks' and finished together, which
+                # saves the robust stage's fixed cost per block.
+                stash.add(f0 * n_kps, todo, X, xyq, xy32, w2, u, v, ok, worst)
+        emit(slice(f0 * n_kps, f1 * n_kps), X, w2, ok, bad, deg, u, v, scratch, (f1 - f0))
+
+    def finish(X, xyq, xy32, w2, used, todo, worst, scratch):
+        finish_points(
+            fit,
+            X,
+            xyq,
+            xy32,
+            w2,
+            used,
+            todo,
+            worst,
+            scratch,
+            refine,
+            min_views,
+            outlier_threshold,
+        )
+
+    def flush(stash, scratch):
+        """Finish the gathered points and write their results over their blocks'."""
+        if not stash.size:
+            return
+        idx, X, xyq, xy32, w2, u, v, ok, worst = stash.take()
+        used = w2 > 0
+        finish(X, xyq, xy32, w2, used, np.ones(idx.size, dtype=bool), worst, scratch)
+        emit(idx, X, w2, ok, None, None, u, v, scratch)
+
+    def emit(idx, X, w2, ok, bad, deg, u, v, scratch, n_block_frames=None):
+        """Write the points ``idx`` (a block's slice, or indices of gathered points)."""
+        # World points (3, n), NaN where too few cameras or degenerate.
+        Xw = X[:3]
+        Xw *= s
+        Xw += c0[:, None]
+        if bad is not None and bad.any():
+            Xw[:, bad] = np.nan
+        if isinstance(idx, slice):
+            np.copyto(points[idx], Xw.T)
+        else:
+            points[idx] = Xw.T
+        if not report:
+            return
+        m = Xw.shape[1]
+        used = np.greater(w2, 0.0, out=scratch.get("used", (n_cams, m), bool))
+        rejected = np.greater(ok, used, out=scratch.get("spare", (n_cams, m), bool))
+        if isinstance(idx, slice):
+            c3 = (n_cams, n_block_frames, n_kps)
+            frames = slice(idx.start // n_kps, idx.stop // n_kps)
+            views_used[frames] = used.reshape(c3).transpose(1, 0, 2)
+            views_rejected[frames] = rejected.reshape(c3).transpose(1, 0, 2)
+            degenerate[idx] = deg
+            views.reprojection_error(Xw, u, v, used, scratch, err[idx])
+        else:
+            frames, kps = np.divmod(idx, n_kps)
+            views_used[frames, :, kps] = used.T
+            views_rejected[frames, :, kps] = rejected.T
+            out = np.empty(m)
+            views.reprojection_error(Xw, u, v, used, scratch, out)
+            err[idx] = out
+        n_used[idx] = np.count_nonzero(used, axis=0)
+
+    def task(first, step):
+        capacity = min(frames, n_frames) * n_kps
+        scratch = block_scratch(n_cams, capacity)
+        stash = _Stash(capacity, lambda: flush(stash, scratch))
+        for i in range(first, len(starts), step):
+            block(i, scratch, stash)
+        flush(stash, scratch)
+
+    # Blocks are independent and numpy releases the GIL inside its loops, so threads share
+    # them. BLAS stays on one thread: its only work here is thin products, which more threads
+    # do not speed up but which stall when the cores are shared.
+    n_threads = min(jobs, len(starts))
+    with one_blas_thread():
+        if n_threads <= 1:
+            task(0, 1)
+        else:
+            with ThreadPoolExecutor(max_workers=n_threads) as pool:
+                list(pool.map(task, range(n_threads), [n_threads] * n_threads))
+    empty = np.flatnonzero(~seen.any(axis=0)) if n_points else np.array([], dtype=int)
+    out = Bunch(points=points.reshape(n_frames, n_kps, 3), empty=empty)
+    if report:
+        out.reprojection_error = err.reshape(n_frames, n_kps)
+        out.n_cameras = n_used.reshape(n_frames, n_kps)
+        out.degenerate = degenerate.reshape(n_frames, n_kps)
+        out.views_used = views_used
+        out.views_rejected = views_rejected
+    return out
+
+
+def warn_no_detections(out, names):
+    """The cameras with no usable view at all, with a warning that says so."""
+    empty = [names[c] for c in out.pop("empty")]
+    if empty:
+        warnings.warn(
+            f"Camera(s) {empty} have no detection at or above the likelihood threshold; they "
+            "take no part in the triangulation.",
+            UserWarning,
+            stacklevel=user_stacklevel(),
+        )
+    return empty

@@ -1,0 +1,253 @@
+"""Reading multi-view detections block by block, without a copy of the whole input.
+
+The orthogonal triangulator reads its detections twice (the floor positions, then the heights),
+a block of frames at a time.  A source wraps what the user passed (a flat array, a 4D array,
+float32 or float64, or a DataFrame) and hands out ``(n_rows, n_cameras, n_keypoints, 3)``
+float64 blocks with the cameras in the order ``[bottom, *side]``; only the block is ever
+copied.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pandas as pd
+
+from sklift.utils import check_multiview
+
+__all__ = ["DetectionSource", "block_starts", "default_block_size"]
+
+# About this many points (frames x keypoints) per block: the per-point temporaries then stay
+# within a few MB, and the numpy overhead per block is small against the work.
+_POINTS_PER_BLOCK = 1 << 15
+
+
+def default_block_size(block_size, n_keypoints):
+    """Frames per block: ``block_size``, or about ``2**15`` points when it is None."""
+    if block_size is not None:
+        return int(block_size)
+    return max(64, _POINTS_PER_BLOCK // max(int(n_keypoints), 1))
+
+
+def block_starts(n_frames, block_size):
+    """First rows of the blocks of ``block_size`` frames that cover ``n_frames``."""
+    return range(0, int(n_frames), int(block_size))
+
+
+class DetectionSource:
+    """Blocks of validated detections, cameras ``[bottom, *side]``.
+
+    Parameters
+    ----------
+    read : callable
+        ``read(rows)`` with a slice or an index array returns the raw rows, an array of any
+        numeric dtype ``(n, n_all_cameras, n_keypoints, n_coords)`` or
+        ``(n, n_all_cameras * n_keypoints * n_coords)``.
+    n_frames : int
+    camera_index : list of int
+        Positions of ``[bottom, *side]`` on the raw camera axis.
+    n_cameras_all, n_keypoints : int
+        Layout of the raw rows.
+    cameras, keypoints : list of str
+        Names, for the error messages (``cameras`` in the order ``[bottom, *side]``).
+    has_likelihood : bool
+        False for a 4D array with only ``x, y`` (likelihood 1 where both are finite).
+    """
+
+    def __init__(
+        self,
+        read,
+        n_frames,
+        camera_index,
+        n_cameras_all,
+        n_keypoints,
+        cameras,
+        keypoints,
+        *,
+        has_likelihood=True,
+    ):
+        self._read = read
+        self.n_frames = int(n_frames)
+        self.camera_index = list(camera_index)
+        self.n_cameras_all = int(n_cameras_all)
+        self.n_keypoints = int(n_keypoints)
+        self.cameras = list(cameras)
+        self.keypoints = list(keypoints)
+        self.has_likelihood = has_likelihood
+        self._identity = self.camera_index == list(range(self.n_cameras_all))
+
+    def read(self, start, stop, *, check=True):
+        """Rows ``start:stop`` as float64 ``(1 + n_side, 3, n_keypoints, n)``.
+
+        Cameras ``[bottom, *side]``, then ``x, y, likelihood``, then keypoints and frames: every
+        coordinate of a camera is one contiguous vector over the block's points, time last.
+        ``check=False`` skips the test for inf pixels (a pass that already read them).
+        """
+        return self._finish(self._read(slice(start, stop)), start, check)
+
+    def read_rows(self, rows):
+        """The rows ``rows`` (an increasing index array), as :meth:`read`."""
+        return self._finish(self._read(rows), 0, True)
+
+    def _finish(self, raw, start, check):
+        n = raw.shape[0]
+        n_c = 3 if self.has_likelihood else 2
+        try:
+            # One blocked transpose (frames last), then whole rows of frames into place.
+            flat = np.ascontiguousarray(raw.reshape(n, -1).T, dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"Detections must be numeric; converting them failed: {err}") from err
+        flat = flat.reshape(self.n_cameras_all, self.n_keypoints, n_c, n)
+        block = np.empty((len(self.camera_index), 3, self.n_keypoints, n))
+        for c, cam in enumerate(self.camera_index):  # cameras, a few
+            block[c, :n_c] = flat[cam].transpose(1, 0, 2)
+        if n_c == 2:
+            block[:, 2] = 1.0
+        if check and np.isinf(block[:, :2]).any():
+            c, _, k, f = (int(i[0]) for i in np.nonzero(np.isinf(block[:, :2])))
+            raise ValueError(
+                f"Detections contain inf pixel coordinates (camera {self.cameras[c]!r}, "
+                f"keypoint {self.keypoints[k]!r}, row {start + f}); use NaN for missing points."
+            )
+        return block
+
+
+def _array_reader(arr):
+    """``read(rows)`` for an ndarray: the rows as they are (a view for a slice)."""
+
+    def read(rows):
+        return arr[rows]
+
+    return read
+
+
+def _check_columns(columns, cameras, keypoints):
+    """The column checks of :func:`sklift.utils.check_multiview`, on the columns alone."""
+    if not isinstance(columns, pd.MultiIndex) or columns.nlevels != 3:
+        check_multiview(pd.DataFrame(columns=columns))  # raises its error for this layout
+    cols = columns.remove_unused_levels()
+    cams_in = list(dict.fromkeys(cols.get_level_values(0)))
+    kps_in = list(dict.fromkeys(cols.get_level_values(1)))
+    coords_in = set(cols.get_level_values(2))
+    if not {"x", "y", "likelihood"} <= coords_in:
+        check_multiview(pd.DataFrame(columns=columns))  # the error for missing coords
+    missing_c = [c for c in cameras if c not in cams_in]
+    if missing_c:
+        raise ValueError(
+            f"Camera(s) {missing_c} are not in the detections, which have cameras {cams_in}."
+        )
+    missing_k = [k for k in keypoints if k not in kps_in]
+    if missing_k:
+        raise ValueError(
+            f"Keypoint(s) {missing_k} are not in the detections, which have keypoints {kps_in}."
+        )
+    present = set(cols)
+    absent = [
+        (c, k)
+        for c in cameras
+        for k in keypoints
+        if any((c, k, coord) not in present for coord in ("x", "y", "likelihood"))
+    ]
+    if absent:
+        raise ValueError(
+            f"Every camera must have every keypoint; missing (camera, keypoint) pairs: "
+            f"{absent[:5]}{' ...' if len(absent) > 5 else ''}."
+        )
+
+
+def frame_source(X, cameras, keypoints):
+    """A source over a DataFrame with column MultiIndex ``(camera, keypoint, coord)``."""
+    _check_columns(X.columns, cameras, keypoints)
+    cols = X.columns
+    wanted = [
+        (c, k, coord) for c in cameras for k in keypoints for coord in ("x", "y", "likelihood")
+    ]
+    positions = []
+    for key in wanted:
+        loc = cols.get_loc(key)
+        if not isinstance(loc, (int, np.integer)):
+            raise ValueError(
+                f"The detections have the column {key} more than once; each (camera, keypoint, "
+                "coord) must be one column."
+            )
+        positions.append(int(loc))
+    positions = np.asarray(positions)
+    numeric = all(pd.api.types.is_numeric_dtype(X.dtypes.iloc[p]) for p in positions)
+    lock = threading.Lock()  # pandas' indexing caches are not made for threads
+
+    def read(rows):
+        with lock:
+            part = X.iloc[rows, positions]
+            if not numeric:
+                part = part.apply(pd.to_numeric, errors="coerce")
+            return part.to_numpy(dtype=np.float64)
+
+    n_cams = len(cameras)
+    return DetectionSource(
+        read, len(X), list(range(n_cams)), n_cams, len(keypoints), cameras, keypoints
+    )
+
+
+def array_source(X, names, wanted, keypoints=None):
+    """A source over a flat ``(n_frames, n_cameras * n_keypoints * 3)`` or a 4D array.
+
+    Parameters
+    ----------
+    X : ndarray or DataFrame
+        A flat DataFrame (string columns) is read as its values, a block at a time.
+    names : list of str
+        Names of the raw camera axis.
+    wanted : list of str
+        ``[bottom, *side]``.
+    keypoints : list of str, default=None
+        Names for the error messages (default ``kp0, kp1, ...``).
+    """
+    if isinstance(X, pd.DataFrame):
+        frame = X
+        lock = threading.Lock()
+
+        def read(rows):
+            try:
+                with lock:
+                    return frame.iloc[rows].to_numpy(dtype=np.float64)
+            except (TypeError, ValueError) as err:
+                raise ValueError(
+                    f"X must be numeric; converting it to float failed: {err}"
+                ) from err
+
+        n_cols = X.shape[1]
+        ndim, n_coords = 2, 3
+    else:
+        read = _array_reader(X)
+        ndim = X.ndim
+        n_cols = int(np.prod(X.shape[1:])) if ndim > 1 else 0
+        n_coords = X.shape[-1] if ndim == 4 else 3
+    n_cams = len(names)
+    if ndim == 4:
+        if X.shape[-1] not in (2, 3) or X.shape[1] != n_cams:
+            raise ValueError(
+                "Multi-view detections must be a DataFrame with column MultiIndex (camera, "
+                "keypoint, coord) or an array of shape (n_frames, n_cameras, n_keypoints, 3); "
+                f"got an array of shape {X.shape} for the {n_cams} cameras {names}."
+            )
+        n_kp = X.shape[2]
+    else:
+        if n_cols % (3 * n_cams):
+            raise ValueError(
+                f"X must have n_cameras * n_keypoints * 3 columns (x, y, likelihood per camera "
+                f"and keypoint, camera-major) for the {n_cams} cameras {names}; got {n_cols} "
+                f"column(s), not a multiple of {3 * n_cams}."
+            )
+        n_kp = n_cols // (3 * n_cams)
+    kps = [f"kp{i}" for i in range(n_kp)] if keypoints is None else list(keypoints)
+    return DetectionSource(
+        read,
+        X.shape[0],
+        [names.index(c) for c in wanted],
+        n_cams,
+        n_kp,
+        wanted,
+        kps,
+        has_likelihood=n_coords == 3,
+    )

@@ -1,0 +1,111 @@
+"""What ``OrthogonalTriangulator.fit`` learns from the detections, and what it checks."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from sklearn.utils import Bunch
+
+from sklift.triangulation._orthogonal_blocks import block_starts, default_block_size
+from sklift.triangulation._orthogonal_core import floor_positions, reliable
+from sklift.triangulation._orthogonal_heights import SideHeights
+from sklift.triangulation._orthogonal_outliers import (
+    MIN_PAIRS,
+    fit_side_position_model,
+    raw_coefficients,
+)
+
+__all__ = ["FIT_FRAMES", "fit_side_models", "scan_detections", "triangulation_setup"]
+
+FIT_FRAMES = 10_000  # frames that fit learns the side cameras' position models from, at most
+
+
+def scan_detections(est, source, side):
+    """Errors and warnings about the whole recording, read one block at a time.
+
+    Returns the side cameras without any reliable detection.
+    """
+    threshold = est._bottom_threshold()
+    any_xy = any_lik = False
+    side_seen = np.zeros(len(side), dtype=bool)
+    size = default_block_size(est.block_size, source.n_keypoints)
+    for a in block_starts(source.n_frames, size):  # blocks of frames
+        block = source.read(a, min(a + size, source.n_frames))
+        bottom = block[0]
+        any_xy = any_xy or bool(np.isfinite(bottom[0] + bottom[1]).any())
+        any_lik = any_lik or bool(reliable(bottom, threshold).any())
+        views = block[1:].transpose(1, 0, 2, 3)  # (3, S, K, n)
+        side_seen |= reliable(views, est.likelihood_threshold).any(axis=(1, 2))
+    if not any_xy:
+        raise ValueError(
+            f"The bottom camera {est.bottom!r} has no detection at all (every x, y is "
+            "NaN); the orthogonal method takes x, y from it."
+        )
+    if not any_lik:
+        warnings.warn(
+            f"No detection of the bottom camera {est.bottom!r} has a likelihood above "
+            f"bottom_threshold={threshold}; every x, y will be NaN.",
+            UserWarning,
+            stacklevel=4,
+        )
+    silent = [c for c, ok in zip(side, side_seen, strict=True) if not ok]
+    if silent:
+        warnings.warn(
+            f"Side camera(s) {silent} have no detection with a likelihood above "
+            f"likelihood_threshold={est.likelihood_threshold}; they give no height (the "
+            "coverage table of triangulate shows z_from_<camera> = 0).",
+            UserWarning,
+            stacklevel=4,
+        )
+    return silent
+
+
+def fit_side_models(est, source, side, silent):
+    """Each side camera's pixel column as a function of ``(x, y, v)``, from the detections.
+
+    Fitted on at most ``FIT_FRAMES`` frames, evenly spaced; a dict camera -> model (a plain
+    dict, :func:`fit_side_position_model`) or None with too few pairs.
+    """
+    n = source.n_frames
+    rows = np.unique(np.linspace(0, n - 1, min(n, FIT_FRAMES)).round().astype(np.int64))
+    block = source.read_rows(rows)  # (C, 3, K, n)
+    ok = reliable(block[0], est._bottom_threshold())
+    fx, fy = floor_positions(est.floor_map, block[0, 0], block[0, 1])
+    ok &= np.isfinite(fx + fy)
+    models, few = {}, []
+    for s, cam in enumerate(side):  # side cameras
+        view = block[1 + s]
+        pairs = ok & reliable(view, est.likelihood_threshold)
+        models[cam] = fit_side_position_model(fx[pairs], fy[pairs], view[1][pairs], view[0][pairs])
+        if models[cam] is None and cam not in silent:
+            few.append(cam)
+    if few and est.side_tolerance is not None:
+        warnings.warn(
+            f"Side camera(s) {few} see fewer than {MIN_PAIRS} points reliably together with "
+            f"the "
+            f"bottom camera {est.bottom!r}; the bottom view is not checked against them "
+            "(side_tolerance).",
+            UserWarning,
+            stacklevel=4,
+        )
+    return models
+
+
+def triangulation_setup(est, side, calibrators):
+    """What the streamed triangulation needs of a fitted estimator, as a Bunch."""
+    models = est.side_position_models_
+    return Bunch(
+        floor_map=est.floor_map,
+        heights=SideHeights(calibrators),
+        side_coefs=[None if models.get(c) is None else raw_coefficients(models[c]) for c in side],
+        likelihood_threshold=est.likelihood_threshold,
+        bottom_threshold=est._bottom_threshold(),
+        side_tolerance=est.side_tolerance,
+        max_speed=est.max_speed,
+        outlier_threshold=est.outlier_threshold,
+        center=est.bottom_center_,
+        fill=est.fill,
+        span=est.span,
+        max_gap=est.max_gap,
+    )

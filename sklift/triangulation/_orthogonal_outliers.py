@@ -1,0 +1,254 @@
+"""Bottom-view outliers: detections that the side cameras or the animal's speed contradict.
+
+A confident wrong detection of the bottom camera (a left/right swap, a jump to another body
+part) passes any likelihood threshold and moves ``x, y`` by centimetres.  Two tests catch it:
+
+- **The side cameras.**  A side camera's horizontal pixel ``u`` fixes the vertical plane of its
+  line of sight, so it tells where across its view the point stands on the floor.  For a
+  pinhole camera ``u = P_0 X / P_2 X`` and ``v = P_1 X / P_2 X`` (``X = (x, y, z, 1)``, ``P``
+  its projection matrix); eliminating ``z`` through ``v`` leaves ``u = N / D``, with ``N`` and
+  ``D`` both in the span of ``1, x, y, v, v x, v y``.  ``fit`` learns those 11 coefficients per
+  side camera from the reliable pairs of bottom and side detections, by linear least squares
+  on ``u D - N = 0``, trimmed of pairs beyond three robust standard deviations (rounds of
+  refits).  A bottom detection is then off by ``|u - N / D| / |grad_xy (N / D)|`` mm across
+  each side view (the distance of ``x, y`` from that camera's line of sight, to first order);
+  it is rejected when at least as many side views put it beyond ``side_tolerance`` as within
+  (a view sees an error only across its line of sight, so a tie rejects; one wrong side view
+  among several does not).
+- **Speed.**  Between two detections of one keypoint in one sequence, ``k`` frames apart, the
+  animal moves at most ``max_speed * k`` mm.  A run of up to ``JUMP_RUN`` detections that is
+  entered and left by steps faster than that, between two detections (at most ``JUMP_SPAN``
+  frames apart) that are within reach of each other, is a jump away and back: those
+  detections are rejected.  A genuine fast movement does not come back, and is kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "JUMP_WINDOW",
+    "MIN_PAIRS",
+    "fit_side_position_model",
+    "jump_outliers",
+    "raw_coefficients",
+    "side_disagreement",
+    "side_far",
+    "side_offset",
+]
+
+JUMP_RUN = 3  # longest run of wrong detections the speed test catches
+JUMP_SPAN = 2 * JUMP_RUN + 2  # frames between the detections that bracket a run, at most
+JUMP_WINDOW = JUMP_SPAN  # frames each block reads beyond its ends for the test
+_TRIM_SIGMAS = 3.0
+_TRIM_ROUNDS = 5
+N_SIDE_COEF = 11
+MIN_PAIRS = 20 * N_SIDE_COEF
+
+
+def _basis(model, x, y, v):
+    """``X, Y, W`` (standardised ``x, y, v``) and ``W X, W Y``."""
+    m, sc = model["mean"], model["scale"]
+    X = (x - m[0]) / sc[0]
+    Y = (y - m[1]) / sc[1]
+    W = (v - m[2]) / sc[2]
+    return X, Y, W, W * X, W * Y
+
+
+def fit_side_position_model(x, y, v, u):
+    """Fit ``u = N / D`` on ``(x, y, v)`` robustly; a plain dict (model files can hold it).
+
+    Parameters
+    ----------
+    x, y : ndarray of shape (n,)
+        Floor position (mm) from the bottom view.
+    v, u : ndarray of shape (n,)
+        Pixel row and column of the same point in the side camera.
+
+    Returns
+    -------
+    model : dict or None
+        ``mean``, ``scale`` (3,) of ``x, y, v``; ``num`` (6,) and ``den`` (6,, first 1): the
+        coefficients of ``N`` and ``D`` on ``1, X, Y, W, W X, W Y`` (standardised);
+        ``n_pairs``; ``median_error_mm`` on the pairs kept.  None with fewer than
+        ``MIN_PAIRS`` pairs.
+    """
+    if u.size < MIN_PAIRS:
+        return None
+    Z = np.column_stack([x, y, v])
+    scale = Z.std(axis=0)
+    scale[~(scale > 0)] = 1.0
+    model = {"mean": Z.mean(axis=0), "scale": scale}
+    basis = np.column_stack([np.ones(u.size), *_basis(model, x, y, v)])
+    A = np.column_stack([basis, -u[:, None] * basis[:, 1:]])
+    keep = np.ones(u.size, dtype=bool)
+    for _ in range(_TRIM_ROUNDS):  # rounds of trimming, a handful
+        coef = np.linalg.lstsq(A[keep], u[keep], rcond=None)[0]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            resid = u - (basis @ coef[:6]) / (1.0 + basis[:, 1:] @ coef[6:])
+        sigma = 1.4826 * np.nanmedian(np.abs(resid[keep]))
+        new = np.abs(resid) <= max(_TRIM_SIGMAS * sigma, 1e-9)
+        if np.array_equal(new, keep) or new.sum() < N_SIDE_COEF:
+            break
+        keep = new
+    model.update(
+        num=coef[:6].copy(),
+        den=np.concatenate([[1.0], coef[6:]]),
+        n_pairs=int(u.size),
+    )
+    model["median_error_mm"] = float(
+        np.nanmedian(side_offset(model, x[keep], y[keep], v[keep], u[keep]))
+    )
+    # Half the smallest gradient seen (px per mm): below tolerance * this many px a point is
+    # within tolerance wherever the gradient is at least that, so the test skips it.
+    _, grad = side_offset(model, x[keep], y[keep], v[keep], u[keep], gradient=True)
+    model["min_gradient"] = float(0.5 * np.nanmin(grad))
+    return model
+
+
+def side_offset(model, x, y, v, u, *, gradient=False):
+    """Distance (mm) of the floor points from the side camera's lines of sight through ``u``.
+
+    With ``gradient``, also ``|grad_xy u|`` (px per mm).
+    """
+    X, Y, W, WX, WY = _basis(model, x, y, v)
+    n, d = model["num"], model["den"]
+    sx, sy = model["scale"][0], model["scale"][1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        N = n[0] + n[1] * X + n[2] * Y + n[3] * W + n[4] * WX + n[5] * WY
+        D = d[0] + d[1] * X + d[2] * Y + d[3] * W + d[4] * WX + d[5] * WY
+        pred = N / D
+        gx = ((n[1] + n[4] * W) - pred * (d[1] + d[4] * W)) / (sx * D)
+        gy = ((n[2] + n[5] * W) - pred * (d[2] + d[5] * W)) / (sy * D)
+        grad = np.sqrt(gx * gx + gy * gy)
+        offset = np.abs(u - pred) / grad
+    return (offset, grad) if gradient else offset
+
+
+def raw_coefficients(model):
+    """``N`` and ``D`` of a side model on the raw basis ``1, x, y, v, v x, v y``: (2, 6).
+
+    Also the model's smallest gradient (px per mm), see :func:`side_far`.
+    """
+    mx, my, mv = model["mean"]
+    sx, sy, sv = model["scale"]
+    # Rows: the standardised basis 1, X, Y, W, W X, W Y in terms of the raw one.
+    T = np.array(
+        [
+            [1.0, 0, 0, 0, 0, 0],
+            [-mx / sx, 1 / sx, 0, 0, 0, 0],
+            [-my / sy, 0, 1 / sy, 0, 0, 0],
+            [-mv / sv, 0, 0, 1 / sv, 0, 0],
+            np.array([mv * mx, -mv, 0, -mx, 1, 0]) / (sv * sx),
+            np.array([mv * my, 0, -mv, -my, 0, 1]) / (sv * sy),
+        ]
+    )
+    return np.stack([T.T @ model["num"], T.T @ model["den"]]), model["min_gradient"]
+
+
+def side_far(coef, x, y, v, u, tolerance):
+    """Floor points further than ``tolerance`` mm from the lines of sight through ``u``.
+
+    ``|u - N / D| > tolerance |grad (N / D)|``, without divisions:
+    ``(u D - N)^2 D^2 > tolerance^2 |N_xy D - N D_xy|^2``.  A point whose pixel miss is
+    below ``tolerance`` times the model's smallest gradient is within, without the gradient.
+    """
+    (n, d), min_gradient = coef
+    vx, vy = v * x, v * y
+    N = n[0] + n[1] * x + n[2] * y + n[3] * v + n[4] * vx + n[5] * vy
+    D = d[0] + d[1] * x + d[2] * y + d[3] * v + d[4] * vx + d[5] * vy
+    miss = u * D - N
+    with np.errstate(invalid="ignore"):
+        far = np.abs(miss) > (tolerance * min_gradient) * np.abs(D)
+    sel = np.flatnonzero(far)
+    if sel.size:
+        x, y, v, N, D, miss = x[sel], y[sel], v[sel], N[sel], D[sel], miss[sel]
+        gx = (n[1] + n[4] * v) * D - N * (d[1] + d[4] * v)
+        gy = (n[2] + n[5] * v) * D - N * (d[2] + d[5] * v)
+        far[sel] = miss * miss * (D * D) > tolerance * tolerance * (gx * gx + gy * gy)
+    return far
+
+
+def side_disagreement(coefs, fx, fy, side, ok, rows, tolerance):
+    """Bottom detections that more side views contradict than confirm.
+
+    Parameters
+    ----------
+    coefs : list of tuple or None
+        One per side camera (:func:`raw_coefficients`).
+    fx, fy : ndarray of shape (n,)
+        Floor positions of the block's points.
+    side : ndarray of shape (S, 3, n)
+        Side-camera ``u, v, likelihood`` of the points.
+    ok : ndarray of shape (S, n), bool
+        Reliable side views.
+    rows : ndarray of int
+        The points with a reliable bottom detection.
+    tolerance : float
+        mm.
+
+    Returns
+    -------
+    rejected : ndarray of shape (n,), bool
+    """
+    against = np.zeros(fx.shape[0], dtype=np.int8)
+    within = np.zeros(fx.shape[0], dtype=np.int8)
+    for s, coef in enumerate(coefs):  # side cameras
+        if coef is None:
+            continue
+        sel = rows[ok[s, rows]]
+        far = side_far(coef, fx[sel], fy[sel], side[s, 1, sel], side[s, 0, sel], tolerance)
+        against[sel] += far
+        within[sel] += ~far
+    # A view sees an error only across its line of sight, so "within" is weak evidence: a tie
+    # rejects.  One wrong side view among several does not.
+    return (against > 0) & (against >= within)
+
+
+def jump_outliers(fx, fy, ok, groups, max_speed):
+    """Bottom detections that jump away and back faster than ``max_speed``.
+
+    Parameters
+    ----------
+    fx, fy : ndarray of shape (n_keypoints, n_frames)
+        Floor positions (mm), time last; used where ``ok``.
+    ok : ndarray of shape (n_keypoints, n_frames), bool
+    groups : ndarray of shape (n_frames,)
+        Sequence ids: no step joins two sequences.
+    max_speed : float
+        mm per frame.
+
+    Returns
+    -------
+    rejected : ndarray of shape (n_keypoints, n_frames), bool
+    """
+    k_idx, t_idx = np.nonzero(ok)  # the detections, by keypoint, then in time
+    rejected = np.zeros(ok.shape, dtype=bool)
+    m = k_idx.size
+    if m < 3:
+        return rejected
+    px, py = fx[k_idx, t_idx], fy[k_idx, t_idx]
+    # A step joins a detection to the previous one of its keypoint and sequence.
+    link = np.zeros(m, dtype=bool)
+    link[1:] = (k_idx[1:] == k_idx[:-1]) & (groups[t_idx[1:]] == groups[t_idx[:-1]])
+    chain = np.cumsum(~link)  # detections joined by steps share a chain
+    dx, dy, dt = np.diff(px), np.diff(py), np.diff(t_idx)
+    with np.errstate(invalid="ignore"):
+        fast = dx * dx + dy * dy > (max_speed * dt) ** 2
+    jump = np.zeros(m, dtype=bool)  # the step into this detection is too fast
+    jump[1:] = link[1:] & fast
+    entries = np.flatnonzero(jump)  # a run starts after a jump in, and ends before a jump out
+    for run in range(1, JUMP_RUN + 1):  # runs of 1 to JUMP_RUN wrong detections
+        before = entries - 1  # the bracket: the detections before and after the run
+        after = before + run + 1
+        ok_after = after < m
+        before, after = before[ok_after], after[ok_after]
+        hit = jump[after] & (chain[before] == chain[after])
+        hit &= (t_idx[after] - t_idx[before]) <= JUMP_SPAN
+        before, after = before[hit], after[hit]
+        bx, by = px[after] - px[before], py[after] - py[before]
+        within = bx * bx + by * by <= (max_speed * (t_idx[after] - t_idx[before])) ** 2
+        before = before[within]
+        for r in range(1, run + 1):  # the run's detections
+            rejected[k_idx[before + r], t_idx[before + r]] = True
+    return rejected
