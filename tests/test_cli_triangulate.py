@@ -195,6 +195,18 @@ def test_triangulate_cameras_subset_dlt(rig_files, tmp_path, capsys):
     assert_allclose(_xyz(out2, rig_files["session"].keypoints), points, equal_nan=True)
 
 
+def test_triangulate_plain_is_the_plain_dlt(rig_files, tmp_path):
+    files = rig_files["det"]
+    out = tmp_path / "poses.h5"
+    used = ["side1", "side2", "side3"]
+    assert _run(_pairs(files), rig_files["toml"], out, "--cameras", ",".join(used), "--plain") == 0
+    cameras = [c for c in read_anipose_calibration(rig_files["toml"]) if c.name in used]
+    detections = read_dlc({c: files[c] for c in used})
+    plain = DLTTriangulator(cameras, refine=False, outlier_threshold=None)
+    points = plain.fit_transform(detections)
+    assert_allclose(_xyz(out, rig_files["session"].keypoints), points, equal_nan=True)
+
+
 def test_triangulate_cameras_leaves_out_a_copied_camera(rig_files, tmp_path):
     """The real broken calibration: an entry that is a copy of another (side4 = side3)."""
     cams = list(rig_files["session"].rig)
@@ -340,6 +352,8 @@ def test_triangulate_refuses_to_write_over_an_input(rig_files, tmp_path, capsys)
     ("calibration", "option", "message"),
     [
         ("json", ["--refine"], "--refine applies to the dlt method only"),
+        ("json", ["--plain"], "--plain applies to the dlt method only"),
+        ("toml", ["--refine", "--plain"], "--refine and --plain contradict"),
         ("json", ["--jobs", "2"], "--jobs applies to the dlt method only"),
         ("toml", ["--no-fill"], "--no-fill applies to the orthogonal method only"),
         ("toml", ["--outlier-threshold", "5"], "--outlier-threshold applies to the orthogonal"),

@@ -122,8 +122,14 @@ def add_parser(sub):
     p.add_argument(
         "--refine",
         action="store_true",
-        help="dlt: refine each point on the reprojection error with a robust loss "
-        "(about ten times slower; limits the damage of confident wrong detections)",
+        help="dlt: refine each point on the px reprojection error with a robust loss and "
+        "leave out views beyond 15 px (the default since the robust DLT; kept for scripts)",
+    )
+    p.add_argument(
+        "--plain",
+        action="store_true",
+        help="dlt: the plain DLT, no robust refinement and no outlier-view rejection (fastest; "
+        "confident wrong detections then pull points away)",
     )
     p.add_argument(
         "--jobs",
@@ -144,6 +150,8 @@ def add_parser(sub):
 
 def _check_options(args, method):
     check_probability(args.likelihood_threshold, "--likelihood-threshold")
+    if args.refine and args.plain:
+        raise CommandError("--refine and --plain contradict each other: pass one")
     if args.outlier_threshold is not None and not (
         math.isfinite(args.outlier_threshold) and args.outlier_threshold > 0
     ):
@@ -153,7 +161,11 @@ def _check_options(args, method):
     if args.jobs is not None and args.jobs == 0:
         raise CommandError("--jobs must be a positive number of threads or -1 (all cores)")
     wrong = {
-        "orthogonal": [("--refine", args.refine), ("--jobs", args.jobs is not None)],
+        "orthogonal": [
+            ("--refine", args.refine),
+            ("--plain", args.plain),
+            ("--jobs", args.jobs is not None),
+        ],
         "dlt": [
             ("--no-fill", args.no_fill),
             ("--outlier-threshold", args.outlier_threshold is not None),
@@ -326,7 +338,7 @@ def triangulate_orthogonal(tri, detections, cameras, *, threshold=None, sleap=Fa
     return frame, result, result.coverage
 
 
-def triangulate_dlt(cameras, detections, *, threshold=None, refine=False, n_jobs=None):
+def triangulate_dlt(cameras, detections, *, threshold=None, refine=False, plain=False, n_jobs=None):
     """Fit and run the DLT triangulator on ``cameras``; -> (frame, result, coverage table)."""
     import pandas as pd
 
@@ -338,6 +350,8 @@ def triangulate_dlt(cameras, detections, *, threshold=None, refine=False, n_jobs
     params = {} if threshold is None else {"likelihood_threshold": threshold}
     if refine:
         params["refine"] = True
+    if plain:
+        params.update(refine=False, outlier_threshold=None)
     if n_jobs is not None:
         params["n_jobs"] = n_jobs
     tri = DLTTriangulator(list(cameras), **params).fit(detections)
@@ -414,6 +428,7 @@ def run(args):
                     detections,
                     threshold=threshold,
                     refine=args.refine,
+                    plain=args.plain,
                     n_jobs=args.jobs,
                 )
         except ValueError as exc:
