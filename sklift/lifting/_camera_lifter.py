@@ -6,7 +6,6 @@ import numbers
 import warnings
 
 import numpy as np
-import pandas as pd
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
 from sklearn.preprocessing import StandardScaler
 from sklearn.utils import check_array, check_random_state
@@ -16,13 +15,12 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from sklift.cameras import Camera
 from sklift.datasets import look_at
 from sklift.lifting._camera_features import CameraGeometry, decode, encode_inputs, encode_targets
+from sklift.lifting._output import PoseOutputMixin
 from sklift.metrics._pose import mpjpe
 from sklift.metrics._scorer import _has_explicit_param
 from sklift.nn import LinearLifter
 from sklift.utils import (
-    COORDS_3D,
     check_coordinate_bound,
-    make_feature_names,
     parse_feature_names,
     sequence_ids,
     to_flat,
@@ -55,7 +53,7 @@ def _check_camera(camera, what):
     return camera
 
 
-class CameraLifter(RegressorMixin, BaseEstimator):
+class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     """Lift the pixels of any calibrated camera to 3D poses in the arena frame.
 
     One model serves every camera of a rig and cameras it has never seen: train it on 3D
@@ -380,10 +378,7 @@ class CameraLifter(RegressorMixin, BaseEstimator):
             after ``set_output(transform="pandas")``.
         """
         out = to_flat(self._lift(X, camera, groups))
-        if getattr(self, "_sklearn_output_config", {}).get("transform") == "pandas":
-            index = X.index if isinstance(X, pd.DataFrame) else None
-            return pd.DataFrame(out, index=index, columns=self.get_feature_names_out())
-        return out
+        return self._as_output(X, out)
 
     def score(self, X, y, sample_weight=None, *, camera=None, groups=None):
         """Negative MPJPE (mm) of the lifted 3D poses: greater is better, 0 is perfect.
@@ -409,43 +404,6 @@ class CameraLifter(RegressorMixin, BaseEstimator):
         P = self._lift(X, camera, groups)
         Y = self._check_y(y, len(P))
         return -float(mpjpe(Y, P, sample_weight=sample_weight))
-
-    def get_feature_names_out(self, input_features=None):
-        """Names of the 3D pose columns of :meth:`predict`.
-
-        Parameters
-        ----------
-        input_features : array-like of str, default=None
-            Ignored: the output names come from the fitted keypoints.
-
-        Returns
-        -------
-        names : ndarray of str of shape (n_keypoints * 3,)
-            ``nose_x, nose_y, nose_z, ...``.
-        """
-        check_is_fitted(self, "keypoints_")
-        return make_feature_names(self.keypoints_, COORDS_3D)
-
-    def set_output(self, *, transform=None):
-        """Choose the container of :meth:`predict`: ``"pandas"`` for a DataFrame.
-
-        Parameters
-        ----------
-        transform : {"default", "pandas"}, default=None
-            ``"pandas"``: a DataFrame with the 3D feature names and the input's index;
-            ``"default"``: a numpy array; None: unchanged.
-
-        Returns
-        -------
-        self : CameraLifter
-            The estimator.
-        """
-        if transform is None:
-            return self
-        if transform not in ("default", "pandas"):
-            raise ValueError(f"transform must be 'default' or 'pandas', got {transform!r}.")
-        self._sklearn_output_config = {"transform": transform}
-        return self
 
 
 def _takes_groups(estimator, method):

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
-import pandas as pd
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
 from sklearn.utils import check_array, check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
@@ -21,6 +20,7 @@ from sklift.lifting._augment import (
 from sklift.lifting._camera import _BottomView
 from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, _ZERO_RTOL, find_keypoint
 from sklift.lifting._gaps import _fill_keep, _fill_missing, _hide_runs, _view_coords
+from sklift.lifting._output import PoseOutputMixin
 from sklift.lifting._presets import _lifter_params
 from sklift.metrics._pose import mpjpe
 from sklift.metrics._scorer import _has_explicit_param
@@ -47,7 +47,7 @@ def _default_lifter(random_state=None):
     return TemporalConvLifter(random_state=random_state, **_lifter_params("temporal", "quick"))
 
 
-class ViewLifter(RegressorMixin, BaseEstimator):
+class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     """Lift one camera view's 2D keypoints to 3D poses: the whole method in one estimator.
 
     ``fit(X2d, Y3d)`` learns from a view's 2D keypoints and the 3D poses of the same frames
@@ -611,10 +611,7 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         """
         P = self._lift(X, groups)[0]
         out = to_flat(P)
-        if getattr(self, "_sklearn_output_config", {}).get("transform") == "pandas":
-            index = X.index if isinstance(X, pd.DataFrame) else None
-            return pd.DataFrame(out, index=index, columns=self.get_feature_names_out())
-        return out
+        return self._as_output(X, out)
 
     def _true_poses(self, y, groups, n_frames):
         """Y3d in the frame predictions come in (the body frame for a side view)."""
@@ -664,40 +661,3 @@ class ViewLifter(RegressorMixin, BaseEstimator):
         """The true depth (n_frames, n_keypoints) in mm, as the lifter of ``fill`` learns it."""
         P = self._targets(Y, groups, None)
         return P[..., _parse_view(self.view)[2]], P
-
-    def get_feature_names_out(self, input_features=None):
-        """Names of the 3D pose columns of :meth:`predict`.
-
-        Parameters
-        ----------
-        input_features : array-like of str, default=None
-            Ignored: the output names come from the fitted keypoints.
-
-        Returns
-        -------
-        names : ndarray of str of shape (n_keypoints * 3,)
-            ``nose_x, nose_y, nose_z, ...``.
-        """
-        check_is_fitted(self, "keypoints_")
-        return make_feature_names(self.keypoints_, COORDS_3D)
-
-    def set_output(self, *, transform=None):
-        """Choose the container of :meth:`predict`: ``"pandas"`` for a DataFrame.
-
-        Parameters
-        ----------
-        transform : {"default", "pandas"}, default=None
-            ``"pandas"``: :meth:`predict` returns a DataFrame with the 3D feature names and the
-            input's index; ``"default"``: a numpy array; None: unchanged.
-
-        Returns
-        -------
-        self : ViewLifter
-            The estimator.
-        """
-        if transform is None:
-            return self
-        if transform not in ("default", "pandas"):
-            raise ValueError(f"transform must be 'default' or 'pandas', got {transform!r}.")
-        self._sklearn_output_config = {"transform": transform}
-        return self
