@@ -84,6 +84,7 @@ def main(argv=None):
     """
     from sklift._cli import _common
     from sklift._cli._common import CommandError
+    from sklift.utils._signals import Stopped, clear_stop, raise_if_stopped
 
     parser = _parser()
     try:
@@ -92,39 +93,40 @@ def main(argv=None):
         return exc.code if isinstance(exc.code, int) else 2
     command = args.command + (f" {args.kind}" if getattr(args, "kind", None) else "")
     _common._NEW_OUTPUTS.clear()
+    clear_stop()
     try:
         with _signals_raise():
-            return args.func(args)
+            status = args.func(args)
+            raise_if_stopped()  # a stop whose exception was lost still ends with its code
+            return status
     except (CommandError, FileNotFoundError, FileExistsError, ValueError, OSError) as exc:
         print(f"sklift {command}: error: {_one_line(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"sklift {command}: interrupted; no partial output was left", file=sys.stderr)
         return 130
-    except _Stopped as exc:
+    except Stopped as exc:
         what = "interrupted" if exc.code == 128 + signal.SIGINT else "terminated"
         print(f"sklift {command}: {what}; no partial output was left", file=sys.stderr)
         return exc.code
     finally:
         _common._NEW_OUTPUTS.clear()
-
-
-class _Stopped(SystemExit):
-    """Ctrl+C or SIGTERM in a running command; its code is ``128 + signal``.
-
-    It unwinds the command, so every temporary output is removed.  A SystemExit rather than
-    a KeyboardInterrupt: skorch catches KeyboardInterrupt to end training early and returns
-    as if done, and `sklift fit` would go on to save the half-trained model.
-    """
+        clear_stop()
 
 
 def _raise_stopped(signum, frame):
+    from sklift.utils._signals import request_stop
+
     signal.signal(signum, signal.SIG_IGN)  # a second signal does not cut the cleanup short
-    raise _Stopped(128 + signum)
+    request_stop(128 + signum)  # raises; the record outlives the exception if it is lost
 
 
 class _signals_raise:
-    """While a command runs, SIGINT and SIGTERM raise :class:`_Stopped` (main thread only)."""
+    """While a command runs, SIGINT and SIGTERM raise a ``Stopped`` (main thread only).
+
+    ``Stopped`` is :class:`sklift.utils._signals.Stopped`; the stop is also recorded, so that
+    training and the final rename of an output ask for it again (the first raise may be lost).
+    """
 
     def __enter__(self):
         self.previous = {}

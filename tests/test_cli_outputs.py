@@ -6,6 +6,7 @@ temporary left behind by an error, Ctrl+C or SIGTERM (in a real process: the sig
 of ``sklift.cli.main``).
 """
 
+import contextlib
 import multiprocessing
 import os
 import signal
@@ -337,6 +338,43 @@ def test_signal_while_training_stops_fit_without_a_model(files, tmp_path, signum
     status, err = _run_until(args, "epoch/s", signum)  # the progress bar: training runs
     assert status == code, err
     assert f"sklift fit: {word}; no partial output was left" in err
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_stop_whose_exception_was_lost_still_stops_fit(files, tmp_path, monkeypatch, capsys):
+    # A signal handler's exception can be swallowed by code that calls back into Python from
+    # C; the recorded stop ends training at the next batch and leaves no model.
+    from sklift.nn import _callbacks
+    from sklift.utils._signals import Stopped, request_stop
+
+    real = _callbacks.EpochProgressBar.on_epoch_end
+
+    def swallow_a_stop(self, net, **kwargs):
+        real(self, net, **kwargs)
+        if len(net.history) == 2:
+            with contextlib.suppress(Stopped):  # the handler's exception, lost
+                request_stop(128 + signal.SIGTERM)
+
+    monkeypatch.setattr(_callbacks.EpochProgressBar, "on_epoch_end", swallow_a_stop)
+    out = tmp_path / "m.skops"
+    args = ["fit", str(files / "poses3d.csv"), *FIT, "--epochs", "50", "--out", str(out)]
+    assert main(args) == 143
+    assert "sklift fit: terminated; no partial output was left" in capsys.readouterr().err
+    assert os.listdir(tmp_path) == []
+    assert main([*args[:-4], "--epochs", "1", "--out", str(out)]) == 0  # the next run is clean
+
+
+def test_atomic_write_commits_nothing_after_a_lost_stop(tmp_path):
+    from sklift.utils._signals import Stopped, clear_stop, request_stop
+
+    out = tmp_path / "poses.csv"
+    try:
+        with pytest.raises(Stopped), atomic_write(out) as tmp:
+            tmp.write_text("x y z")
+            with pytest.raises(Stopped):
+                request_stop(143)  # raised and caught inside the block: "lost"
+    finally:
+        clear_stop()
     assert os.listdir(tmp_path) == []
 
 

@@ -21,7 +21,7 @@ from skorch import NeuralNetRegressor
 from skorch.callbacks import EarlyStopping, LRScheduler, ProgressBar
 
 from sklift.metrics._pose import mpjpe
-from sklift.nn._callbacks import BatchNormMomentumDecay, EpochProgressBar
+from sklift.nn._callbacks import BatchNormMomentumDecay, EpochProgressBar, StopCheck
 from sklift.nn._data import _batch_collate, _HoldOut, _Occlusion
 from sklift.nn._modules import MPJPELoss
 from sklift.utils import check_coordinate_bound, parse_feature_names, sequence_ids
@@ -191,6 +191,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
                 LRScheduler(policy=torch.optim.lr_scheduler.ExponentialLR, gamma=self.lr_decay),
             ),
             ("bn_momentum", BatchNormMomentumDecay(*momentum)),
+            ("stop_check", StopCheck()),  # the sklift command's Ctrl+C / SIGTERM
         ]
         if self.early_stopping:
             stopper = EarlyStopping(

@@ -6,8 +6,9 @@ from skorch.callbacks import Callback
 from tqdm.auto import tqdm
 
 from sklift.nn._modules import _set_bn_momentum
+from sklift.utils._signals import raise_if_stopped
 
-__all__ = ["BatchNormMomentumDecay", "EpochProgressBar"]
+__all__ = ["BatchNormMomentumDecay", "EpochProgressBar", "StopCheck"]
 
 
 class BatchNormMomentumDecay(Callback):
@@ -126,3 +127,21 @@ class EpochProgressBar(Callback):
         bar = self.__dict__.pop("bar_", None)
         if bar is not None:
             bar.close()
+
+
+class StopCheck(Callback):
+    """End training at the next batch once the ``sklift`` command was asked to stop.
+
+    The command's SIGINT / SIGTERM handler raises at once, but an exception raised in a
+    signal handler can be lost inside code that calls back into Python from C; the stop it
+    recorded is not (:mod:`sklift.utils._signals`).  Outside the command it does nothing.
+
+    Examples
+    --------
+    >>> from sklift.nn._callbacks import StopCheck
+    >>> StopCheck().on_batch_end(None)  # no stop asked for: training goes on
+    """
+
+    def on_batch_end(self, net, **kwargs):
+        """Raise the recorded stop, if any."""
+        raise_if_stopped()

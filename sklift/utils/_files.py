@@ -24,6 +24,8 @@ import tempfile
 import threading
 from pathlib import Path
 
+from sklift.utils._signals import raise_if_stopped
+
 __all__ = ["atomic_write"]
 
 # Signals deferred while a temporary is created or the output is swapped in, so that an
@@ -186,6 +188,7 @@ def atomic_write(path, *, force=True, folder=False):
                 os.close(fd)
                 tmp = Path(name)
         yield tmp
+        raise_if_stopped()  # never an output after Ctrl+C or SIGTERM, even a lost one
         with _signals_deferred():  # the swap and the clean-up go together
             os.chmod(tmp, (0o777 if folder else 0o666) & ~_umask())
             if folder:

@@ -12,9 +12,7 @@ constructed.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
 import warnings
 import zipfile
 from pathlib import Path
@@ -22,6 +20,8 @@ from pathlib import Path
 import numpy as np
 from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import validate_params
+
+from sklift.utils._files import atomic_write
 
 __all__ = ["TRUSTED_TYPES", "load_model", "save_model"]
 
@@ -338,39 +338,18 @@ def _restore(obj, where, seen):
 # ----------------------------------------------------------------------------------------------
 
 
-def _umask():
-    """The process's umask, read without changing it where /proc tells it."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    except (OSError, ValueError, IndexError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def _write_atomic(path, data):
-    """Write ``data`` to ``path`` whole or not at all: a unique temp file beside it, replaced."""
+    """Write ``data`` to ``path`` whole or not at all (:func:`sklift.utils._files.atomic_write`)."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise FileNotFoundError(
             f"cannot write {str(path)!r}: folder {str(folder)!r} does not exist"
         )
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path) as tmp, open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def model_file_format(path):
