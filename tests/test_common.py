@@ -1,24 +1,14 @@
 """scikit-learn's estimator checks over every public sklift estimator."""
 
-import importlib
-import pkgutil
-
 import pytest
-from sklearn.utils.estimator_checks import parametrize_with_checks
+from sklearn.utils.estimator_checks import (
+    _check_name,
+    estimator_checks_generator,
+    parametrize_with_checks,
+)
 
-import sklift
 from sklift.utils import all_estimators
-
-
-def _expected_failed_checks_tables():
-    """Merge the ``EXPECTED_FAILED_CHECKS`` tables that subpackages keep in ``_common`` modules."""
-    merged = {}
-    for info in pkgutil.walk_packages(sklift.__path__, prefix="sklift."):
-        if info.name.endswith("._common"):
-            table = getattr(importlib.import_module(info.name), "EXPECTED_FAILED_CHECKS", {})
-            for name, checks in table.items():
-                merged.setdefault(name, {}).update(checks)
-    return merged
+from sklift.utils._test_common import EXPECTED_FAILED_CHECKS, expected_failed_checks
 
 
 def _instances():
@@ -31,18 +21,23 @@ def _instances():
     return out
 
 
-EXPECTED = _expected_failed_checks_tables()
-
-
 def test_all_estimators_are_discovered():
     names = [name for name, _ in all_estimators()]
     assert names == sorted(names)
     assert len(names) == len(set(names))
 
 
-@parametrize_with_checks(
-    _instances(), expected_failed_checks=lambda est: EXPECTED.get(type(est).__name__, {})
-)
+def test_expected_failed_checks_name_real_estimators_and_checks():
+    # A stale entry (an estimator renamed, a check scikit-learn dropped) would never run, and
+    # strict xfail could not catch it.
+    assert set(EXPECTED_FAILED_CHECKS) <= {name for name, _ in all_estimators()}
+    for est in _instances():
+        listed = set(expected_failed_checks(est))
+        run = {_check_name(check) for _, check in estimator_checks_generator(est)}
+        assert listed <= run, (type(est).__name__, sorted(listed - run))
+
+
+@parametrize_with_checks(_instances(), expected_failed_checks=expected_failed_checks)
 def test_sklearn_compatible_estimator(estimator, check):
     check(estimator)
 

@@ -1,6 +1,5 @@
 import pickle
 import tracemalloc
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -10,12 +9,10 @@ from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer
-from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sklift.cameras import Camera, cameras_from_projection_matrices
 from sklift.io import write_anipose_calibration
 from sklift.triangulation import DLTTriangulator, triangulate_dlt
-from sklift.triangulation._common import EXPECTED_FAILED_CHECKS
 from sklift.triangulation._dlt_linear import Views, block_scratch
 from sklift.utils import multiview_to_frame
 
@@ -571,16 +568,6 @@ def test_dlt_triangulator_clone_pickle_pipeline(synthetic):
     assert_allclose(clone(tri).fit(flat).fit(flat).transform(flat), fitted.transform(flat))
     pipe = make_pipeline(DLTTriangulator(cams), FunctionTransformer(lambda p: p - p.mean(0)))
     assert pipe.fit_transform(flat).shape == (flat.shape[0], points.shape[1] * 3)
-
-
-@parametrize_with_checks(
-    [DLTTriangulator._test_instance()],
-    expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS.get(type(est).__name__, {}),
-)
-def test_sklearn_compatible_dlt_triangulator(estimator, check):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        check(estimator)
 
 
 def test_blocks_and_skew_give_the_same_report(rng, monkeypatch):

@@ -1,5 +1,4 @@
 import pickle
-import warnings
 
 import numpy as np
 import pandas as pd
@@ -7,7 +6,6 @@ import pytest
 from numpy.testing import assert_allclose
 from sklearn.base import clone
 from sklearn.frozen import FrozenEstimator
-from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sklift.cameras import (
     FloorHomography,
@@ -16,7 +14,6 @@ from sklift.cameras import (
     fit_floor_homography,
     height_calibration_data,
 )
-from sklift.cameras._common import EXPECTED_FAILED_CHECKS
 from sklift.datasets import make_rig, simulate_calibration_session
 
 
@@ -203,16 +200,6 @@ def test_height_calibrator_clone_pickle_and_dataframe(rng):
     again = pickle.loads(pickle.dumps(model))
     assert_allclose(again.predict(frame), model.predict(frame))
     assert clone(model).get_params() == model.get_params()
-
-
-@parametrize_with_checks(
-    [HeightCalibrator._test_instance()],
-    expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS.get(type(est).__name__, {}),
-)
-def test_height_calibrator_sklearn_compatible(estimator, check):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # underdetermined fits on the checks' data
-        check(estimator)
 
 
 # ----------------------------------------------------------------------------------------------

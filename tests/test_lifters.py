@@ -17,13 +17,11 @@ from sklearn.compose import TransformedTargetRegressor
 from sklearn.model_selection import GridSearchCV, GroupKFold, KFold, cross_validate
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import StandardScaler
-from sklearn.utils.estimator_checks import parametrize_with_checks
 from skorch.callbacks import Callback
 from skorch.exceptions import DeviceWarning
 
 from sklift.datasets import load_mouse3d
 from sklift.nn import LinearLifter, TemporalConvLifter
-from sklift.nn._common import EXPECTED_FAILED_CHECKS
 from sklift.nn._temporal import _widths_for_window
 from sklift.utils import make_feature_names
 
@@ -47,14 +45,6 @@ def _sequences(n=240, n_keypoints=3, seed=0):
     X = np.sin(t + phase) + 0.05 * rng.normal(size=(n, 2 * n_keypoints))
     y = np.cos(t - 0.3 + phase[:, :n_keypoints]) * X[:, ::2]
     return X, y
-
-
-@parametrize_with_checks(
-    [LinearLifter._test_instance(), TemporalConvLifter._test_instance()],
-    expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS.get(type(est).__name__, {}),
-)
-def test_lifters_pass_sklearn_checks(estimator, check):
-    check(estimator)
 
 
 @pytest.mark.parametrize("make", [_small_linear, _small_temporal])

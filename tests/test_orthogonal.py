@@ -1,5 +1,4 @@
 import pickle
-import warnings
 
 import numpy as np
 import pandas as pd
@@ -8,7 +7,6 @@ import sklearn
 from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
 from sklearn.pipeline import Pipeline
-from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sklift.cameras import HeightCalibrator, fit_floor_homography
 from sklift.datasets import (
@@ -18,7 +16,6 @@ from sklift.datasets import (
     simulate_session,
 )
 from sklift.triangulation import OrthogonalTriangulator, triangulate_orthogonal
-from sklift.triangulation._common import EXPECTED_FAILED_CHECKS
 from sklift.utils import to_flat
 
 
@@ -310,16 +307,6 @@ def test_orthogonal_fit_errors(calib, session):
     assert_allclose(selected.transform(X)[:, 3:], clone(tri).fit(few).transform(few)[:, :3])
     with pytest.raises(ValueError, match="features"):
         fitted.transform(X.to_numpy()[:, :60])
-
-
-@parametrize_with_checks(
-    [OrthogonalTriangulator._test_instance()],
-    expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS.get(type(est).__name__, {}),
-)
-def test_orthogonal_sklearn_compatible(estimator, check):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        check(estimator)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -23,35 +23,21 @@ from sklift.preprocessing import (
     merge_view,
     split_view,
 )
-from sklift.preprocessing._common import EXPECTED_FAILED_CHECKS
 from sklift.utils import make_feature_names, to_flat
+from sklift.utils._test_common import expected_failed_checks
 
-ESTIMATORS = [
-    EgocentricAligner._test_instance(),
-    ViewRotator(),
+# tests/test_common.py checks every estimator as built by default (or by its _test_instance);
+# these are the settings that take another path through the code.
+VARIANTS = [
     ViewSelector(view="xz45"),
-    PoseScaler(),
     PoseScaler(per="axis", n_dims=1, with_mean=False),
-    GapFiller(),
     GapFiller(method="linear", max_gap=3),
-    ConfidenceFilter(),
 ]
 
 
-@parametrize_with_checks(
-    ESTIMATORS,
-    expected_failed_checks=lambda est: EXPECTED_FAILED_CHECKS.get(type(est).__name__, {}),
-)
-def test_sklearn_compatible_preprocessing(estimator, check):
+@parametrize_with_checks(VARIANTS, expected_failed_checks=expected_failed_checks)
+def test_sklearn_compatible_preprocessing_variants(estimator, check):
     check(estimator)
-
-
-def test_expected_failed_checks_name_real_estimators():
-    import sklift.preprocessing as pp
-
-    assert set(EXPECTED_FAILED_CHECKS) <= set(pp.__all__)
-    for checks in EXPECTED_FAILED_CHECKS.values():
-        assert all(name.startswith("check_") and reason for name, reason in checks.items())
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +106,7 @@ def test_pipeline_lifts_depth_end_to_end_and_maps_back_to_arena_mm(mouse):
 
 @pytest.mark.parametrize("threshold", [-1.0, 1.5, 95])
 def test_confidence_threshold_outside_zero_one_is_a_clear_error(threshold):
-    from sklift.preprocessing import ConfidenceFilter, filter_by_confidence
+    from sklift.preprocessing import filter_by_confidence
 
     X = np.array([[10.0, 20.0, 0.99, 30.0, 40.0, 0.5]])
     with pytest.raises(ValueError, match=r"threshold"):

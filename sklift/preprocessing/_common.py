@@ -5,9 +5,6 @@ feature names of a DataFrame (``nose_x, nose_y, nose_z`` via
 :func:`sklift.utils.parse_feature_names`), or the defaults ``kp0, kp1, ...``.  Keypoint-name
 parameters (``nose="nose"``) then resolve to column indices; with the default names they must be
 integers.
-
-``EXPECTED_FAILED_CHECKS`` lists, per estimator class name, the scikit-learn estimator checks
-that cannot pass, with the reason; ``tests/test_common.py`` collects it.
 """
 
 from __future__ import annotations
@@ -27,79 +24,6 @@ from sklift.utils import (
     to_flat,
     to_pose_array,
 )
-
-__all__ = ["EXPECTED_FAILED_CHECKS"]
-
-
-def _columns_reason(n_columns, n_dims, *, min_keypoints=1):
-    if n_columns % n_dims == 0 and n_columns // n_dims < min_keypoints:
-        return (
-            f"the check fits on X with {n_columns} columns, i.e. {n_columns // n_dims} keypoint, "
-            f"and the estimator needs {min_keypoints} keypoints (nose and tail base); it says so "
-            "in a clear ValueError"
-        )
-    return (
-        f"the check fits on X with {n_columns} columns, and flat poses need n_keypoints * "
-        f"{n_dims} columns; the estimator says so in a clear ValueError"
-    )
-
-
-# Pose transformers need X with n_keypoints * n_dims columns; scikit-learn's checks build X with
-# a fixed number of columns (make_blobs with 2, iris with 4, 5 or 10 ...).  Every entry below
-# fails for that reason alone; the checks with a fitting number of columns all pass.
-_THREE_D_CHECKS = {
-    "check_estimators_overwrite_params": 2,
-    "check_estimators_fit_returns_self": 2,
-    "check_readonly_memmap_input": 2,
-    "check_n_features_in_after_fitting": 4,
-    "check_positive_only_tag_during_fit": 4,
-    "check_estimators_dtypes": 5,
-    "check_dtype_object": 10,
-    "check_fit2d_1sample": 10,
-    "check_fit_idempotent": 2,
-    "check_fit_check_is_fitted": 2,
-    "check_n_features_in": 2,
-}
-# EgocentricAligner is checked as EgocentricAligner(nose=0, tail=1, n_dims=2)
-# (see its _test_instance): X needs an even number of columns and at least 2 keypoints.
-_ALIGNER_2D_CHECKS = {
-    "check_fit_score_takes_y": 3,
-    "check_estimators_overwrite_params": 2,
-    "check_dont_overwrite_parameters": 3,
-    "check_estimators_fit_returns_self": 2,
-    "check_readonly_memmap_input": 2,
-    "check_estimators_dtypes": 5,
-    "check_pipeline_consistency": 3,
-    "check_estimators_pickle": 3,
-    "check_f_contiguous_array_estimator": 3,
-    "check_transformer_data_not_an_array": 3,
-    "check_transformer_general": 3,
-    "check_transformer_preserve_dtypes": 3,
-    "check_methods_sample_order_invariance": 3,
-    "check_methods_subset_invariance": 3,
-    "check_dict_unchanged": 3,
-    "check_fit_idempotent": 2,
-    "check_fit_check_is_fitted": 2,
-    "check_n_features_in": 2,
-    "check_fit2d_predict1d": 3,
-}
-
-EXPECTED_FAILED_CHECKS = {
-    "EgocentricAligner": {
-        check: _columns_reason(n, 2, min_keypoints=2) for check, n in _ALIGNER_2D_CHECKS.items()
-    },
-    **{
-        name: {check: _columns_reason(n, 3) for check, n in _THREE_D_CHECKS.items()}
-        for name in ("ViewRotator", "ViewSelector", "ConfidenceFilter")
-    },
-}
-"""Estimator class name -> {scikit-learn check name: why it cannot pass}.
-
-PoseScaler and GapFiller pass every check.  GapFiller uses neighbouring frames, so it is not
-invariant to row order or to subsets of rows when X has gaps; the checks' X has none, so
-``check_methods_sample_order_invariance`` and ``check_methods_subset_invariance`` pass, but
-they say nothing about it.
-"""
 
 
 def _is_int(value):

@@ -1,4 +1,4 @@
-"""What the triangulators share: cameras, block-wise detections, the checks they cannot pass."""
+"""What the triangulators share: cameras, block-wise detections, warnings that name the caller."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ from sklift.cameras._camera import Camera
 from sklift.utils._validation import _detection_error
 
 __all__ = [
-    "EXPECTED_FAILED_CHECKS",
     "DetectionBlocks",
     "check_cameras",
     "detection_blocks",
@@ -22,62 +21,6 @@ __all__ = [
     "resolve_keypoints",
     "user_stacklevel",
 ]
-
-
-# scikit-learn's checks feed arbitrary numeric X with 1 to 10 columns. A triangulator reads its
-# columns as ``n_cameras * n_keypoints * 3`` detections (camera-major, then keypoint, then x, y,
-# likelihood), so with the two cameras of ``_test_instance`` any X whose number of columns is not a
-# multiple of 6 is rejected at ``fit`` with a clear ValueError, and every check that needs a
-# successful fit on such an X cannot pass. The triangulators' own tests run the same contracts
-# (clone, pickle, idempotent fit, sample order, set_output, pipelines) on valid detections.
-_COLUMNS = (
-    "X must have n_cameras * n_keypoints * 3 columns; the check's X has a number of columns "
-    "that is not a multiple of 3 * n_cameras, which fit rejects with a ValueError"
-)
-_COLUMN_CHECKS = [
-    "check_dict_unchanged",
-    "check_dont_overwrite_parameters",
-    "check_dtype_object",
-    "check_estimators_dtypes",
-    "check_estimators_fit_returns_self",
-    "check_estimators_overwrite_params",
-    "check_estimators_pickle",
-    "check_f_contiguous_array_estimator",
-    "check_fit2d_1feature",
-    "check_fit2d_1sample",
-    "check_fit2d_predict1d",
-    "check_fit_check_is_fitted",
-    "check_fit_idempotent",
-    "check_fit_score_takes_y",
-    "check_methods_sample_order_invariance",
-    "check_methods_subset_invariance",
-    "check_n_features_in",
-    "check_n_features_in_after_fitting",
-    "check_pipeline_consistency",
-    "check_positive_only_tag_during_fit",
-    "check_readonly_memmap_input",
-    "check_transformer_data_not_an_array",
-    "check_transformer_general",
-    "check_transformer_preserve_dtypes",
-]
-
-_ORDER = (
-    "; besides, the orthogonal method fills a gap from neighbouring frames, so with gaps the "
-    "output of a row depends on the other rows and their order"
-)
-
-EXPECTED_FAILED_CHECKS = {
-    "OrthogonalTriangulator": {
-        check: _COLUMNS + (_ORDER if "invariance" in check else "") for check in _COLUMN_CHECKS
-    },
-    "DLTTriangulator": {
-        **dict.fromkeys(_COLUMN_CHECKS, _COLUMNS),
-        "check_transformer_n_iter": (
-            _COLUMNS + "; besides, max_iter bounds the refinement in transform, fit does no "
-            "iterations and sets no n_iter_"
-        ),
-    },
-}
 
 
 def user_stacklevel():
