@@ -1,4 +1,5 @@
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,8 @@ def detections(calib):
         {"parallax_correction": True, "bottom_camera": "center", "fill": None, "span": 3},
         {"distance": "camera_distance", "degree": 3, "likelihood_threshold": 0.9},
         {"undistort": True},
+        {"side_tolerance": 5.0, "max_speed": None},
+        {"side_tolerance": None, "max_speed": 12.5, "outlier_threshold": None},
     ],
 )
 def test_calibration_file_round_trip_gives_the_same_poses(calib, detections, tmp_path, options):
@@ -57,7 +60,9 @@ def test_calibration_file_round_trip_gives_the_same_poses(calib, detections, tmp
     write_orthogonal_calibration(tri, path, metadata={"note": "test"})
     back, metadata = read_orthogonal_calibration(path, return_metadata=True)
     assert metadata == {"note": "test"}
-    for key in ("likelihood_threshold", "fill", "span", "parallax_correction", "bottom"):
+    keys = ("likelihood_threshold", "bottom_threshold", "fill", "span", "max_gap")
+    keys += ("parallax_correction", "bottom", "side_tolerance", "max_speed")
+    for key in keys:
         assert back.get_params()[key] == tri.get_params()[key]
     assert_array_equal(back.floor_map.H, tri.floor_map.H)
     assert_array_equal(back.fit_transform(detections), tri.fit_transform(detections))
@@ -193,6 +198,17 @@ def _set(data, keys, value):
         ),
         (("triangulator", "likelihood_threshold"), 1.5, "'likelihood_threshold' parameter of"),
         (("triangulator", "fill"), "spline", "'fill' parameter of"),
+        (("triangulator", "side_tolerance"), -1, "'side_tolerance' parameter of"),
+        (("triangulator", "side_tolerance"), 0, "must be a float in the range (0.0, inf) or None"),
+        (("triangulator", "side_tolerance"), "7.5", "Got '7.5' instead"),
+        (
+            ("triangulator", "side_tolerance"),
+            True,
+            "triangulator.side_tolerance must be a number or null, got bool true",
+        ),
+        (("triangulator", "max_speed"), float("inf"), "'max_speed' parameter of"),
+        (("triangulator", "max_speed"), [25], "'max_speed' parameter of"),
+        (("triangulator", "span"), False, "triangulator.span must be a number, got bool false"),
         (("version",), "1", "must be an integer >= 1 (e.g. 1, not \"1\"), got str '1'"),
         (("version",), True, "got bool True"),
         (("floor_map", "H", 1, 1), None, "floor_map.H must be finite numbers"),
@@ -238,3 +254,59 @@ def test_write_calibration_is_atomic(calib, tmp_path):
     write_orthogonal_calibration(tri, tmp_path / "c.json")
     write_orthogonal_calibration(tri, tmp_path / "c.json")  # overwritten in place
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.json"]
+
+
+# ----------------------------------------------------------------------------------------------
+# The bottom-view outlier tests in the file
+# ----------------------------------------------------------------------------------------------
+
+
+def test_calibration_file_keeps_the_bottom_outlier_tests(calib, detections, tmp_path):
+    tri = OrthogonalTriangulator.from_calibration(calib, side_tolerance=4.0, max_speed=None)
+    path = write_orthogonal_calibration(tri, tmp_path / "c.json")
+    stored = json.loads(Path(path).read_text())["triangulator"]
+    assert stored["side_tolerance"] == 4.0 and stored["max_speed"] is None
+    back = read_orthogonal_calibration(path)
+    assert (back.side_tolerance, back.max_speed) == (4.0, None)
+    assert_array_equal(back.fit_transform(detections), tri.fit_transform(detections))
+    # the read parameters override the file's
+    back = read_orthogonal_calibration(path, side_tolerance=None, max_speed=30.0)
+    assert (back.side_tolerance, back.max_speed) == (None, 30.0)
+
+
+def test_calibration_file_without_the_outlier_tests_takes_the_defaults(
+    valid_json, tmp_path, detections
+):
+    """A file from an older sklift has no side_tolerance nor max_speed: the defaults apply."""
+    import inspect
+
+    data = json.loads(json.dumps(valid_json))
+    del data["triangulator"]["side_tolerance"], data["triangulator"]["max_speed"]
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    back = read_orthogonal_calibration(path)
+    defaults = inspect.signature(OrthogonalTriangulator).parameters
+    assert back.side_tolerance == defaults["side_tolerance"].default
+    assert back.max_speed == defaults["max_speed"].default
+    explicit = OrthogonalTriangulator(
+        back.floor_map,
+        back.height_calibrators,
+        bottom_camera=back.bottom_camera,
+        **data["triangulator"],
+    )
+    assert_array_equal(back.fit_transform(detections), explicit.fit_transform(detections))
+
+
+def test_write_calibration_refuses_settings_it_could_not_read(calib, tmp_path):
+    tri = OrthogonalTriangulator.from_calibration(calib)
+    for params, message in [
+        ({"side_tolerance": -1.0}, "'side_tolerance' parameter of OrthogonalTriangulator"),
+        ({"max_speed": True}, "max_speed must be a number or None, got bool True"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(message)):
+            write_orthogonal_calibration(clone(tri).set_params(**params), tmp_path / "c.json")
+    assert list(tmp_path.iterdir()) == []
+    # numpy numbers are written as JSON numbers
+    tri.set_params(side_tolerance=np.float32(6.5), max_speed=np.int64(20))
+    back = read_orthogonal_calibration(write_orthogonal_calibration(tri, tmp_path / "c.json"))
+    assert (back.side_tolerance, back.max_speed) == (6.5, 20)

@@ -412,3 +412,195 @@ def test_triangulate_files_without_frames_are_an_error(rig_files, tmp_path, caps
     out = tmp_path / "poses.h5"
     assert _run(_pairs(files), rig_files["toml"], out) == 1
     assert "the detection files have no frames" in _error_line(capsys)
+
+
+# ----------------------------------------------------------------------------------------------
+# Outlier options: --reject-views (dlt), --side-tolerance and --max-speed (orthogonal)
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("value", "expected"), [("5", 5.0), ("none", None), ("None", None)])
+def test_triangulate_reject_views_reaches_the_dlt(rig_files, tmp_path, value, expected):
+    files, kps = rig_files["det"], rig_files["session"].keypoints
+    out = tmp_path / "poses.h5"
+    assert _run(_pairs(files), rig_files["toml"], out, "--reject-views", value) == 0
+    detections = read_dlc({c: files[c] for c in CAMERAS})
+    cameras = read_anipose_calibration(rig_files["toml"])
+    tri = DLTTriangulator(cameras, outlier_threshold=expected).fit(detections)
+    assert tri.refine  # none turns the rejection off, not the refinement
+    result = tri.triangulate(detections)
+    assert_allclose(_xyz(out, kps), result.points.reshape(len(detections), -1), equal_nan=True)
+    ncams = read_dlc(out).xs("ncams", axis=1, level=1).to_numpy()
+    assert_array_equal(ncams, result.n_cameras)
+    # the option changes which views are used: the default (15 px) leaves out some views
+    default = DLTTriangulator(cameras).fit(detections).triangulate(detections)
+    assert default.views_rejected.sum() > 0
+    if expected is None:
+        assert result.views_rejected.sum() == 0
+    else:
+        assert result.views_rejected.sum() > default.views_rejected.sum()
+
+
+@pytest.fixture(scope="module")
+def jumping_bottom(rig_files):
+    """The bottom camera's detections with one confident jump of 80 px at frame 30."""
+    frame = read_dlc(rig_files["det"]["bottom"])
+    frame.loc[30, (slice(None), "x")] += 80
+    frame.loc[30, (slice(None), "likelihood")] = 1.0
+    (path,) = write_dlc(frame, rig_files["root"] / "bottom_jump.h5")
+    return {**rig_files["det"], "bottom": path}
+
+
+def _orthogonal(calibration, files, **params):
+    detections = read_dlc({c: files[c] for c in CAMERAS})
+    tri = read_orthogonal_calibration(calibration, **params)
+    return tri.fit(detections).triangulate(detections)
+
+
+@pytest.mark.parametrize(
+    ("options", "params", "by_side", "by_speed"),
+    [
+        ([], {}, True, False),  # the file's 7.5 mm and 25 mm/frame: the side test takes it
+        (["--side-tolerance", "none"], {"side_tolerance": None}, False, True),
+        (
+            ["--side-tolerance", "none", "--max-speed", "none"],
+            {"side_tolerance": None, "max_speed": None},
+            False,
+            False,
+        ),
+        (
+            ["--side-tolerance", "none", "--max-speed", "200"],
+            {"side_tolerance": None, "max_speed": 200.0},
+            False,
+            False,
+        ),
+        (
+            ["--side-tolerance", "3", "--max-speed", "none"],
+            {"side_tolerance": 3.0, "max_speed": None},
+            True,
+            False,
+        ),
+    ],
+)
+def test_triangulate_bottom_outlier_options_reach_the_orthogonal(
+    rig_files, jumping_bottom, tmp_path, options, params, by_side, by_speed
+):
+    out = tmp_path / "poses.h5"
+    assert _run(_pairs(jumping_bottom), rig_files["json"], out, *options) == 0
+    result = _orthogonal(rig_files["json"], jumping_bottom, **params)
+    kps = rig_files["session"].keypoints
+    assert_allclose(_xyz(out, kps), result.poses.reshape(len(result.poses), -1))
+    filled = read_dlc(out).xs("filled", axis=1, level=1).to_numpy()
+    assert_array_equal(filled, result.filled)
+    # the jump at frame 30 is rejected (and filled) by the test the options leave on
+    assert result.bottom_rejected_side[30].any() == by_side
+    assert result.bottom_rejected_speed[30].any() == by_speed
+    if by_side or by_speed:
+        assert filled[30].sum() >= 6
+    if params.get("side_tolerance") == 3.0:  # tighter than the file's 7.5 mm
+        default = _orthogonal(rig_files["json"], jumping_bottom)
+        assert result.bottom_rejected_side.sum() > default.bottom_rejected_side.sum()
+
+
+def test_triangulate_reads_the_outlier_tests_from_the_calibration_file(
+    rig_files, jumping_bottom, tmp_path, capsys
+):
+    """The file's side_tolerance and max_speed apply; the options override them."""
+    paper = read_orthogonal_calibration(rig_files["json"], side_tolerance=None, max_speed=None)
+    calibration = tmp_path / "paper.json"
+    write_orthogonal_calibration(paper, calibration)
+    out = tmp_path / "poses.h5"
+    kps = rig_files["session"].keypoints
+    assert _run(_pairs(jumping_bottom), calibration, out) == 0
+    result = _orthogonal(calibration, jumping_bottom)
+    assert result.bottom_rejected_side.sum() == result.bottom_rejected_speed.sum() == 0
+    assert_allclose(_xyz(out, kps), result.poses.reshape(len(result.poses), -1))
+    assert _run(_pairs(jumping_bottom), calibration, out, "--force", "--max-speed", "25") == 0
+    result = _orthogonal(calibration, jumping_bottom, max_speed=25.0)
+    assert result.bottom_rejected_speed[30].any() and not result.bottom_rejected_side.any()
+    assert_allclose(_xyz(out, kps), result.poses.reshape(len(result.poses), -1))
+
+
+@pytest.mark.parametrize(
+    ("calibration", "option", "message"),
+    [
+        (
+            "toml",
+            ["--reject-views", "0"],
+            "--reject-views must be a positive number of px, or none to turn it off; got 0",
+        ),
+        ("toml", ["--reject-views", "-2"], "--reject-views must be a positive number of px"),
+        ("toml", ["--reject-views", "inf"], "got inf"),
+        ("toml", ["--reject-views", "nan"], "got nan"),
+        (
+            "json",
+            ["--side-tolerance", "0"],
+            "--side-tolerance must be a positive number of mm, or none to turn it off; got 0",
+        ),
+        ("json", ["--side-tolerance", "-7.5"], "got -7.5"),
+        (
+            "json",
+            ["--max-speed", "inf"],
+            "--max-speed must be a positive number of mm per "
+            "frame, or none to turn it off; got inf",
+        ),
+        ("json", ["--reject-views", "5"], "--reject-views applies to the dlt method only"),
+        ("json", ["--reject-views", "none"], "--reject-views applies to the dlt method only"),
+        ("toml", ["--side-tolerance", "5"], "--side-tolerance applies to the orthogonal method"),
+        ("toml", ["--max-speed", "none"], "--max-speed applies to the orthogonal method only"),
+        (
+            "toml",
+            ["--side-tolerance", "5", "--max-speed", "20"],
+            "--side-tolerance, --max-speed applies to the orthogonal method only",
+        ),
+        ("toml", ["--plain", "--reject-views", "5"], "--plain and --reject-views contradict"),
+        ("toml", ["--plain", "--reject-views", "none"], "--plain and --reject-views contradict"),
+    ],
+)
+def test_triangulate_outlier_option_errors_are_one_line(
+    rig_files, tmp_path, capsys, calibration, option, message
+):
+    out = tmp_path / "poses.h5"
+    assert _run(_pairs(rig_files["det"]), rig_files[calibration], out, *option) == 1
+    assert message in _error_line(capsys)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("option", ["--reject-views", "--side-tolerance", "--max-speed"])
+def test_triangulate_outlier_option_not_a_number_is_a_usage_error(
+    rig_files, tmp_path, capsys, option
+):
+    out = tmp_path / "poses.h5"
+    assert _run(_pairs(rig_files["det"]), rig_files["json"], out, option, "off") == 2
+    line = _error_line(capsys)
+    assert f"argument {option}: expected a number or 'none' (off), got 'off'" in line
+    assert not out.exists()
+
+
+def test_triangulate_help_gives_the_outlier_defaults_of_the_estimators(capsys):
+    import inspect
+
+    assert main(["triangulate", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    dlt = inspect.signature(DLTTriangulator).parameters
+    ortho = inspect.signature(OrthogonalTriangulator).parameters
+    reject = f"{dlt['outlier_threshold'].default:g}"
+    assert "--reject-views PX|none dlt: leave out a point's views" in text
+    assert f"(default {reject}); none turns the rejection off and keeps the refinement" in text
+    assert f"leaves out views still further than {reject} px" in text
+    assert f"the calibration file's, else {ortho['side_tolerance'].default:g});" in text
+    assert f"the calibration file's, else {ortho['max_speed'].default:g});" in text
+
+
+def test_triangulate_bad_outlier_setting_in_the_calibration_file(rig_files, tmp_path, capsys):
+    import json
+
+    data = json.loads(rig_files["json"].read_text())
+    data["triangulator"]["max_speed"] = -25
+    calibration = tmp_path / "bad.json"
+    calibration.write_text(json.dumps(data))
+    out = tmp_path / "poses.h5"
+    assert _run(_pairs(rig_files["det"]), calibration, out) == 1
+    line = _error_line(capsys)
+    assert f"The 'max_speed' parameter of {calibration} triangulator must be" in line
+    assert "Got -25 instead" in line and not out.exists()

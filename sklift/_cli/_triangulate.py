@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 import warnings
 from pathlib import Path
@@ -40,6 +41,13 @@ Two methods:
 The method defaults to the calibration file's kind (.toml: dlt, otherwise orthogonal).
 --cameras uses a subset of the calibration's cameras, e.g. to leave out a broken one.
 
+Outliers (confident wrong detections): dlt refines each point on its reprojection error with
+a robust loss and leaves out views still further than 15 px (--reject-views PX, or none to
+keep the refinement only; --plain turns both off). The orthogonal method rejects a bottom
+detection that the side cameras contradict (--side-tolerance MM) or that jumps away and
+back (--max-speed MM per frame), and fills it; the calibration file's settings apply unless
+these options are given, and none turns a test off.
+
 Confidence: a DeepLabCut likelihood is a probability (checked to lie in [0, 1]); a SLEAP
 point score is not (good detections often score well below 1, some above 1). So the
 default threshold depends on the files: for SLEAP files 0, which keeps every detected point
@@ -57,6 +65,28 @@ examples:
       --calibration calibration.json --out poses3d.h5
   sklift triangulate back=back.analysis.h5 mid=mid.slp top=top.h5 side=side.h5 \\
       --calibration calibration.toml --cameras back,mid,top --out poses3d.h5"""
+
+
+# The spelling that turns a robust test off (the estimator's None); see ``number_or_none``.
+OFF = "none"
+
+
+def number_or_none(text):
+    """``"7.5"`` -> 7.5, ``"none"`` -> :data:`OFF` (an argparse type; checked in ``_check_options``)."""
+    word = str(text).strip()
+    if word.lower() == OFF:
+        return OFF
+    try:
+        return float(word)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number or {OFF!r} (off), got {text!r}"
+        ) from None
+
+
+def _setting(value):
+    """An option's value for the estimator: :data:`OFF` is None (the test off)."""
+    return None if value == OFF else value
 
 
 def add_parser(sub):
@@ -120,6 +150,23 @@ def add_parser(sub):
         "(beyond the paper; e.g. 5)",
     )
     p.add_argument(
+        "--side-tolerance",
+        type=number_or_none,
+        default=None,
+        metavar="MM|none",
+        help="orthogonal: reject a bottom detection that the side cameras put more than MM "
+        "from their lines of sight, as missing (default: the calibration file's, else 7.5); "
+        "none turns this test off",
+    )
+    p.add_argument(
+        "--max-speed",
+        type=number_or_none,
+        default=None,
+        metavar="MM|none",
+        help="orthogonal: reject bottom detections that jump away and back faster than MM per "
+        "frame, as missing (default: the calibration file's, else 25); none turns this test off",
+    )
+    p.add_argument(
         "--refine",
         action="store_true",
         help="dlt: refine each point on the px reprojection error with a robust loss and "
@@ -130,6 +177,15 @@ def add_parser(sub):
         action="store_true",
         help="dlt: the plain DLT, no robust refinement and no outlier-view rejection (fastest; "
         "confident wrong detections then pull points away)",
+    )
+    p.add_argument(
+        "--reject-views",
+        type=number_or_none,
+        default=None,
+        metavar="PX|none",
+        help="dlt: leave out a point's views whose reprojection error stays above PX after "
+        "the robust refinement (default 15); none turns the rejection off and keeps the "
+        "refinement (--plain turns both off)",
     )
     p.add_argument(
         "--jobs",
@@ -148,16 +204,35 @@ def add_parser(sub):
 # ----------------------------------------------------------------------------------------------
 
 
+def _check_positive(value, option, unit):
+    """A positive, finite option value, or :data:`OFF`; None (not given) passes."""
+    if value is None or value == OFF:
+        return
+    if not (math.isfinite(value) and value > 0):
+        raise CommandError(
+            f"{option} must be a positive number of {unit}, or {OFF} to turn it off; got {value:g}"
+        )
+
+
 def _check_options(args, method):
     check_probability(args.likelihood_threshold, "--likelihood-threshold")
     if args.refine and args.plain:
         raise CommandError("--refine and --plain contradict each other: pass one")
+    if args.plain and args.reject_views is not None:
+        raise CommandError(
+            "--plain and --reject-views contradict each other: --plain turns the outlier-view "
+            "rejection off with the refinement; pass one (--reject-views none keeps the "
+            "refinement without the rejection)"
+        )
     if args.outlier_threshold is not None and not (
         math.isfinite(args.outlier_threshold) and args.outlier_threshold > 0
     ):
         raise CommandError(
             f"--outlier-threshold must be a positive number of mm, got {args.outlier_threshold:g}"
         )
+    _check_positive(args.reject_views, "--reject-views", "px")
+    _check_positive(args.side_tolerance, "--side-tolerance", "mm")
+    _check_positive(args.max_speed, "--max-speed", "mm per frame")
     if args.jobs is not None and args.jobs == 0:
         raise CommandError("--jobs must be a positive number of threads or -1 (all cores)")
     wrong = {
@@ -165,10 +240,13 @@ def _check_options(args, method):
             ("--refine", args.refine),
             ("--plain", args.plain),
             ("--jobs", args.jobs is not None),
+            ("--reject-views", args.reject_views is not None),
         ],
         "dlt": [
             ("--no-fill", args.no_fill),
             ("--outlier-threshold", args.outlier_threshold is not None),
+            ("--side-tolerance", args.side_tolerance is not None),
+            ("--max-speed", args.max_speed is not None),
         ],
     }[method]
     given = [name for name, used in wrong if used]
@@ -299,6 +377,11 @@ def _read_orthogonal(calibration, args):
         params["fill"] = None
     if args.outlier_threshold is not None:
         params["outlier_threshold"] = args.outlier_threshold
+    # Given options override the file's settings; the others keep the file's (or the defaults).
+    for name in ("side_tolerance", "max_speed"):
+        value = getattr(args, name)
+        if value is not None:
+            params[name] = _setting(value)
     try:
         return read_orthogonal_calibration(calibration, **params)
     except (ValueError, OSError) as exc:
@@ -338,8 +421,21 @@ def triangulate_orthogonal(tri, detections, cameras, *, threshold=None, sleap=Fa
     return frame, result, result.coverage
 
 
-def triangulate_dlt(cameras, detections, *, threshold=None, refine=False, plain=False, n_jobs=None):
-    """Fit and run the DLT triangulator on ``cameras``; -> (frame, result, coverage table)."""
+def triangulate_dlt(
+    cameras,
+    detections,
+    *,
+    threshold=None,
+    refine=False,
+    plain=False,
+    reject_views=None,
+    n_jobs=None,
+):
+    """Fit and run the DLT triangulator on ``cameras``; -> (frame, result, coverage table).
+
+    ``reject_views``: None keeps the triangulator's ``outlier_threshold``, :data:`OFF` turns
+    the rejection off, a number (px) sets it.
+    """
     import pandas as pd
 
     from sklift.triangulation import DLTTriangulator
@@ -352,6 +448,8 @@ def triangulate_dlt(cameras, detections, *, threshold=None, refine=False, plain=
         params["refine"] = True
     if plain:
         params.update(refine=False, outlier_threshold=None)
+    if reject_views is not None:
+        params["outlier_threshold"] = _setting(reject_views)
     if n_jobs is not None:
         params["n_jobs"] = n_jobs
     tri = DLTTriangulator(list(cameras), **params).fit(detections)
@@ -429,6 +527,7 @@ def run(args):
                     threshold=threshold,
                     refine=args.refine,
                     plain=args.plain,
+                    reject_views=args.reject_views,
                     n_jobs=args.jobs,
                 )
         except ValueError as exc:

@@ -19,9 +19,15 @@ loading it cannot run code).  The layout (``"format": "sklift.orthogonal_calibra
         ...
       },
       "triangulator": {"likelihood_threshold": 0.95, "bottom_threshold": 0.6, "fill": "ewma",
-                       "span": 5, "max_gap": null, "parallax_correction": false},
+                       "span": 5, "max_gap": null, "parallax_correction": false,
+                       "side_tolerance": 7.5, "max_speed": 25.0},
       "metadata": {...}
     }
+
+``"triangulator"`` holds :class:`~sklift.triangulation.OrthogonalTriangulator`'s settings under
+their parameter names (``null`` is None: ``"side_tolerance": null`` turns that outlier test
+off); a setting the file lacks (a file from an older sklift has no ``side_tolerance`` nor
+``max_speed``) takes the triangulator's default.
 
 The floor map takes pixels ``(u, v)`` (undistorted first with ``camera``'s ``K`` and ``dist``
 when ``camera`` is given) to the floor: ``[x w, y w, w] = H @ [u, v, 1]``.  A height polynomial
@@ -62,7 +68,68 @@ _TRIANGULATOR_PARAMS = (
     "span",
     "max_gap",
     "parallax_correction",
+    "side_tolerance",
+    "max_speed",
 )
+
+
+def _a_number(constraint, none):
+    """What a numeric setting may be, in words (a bool is no number to the file)."""
+    return f"a number or {none}" if None in constraint else "a number"
+
+
+def _settings_to_json(triangulator):
+    """The triangulator's settings, checked, as JSON values (numpy scalars as Python numbers).
+
+    A setting the file could not read back is refused here, before anything is written.
+    """
+    constraints = type(triangulator)._parameter_constraints
+    settings = {}
+    for key in _TRIANGULATOR_PARAMS:
+        value = getattr(triangulator, key)
+        if isinstance(value, np.generic):
+            value = value.item()
+        if isinstance(value, bool) and "boolean" not in constraints[key]:
+            raise ValueError(
+                f"The triangulator's {key} must be {_a_number(constraints[key], 'None')}, got "
+                f"bool {value!r}."
+            )
+        settings[key] = value
+    try:
+        validate_parameter_constraints(
+            {k: constraints[k] for k in settings}, settings, caller_name="OrthogonalTriangulator"
+        )
+    except InvalidParameterError as exc:
+        raise ValueError(f"Cannot write the calibration: {exc}") from exc
+    return settings
+
+
+def _check_settings(stored, where):
+    """The file's triangulator settings against the triangulator's constraints, key by key."""
+    from sklift.triangulation import OrthogonalTriangulator
+
+    unknown = sorted(k for k in stored if k not in _TRIANGULATOR_PARAMS)
+    if unknown:
+        raise ValueError(
+            f"{where} triangulator has unknown setting(s) {unknown}; expected some of "
+            f"{list(_TRIANGULATOR_PARAMS)}."
+        )
+    constraints = OrthogonalTriangulator._parameter_constraints
+    for key, value in stored.items():
+        # JSON's true is a number to the constraints (bool is an int): refuse it for a number.
+        if isinstance(value, bool) and "boolean" not in constraints[key]:
+            raise ValueError(
+                f"{where} triangulator.{key} must be {_a_number(constraints[key], 'null')}, "
+                f"got bool {json.dumps(value)}."
+            )
+    try:
+        validate_parameter_constraints(
+            {k: constraints[k] for k in stored},
+            stored,
+            caller_name=f"{where} triangulator",
+        )
+    except InvalidParameterError as exc:
+        raise ValueError(str(exc)) from exc
 
 
 def _floats(a):
@@ -256,9 +323,10 @@ def write_orthogonal_calibration(triangulator, path, *, metadata=None, force=Tru
     """Write the calibration of an orthogonal triangulator as sklift's JSON calibration file.
 
     Writes the floor homography, one height polynomial per side camera, the bottom camera (for
-    the parallax correction) and the triangulator's thresholds and fill settings; see the
-    module notes for the layout.  The file is written to a temporary name and renamed, so an
-    interrupted write leaves no partial file.
+    the parallax correction) and the triangulator's thresholds, fill settings and bottom-view
+    outlier tests (``side_tolerance``, ``max_speed``); see the module notes for the layout.
+    The settings are checked first, and the file is written to a temporary name and renamed,
+    so an invalid setting or an interrupted write leaves no file.
 
     Parameters
     ----------
@@ -281,8 +349,8 @@ def write_orthogonal_calibration(triangulator, path, *, metadata=None, force=Tru
     Raises
     ------
     ValueError
-        If the floor map or a calibrator is of a kind the file cannot hold, or ``metadata`` is
-        not JSON-serialisable.
+        If the floor map or a calibrator is of a kind the file cannot hold, a setting is
+        invalid (``side_tolerance=-1``, ...), or ``metadata`` is not JSON-serialisable.
 
     See Also
     --------
@@ -341,7 +409,7 @@ def write_orthogonal_calibration(triangulator, path, *, metadata=None, force=Tru
         "height_calibrators": {
             str(name): _calibrator_to_json(name, cal) for name, cal in calibrators.items()
         },
-        "triangulator": {k: getattr(triangulator, k) for k in _TRIANGULATOR_PARAMS},
+        "triangulator": _settings_to_json(triangulator),
         "metadata": {} if metadata is None else metadata,
     }
     try:
@@ -371,14 +439,17 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
     return_metadata : bool, default=False
         Also return the file's ``metadata`` dict.
     **params
-        Parameters of the triangulator that override those in the file (e.g. ``keypoints=``
-        or ``likelihood_threshold=``).
+        Parameters of the triangulator that override those in the file (e.g. ``keypoints=``,
+        ``likelihood_threshold=`` or ``side_tolerance=None``).
 
     Returns
     -------
     triangulator : OrthogonalTriangulator
         Not fitted (``fit`` checks detections against the calibration); its height calibrators
-        are wrapped in :class:`~sklearn.frozen.FrozenEstimator`, so clones keep them.
+        are wrapped in :class:`~sklearn.frozen.FrozenEstimator`, so clones keep them.  Its
+        settings are the file's ``triangulator`` ones; a setting the file lacks (such as
+        ``side_tolerance`` and ``max_speed`` in a file from an older sklift) has the
+        triangulator's default.
     metadata : dict
         Only with ``return_metadata``.
 
@@ -392,7 +463,9 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
         integer, a table (``triangulator``, a height calibrator) not an object, ``degree`` not
         an integer >= 1, a polynomial ``scale`` not positive, NaN or inf in ``H``, ``mean``,
         ``scale`` or ``coef``, a camera's focal length not positive, an unknown or invalid
-        ``triangulator`` setting.  The message names the file and the key.
+        ``triangulator`` setting (``side_tolerance``, ``max_speed`` not a positive number
+        nor null, a number given as ``true`` or ``"5"``).  The message names the file and
+        the key.
 
     See Also
     --------
@@ -493,21 +566,7 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
         )
     stored = data.get("triangulator")
     stored = {} if stored is None else _table(stored, f"{where} triangulator")
-    unknown = sorted(k for k in stored if k not in _TRIANGULATOR_PARAMS)
-    if unknown:
-        raise ValueError(
-            f"{where} triangulator has unknown setting(s) {unknown}; expected some of "
-            f"{list(_TRIANGULATOR_PARAMS)}."
-        )
-    constraints = OrthogonalTriangulator._parameter_constraints
-    try:
-        validate_parameter_constraints(
-            {k: constraints[k] for k in stored if k in constraints},
-            stored,
-            caller_name=f"{where} triangulator",
-        )
-    except InvalidParameterError as exc:
-        raise ValueError(str(exc)) from exc
+    _check_settings(stored, where)
     metadata = data.get("metadata")
     if metadata is not None:
         _table(metadata, f"{where} metadata")
