@@ -64,6 +64,9 @@ sphinx_gallery_conf = {
     "matplotlib_animations": False,
     # Examples print what they show; a cell ending in ``ax.set_title(...)`` prints nothing.
     "capture_repr": (),
+    # The examples run in parallel, one per core (joblib gives each worker its share of the
+    # threads, so torch's small models do not oversubscribe the cores).
+    "parallel": max(1, min(4, os.cpu_count() or 1)),
 }
 
 # The API reference lists every public name of every public subpackage (their ``__all__``), so a
