@@ -3,7 +3,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+# The real recordings: ../shared/data beside the repository (or beside a folder of worktrees).
+_ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = next(
+    (
+        p / "shared" / "data"
+        for p in (_ROOT.parent, _ROOT.parent.parent)
+        if (p / "shared" / "data").is_dir()
+    ),
+    _ROOT.parent / "shared" / "data",
+)
 
 
 @pytest.fixture(scope="session")

@@ -10,37 +10,24 @@ from sklearn.base import clone
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer
 
+from conftest import SHARED_DATA
 from sklift.cameras import Camera, cameras_from_projection_matrices
+from sklift.datasets import look_at as datasets_look_at
 from sklift.io import write_anipose_calibration
 from sklift.triangulation import DLTTriangulator, triangulate_dlt
 from sklift.triangulation._dlt_linear import Views, block_scratch
 from sklift.utils import multiview_to_frame
 
-# ../shared/data beside the repository (or beside the folder of worktrees).
-_ROOT = Path(__file__).resolve().parents[1]
-DATA = next(
-    (
-        p / "shared" / "data"
-        for p in (_ROOT.parent, _ROOT.parent.parent)
-        if (p / "shared" / "data").is_dir()
-    ),
-    _ROOT.parent / "shared" / "data",
-)
+DATA = SHARED_DATA
 DANNCE = DATA / "dannce_mouse2_calibration_labels.npz"
 # The plain DLT: no refinement, no outlier rejection.
 PLAIN = {"refine": False, "outlier_threshold": None}
 
 
 def look_at(name, center, target=(0.0, 0.0, 0.0), f=1000.0, dist=None, size=(1280, 1024)):
-    center = np.asarray(center, float)
-    fwd = np.asarray(target, float) - center
-    fwd /= np.linalg.norm(fwd)
-    right = np.cross(fwd, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    down = np.cross(fwd, right)
-    R = np.stack([right, down, fwd])
+    """sklift.datasets.look_at with slightly anisotropic intrinsics (fy = 1.01 fx)."""
     K = [[f, 0, size[0] / 2], [0, f * 1.01, size[1] / 2], [0, 0, 1]]
-    return Camera(name, K, dist, R, -R @ center, size=size)
+    return datasets_look_at(center, target, name=name, K=K, dist=dist, size=size)
 
 
 def ring_rig(n=5, radius=400.0, height=150.0, distortion=True):

@@ -200,12 +200,9 @@ def test_confidence_filter_flat_layout():
         )
 
 
-def test_confidence_filter_then_gap_filler_on_a_real_deeplabcut_file():
+def test_confidence_filter_then_gap_filler_on_a_real_deeplabcut_file(shared_data):
     # Origin: github.com/mlfpm/deepof (MIT), a DeepLabCut top-view file.
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-    path = path / "dlc_topview_square_arena_deepof.h5"
+    path = shared_data / "dlc_topview_square_arena_deepof.h5"
     if not path.is_file():
         pytest.skip(f"real data file {path} is not present")
     df = pd.read_hdf(path)  # columns (scorer, bodyparts, coords): one "camera", the scorer

@@ -408,8 +408,9 @@ def calibrate_cameras(
        reference camera outwards (rotations averaged over the shared views).
     3. A bundle adjustment of every camera (extrinsics and, unless ``fix_intrinsics``,
        intrinsics with distortion) and every board pose on the reprojection error in px, by
-       :func:`scipy.optimize.least_squares` with a sparse Jacobian (``jac_sparsity``) and an
-       optional robust loss.
+       :func:`scipy.optimize.least_squares` with the Jacobian written out per camera and
+       board pose (sparse: each residual depends on one camera and one pose) and an optional
+       robust loss.
 
     The metric scale comes from the board's ``square_size``: positions are in mm.
 
