@@ -26,12 +26,13 @@ from sklift.metrics._pose import mpjpe
 from sklift.metrics._scorer import _has_explicit_param
 from sklift.nn import LinearLifter, TemporalConvLifter
 from sklift.preprocessing import PoseScaler
-from sklift.preprocessing._common import keypoint_index, resolve_keypoints
+from sklift.preprocessing._common import pose_keypoints
 from sklift.preprocessing._egocentric import _apply, _compute_transform, _unapply
 from sklift.preprocessing._views import SCENARIOS, _parse_view
 from sklift.utils import (
     COORDS_3D,
     check_coordinate_bound,
+    check_keypoint_indices,
     make_feature_names,
     parse_feature_names,
     sequence_ids,
@@ -496,7 +497,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         )
         check_coordinate_bound(X, what="X2d", columns=getattr(self, "feature_names_in_", None))
         coords = self._input_coords()
-        self.keypoints_ = resolve_keypoints(
+        self.keypoints_ = pose_keypoints(
             X.shape[1],
             2,
             feature_names=getattr(self, "feature_names_in_", None),
@@ -511,8 +512,8 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             )
         nose = find_keypoint(self.nose, self.keypoints_, _NOSE_NAMES, "nose", who="ViewLifter")
         tail = find_keypoint(self.tail, self.keypoints_, _TAIL_NAMES, "tail", who="ViewLifter")
-        self.nose_index_ = keypoint_index(nose, self.keypoints_, param="nose")
-        self.tail_index_ = keypoint_index(tail, self.keypoints_, param="tail")
+        self.nose_index_ = check_keypoint_indices(nose, self.keypoints_, param="nose")
+        self.tail_index_ = check_keypoint_indices(tail, self.keypoints_, param="tail")
         if self.nose_index_ == self.tail_index_:
             raise ValueError(
                 f"nose and tail are the same keypoint {self.keypoints_[self.nose_index_]!r}; "

@@ -10,10 +10,9 @@ from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, _ZERO_RTOL, find_keyp
 from sklift.lifting._gaps import _view_coords
 from sklift.lifting._presets import _check_model, make_lifter
 from sklift.lifting._view_lifter import ViewLifter
-from sklift.preprocessing._common import keypoint_index
 from sklift.preprocessing._egocentric import _apply, _compute_transform
 from sklift.preprocessing._views import _parse_view
-from sklift.utils import make_feature_names, to_flat
+from sklift.utils import check_keypoint_indices, make_feature_names, to_flat
 
 __all__ = ["make_view_lifter", "view_coordinates"]
 
@@ -71,12 +70,12 @@ def view_coordinates(poses, view="xy", *, keypoints=None, nose=None, tail=None, 
     elif coords == ["x", "y"]:
         V = P[..., :2]
     else:
-        nose_i = keypoint_index(
+        nose_i = check_keypoint_indices(
             find_keypoint(nose, kps, _NOSE_NAMES, "nose", who="view_coordinates"),
             kps,
             param="nose",
         )
-        tail_i = keypoint_index(
+        tail_i = check_keypoint_indices(
             find_keypoint(tail, kps, _TAIL_NAMES, "tail", who="view_coordinates"),
             kps,
             param="tail",

@@ -9,7 +9,6 @@ integers.
 
 from __future__ import annotations
 
-import numbers
 import re
 
 import numpy as np
@@ -18,16 +17,11 @@ import pandas as pd
 from sklift.utils import (
     COORDS_3D,
     check_coordinate_bound,
-    check_keypoint_indices,
     make_feature_names,
     parse_feature_names,
     to_flat,
     to_pose_array,
 )
-
-
-def _is_int(value):
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def default_keypoints(n_keypoints):
@@ -46,7 +40,7 @@ def check_pose_columns(n_features, n_dims, *, who):
     return n_features // n_dims
 
 
-def resolve_keypoints(
+def pose_keypoints(
     n_features, n_dims, *, feature_names=None, keypoints=None, coords=None, who="poses"
 ):
     """Keypoint names of flat poses with ``n_features`` columns.
@@ -122,42 +116,6 @@ def resolve_keypoints(
     return default_keypoints(n_keypoints)
 
 
-def keypoint_index(value, keypoints, *, param):
-    """Column index of one keypoint given by name or integer index."""
-    if _is_int(value):
-        if not 0 <= value < len(keypoints):
-            raise ValueError(
-                f"{param}={value} is out of range for {len(keypoints)} keypoint(s) "
-                f"(valid indices 0 to {len(keypoints) - 1})."
-            )
-        return int(value)
-    if isinstance(value, str):
-        if value not in keypoints:
-            hint = ""
-            if keypoints == default_keypoints(len(keypoints)):
-                hint = (
-                    " X has no keypoint feature names (such as 'nose_x') and keypoints=None, so "
-                    "the keypoints are kp0, kp1, ...; pass keypoints=[...] or an integer index."
-                )
-            shown = keypoints if len(keypoints) <= 12 else keypoints[:12] + ["..."]
-            raise ValueError(f"{param}={value!r} is not a keypoint; expected one of {shown}.{hint}")
-        return check_keypoint_indices(value, keypoints)
-    raise ValueError(
-        f"{param} must be a keypoint name or an integer index, got {value!r} of type "
-        f"{type(value).__name__}."
-    )
-
-
-def keypoint_indices(values, keypoints, *, param):
-    """Column indices of a list of keypoints given by names or integer indices."""
-    if isinstance(values, (str, numbers.Integral)):
-        return np.asarray([keypoint_index(values, keypoints, param=param)])
-    values = list(values)
-    if not values:
-        raise ValueError(f"{param} must name at least one keypoint, got an empty list.")
-    return np.asarray([keypoint_index(v, keypoints, param=param) for v in values], dtype=int)
-
-
 def as_poses(poses, n_dims=None, keypoints=None, *, coords=None, who="poses"):
     """Read the poses argument of a function twin.
 
@@ -225,7 +183,7 @@ def as_poses(poses, n_dims=None, keypoints=None, *, coords=None, who="poses"):
         values.reshape(len(values), -1), what=f"{who}: poses", columns=feature_names
     )
     n_features = values.shape[1] * (1 if flat_input else values.shape[2])
-    kps = resolve_keypoints(
+    kps = pose_keypoints(
         n_features, n_dims, feature_names=feature_names, keypoints=keypoints, coords=coords, who=who
     )
     named = keypoints is not None or kps != default_keypoints(len(kps))

@@ -13,14 +13,13 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from sklift.preprocessing._common import (
     as_poses,
     check_inverse_input,
-    keypoint_index,
-    keypoint_indices,
     pose_feature_names_out,
-    resolve_keypoints,
+    pose_keypoints,
 )
 from sklift.utils import (
     COORDS_3D,
     check_groups,
+    check_keypoint_indices,
     sequence_bounds,
     sequence_ids,
     to_flat,
@@ -38,7 +37,7 @@ def _resolve_center(center, keypoints, nose_i, tail_i):
     """``None`` for the nose-tail midpoint, else the indices whose mean is the centre."""
     if isinstance(center, str) and center == "midpoint":
         return None
-    return keypoint_indices(center, keypoints, param="center")
+    return np.atleast_1d(check_keypoint_indices(center, keypoints, param="center"))
 
 
 def _carry_source(valid, groups):
@@ -229,8 +228,8 @@ def align_egocentric(
     P, kps, _, restore, _ = as_poses(poses, n_dims, keypoints, who="align_egocentric")
     if P.shape[2] not in (2, 3):
         raise ValueError(f"align_egocentric works on 2D or 3D poses, got n_dims={P.shape[2]}.")
-    nose_i = keypoint_index(nose, kps, param="nose")
-    tail_i = keypoint_index(tail, kps, param="tail")
+    nose_i = check_keypoint_indices(nose, kps, param="nose")
+    tail_i = check_keypoint_indices(tail, kps, param="tail")
     if nose_i == tail_i:
         raise ValueError(
             f"nose and tail are the same keypoint {kps[nose_i]!r}: the heading needs two "
@@ -420,7 +419,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
             The fitted estimator.
         """
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
-        self.keypoints_ = resolve_keypoints(
+        self.keypoints_ = pose_keypoints(
             X.shape[1],
             self.n_dims,
             feature_names=getattr(self, "feature_names_in_", None),
@@ -432,8 +431,8 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
                 f"EgocentricAligner needs at least 2 keypoints (nose and tail base), got "
                 f"{len(self.keypoints_)} from {X.shape[1]} column(s) with n_dims={self.n_dims}."
             )
-        self.nose_index_ = keypoint_index(self.nose, self.keypoints_, param="nose")
-        self.tail_index_ = keypoint_index(self.tail, self.keypoints_, param="tail")
+        self.nose_index_ = check_keypoint_indices(self.nose, self.keypoints_, param="nose")
+        self.tail_index_ = check_keypoint_indices(self.tail, self.keypoints_, param="tail")
         if self.nose_index_ == self.tail_index_:
             raise ValueError(
                 f"nose and tail must be different keypoints, both are "

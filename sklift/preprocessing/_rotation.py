@@ -13,7 +13,7 @@ from sklift.preprocessing._common import (
     as_poses,
     check_inverse_input,
     pose_feature_names_out,
-    resolve_keypoints,
+    pose_keypoints,
 )
 from sklift.utils import COORDS_3D, to_flat, to_pose_array
 
@@ -179,7 +179,7 @@ class ViewRotator(TransformerMixin, BaseEstimator):
             The fitted estimator.
         """
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
-        self.keypoints_ = resolve_keypoints(
+        self.keypoints_ = pose_keypoints(
             X.shape[1], 3, feature_names=getattr(self, "feature_names_in_", None), who="ViewRotator"
         )
         self.rotation_ = rotation_matrix(self.angle, self.axis, degrees=self.degrees)

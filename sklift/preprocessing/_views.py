@@ -7,7 +7,7 @@ import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
 
-from sklift.preprocessing._common import as_poses, resolve_keypoints
+from sklift.preprocessing._common import as_poses, pose_keypoints
 from sklift.preprocessing._rotation import rotation_matrix
 from sklift.utils import COORDS_3D, make_feature_names, to_flat, to_pose_array
 
@@ -248,7 +248,7 @@ class ViewSelector(TransformerMixin, BaseEstimator):
         """
         rotation, inputs, _ = _parse_view(self.view)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
-        self.keypoints_ = resolve_keypoints(
+        self.keypoints_ = pose_keypoints(
             X.shape[1],
             3,
             feature_names=getattr(self, "feature_names_in_", None),

@@ -246,38 +246,77 @@ def parse_feature_names(names, n_dims=None):
     return keypoints, coords
 
 
-def check_keypoint_indices(requested, keypoints, *, what="keypoint"):
-    """Indices of ``requested`` names in ``keypoints``, with a clear error for unknown names.
+def _is_index(value):
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def check_keypoint_indices(requested, keypoints, *, what="keypoint", param=None):
+    """Indices of ``requested`` keypoints in ``keypoints``, with a clear error for unknown ones.
 
     Parameters
     ----------
-    requested : str or sequence of str
-        Names to look up.
+    requested : str, int or sequence of str or int
+        Names to look up; with ``param``, integer indices too.
     keypoints : sequence of str
         Available names.
     what : str, default="keypoint"
         What the names are, for the error message.
+    param : str, default=None
+        The parameter the user set (``"nose"``), for the error message.  Given, integer indices
+        are accepted (checked to be in range) and an empty list is an error.
 
     Returns
     -------
     indices : int or ndarray of int
-        An int when ``requested`` is a single name.
+        An int when ``requested`` is a single name (or index).
 
     Examples
     --------
     >>> from sklift.utils import check_keypoint_indices
     >>> check_keypoint_indices("tailbase", ["nose", "tailbase"])
     1
+    >>> check_keypoint_indices(["tailbase", 0], ["nose", "tailbase"], param="center")
+    array([1, 0])
     """
     keypoints = [str(k) for k in keypoints]
-    lookup = {k: i for i, k in enumerate(keypoints)}
-    single = isinstance(requested, str)
-    names = [requested] if single else [str(r) for r in requested]
-    unknown = [n for n in names if n not in lookup]
-    if unknown:
-        raise ValueError(f"Unknown {what}(s) {unknown}; expected one of {keypoints}.")
-    idx = np.asarray([lookup[n] for n in names], dtype=int)
+    single = isinstance(requested, str) or (param is not None and _is_index(requested))
+    values = [requested] if single else list(requested)
+    if param is None:
+        names = [str(r) for r in values]
+        unknown = [n for n in names if n not in keypoints]
+        if unknown:
+            raise ValueError(f"Unknown {what}(s) {unknown}; expected one of {keypoints}.")
+        idx = np.asarray([keypoints.index(n) for n in names], dtype=int)
+        return int(idx[0]) if single else idx
+    if not values:
+        raise ValueError(f"{param} must name at least one {what}, got an empty list.")
+    idx = np.asarray([_one_keypoint(v, keypoints, what, param) for v in values], dtype=int)
     return int(idx[0]) if single else idx
+
+
+def _one_keypoint(value, keypoints, what, param):
+    if _is_index(value):
+        if not 0 <= value < len(keypoints):
+            raise ValueError(
+                f"{param}={value} is out of range for {len(keypoints)} {what}(s) "
+                f"(valid indices 0 to {len(keypoints) - 1})."
+            )
+        return int(value)
+    if not isinstance(value, str):
+        raise ValueError(
+            f"{param} must be a {what} name or an integer index, got {value!r} of type "
+            f"{type(value).__name__}."
+        )
+    if value not in keypoints:
+        hint = ""
+        if keypoints == [f"kp{i}" for i in range(len(keypoints))]:
+            hint = (
+                " X has no keypoint feature names (such as 'nose_x') and keypoints=None, so "
+                "the keypoints are kp0, kp1, ...; pass keypoints=[...] or an integer index."
+            )
+        shown = keypoints if len(keypoints) <= 12 else keypoints[:12] + ["..."]
+        raise ValueError(f"{param}={value!r} is not a {what}; expected one of {shown}.{hint}")
+    return keypoints.index(value)
 
 
 COORDINATE_BOUND = 1e6
