@@ -1,9 +1,10 @@
+import json
 import pickle
 
 import numpy as np
 import pandas as pd
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
 from sklearn.frozen import FrozenEstimator
 
@@ -138,6 +139,27 @@ def test_height_calibrator_exact_for_level_pinhole_camera(rng):
     assert_allclose(model.predict(X_new), y_new, atol=1e-6)
     # The pure-pinhole polynomial has no v^2, x^2, xy or y^2 terms, only the v x and v y ones.
     assert model.powers_.shape == (10, 3)
+
+
+@pytest.mark.parametrize("position", ["camera", "xy", None])
+def test_height_calibrator_dict_round_trip_predicts_the_same(rng, position):
+    camera = make_rig(distortion=False)["side1"]
+    X, y = _pinhole_data(camera, rng)
+    where = {"camera": camera, "xy": camera.center[:2], None: None}[position]
+    kind = "floor_position" if where is None else "camera_distance"
+    model = HeightCalibrator(distance=kind, camera_position=where).fit(X, y)
+    d = model.to_dict()
+    assert json.loads(json.dumps(d)) == d  # plain Python types
+    back = HeightCalibrator.from_dict(d)
+    assert_array_equal(back.predict(X), model.predict(X))
+    assert back.get_params().keys() == model.get_params().keys()
+    assert back.rmse_ == model.rmse_ and back.n_features_in_ == model.n_features_in_
+    with pytest.raises(ValueError, match=r"^scale must be positive"):
+        HeightCalibrator.from_dict({**d, "scale": [0.0] * len(d["scale"])})
+    with pytest.raises(ValueError, match=r"^coef must be finite numbers"):
+        HeightCalibrator.from_dict({**d, "coef": [None] * len(d["coef"])})
+    with pytest.raises(ValueError, match=r"^lacks \['powers'\]"):
+        HeightCalibrator.from_dict({k: v for k, v in d.items() if k != "powers"})
 
 
 def test_height_calibrator_camera_distance_needs_position_and_is_close(rng):

@@ -38,6 +38,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from sklift.cameras._camera import Camera
+from sklift.cameras._height_dict import HeightDictMixin
 from sklift.utils import check_multiview
 
 __all__ = [
@@ -310,7 +311,7 @@ def _design(Z, powers):
     return np.prod(Zp[powers, :, np.arange(Z.shape[1])], axis=1).T
 
 
-class HeightCalibrator(RegressorMixin, BaseEstimator):
+class HeightCalibrator(HeightDictMixin, RegressorMixin, BaseEstimator):
     """Height (mm) of a point from one side camera's pixel row and the point's floor position.
 
     A polynomial of degree ``degree`` (all terms, interactions included), fitted by weighted

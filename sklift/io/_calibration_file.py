@@ -238,8 +238,6 @@ def _camera(d, where):
 
 
 def _calibrator_to_json(name, calibrator):
-    from sklearn.utils.validation import check_is_fitted
-
     from sklift.cameras import HeightCalibrator
 
     model = _unfreeze(calibrator)
@@ -249,19 +247,26 @@ def _calibrator_to_json(name, calibrator):
             "calibration file holds sklift's HeightCalibrator polynomials only (save other "
             "models with joblib)."
         )
-    check_is_fitted(model)
-    return {
-        "degree": int(model.degree),
-        "distance": str(model.distance),
-        "camera_position": _position_to_json(model.camera_position),
-        "mean": _floats(model.mean_),
-        "scale": _floats(model.scale_),
-        "powers": np.asarray(model.powers_, dtype=int).tolist(),
-        "coef": _floats(model.coef_),
-        "rank": int(model.rank_),
-        "rmse_mm": float(model.rmse_),
-        "residuals_mm": _floats(model.residuals_),
-    }
+    d = model.to_dict()
+    for key in ("mean", "scale", "coef", "residuals_mm"):
+        d[key] = _floats(d[key])  # NaN as null
+    return d
+
+
+# The keys of a height calibration; a message of HeightCalibrator.from_dict that starts with one
+# is about that key, and gets the file's path to it in front.
+_CALIBRATOR_KEYS = (
+    "degree",
+    "distance",
+    "camera_position",
+    "mean",
+    "scale",
+    "powers",
+    "coef",
+    "rank",
+    "rmse_mm",
+    "residuals_mm",
+)
 
 
 def _calibrator_from_json(name, d, where):
@@ -270,52 +275,14 @@ def _calibrator_from_json(name, d, where):
     from sklift.cameras import HeightCalibrator
 
     _table(d, where)
-    missing = [k for k in ("degree", "distance", "mean", "scale", "powers", "coef") if k not in d]
-    if missing:
-        raise ValueError(f"{where} lacks {missing}.")
-    degree = _integer(d["degree"], f"{where}.degree", 1)
-    distances = ("floor_position", "camera_distance")
-    if d["distance"] not in distances:
-        raise ValueError(f"{where}.distance must be one of {distances}, got {d['distance']!r}.")
-    model = HeightCalibrator(
-        degree=degree,
-        distance=d["distance"],
-        camera_position=_position_from_json(d.get("camera_position"), f"{where}.camera_position"),
-    )
-    mean = _array(d["mean"], f"{where}.mean", 1, finite=True)
-    scale = _array(d["scale"], f"{where}.scale", 1, finite=True)
-    if not (scale > 0).all():
-        raise ValueError(
-            f"{where}.scale must be positive (each input is divided by it), got {scale.tolist()}."
-        )
-    powers_f = _array(d["powers"], f"{where}.powers", 2, finite=True)
-    if (powers_f < 0).any() or (powers_f != np.round(powers_f)).any():
-        raise ValueError(f"{where}.powers must be integers >= 0, got {_short(d['powers'])}.")
-    powers = powers_f.astype(int)
-    if powers.size and powers.sum(axis=1).max() > degree:
-        raise ValueError(
-            f"{where}.powers has a term of degree {int(powers.sum(axis=1).max())} above "
-            f"degree {degree}."
-        )
-    coef = _array(d["coef"], f"{where}.coef", 1, finite=True)
-    n_inputs = 2 if model.distance == "camera_distance" else mean.size
-    if not (
-        mean.size == scale.size == powers.shape[1] == n_inputs and powers.shape[0] == coef.size
-    ):
-        raise ValueError(
-            f"{where}: inconsistent polynomial (mean {mean.shape}, scale {scale.shape}, powers "
-            f"{powers.shape}, coef {coef.shape})."
-        )
-    if model.distance == "camera_distance" and model.camera_position is None:
-        raise ValueError(f"{where}: distance 'camera_distance' needs camera_position.")
-    rmse = d.get("rmse_mm")
-    if rmse is not None and (isinstance(rmse, bool) or not isinstance(rmse, numbers.Real)):
-        raise ValueError(f"{where}.rmse_mm must be a number or null, got {rmse!r}.")
-    model.mean_, model.scale_, model.powers_, model.coef_ = mean, scale, powers, coef
-    model.rank_ = _integer(d.get("rank", coef.size), f"{where}.rank", 0)
-    model.residuals_ = _array(d.get("residuals_mm", []), f"{where}.residuals_mm", 1)
-    model.rmse_ = math.nan if rmse is None else float(rmse)
-    model.n_features_in_ = 3 if model.distance == "camera_distance" else int(mean.size)
+    # The camera is checked here (its focal lengths, with the file's path in the message).
+    position = _position_from_json(d.get("camera_position"), f"{where}.camera_position")
+    try:
+        model = HeightCalibrator.from_dict({**d, "camera_position": position})
+    except ValueError as exc:
+        text = str(exc)
+        sep = "." if text.split(" ", 1)[0].rstrip(":") in _CALIBRATOR_KEYS else " "
+        raise ValueError(f"{where}{sep}{text}") from None
     return FrozenEstimator(model)
 
 
