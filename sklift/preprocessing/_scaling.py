@@ -6,7 +6,8 @@ import numbers
 
 import numpy as np
 from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, _fit_context
-from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils import check_array
+from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.preprocessing._common import check_inverse_input, check_pose_columns
@@ -43,6 +44,24 @@ def _scale_from_var(var, mean):
     return np.where(scale > tiny, scale, 1.0)
 
 
+def _fit_scaling(X, per, n_dims, with_mean, with_std, *, who):
+    """The core of both twins: the mean, scale and variance of every column of checked X."""
+    if per == "axis":
+        check_pose_columns(X.shape[1], n_dims, who=f'{who}(per="axis")')
+    mean, var = _nan_moments(X, per, n_dims)
+    scale = _scale_from_var(var, mean) if with_std else np.ones_like(var)
+    return (mean if with_mean else np.zeros_like(mean)), scale, var
+
+
+_CONSTRAINTS = {
+    "per": [StrOptions({"feature", "axis"})],
+    "n_dims": [Interval(numbers.Integral, 1, None, closed="left")],
+    "with_mean": ["boolean"],
+    "with_std": ["boolean"],
+}
+
+
+@validate_params({"X": ["array-like"], **_CONSTRAINTS}, prefer_skip_nested_validation=True)
 def scale_poses(X, *, per="feature", n_dims=3, with_mean=True, with_std=True):
     """Z-score poses: subtract the mean and divide by the standard deviation.
 
@@ -78,11 +97,9 @@ def scale_poses(X, *, per="feature", n_dims=3, with_mean=True, with_std=True):
     array([[-1., -1.],
            [ 1.,  1.]])
     """
-    return (
-        PoseScaler(per=per, n_dims=n_dims, with_mean=with_mean, with_std=with_std)
-        .fit(X)
-        .transform(X)
-    )
+    X = check_array(X, dtype=np.float64, ensure_all_finite="allow-nan", input_name="X")
+    mean, scale, _ = _fit_scaling(X, per, n_dims, with_mean, with_std, who="scale_poses")
+    return (X - mean) / scale
 
 
 class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
@@ -141,12 +158,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     True
     """
 
-    _parameter_constraints = {
-        "per": [StrOptions({"feature", "axis"})],
-        "n_dims": [Interval(numbers.Integral, 1, None, closed="left")],
-        "with_mean": ["boolean"],
-        "with_std": ["boolean"],
-    }
+    _parameter_constraints = dict(_CONSTRAINTS)
 
     def __init__(self, per="feature", n_dims=3, with_mean=True, with_std=True):
         self.per = per
@@ -171,12 +183,9 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             The fitted estimator.
         """
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
-        if self.per == "axis":
-            check_pose_columns(X.shape[1], self.n_dims, who='PoseScaler(per="axis")')
-        mean, var = _nan_moments(X, self.per, self.n_dims)
-        self.var_ = var
-        self.mean_ = mean if self.with_mean else np.zeros_like(mean)
-        self.scale_ = _scale_from_var(var, mean) if self.with_std else np.ones_like(var)
+        self.mean_, self.scale_, self.var_ = _fit_scaling(
+            X, self.per, self.n_dims, self.with_mean, self.with_std, who="PoseScaler"
+        )
         return self
 
     def transform(self, X):
