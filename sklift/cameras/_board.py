@@ -8,6 +8,7 @@ import warnings
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 __all__ = ["CharucoBoard", "Checkerboard"]
 
@@ -80,7 +81,7 @@ class _Board:
         -------
         pixels : ndarray of shape (n_corners, 2)
         """
-        R = cv2.Rodrigues(np.asarray(rvec, dtype=float).reshape(3, 1))[0]
+        R = Rotation.from_rotvec(np.asarray(rvec, dtype=float).reshape(3)).as_matrix()
         return camera.project(self.object_points() @ R.T + np.asarray(tvec, dtype=float).ravel())
 
     def render(self, camera, rvec, tvec, *, size=None, background=128):
@@ -111,7 +112,7 @@ class _Board:
         size = camera.size if size is None else tuple(int(s) for s in size)
         if size is None:
             raise ValueError("render needs an image size: pass size=(width, height).")
-        Rw = cv2.Rodrigues(np.asarray(rvec, dtype=float).reshape(3, 1))[0]
+        Rw = Rotation.from_rotvec(np.asarray(rvec, dtype=float).reshape(3)).as_matrix()
         R = camera.R @ Rw
         t = camera.R @ np.asarray(tvec, dtype=float).ravel() + camera.t
         S = _SUPERSAMPLE

@@ -7,6 +7,7 @@ import numbers
 import cv2
 import numpy as np
 import pandas as pd
+from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
 from sklift.cameras._camera import Camera
@@ -77,26 +78,12 @@ _N_INTRINSICS = 9  # fx, fy, cx, cy, k1, k2, p1, p2, k3
 
 
 def _rodrigues(r):
-    """Rotation matrices of Rodrigues vectors ``r`` (m, 3) -> (m, 3, 3), vectorised."""
-    r = np.asarray(r, dtype=float)
-    theta = np.linalg.norm(r, axis=1)
-    small = theta < 1e-12
-    safe = np.where(small, 1.0, theta)
-    k = r / safe[:, None]
-    Kx = np.zeros((r.shape[0], 3, 3))
-    Kx[:, 0, 1], Kx[:, 0, 2], Kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    Kx[:, 1, 0], Kx[:, 2, 0], Kx[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    s = np.where(small, 1.0, np.sin(theta) / safe)[:, None, None] * safe[:, None, None]
-    c = np.where(small, 0.0, 1 - np.cos(theta))[:, None, None]
-    s = np.where(small[:, None, None], 0.0, s)
-    R = np.eye(3) + s * Kx + c * (Kx @ Kx)
-    # First order for tiny angles: I + [r]x.
-    Rsmall = np.eye(3) + np.cross(np.eye(3)[None], r[:, None, :]).transpose(0, 2, 1)
-    return np.where(small[:, None, None], Rsmall, R)
+    """Rotation matrices of Rodrigues vectors ``r`` (m, 3) -> (m, 3, 3)."""
+    return Rotation.from_rotvec(np.asarray(r, dtype=float).reshape(-1, 3)).as_matrix()
 
 
 def _rvec(R):
-    return cv2.Rodrigues(np.asarray(R, dtype=float))[0].ravel()
+    return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
 
 
 def _mean_rotation(Rs):
@@ -219,7 +206,7 @@ def _intrinsics(obs_c, obj, size, min_corners, flags, name):
     )
     poses = {}
     for v, rv, tv in zip(use, rvecs, tvecs, strict=True):
-        poses[v] = (cv2.Rodrigues(rv)[0], np.asarray(tv, dtype=float).ravel())
+        poses[v] = (_rodrigues(np.ravel(rv))[0], np.asarray(tv, dtype=float).ravel())
     dist = np.pad(np.ravel(dist)[:5], (0, max(0, 5 - np.ravel(dist).size)))
     return float(rms), K, dist, poses
 

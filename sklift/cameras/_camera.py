@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 __all__ = ["Camera"]
 
@@ -65,7 +65,7 @@ class Camera:
     def __init__(self, name, K, dist, R, t, size=None):
         R = np.asarray(R, dtype=float)
         if R.shape == (3,) or R.shape == (3, 1):
-            R = cv2.Rodrigues(R.reshape(3, 1))[0]
+            R = Rotation.from_rotvec(R.reshape(3)).as_matrix()
         R = _frozen(R, (3, 3), "R")
         if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
             raise ValueError(f"Camera R must be a rotation matrix (orthonormal, det +1), got {R}.")
@@ -151,7 +151,7 @@ class Camera:
     @property
     def rvec(self):
         """Rodrigues vector of ``R``, shape (3,)."""
-        return cv2.Rodrigues(np.asarray(self.R))[0].ravel()
+        return Rotation.from_matrix(np.asarray(self.R)).as_rotvec()
 
     @property
     def P(self):

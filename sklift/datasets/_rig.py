@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numbers
 
-import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 from sklearn.utils import check_random_state
 
 from sklift.cameras import Camera
@@ -273,7 +273,7 @@ def make_rig(*, arena_radius=200.0, image_size=(1280, 1024), distortion=True, ra
         dist = np.array(dist if distortion else np.zeros(5), dtype=float)
         if rng is not None:
             center = center + rng.normal(0.0, 3.0, 3)
-            R = cv2.Rodrigues(rng.normal(0.0, np.deg2rad(0.7), 3))[0] @ R
+            R = Rotation.from_rotvec(rng.normal(0.0, np.deg2rad(0.7), 3)).as_matrix() @ R
             f = f * (1 + rng.normal(0.0, 0.01))
             cx, cy = cx + rng.normal(0.0, 3.0), cy + rng.normal(0.0, 3.0)
             if distortion:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
@@ -60,9 +61,7 @@ def rotation_matrix(angle, axis="x", *, degrees=True):
             )
         k = k / norm
     theta = np.radians(angle) if degrees else float(angle)
-    c, s = np.cos(theta), np.sin(theta)
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return c * np.eye(3) + s * kx + (1.0 - c) * np.outer(k, k)
+    return Rotation.from_rotvec(theta * k).as_matrix()
 
 
 def rotate_view(poses, angle=45.0, axis="x", *, degrees=True, keypoints=None):
