@@ -35,6 +35,7 @@ def detections(calib):
         {"undistort": True},
         {"side_tolerance": 5.0, "max_speed": None},
         {"side_tolerance": None, "max_speed": 12.5, "outlier_threshold": None},
+        {"outlier_threshold": 5.0},
     ],
 )
 def test_calibration_file_round_trip_gives_the_same_poses(calib, detections, tmp_path, options):
@@ -61,7 +62,7 @@ def test_calibration_file_round_trip_gives_the_same_poses(calib, detections, tmp
     back, metadata = read_orthogonal_calibration(path, return_metadata=True)
     assert metadata == {"note": "test"}
     keys = ("likelihood_threshold", "bottom_threshold", "fill", "span", "max_gap")
-    keys += ("parallax_correction", "bottom", "side_tolerance", "max_speed")
+    keys += ("parallax_correction", "bottom", "side_tolerance", "max_speed", "outlier_threshold")
     for key in keys:
         assert back.get_params()[key] == tri.get_params()[key]
     assert_array_equal(back.floor_map.H, tri.floor_map.H)

@@ -20,14 +20,14 @@ loading it cannot run code).  The layout (``"format": "sklift.orthogonal_calibra
       },
       "triangulator": {"likelihood_threshold": 0.95, "bottom_threshold": 0.6, "fill": "ewma",
                        "span": 5, "max_gap": null, "parallax_correction": false,
-                       "side_tolerance": 7.5, "max_speed": 25.0},
+                       "side_tolerance": 7.5, "max_speed": 25.0, "outlier_threshold": null},
       "metadata": {...}
     }
 
 ``"triangulator"`` holds :class:`~sklift.triangulation.OrthogonalTriangulator`'s settings under
 their parameter names (``null`` is None: ``"side_tolerance": null`` turns that outlier test
-off); a setting the file lacks (a file from an older sklift has no ``side_tolerance`` nor
-``max_speed``) takes the triangulator's default.
+off); a setting the file lacks (a file from an older sklift has no ``side_tolerance``,
+``max_speed`` nor ``outlier_threshold``) takes the triangulator's default.
 
 The floor map takes pixels ``(u, v)`` (undistorted first with ``camera``'s ``K`` and ``dist``
 when ``camera`` is given) to the floor: ``[x w, y w, w] = H @ [u, v, 1]``.  A height polynomial
@@ -70,6 +70,7 @@ _TRIANGULATOR_PARAMS = (
     "parallax_correction",
     "side_tolerance",
     "max_speed",
+    "outlier_threshold",
 )
 
 
