@@ -372,7 +372,7 @@ def test_triangulate_dlt_bad_arguments(synthetic):
         triangulate_dlt(det, cams, weights=weights)
     inf_lik = det.copy()
     inf_lik[0, 0, 0, 2] = np.inf
-    with pytest.raises(ValueError, match="likelihoods contain inf"):
+    with pytest.raises(ValueError, match="likelihood inf at frame"):
         triangulate_dlt(inf_lik, cams)
 
 
@@ -530,14 +530,41 @@ def test_triangulate_dlt_rejects_inf_pixels(synthetic):
     cams, _, det = synthetic
     bad = det.copy()
     bad[2, 1, 3, 0] = np.inf
-    with pytest.raises(ValueError, match="inf pixel coordinates"):
+    with pytest.raises(ValueError, match=r"[xy] = inf at frame"):
         triangulate_dlt(bad, cams)
     tri = DLTTriangulator(cams).fit(det)
     for X in (bad, bad.reshape(len(bad), -1)):
-        with pytest.raises(ValueError, match="inf pixel coordinates"):
+        with pytest.raises(ValueError, match=r"[xy] = inf at frame"):
             tri.transform(X)
-        with pytest.raises(ValueError, match="contain inf"):
+        with pytest.raises(ValueError, match=r"[xy] = inf at frame 2, camera 'cam1'"):
             DLTTriangulator(cams).fit(X)
+
+
+def test_dlt_refuses_corrupt_pixels_and_likelihoods_naming_where(synthetic):
+    cams, _, det = synthetic
+    names = [c.name for c in cams]
+    frame = multiview_to_frame(det, names, [f"kp{i}" for i in range(det.shape[2])])
+    cases = [
+        (("cam2", "kp1", "x"), 1e12, r"x = 1e\+12 \(beyond \+-1e\+06 px: corrupt\) at frame 4, "),
+        (("cam0", "kp0", "likelihood"), 1.5, r"likelihood 1.5 at frame 4, camera 'cam0'.*Divide"),
+        (("cam0", "kp0", "likelihood"), -0.5, r"a probability in \[0, 1\]"),
+    ]
+    for column, value, match in cases:
+        bad = frame.copy()
+        bad.loc[4, column] = value
+        before = bad.copy()
+        with pytest.raises(ValueError, match=match):
+            DLTTriangulator(cams).fit_transform(bad)
+        pd.testing.assert_frame_equal(bad, before)  # nothing the user passed is modified
+    # SLEAP's point scores may exceed 1 (they are no probabilities): files that say so pass.
+    scores = frame.copy()
+    scores.loc[4, ("cam0", "kp0", "likelihood")] = 1.2
+    scores.attrs["source"] = {c: "sleap" for c in names}
+    assert np.isfinite(DLTTriangulator(cams).fit_transform(scores)).all()
+    # A confidence under another coord name would silently weigh every view 1.
+    renamed = frame.rename(columns={"likelihood": "prob"}, level=2)
+    with pytest.raises(ValueError, match=r"coord\(s\) \['prob'\].*rename"):
+        DLTTriangulator(cams).fit(renamed)
 
 
 def test_dlt_triangulator_clone_pickle_pipeline(synthetic):

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from sklift.cameras._camera import Camera
-from sklift.utils._validation import _detection_error
+from sklift.utils._validation import COORDINATE_BOUND, _detection_error
 
 __all__ = [
     "DetectionBlocks",
@@ -212,7 +212,7 @@ class DetectionBlocks:
         False for pixels without a likelihood (taken as 1 where the pixels are finite).
     """
 
-    def __init__(self, source, n_frames, cameras, keypoints, has_likelihood):
+    def __init__(self, source, n_frames, cameras, keypoints, has_likelihood, scores=()):
         self._source = source
         self.n_frames = n_frames
         self.cameras = list(cameras)
@@ -220,26 +220,23 @@ class DetectionBlocks:
         self.n_cameras = len(self.cameras)
         self.n_keypoints = len(self.keypoints)
         self.has_likelihood = has_likelihood
+        # Cameras whose likelihood is SLEAP's point score (not a probability: it may exceed 1).
+        self.scores = [c in set(scores) for c in self.cameras]
 
     @property
     def n_features(self):
         """Flat width ``n_cameras * n_keypoints * 3`` of these detections."""
         return self.n_cameras * self.n_keypoints * 3
 
-    def check_finite(self, block_frames=1 << 14):
-        """Raise a ValueError if a pixel or a likelihood is infinite (read block by block)."""
-        if isinstance(self._source, np.ndarray):
-            arrays = [self._source] if self._source.dtype.kind == "f" else []
-        else:
-            arrays = [col for coord in self._source for cam in coord for col in cam]
-            arrays = [a for a in arrays if a.dtype.kind == "f"]
-        for a in arrays:
-            for start in range(0, len(a), block_frames):
-                if np.isinf(a[start : start + block_frames]).any():
-                    raise ValueError(
-                        "Detections contain inf pixel coordinates or likelihoods; use NaN for "
-                        "a missing point."
-                    )
+    def check_values(self, block_frames=1 << 12):
+        """Read every block once: the errors of :meth:`read` for corrupt pixels or likelihoods."""
+        shape = (self.n_cameras, min(block_frames, self.n_frames), self.n_keypoints)
+        x, y = np.empty(shape), np.empty(shape)
+        lik = np.empty(shape) if self.has_likelihood else None
+        for start in range(0, self.n_frames, block_frames):
+            stop = min(start + block_frames, self.n_frames)
+            n = stop - start
+            self.read(start, stop, x[:, :n], y[:, :n], None if lik is None else lik[:, :n])
 
     def read(self, start, stop, x, y, likelihood=None):
         """Write frames ``start:stop`` camera-major into ``x``, ``y`` and ``likelihood``.
@@ -257,11 +254,47 @@ class DetectionBlocks:
             block = self._source[start:stop]
             for coord, out in enumerate(targets):
                 np.copyto(out, block[..., coord].transpose(1, 0, 2), casting="unsafe")
+        else:
+            for coord, out in enumerate(targets):
+                for c, columns in enumerate(self._source[coord]):
+                    for k, column in enumerate(columns):
+                        np.copyto(out[c, :, k], column[start:stop], casting="unsafe")
+        self._check_block(start, targets)
+
+    def _check_block(self, start, targets):
+        """Refuse a corrupt pixel or likelihood, naming its frame, camera and keypoint.
+
+        A pixel beyond the plausible bound (or inf) and a likelihood that is no probability
+        are errors; NaN, a missing point, passes.
+        """
+        for coord, values in zip(("x", "y"), targets[:2], strict=True):
+            bad = np.abs(values) > COORDINATE_BOUND  # inf too; NaN compares False
+            if bad.any():
+                c, f, k = np.argwhere(bad)[0]
+                value = values[c, f, k]
+                why = "" if np.isinf(value) else f" (beyond +-{COORDINATE_BOUND:g} px: corrupt)"
+                raise ValueError(
+                    f"Detections hold {coord} = {value:g}{why} at frame {start + f}, camera "
+                    f"{self.cameras[c]!r}, keypoint {self.keypoints[k]!r}; use NaN for a "
+                    "missing point."
+                )
+        if len(targets) < 3:
             return
-        for coord, out in enumerate(targets):
-            for c, columns in enumerate(self._source[coord]):
-                for k, column in enumerate(columns):
-                    np.copyto(out[c, :, k], column[start:stop], casting="unsafe")
+        lik = targets[2]
+        high = np.where(np.asarray(self.scores)[:, None, None], np.inf, 1.0)
+        bad = (lik < 0) | (lik > high) | np.isinf(lik)
+        if bad.any():
+            c, f, k = np.argwhere(bad)[0]
+            value = lik[c, f, k]
+            if self.scores[c]:
+                want = "SLEAP's point scores are finite and not negative"
+            else:
+                want = "a likelihood is a probability in [0, 1] (NaN for a missing point)"
+            hint = " Percent-scaled? Divide by 100." if 1 < value <= 100 else ""
+            raise ValueError(
+                f"Detections hold likelihood {value:g} at frame {start + f}, camera "
+                f"{self.cameras[c]!r}, keypoint {self.keypoints[k]!r}: {want}.{hint}"
+            )
 
 
 def detection_blocks(detections, cameras, keypoints=None):
@@ -350,6 +383,14 @@ def _frame_blocks(frame, cameras, keypoints):
     coords_in = set(cols.get_level_values(2))
     if not {"x", "y"} <= coords_in:
         raise _detection_error(f"got coords {sorted(coords_in)}.")
+    unknown = sorted(str(c) for c in coords_in - {"x", "y", "likelihood"})
+    if unknown:
+        raise ValueError(
+            f"The detections have coord(s) {unknown} besides x, y and likelihood; a "
+            "confidence must be the coord 'likelihood' (as DeepLabCut writes it), e.g. "
+            f"detections.rename(columns={{{unknown[0]!r}: 'likelihood'}}, level=2), or be "
+            "dropped."
+        )
     coords = ["x", "y"] + (["likelihood"] if "likelihood" in coords_in else [])
     position = {key: i for i, key in enumerate(frame.columns)}
     absent = [
@@ -367,7 +408,19 @@ def _frame_blocks(frame, cameras, keypoints):
         [[_column(frame, position.get((c, k, coord))) for k in kps] for c in cameras]
         for coord in coords
     ]
-    return DetectionBlocks(source, len(frame), cameras, kps, has_likelihood=len(coords) == 3)
+    return DetectionBlocks(
+        source, len(frame), cameras, kps, has_likelihood=len(coords) == 3, scores=_scores(frame)
+    )
+
+
+def _scores(frame):
+    """The cameras whose likelihood is SLEAP's point score, from ``attrs["source"]``."""
+    source = frame.attrs.get("source")
+    if isinstance(source, dict):
+        return [str(c) for c, s in source.items() if s == "sleap"]
+    if source == "sleap":
+        return list(dict.fromkeys(str(c) for c in frame.columns.get_level_values(0)))
+    return []
 
 
 def _column(frame, j):

@@ -388,7 +388,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         self.cameras_ = check_cameras(self.cameras)
         self.camera_names_ = [c.name for c in self.cameras_]
         blocks, self.keypoints_ = self._validate(X, reset=True)
-        blocks.check_finite()
+        blocks.check_values()
         return self
 
     def triangulate(self, X):
