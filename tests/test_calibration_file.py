@@ -173,7 +173,8 @@ def _set(data, keys, value):
         (
             ("height_calibrators", "side1", "camera_position", "camera", "K"),
             [[900, 0, 640], [0, -1, 512], [0, 0, 1]],
-            "height_calibrators.side1.camera_position (camera 'side1') K matrix: the focal",
+            "side1.camera_position is not a camera (name, K, dist, R, t, size): Camera 'side1': "
+            "the focal lengths",
         ),
         (("height_calibrators", "side2", "scale"), [0.0, 0.0], "side2.scale must be positive"),
         (("height_calibrators", "side2", "scale"), [1.0, -2.0], "side2.scale must be positive"),

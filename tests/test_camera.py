@@ -78,3 +78,18 @@ def test_camera_rejects_bad_parameters(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         Camera(**args)
+
+
+@pytest.mark.parametrize(
+    ("K", "dist", "match"),
+    [
+        ([[0, 0, 320], [0, 900, 240], [0, 0, 1]], None, "fx=0, fy=900"),
+        ([[900, 0, 320], [0, -900, 240], [0, 0, 1]], None, "fx=900, fy=-900"),
+        ([[900, 0, 320], [0, 900, 240], [0, 0, 1]], [-0.1, 0.01, 0.001], "got 3"),
+    ],
+)
+def test_camera_refuses_intrinsics_that_project_nowhere(K, dist, match):
+    # fx = 0 would make every pixel of the camera the principal point, and every
+    # triangulated point NaN; 3 coefficients are no OpenCV model (k1, k2, p1 then what?).
+    with pytest.raises(ValueError, match=match):
+        Camera("side", K, dist, np.eye(3), [0, 0, 500])

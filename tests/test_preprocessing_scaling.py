@@ -123,3 +123,33 @@ def test_pose_scaler_keeps_rounding_noise_columns_unscaled(rng):
     scaler = PoseScaler(n_dims=3).fit(X)
     assert scaler.scale_[1] == 1.0
     assert np.abs(scaler.transform(X)[:, 1]).max() < 1e-12
+
+
+def test_one_corrupt_value_is_an_error_not_a_scale_of_one(rng):
+    # A single 1e30 would make every other column's deviation negligible and its scale 1.
+    from sklift.preprocessing import GapFiller, fill_gaps
+
+    X = rng.normal(size=(50, 6)) * 10.0
+    X[5, 0] = 1e30
+    for run in (
+        lambda: PoseScaler().fit(X),
+        lambda: scale_poses(X),
+        lambda: PoseScaler().fit(X[6:]).transform(X),
+        lambda: GapFiller().fit(X).transform(X),
+        lambda: fill_gaps(X),
+    ):
+        with pytest.raises(ValueError, match=r"1e\+30"):
+            run()
+
+
+def test_per_axis_scaling_refuses_columns_out_of_keypoint_order(rng):
+    names = [f"{k}_{c}" for k in ("nose", "tail") for c in "xyz"]
+    X = pd.DataFrame(rng.normal(size=(20, 6)), columns=names)
+    shuffled = X[[names[i] for i in (3, 1, 5, 0, 4, 2)]]
+    for run in (
+        lambda: PoseScaler(per="axis").fit(shuffled),
+        lambda: scale_poses(shuffled, per="axis"),
+    ):
+        with pytest.raises(ValueError, match="keypoint-major"):
+            run()
+    assert_allclose(PoseScaler(per="axis").fit_transform(X), scale_poses(X, per="axis"))

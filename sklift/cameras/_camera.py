@@ -77,10 +77,20 @@ class Camera:
                     f"{dist.size} coefficients with non-zero entries beyond the fifth."
                 )
             dist = dist[:5]
+        if dist.size not in (0, 4, 5):  # OpenCV's lengths: (k1, k2, p1, p2[, k3[, ...]])
+            raise ValueError(
+                f"Camera {name!r}: dist must hold OpenCV's 4 or 5 coefficients (k1, k2, p1, p2"
+                f"[, k3]), got {dist.size}: {dist.tolist()}."
+            )
         dist = np.pad(dist, (0, 5 - dist.size))
         K = _frozen(K, (3, 3), "K")
         if K[2, 0] != 0 or K[2, 1] != 0 or K[2, 2] != 1 or K[1, 0] != 0:
             raise ValueError(f"Camera K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got {K}.")
+        if not (K[0, 0] > 0 and K[1, 1] > 0):  # NaN fails too
+            raise ValueError(
+                f"Camera {name!r}: the focal lengths fx = K[0, 0] and fy = K[1, 1] must be "
+                f"positive (px), got fx={K[0, 0]:g}, fy={K[1, 1]:g}."
+            )
         object.__setattr__(self, "name", str(name))
         object.__setattr__(self, "K", K)
         object.__setattr__(self, "dist", _frozen(dist, (5,), "dist"))

@@ -10,7 +10,7 @@ from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, 
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from sklift.utils import check_groups, sequence_bounds, sequence_ids
+from sklift.utils import check_coordinate_bound, check_groups, sequence_bounds, sequence_ids
 
 __all__ = ["GapFiller", "fill_gaps"]
 
@@ -164,6 +164,8 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         check_is_fitted(self)
         groups = sequence_ids(X, groups)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        # One corrupt value next to a gap would be spread into it.
+        check_coordinate_bound(X, what="X", columns=getattr(self, "feature_names_in_", None))
         return _fill(X, groups, self.method, self.span, self.max_gap)
 
     def fit_transform(self, X, y=None, groups=None):

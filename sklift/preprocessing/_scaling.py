@@ -11,6 +11,7 @@ from sklearn.utils._param_validation import Interval, StrOptions, validate_param
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.preprocessing._common import check_inverse_input, check_pose_columns
+from sklift.utils import check_coordinate_bound, parse_feature_names
 
 __all__ = ["PoseScaler", "scale_poses"]
 
@@ -44,10 +45,21 @@ def _scale_from_var(var, mean):
     return np.where(scale > tiny, scale, 1.0)
 
 
-def _fit_scaling(X, per, n_dims, with_mean, with_std, *, who):
+def _fit_scaling(X, per, n_dims, with_mean, with_std, *, who, feature_names=None):
     """The core of both twins: the mean, scale and variance of every column of checked X."""
+    check_coordinate_bound(X, what="X", columns=feature_names)
     if per == "axis":
         check_pose_columns(X.shape[1], n_dims, who=f'{who}(per="axis")')
+        names = None if feature_names is None else [str(n) for n in feature_names]
+        if names is not None and n_dims > 1 and all("_" in n for n in names):
+            try:  # columns pooled per axis must be keypoint-major, one set of coords
+                parse_feature_names(names, n_dims)
+            except ValueError as exc:
+                raise ValueError(
+                    f'{who}(per="axis") pools every {n_dims}-th column as one axis, so X\'s '
+                    f"columns must be keypoint-major (nose_x, nose_y, ..., then the next "
+                    f"keypoint); its feature names are not: {exc}"
+                ) from None
     mean, var = _nan_moments(X, per, n_dims)
     scale = _scale_from_var(var, mean) if with_std else np.ones_like(var)
     return (mean if with_mean else np.zeros_like(mean)), scale, var
@@ -97,8 +109,11 @@ def scale_poses(X, *, per="feature", n_dims=3, with_mean=True, with_std=True):
     array([[-1., -1.],
            [ 1.,  1.]])
     """
+    names = getattr(X, "columns", None)
     X = check_array(X, dtype=np.float64, ensure_all_finite="allow-nan", input_name="X")
-    mean, scale, _ = _fit_scaling(X, per, n_dims, with_mean, with_std, who="scale_poses")
+    mean, scale, _ = _fit_scaling(
+        X, per, n_dims, with_mean, with_std, who="scale_poses", feature_names=names
+    )
     return (X - mean) / scale
 
 
@@ -184,7 +199,13 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         """
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
         self.mean_, self.scale_, self.var_ = _fit_scaling(
-            X, self.per, self.n_dims, self.with_mean, self.with_std, who="PoseScaler"
+            X,
+            self.per,
+            self.n_dims,
+            self.with_mean,
+            self.with_std,
+            who="PoseScaler",
+            feature_names=getattr(self, "feature_names_in_", None),
         )
         return self
 
@@ -203,6 +224,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self)
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        check_coordinate_bound(X, what="X", columns=getattr(self, "feature_names_in_", None))
         return (X - self.mean_) / self.scale_
 
     def inverse_transform(self, X):
