@@ -673,3 +673,11 @@ def test_triangulate_dlt_points_do_not_depend_on_their_block(rng, monkeypatch):
         assert_array_equal(blocks[key], whole[key])
     assert whole.views_rejected[bad].mean() > 0.9
     assert mean_error(whole.points, points) < 0.5
+
+
+def test_zero_frames_is_a_clear_error(synthetic):
+    cams, _, det = synthetic
+    with pytest.raises(ValueError, match="0 frames"):
+        triangulate_dlt(det[:0], cams)
+    with pytest.raises(ValueError, match="0 frames"):
+        DLTTriangulator(cams).fit(det).transform(det[:0])

@@ -272,3 +272,12 @@ def test_align_egocentric_checks_groups(missing):
     P = _poses(np.random.default_rng(16), n_frames=4)
     with pytest.raises(ValueError, match="one sequence id per row"):
         align_egocentric(P, nose=0, tail=4, missing=missing, groups=[0, 1])
+
+
+def test_zero_frames_is_a_clear_error():
+    from sklift.lifting import make_lifting_data
+
+    with pytest.raises(ValueError, match="0 frames"):
+        align_egocentric(np.zeros((0, 9)), nose=0, tail=1)
+    with pytest.raises(ValueError, match="0 frames"):
+        make_lifting_data(np.zeros((0, 3, 3)), "xy", nose=0, tail=1)

@@ -177,10 +177,12 @@ def as_poses(poses, n_dims=None, keypoints=None, *, coords=None, who="poses"):
             f"{who} expects poses of shape (n_frames, n_keypoints * n_dims) or "
             f"(n_frames, n_keypoints, n_dims), got an array of shape {values.shape}."
         )
+    if len(values) == 0:
+        raise ValueError(f"{who} got poses with 0 frames; it needs at least one frame.")
     if np.isinf(values).any():
         raise ValueError(f"{who}: poses contain inf; use NaN for missing values.")
     check_coordinate_bound(
-        values.reshape(len(values), -1), what=f"{who}: poses", columns=feature_names
+        values.reshape(len(values), values[0].size), what=f"{who}: poses", columns=feature_names
     )
     n_features = values.shape[1] * (1 if flat_input else values.shape[2])
     kps = pose_keypoints(

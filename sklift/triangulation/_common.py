@@ -149,7 +149,7 @@ def flat_to_multiview(flat, camera_names, *, clean=True):
             f"keypoint, camera-major) for the {n_cams} cameras {camera_names}; got {n_cols} "
             f"column(s), not a multiple of {3 * n_cams}."
         )
-    values = flat.reshape(flat.shape[0], n_cams, -1, 3)
+    values = flat.reshape(flat.shape[0], n_cams, n_cols // (3 * n_cams), 3)
     return check_multiview(values)[0] if clean else values
 
 
@@ -319,6 +319,8 @@ def detection_blocks(detections, cameras, keypoints=None):
         Nothing of the input is copied (but DataFrame columns of a non-numeric dtype).
     """
     cameras = [str(c) for c in cameras]
+    if len(detections) == 0:
+        raise ValueError("The detections have 0 frames; triangulation needs at least one frame.")
     if isinstance(detections, pd.DataFrame):
         return _frame_blocks(detections, cameras, keypoints)
     values = np.asarray(detections)

@@ -162,7 +162,7 @@ def to_flat(poses):
             "Expected poses of shape (n_frames, n_keypoints, n_dims), got an array of shape "
             f"{poses.shape}."
         )
-    return poses.reshape(poses.shape[0], -1)
+    return poses.reshape(poses.shape[0], poses.shape[1] * poses.shape[2])
 
 
 def make_feature_names(keypoints, coords=COORDS_3D):
@@ -558,4 +558,4 @@ def multiview_to_frame(values, cameras, keypoints, coords=DETECTION_COORDS):
     columns = pd.MultiIndex.from_product(
         [cameras, keypoints, coords], names=["camera", "keypoint", "coord"]
     )
-    return pd.DataFrame(values.reshape(values.shape[0], -1), columns=columns)
+    return pd.DataFrame(values.reshape(values.shape[0], len(columns)), columns=columns)
