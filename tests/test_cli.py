@@ -450,11 +450,15 @@ def test_lift_refuses_2d_input_for_a_side_view_model(files, tmp_path, capsys):
         (["--model", "linear", "--window", "9"], "--channels and --window are for --model"),
         (["--keypoints", "nose,wing"], "unknown keypoint(s) ['wing']"),
         (["--keypoints", "nose,ear_left"], "must include the nose and tail base"),
+        (["--epochs", "0"], "--epochs must be at least 1, got 0"),
+        (["--batch-size", "1"], "--batch-size must be at least 2, got 1"),
+        (["--channels", "-1"], "--channels must be at least 1, got -1"),
+        (["--model", "linear", "--hidden", "0"], "--hidden must be at least 1, got 0"),
     ],
 )
 def test_fit_bad_input(files, tmp_path, capsys, args, message):
     out = tmp_path / "m.skops"
-    assert main(["fit", str(files["root"] / "truth3d.h5"), *args, "--out", str(out), *TINY]) == 1
+    assert main(["fit", str(files["root"] / "truth3d.h5"), *TINY, *args, "--out", str(out)]) == 1
     assert message in _error_line(capsys, "fit")
     assert not out.exists()
 

@@ -283,6 +283,12 @@ def _check_model_out(path, force, inputs=()):
 
 
 def _lifter_overrides(args):
+    # The option's name in the message, not the lifter parameter's (max_epochs, ...).
+    smallest = {"epochs": 1, "batch_size": 2, "channels": 1, "hidden": 1, "window": 1}
+    for name, low in smallest.items():
+        value = getattr(args, name, None)
+        if value is not None and value < low:
+            raise CommandError(f"--{name.replace('_', '-')} must be at least {low}, got {value}")
     params = {}
     if args.epochs is not None:
         params["max_epochs"] = args.epochs
