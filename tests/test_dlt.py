@@ -561,6 +561,11 @@ def test_dlt_refuses_corrupt_pixels_and_likelihoods_naming_where(synthetic):
     scores.loc[4, ("cam0", "kp0", "likelihood")] = 1.2
     scores.attrs["source"] = {c: "sleap" for c in names}
     assert np.isfinite(DLTTriangulator(cams).fit_transform(scores)).all()
+    # A text cell is no missing point.
+    text = frame.astype(object)
+    text.loc[7, ("cam1", "kp2", "y")] = "n/a"
+    with pytest.raises(ValueError, match=r"'n/a' at row 7, which is not a number"):
+        DLTTriangulator(cams).fit_transform(text)
     # A confidence under another coord name would silently weigh every view 1.
     renamed = frame.rename(columns={"likelihood": "prob"}, level=2)
     with pytest.raises(ValueError, match=r"coord\(s\) \['prob'\].*rename"):

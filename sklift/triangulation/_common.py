@@ -432,4 +432,14 @@ def _column(frame, j):
     column = frame.iloc[:, j]
     if isinstance(column.dtype, np.dtype) and column.dtype.kind in "biuf":
         return column.to_numpy()
-    return pd.to_numeric(column, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    values = pd.to_numeric(column, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    # A text cell ("n/a", "1,5") is no missing point: only empty cells (None, NaN) are.
+    text = np.isnan(values) & column.notna().to_numpy()
+    if text.any():
+        row = int(np.flatnonzero(text)[0])
+        raise ValueError(
+            f"Detections column {frame.columns[j]} holds {column.iloc[row]!r} at row "
+            f"{frame.index[row]!r}, which is not a number; a missing point is NaN (an empty "
+            "cell)."
+        )
+    return values
