@@ -177,17 +177,24 @@ def test_calibrate_cylinder_prints_residuals(files, tmp_path, capsys):
         ({"heights": "10,40"}, "Got 2 heights for the 3 marker keypoints"),
         ({"marks": "missing.csv"}, "floor marks file not found"),
         ({"marks": "bad_marks.csv"}, "needs columns u,v,x,y"),
+        ({"marks": "cut_marks.csv"}, "empty or non-finite value in data row 2"),
         ({"bottom": "under"}, "no detections for the bottom camera 'under'"),
         ({"pair": "side1"}, "expected camera=file pairs"),
     ],
 )
 def test_calibrate_cylinder_bad_input(files, tmp_path, capsys, change, message):
     root = files["root"]
-    (tmp_path / "bad_marks.csv").write_text("a,b\n1,2\n")
+    if change.get("marks") == "cut_marks.csv":  # a truncated file: the last line cut short
+        lines = (root / "marks.csv").read_text().splitlines()[:3]
+        (tmp_path / "bad_marks.csv").write_text("\n".join([*lines[:2], lines[2][:3]]) + "\n")
+        marks_name = "bad_marks.csv"
+    else:
+        (tmp_path / "bad_marks.csv").write_text("a,b\n1,2\n")
+        marks_name = change.get("marks")
     pairs = _pairs(root, "cal_")
     if "pair" in change:
         pairs[1] = change["pair"]
-    marks = tmp_path / change["marks"] if "marks" in change else root / "marks.csv"
+    marks = tmp_path / marks_name if "marks" in change else root / "marks.csv"
     out = tmp_path / "cal.json"
     args = ["calibrate", "cylinder", *pairs, "--heights", change.get("heights", "10,40,70")]
     args += ["--floor-marks", str(marks), "--out", str(out)]

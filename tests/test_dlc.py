@@ -275,3 +275,10 @@ def test_write_dlc_refuses_existing_without_force(tmp_path, rng):
     write_dlc(df, tmp_path / "a.csv")
     with pytest.raises(FileExistsError):
         write_dlc(df, tmp_path / "a.csv", force=False)
+
+
+def test_write_dlc_refuses_zero_frames(tmp_path):
+    cols = pd.MultiIndex.from_product([["nose"], ["x", "y", "likelihood"]])
+    with pytest.raises(ValueError, match="0 frames"):
+        write_dlc(pd.DataFrame(np.ones((0, 3)), columns=cols), tmp_path / "e.h5")
+    assert list(tmp_path.iterdir()) == []

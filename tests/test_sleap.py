@@ -325,3 +325,11 @@ def test_read_slp_with_several_videos_is_clear(tmp_path, rng):
     sio.save_slp(labels, str(tmp_path / "two_videos.slp"))
     with pytest.raises(ValueError, match="holds 2 videos.*one camera's video per file"):
         read_sleap(tmp_path / "two_videos.slp")
+
+
+def test_read_sleap_refuses_inf_in_tracks(tmp_path, rng):
+    locations, scores, inst, occ = make_matrices(rng, n_tracks=1)
+    locations[5, 1, 0, 0] = np.inf  # frame 5, node 1, x, track 0
+    path = write_analysis(tmp_path / "bad.analysis.h5", locations, scores, inst, occ, ["m"])
+    with pytest.raises(ValueError, match=r"holds inf \(track 0, node 1, frame 5\)"):
+        read_sleap(path)

@@ -192,6 +192,13 @@ def read_floor_marks(path):
         values = marks[["u", "v", "x", "y"]].to_numpy(dtype=float)
     except ValueError as exc:
         raise CommandError(f"floor marks file {str(p)!r} has non-numeric values") from exc
+    bad = ~np.isfinite(values).all(axis=1)
+    if bad.any():  # an empty cell: a truncated or hand-edited file
+        row = int(np.flatnonzero(bad)[0])
+        raise CommandError(
+            f"floor marks file {str(p)!r} has an empty or non-finite value in data row "
+            f"{row + 1} ({marks.iloc[row].tolist()}); every mark needs u, v, x and y"
+        )
     return values[:, :2], values[:, 2:]
 
 

@@ -541,6 +541,11 @@ def write_dlc(detections, path, *, scorer="sklift", force=True):
             "Expected a DataFrame with MultiIndex columns (keypoint, coord), (individual, keypoint, "
             f"coord) or (camera, keypoint, coord); got {type(detections).__name__}."
         )
+    if len(detections) == 0:
+        raise ValueError(
+            "write_dlc got 0 frames; a DeepLabCut file holds at least one (pandas cannot write "
+            "an empty table to .h5, and read_dlc refuses one)."
+        )
     names = list(detections.columns.names)
     if names and names[0] == "camera":
         cameras = list(dict.fromkeys(detections.columns.get_level_values(0)))

@@ -135,6 +135,12 @@ def _analysis_arrays(f, path, h5py):
             f"order), got {tracks.dtype} of shape {tracks.shape}."
         )
     n_tracks, _, n_nodes, n_frames = tracks.shape
+    if np.isinf(tracks).any():
+        t, _, node, frame = np.argwhere(np.isinf(tracks))[0]
+        raise ValueError(
+            f"{_quote(path)}: 'tracks' holds inf (track {t}, node {node}, frame {frame}); SLEAP "
+            "writes NaN for a missing point, so the file is corrupt."
+        )
     nodes = _names(f, "node_names", n_nodes, "node_{}", path)
     track_names = _names(f, "track_names", n_tracks, "track_{}", path)
     scores = None
