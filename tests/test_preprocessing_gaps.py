@@ -217,3 +217,33 @@ def test_confidence_filter_then_gap_filler_on_a_real_deeplabcut_file(shared_data
     assert not filled.isna().any().any()
     kept = ~x.isna().to_numpy()
     assert_allclose(filled.xs("x", axis=1, level="coords").to_numpy()[kept], x.to_numpy()[kept])
+
+
+def test_confidence_filter_contracts_on_valid_detections(rng):
+    # What the scikit-learn checks it cannot run verify (their likelihoods are no
+    # probabilities): pickling, row order and subsets, pipelines, the input left unchanged.
+    import pickle
+
+    from sklearn.pipeline import make_pipeline
+
+    X = rng.uniform(0, 500, size=(40, 12))
+    X[:, 2::3] = rng.uniform(0, 1, size=(40, 4))
+    before = X.copy()
+    est = ConfidenceFilter(threshold=0.5).fit(X)
+    out = est.transform(X)
+    np.testing.assert_array_equal(X, before)
+    assert out.dtype == np.float64
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(est)).transform(X), out)
+    order = rng.permutation(len(X))
+    np.testing.assert_array_equal(est.transform(X[order]), out[order])
+    np.testing.assert_array_equal(est.transform(X[::3]), out[::3])
+    np.testing.assert_array_equal(
+        make_pipeline(ConfidenceFilter(threshold=0.5)).fit_transform(X), out
+    )
+    np.testing.assert_array_equal(est.transform(np.asfortranarray(X)), out)
+    np.testing.assert_array_equal(est.transform(X.tolist()), out)
+    for bad, match in [(50.0, "Percent-scaled"), (-0.2, "a likelihood of -0.2")]:
+        wrong = X.copy()
+        wrong[3, 2] = bad
+        with pytest.raises(ValueError, match=match):
+            est.transform(wrong)

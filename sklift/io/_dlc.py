@@ -541,11 +541,6 @@ def write_dlc(detections, path, *, scorer="sklift", force=True):
             "Expected a DataFrame with MultiIndex columns (keypoint, coord), (individual, keypoint, "
             f"coord) or (camera, keypoint, coord); got {type(detections).__name__}."
         )
-    if len(detections) == 0:
-        raise ValueError(
-            "write_dlc got 0 frames; a DeepLabCut file holds at least one (pandas cannot write "
-            "an empty table to .h5, and read_dlc refuses one)."
-        )
     names = list(detections.columns.names)
     if names and names[0] == "camera":
         cameras = list(dict.fromkeys(detections.columns.get_level_values(0)))
@@ -566,6 +561,11 @@ def write_dlc(detections, path, *, scorer="sklift", force=True):
         jobs = [(detections, path)]
     prepared = [(_with_scorer(df, scorer), Path(os.fspath(p))) for df, p in jobs]
     for _, p in prepared:
+        if len(detections) == 0 and p.suffix.lower() != ".csv":
+            raise ValueError(
+                f"write_dlc got 0 frames for {str(p)!r}: pandas writes no table for them to an "
+                ".h5 file, which read_dlc would then refuse; write a .csv (a header only)."
+            )
         if p.suffix.lower() not in (".h5", ".hdf5", ".csv"):
             raise ValueError(f"Unsupported output {_quote(p)}: expected .h5 or .csv.")
         if not force and p.exists():

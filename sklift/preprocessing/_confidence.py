@@ -49,7 +49,27 @@ def _flat_columns(n_features, feature_names, who):
     return xy, lik
 
 
-def _mask(values, xy, lik, threshold):
+def _sleap_scores(X):
+    """Whether ``X``'s likelihoods are SLEAP's point scores (``attrs["source"]``): they may exceed 1."""
+    source = getattr(X, "attrs", {}).get("source")
+    return source == "sleap" or (isinstance(source, dict) and "sleap" in source.values())
+
+
+def _check_likelihoods(lik, *, scores, who):
+    """A likelihood is a probability in [0, 1] (SLEAP's scores: >= 0); NaN is a missing one."""
+    with np.errstate(invalid="ignore"):
+        bad = (lik < 0) | np.isinf(lik) | ((lik > 1) & (not scores))
+    if bad.any():
+        value = lik[bad].flat[0]
+        hint = " Percent-scaled? Divide by 100." if 1 < value <= 100 else ""
+        raise ValueError(
+            f"{who}: a likelihood of {value:g} in {int(bad.sum())} detection(s); likelihoods are "
+            f"probabilities in [0, 1] (NaN for none).{hint}"
+        )
+
+
+def _mask(values, xy, lik, threshold, *, scores=False, who="ConfidenceFilter"):
+    _check_likelihoods(values[:, lik], scores=scores, who=who)
     out = values.copy()
     with np.errstate(invalid="ignore"):
         low = ~(values[:, lik] >= threshold)  # NaN likelihood counts as low
@@ -107,12 +127,14 @@ def filter_by_confidence(detections, threshold=0.95):
         check_multiview(detections)
         values = detections.apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
         xy, lik = _multiview_columns(detections.columns)
-        out = _mask(values, xy, lik, threshold)
+        scores = _sleap_scores(detections)
+        out = _mask(values, xy, lik, threshold, scores=scores, who="filter_by_confidence")
         return pd.DataFrame(out, index=detections.index, columns=detections.columns)
     if isinstance(detections, pd.DataFrame):
         values = detections.to_numpy(np.float64)
         xy, lik = _flat_columns(values.shape[1], detections.columns, "filter_by_confidence")
-        out = _mask(values, xy, lik, threshold)
+        scores = _sleap_scores(detections)
+        out = _mask(values, xy, lik, threshold, scores=scores, who="filter_by_confidence")
         return pd.DataFrame(out, index=detections.index, columns=detections.columns)
     values = np.asarray(detections)
     if values.ndim == 4:
@@ -123,6 +145,7 @@ def filter_by_confidence(detections, threshold=0.95):
                 f"{values.shape} and dtype {values.dtype}."
             )
         values = values.astype(np.float64)
+        _check_likelihoods(values[..., 2], scores=False, who="filter_by_confidence")
         out = values.copy()
         with np.errstate(invalid="ignore"):
             out[..., :2][~(values[..., 2] >= threshold)] = np.nan
@@ -136,7 +159,7 @@ def filter_by_confidence(detections, threshold=0.95):
         )
     values = values.astype(np.float64)
     xy, lik = _flat_columns(values.shape[1], None, "filter_by_confidence")
-    return _mask(values, xy, lik, threshold)
+    return _mask(values, xy, lik, threshold, who="filter_by_confidence")
 
 
 class ConfidenceFilter(TransformerMixin, BaseEstimator):
@@ -255,7 +278,13 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self)
         values = self._values(X, reset=False)
-        out = _mask(values, self.xy_columns_, self.likelihood_columns_, self.threshold)
+        out = _mask(
+            values,
+            self.xy_columns_,
+            self.likelihood_columns_,
+            self.threshold,
+            scores=_sleap_scores(X),
+        )
         if self.layout_ == "multiview":
             return pd.DataFrame(out, index=X.index, columns=X.columns)
         return out

@@ -35,6 +35,23 @@ _POSES_2D_ALIGNER = _not_poses(
 _DETECTIONS = _not_poses(
     "detections, n_cameras * n_keypoints * 3 columns (x, y, likelihood per camera and keypoint)"
 )
+_LIKELIHOODS = (
+    "scikit-learn's check data are not detections: its every third column, a likelihood to "
+    "ConfidenceFilter, holds values outside [0, 1], which the filter refuses as no probability "
+    "(percent-scaled ones would keep points they should drop); "
+    "tests/test_preprocessing_gaps.py runs the same contract on valid detections"
+)
+_LIKELIHOOD_CHECKS = [
+    "check_dict_unchanged",
+    "check_estimators_pickle",
+    "check_f_contiguous_array_estimator",
+    "check_methods_sample_order_invariance",
+    "check_methods_subset_invariance",
+    "check_pipeline_consistency",
+    "check_transformer_data_not_an_array",
+    "check_transformer_general",
+    "check_transformer_preserve_dtypes",
+]
 _GAP_ORDER = (
     "; besides, the orthogonal method fills a gap from neighbouring frames, so with gaps the "
     "output of a row depends on the other rows and their order"
@@ -155,7 +172,10 @@ EXPECTED_FAILED_CHECKS = {
     "EgocentricAligner": dict.fromkeys(_ALIGNER_CHECKS, _POSES_2D_ALIGNER),
     "ViewRotator": dict.fromkeys(_POSE_TRANSFORMER_CHECKS, _POSES_3D),
     "ViewSelector": dict.fromkeys(_POSE_TRANSFORMER_CHECKS, _POSES_3D),
-    "ConfidenceFilter": dict.fromkeys(_POSE_TRANSFORMER_CHECKS, _POSES_3D),
+    "ConfidenceFilter": {
+        **dict.fromkeys(_POSE_TRANSFORMER_CHECKS, _POSES_3D),
+        **dict.fromkeys(_LIKELIHOOD_CHECKS, _LIKELIHOODS),
+    },
     # sklift.triangulation
     "OrthogonalTriangulator": {
         check: _DETECTIONS + (_GAP_ORDER if "invariance" in check else "")
