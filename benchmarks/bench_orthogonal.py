@@ -3,13 +3,15 @@
 Run from the repository root::
 
     PYTHONPATH=$PWD python benchmarks/bench_orthogonal.py [--frames 1000000]
+        [--only accuracy outliers jumps models throughput] [--output results.json]
 
 Prints the floor-map error, the height-calibration residuals, the 3D error of measured and
 filled points with and without the parallax correction (all frames and rearing frames), a sweep
 of the bottom camera's likelihood threshold, the error on the real mouse's poses, the
 bottom-view outlier tests (``side_tolerance``, ``max_speed``: what they catch, what they reject
-wrongly, the error), and the throughput at 1e6 frames x 8 keypoints x 5 cameras, and writes the
-same figures to ``benchmarks/results/orthogonal.json``. Each triangulation runs the paper's
+wrongly, the error), and the throughput at 1e6 frames x 8 keypoints x 5 cameras (and a sweep of
+``block_size`` on its first 2e5 frames; ``--only throughput`` runs in about a minute), and writes
+the same figures to ``benchmarks/results/orthogonal.json``. Each triangulation runs the paper's
 method (no outlier test), then the defaults (bottom-view outliers rejected) without and with
 the parallax correction, and with it and ``outlier_threshold=5`` (mm): side views that disagree
 are left out.
@@ -377,17 +379,15 @@ def throughput(n_frames):
     calib = simulate_calibration_session(random_state=0)
     X, groups = _tiled(n_frames)
     n_points = n_frames * 8
-    out = RESULTS.setdefault(
-        "throughput",
-        {
-            "n_frames": n_frames,
-            "n_points": n_points,
-            "input": "flat float64 array, a simulated 10000-frame session tiled, groups per tile",
-            "cpu_count": os.cpu_count(),
-            "load_average_before": os.getloadavg(),
-            "reference_add_ns_per_element_before": _reference_add(),
-        },
-    )
+    # A new record: with --only, the one read from the file must not lend it its load figures.
+    out = RESULTS["throughput"] = {
+        "n_frames": n_frames,
+        "n_points": n_points,
+        "input": "flat float64 array, a simulated 10000-frame session tiled, groups per tile",
+        "cpu_count": os.cpu_count(),
+        "load_average_before": os.getloadavg(),
+        "reference_add_ns_per_element_before": _reference_add(),
+    }
     configs = {
         "defaults": {},
         "defaults, n_jobs=-1": {"n_jobs": -1},
@@ -414,12 +414,14 @@ def throughput(n_frames):
             "transform_s": best[0],
             "transform_cpu_s": best[1],
             "transform_points_per_s": n_points / best[0],
+            "transform_points_per_cpu_s": n_points / best[1],
             "fit_transform_points_per_s": n_points / (fit_s + best[0]),
         }
         print(
             f"  {name:55s} fit {fit_s:5.2f} s, transform {best[0]:5.2f} s wall "
             f"({best[1]:5.2f} s CPU): {n_points / best[0] / 1e6:.2f} M points/s"
         )
+    block_sizes(calib, X[: min(n_frames, 200_000)], groups[: min(n_frames, 200_000)], out)
     out["load_average_after"] = os.getloadavg()
     out["reference_add_ns_per_element_after"] = _reference_add()
     print(
@@ -428,6 +430,28 @@ def throughput(n_frames):
         f"{out['reference_add_ns_per_element_before']:.2f} and "
         f"{out['reference_add_ns_per_element_after']:.2f} ns per element)"
     )
+
+
+def block_sizes(calib, X, groups, out):
+    """transform with the defaults but ``block_size`` (frames per block), on a slice."""
+    n_points = X.shape[0] * 8
+    print(f"  block_size, defaults otherwise, {X.shape[0]} frames (wall, better of two):")
+    tri = OrthogonalTriangulator.from_calibration(calib).fit(X)
+    sweep = out.setdefault("block_size", {"n_frames": int(X.shape[0])})
+    for size in (512, 1024, 2048, 4096, 8192, 16384):
+        tri.set_params(block_size=size)
+        best = None
+        for _ in range(2):  # the better of two runs: the machine is shared
+            t0, c0 = time.perf_counter(), time.process_time()
+            tri.transform(X, groups=groups)
+            run = (time.perf_counter() - t0, time.process_time() - c0)
+            best = run if best is None or run[0] < best[0] else best
+        sweep[str(size)] = {
+            "transform_s": best[0],
+            "transform_cpu_s": best[1],
+            "transform_points_per_s": n_points / best[0],
+        }
+        print(f"    {size:6d}: {n_points / best[0] / 1e6:.2f} M points/s ({best[1]:.2f} s CPU)")
 
 
 def main(argv=None):
@@ -439,10 +463,16 @@ def main(argv=None):
         default=None,
         help="sections: accuracy outliers jumps models throughput",
     )
+    parser.add_argument(
+        "--output",
+        type=Path,
+        default=RESULTS_PATH,
+        help="JSON file to write (with --only, its other sections are kept)",
+    )
     args = parser.parse_args(argv)
     sections = set(args.only or ["accuracy", "outliers", "jumps", "models", "throughput"])
-    if RESULTS_PATH.is_file() and args.only:
-        RESULTS.update(json.loads(RESULTS_PATH.read_text()))
+    if args.output.is_file() and args.only:
+        RESULTS.update(json.loads(args.output.read_text()))
     warnings.simplefilter("ignore", UserWarning)  # occluded-keypoint warnings of fit
     if "accuracy" in sections:
         accuracy()
@@ -459,9 +489,9 @@ def main(argv=None):
         "numpy": np.__version__,
         "cpu_count": os.cpu_count(),
     }
-    RESULTS_PATH.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS_PATH.write_text(json.dumps(RESULTS, indent=2))
-    print(f"wrote {RESULTS_PATH}")
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(RESULTS, indent=2))
+    print(f"wrote {args.output}")
 
 
 def accuracy():

@@ -161,6 +161,36 @@ def test_orthogonal_silent_side_camera_warns_and_coverage_says_so(calib, session
     assert (cov["z_from_side1"] > 0).all()
 
 
+def test_orthogonal_missing_side_pixels_are_unreliable_views(calib, session):
+    """A side detection with NaN pixels and a high likelihood is left out like an unreliable
+    one, both where the bottom view gives x, y and where x, y are filled; the other views of
+    the point still give its height."""
+    det = session.detections.iloc[:400].copy()
+    rng = np.random.default_rng(0)
+    frames = rng.choice(400, size=120, replace=False)
+    for cam in ("side1", "side3"):
+        for kp in ("nose", "tailbase", "forepaw_left"):
+            rows = frames[rng.random(frames.size) < 0.5]
+            coord = "y" if kp != "nose" else "x"  # the pixel row (heights), or the column
+            det.iloc[rows, det.columns.get_loc((cam, kp, coord))] = np.nan
+            det.iloc[rows, det.columns.get_loc((cam, kp, "likelihood"))] = 0.99
+    # The same views with their pixels and a likelihood of 0.
+    unreliable = session.detections.iloc[:400].copy()
+    for cam in ("side1", "side3"):
+        for kp in session.keypoints:
+            gone = det[(cam, kp, "x")].isna() | det[(cam, kp, "y")].isna()
+            unreliable.loc[gone, (cam, kp, "likelihood")] = 0.0
+    tri = OrthogonalTriangulator.from_calibration(calib, block_size=64).fit(unreliable)
+    expected = tri.triangulate(unreliable)
+    for X in (det, det.to_numpy()):
+        result = tri.triangulate(X)
+        assert_array_equal(result.poses, expected.poses)
+        assert_array_equal(result.n_side_cameras, expected.n_side_cameras)
+    # Heights came from the other views of those points, also where x, y were filled.
+    late = ~expected.xy_measured & expected.z_measured
+    assert late.any() and np.isfinite(expected.poses[late]).all()
+
+
 def test_orthogonal_fill_none_leaves_nan(calib, session):
     tri = OrthogonalTriangulator.from_calibration(calib, fill=None).fit(session.detections)
     result = tri.triangulate(session.detections)
@@ -634,6 +664,13 @@ def test_orthogonal_bad_detections_are_clear_errors(calib, session):
             tri.transform(a)
         with pytest.raises(ValueError, match=r"inf pixel.*'side3'"):
             clone(tri).fit(a)
+    # fit stops reading a recording once every camera has shown a detection, but still finds
+    # an inf pixel in any row.
+    long = pd.concat([session.detections] * 3, ignore_index=True)
+    long.iloc[2500, long.columns.get_loc(("bottom", "nose", "x"))] = np.inf
+    for a, kp in ((long, "nose"), (long.to_numpy(), "kp0")):
+        with pytest.raises(ValueError, match=rf"inf pixel.*'bottom', keypoint '{kp}', row 2500"):
+            clone(tri).set_params(block_size=256).fit(a)
     text = X.astype(object)
     text.iloc[3, 0] = "n/a"
     with pytest.raises(ValueError, match="could not convert|must be numeric"):

@@ -167,11 +167,15 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         simulator's visible detections (``benchmarks/bench_orthogonal.py``).
     block_size : int, default=None
         Frames read and processed at a time; None: about 32 000 points (4096 frames of 8
-        keypoints).  It sets the memory only: any block size gives the same result, to the
-        bit.
+        keypoints), as fast as any in the benchmark's sweep from 512 to 16384 frames (on 2e5
+        frames: 1.41 M points/s at 4096 and 8192 frames, 1.38 at 2048, 1.23 at 1024, 0.93 at
+        512).  It sets the memory and the speed only: any block size gives the same result,
+        to the bit.
     n_jobs : int, default=None
-        Threads that process blocks (numpy releases the GIL); None is 1, -1 is every core.
-        It does not change the result.
+        Threads that process blocks (numpy and BLAS let go of the GIL); None is 1, -1 is
+        every core.  It does not change the result.  At 1e6 frames x 8 keypoints x 5 cameras
+        on 2 shared cores, -1 takes ``transform`` from 1.67 to 2.16 M points/s
+        (``benchmarks/bench_orthogonal.py``).
 
     Attributes
     ----------
@@ -208,15 +212,21 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
     order.  Rows are frames in time order; ``groups`` (a sequence id per row) is passed to
     :meth:`transform`; with metadata routing enabled, ``transform`` requests it by default.
 
-    The detections are read ``block_size`` frames at a time, twice (the floor positions, then
-    the heights), and never copied whole, whatever their type (a flat or a 4D array, float32
-    or float64, a DataFrame); besides the input, the memory is the output, two masks and a
-    block: at 1e6 frames x 8 keypoints x 5 cameras ``fit`` then ``transform`` add 260 to
-    268 MB to the peak for every input type, the 183 MB output included
-    (``benchmarks/bench_memory.py``).  The result does not depend on ``block_size`` or
-    ``n_jobs``: the speed test reads a few frames beyond each block and the gap filling
-    carries its state from block to block.  ``transform``'s output is column-major (time
-    contiguous), ``triangulate``'s ``poses`` a view of it.
+    The detections are read ``block_size`` frames at a time, once (a block gives the floor
+    positions, the bottom-view tests and the heights of its points), and never copied whole,
+    whatever their type (a flat or a 4D array, float32 or float64, a DataFrame); the points
+    whose ``x, y`` are filled over time then have their side views picked out of the input
+    one by one (out of a DataFrame, their rows), for their heights.  Besides the input, the
+    memory is the output, two masks and a few blocks: at 1e6 frames x 8 keypoints x 5 cameras
+    ``fit`` then ``transform`` add 200 to 214 MB to the peak for every input type, the 183 MB
+    output included (``benchmarks/bench_memory.py``).  There, with the defaults,
+    ``transform`` takes 4.8 s on 2 shared cores (1.67 M points/s; the paper's method 1.91 M;
+    ``fit`` 0.8 s; ``benchmarks/bench_orthogonal.py``).  The result does not depend on
+    ``block_size`` or ``n_jobs``, to the bit (with the BLAS of numpy's wheels, OpenBLAS,
+    whose products give a column the same bits whatever the others; the tests check it):
+    the speed test reads a few frames beyond each block and the gap filling carries its
+    state from block to block.  ``transform``'s output is column-major (time contiguous),
+    ``triangulate``'s ``poses`` a view of it.
 
     Examples
     --------

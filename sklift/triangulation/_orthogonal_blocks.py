@@ -1,10 +1,11 @@
 """Reading multi-view detections block by block, without a copy of the whole input.
 
-The orthogonal triangulator reads its detections twice (the floor positions, then the heights),
-a block of frames at a time.  A source wraps what the user passed (a flat array, a 4D array,
-float32 or float64, or a DataFrame) and hands out ``(n_rows, n_cameras, n_keypoints, 3)``
-float64 blocks with the cameras in the order ``[bottom, *side]``; only the block is ever
-copied.
+The orthogonal triangulator reads its detections once, a block of frames at a time, and then
+picks the side views of the points whose ``x, y`` were filled out of the input one by one.  A
+source wraps what the user passed (a flat array, a 4D array, float32 or float64, or a
+DataFrame) and hands out ``(n_cameras, 3, n_keypoints, n_rows)`` float64 blocks (every
+coordinate of a camera one vector over the block's points, time last) with the cameras in
+the order ``[bottom, *side]``; only the block is ever copied.
 """
 
 from __future__ import annotations
@@ -16,11 +17,12 @@ import pandas as pd
 
 from sklift.utils import check_multiview
 
-__all__ = ["DetectionSource", "block_starts", "default_block_size"]
+__all__ = ["DetectionSource", "block_starts", "default_block_size", "product"]
 
 # About this many points (frames x keypoints) per block: the per-point temporaries then stay
 # within a few MB, and the numpy overhead per block is small against the work.
 _POINTS_PER_BLOCK = 1 << 15
+_COPY_FRAMES = 256  # rows transposed into a block at a time
 
 
 def default_block_size(block_size, n_keypoints):
@@ -33,6 +35,18 @@ def default_block_size(block_size, n_keypoints):
 def block_starts(n_frames, block_size):
     """First rows of the blocks of ``block_size`` frames that cover ``n_frames``."""
     return range(0, int(n_frames), int(block_size))
+
+
+def product(M, basis):
+    """``M @ basis`` for ``basis`` (k, n), a point's bits whatever the rest of its block.
+
+    One BLAS product.  OpenBLAS computes each entry of a product with at least two columns the same way
+    whatever the columns around it (numpy's path for a single column is another: it gets a
+    second, dummy one).
+    """
+    if basis.shape[1] == 1:
+        return (M @ np.repeat(basis, 2, axis=1))[:, :1]
+    return M @ basis
 
 
 class DetectionSource:
@@ -53,6 +67,9 @@ class DetectionSource:
         Names, for the error messages (``cameras`` in the order ``[bottom, *side]``).
     has_likelihood : bool
         False for a 4D array with only ``x, y`` (likelihood 1 where both are finite).
+    values : ndarray, default=None
+        The raw detections as one C-contiguous array, when they are one: :meth:`points` then
+        picks single detections out of it instead of reading their rows.
     """
 
     def __init__(
@@ -66,6 +83,7 @@ class DetectionSource:
         keypoints,
         *,
         has_likelihood=True,
+        values=None,
     ):
         self._read = read
         self.n_frames = int(n_frames)
@@ -76,6 +94,13 @@ class DetectionSource:
         self.keypoints = list(keypoints)
         self.has_likelihood = has_likelihood
         self._identity = self.camera_index == list(range(self.n_cameras_all))
+        self._flat = None
+        if (
+            isinstance(values, np.ndarray)
+            and values.flags.c_contiguous
+            and values.dtype.kind in "fiu"
+        ):
+            self._flat = values.reshape(-1)
 
     def read(self, start, stop, *, check=True):
         """Rows ``start:stop`` as float64 ``(1 + n_side, 3, n_keypoints, n)``.
@@ -84,33 +109,109 @@ class DetectionSource:
         coordinate of a camera is one contiguous vector over the block's points, time last.
         ``check=False`` skips the test for inf pixels (a pass that already read them).
         """
-        return self._finish(self._read(slice(start, stop)), start, check)
+        return self._finish(self._read(slice(start, stop)), start, check)[0]
+
+    def read_finite(self, start, stop):
+        """:meth:`read` and ``isfinite(x + y)`` of every detection, ``(1 + n_side, K, n)``.
+
+        The pixels of the detections that are not finite are set to 0 in the block (the
+        mask says which they were), so that arithmetic masked by it stays finite.
+        """
+        block, finite = self._finish(self._read(slice(start, stop)), start, True)
+        if not finite.all():
+            bad = ~finite
+            block[:, 0][bad] = 0.0
+            block[:, 1][bad] = 0.0
+        return block, finite
+
+    def check_rows(self, start, stop):
+        """The test of :meth:`read` for inf pixels alone, on rows ``start:stop``.
+
+        An array of floats is tested in place (inf anywhere, then, if any, the pixels
+        exactly); other inputs are read.
+        """
+        raw = self._read(slice(start, stop))
+        if isinstance(raw, np.ndarray) and raw.dtype.kind in "iub":
+            return
+        if isinstance(raw, np.ndarray) and raw.dtype.kind == "f" and not np.isinf(raw).any():
+            return
+        self._finish(raw, start, True)
 
     def read_rows(self, rows):
         """The rows ``rows`` (an increasing index array), as :meth:`read`."""
-        return self._finish(self._read(rows), 0, True)
+        return self._finish(self._read(rows), 0, True)[0]
+
+    def points(self, frames, keypoints, cameras):
+        """``x, y, likelihood`` of single detections: ``(len(cameras), 3, n)`` float64.
+
+        Parameters
+        ----------
+        frames, keypoints : ndarray of int of shape (n,)
+            The detections' rows (increasing) and keypoints.
+        cameras : sequence of int
+            Positions in ``[bottom, *side]``.
+
+        The values are those :meth:`read` gives (the same conversion to float64).  A
+        C-contiguous array is indexed directly; any other input reads the rows of ``frames``.
+        """
+        n_c = 3 if self.has_likelihood else 2
+        raw_cams = np.asarray([self.camera_index[c] for c in cameras], dtype=np.int64)
+        out = np.empty((raw_cams.size, 3, frames.size))
+        if self._flat is not None:
+            # One gather by flat position, every value of a point together (the rows are
+            # read once, in order), rather than numpy's slower 4-index fancy indexing on the
+            # (n, cameras, keypoints, coords) view.
+            base = (frames * self.n_cameras_all * self.n_keypoints + keypoints) * n_c
+            offsets = (raw_cams[:, None] * self.n_keypoints * n_c + np.arange(n_c)).ravel()
+            values = self._flat[base[:, None] + offsets]  # (n, cameras * coords)
+            out[:, :n_c] = values.T.reshape(raw_cams.size, n_c, frames.size)
+        else:
+            rows, inverse = np.unique(frames, return_inverse=True)
+            block = self.read_rows(rows)  # (C, 3, K, n_rows)
+            for i, c in enumerate(cameras):  # cameras, a few
+                out[i, :n_c] = block[c, :n_c, keypoints, inverse].T
+        if n_c == 2:
+            out[:, 2] = 1.0
+        return out
 
     def _finish(self, raw, start, check):
         n = raw.shape[0]
         n_c = 3 if self.has_likelihood else 2
         try:
-            # One blocked transpose (frames last), then whole rows of frames into place.
-            flat = np.ascontiguousarray(raw.reshape(n, -1).T, dtype=np.float64)
+            raw = np.asarray(raw).reshape(n, self.n_cameras_all, self.n_keypoints, n_c)
+        except ValueError as err:
+            raise ValueError(f"Detections must be numeric; converting them failed: {err}") from err
+        block = np.empty((len(self.camera_index), 3, self.n_keypoints, n))
+        try:
+            # One transposing copy into place (frames last), converting to float64 on the way,
+            # _COPY_FRAMES rows at a time, so that the rows read stay in cache while their
+            # values are spread over the block.
+            for f0 in range(0, n, _COPY_FRAMES):  # pieces of the block
+                rows = raw[f0 : f0 + _COPY_FRAMES]
+                part = block[..., f0 : f0 + _COPY_FRAMES]
+                if self._identity:
+                    np.copyto(part[:, :n_c], rows.transpose(1, 3, 2, 0), casting="unsafe")
+                else:
+                    for c, cam in enumerate(self.camera_index):  # cameras, a few
+                        np.copyto(part[c, :n_c], rows[:, cam].transpose(2, 1, 0), casting="unsafe")
         except (TypeError, ValueError) as err:
             raise ValueError(f"Detections must be numeric; converting them failed: {err}") from err
-        flat = flat.reshape(self.n_cameras_all, self.n_keypoints, n_c, n)
-        block = np.empty((len(self.camera_index), 3, self.n_keypoints, n))
-        for c, cam in enumerate(self.camera_index):  # cameras, a few
-            block[c, :n_c] = flat[cam].transpose(1, 0, 2)
         if n_c == 2:
             block[:, 2] = 1.0
-        if check and np.isinf(block[:, :2]).any():
-            c, _, k, f = (int(i[0]) for i in np.nonzero(np.isinf(block[:, :2])))
-            raise ValueError(
-                f"Detections contain inf pixel coordinates (camera {self.cameras[c]!r}, "
-                f"keypoint {self.keypoints[k]!r}, row {start + f}); use NaN for missing points."
-            )
-        return block
+        finite = None
+        if check:
+            finite = np.isfinite(np.add(block[:, 0], block[:, 1]))
+            # x + y is finite unless x or y is NaN or inf: only the others can hold an inf.
+            if not finite.all():
+                bad = ~finite
+                if np.isinf(block[:, 0][bad]).any() or np.isinf(block[:, 1][bad]).any():
+                    c, _, k, f = (int(i[0]) for i in np.nonzero(np.isinf(block[:, :2])))
+                    raise ValueError(
+                        f"Detections contain inf pixel coordinates (camera {self.cameras[c]!r}, "
+                        f"keypoint {self.keypoints[k]!r}, row {start + f}); use NaN for missing "
+                        "points."
+                    )
+        return block, finite
 
 
 def _array_reader(arr):
@@ -250,4 +351,5 @@ def array_source(X, names, wanted, keypoints=None):
         wanted,
         kps,
         has_likelihood=n_coords == 3,
+        values=None if isinstance(X, pd.DataFrame) else X,
     )

@@ -1,20 +1,27 @@
-"""The orthogonal triangulation, streamed: two passes over the detections, two over time.
+"""The orthogonal triangulation, streamed: one pass over the detections, then over time.
 
-1. Floor pass (a block of frames and ``JUMP_WINDOW`` frames either side): ``x, y`` of every
-   reliable bottom detection on the floor, less those the side cameras contradict or that jump
-   beyond ``max_speed``; written into the output.
+1. Measure pass (a block of frames and ``JUMP_WINDOW`` frames either side, read once): ``x, y``
+   of every reliable bottom detection on the floor, less those the side cameras contradict or
+   that jump beyond ``max_speed``, and ``z`` of those points from their reliable side views
+   (the side-view outliers left out); written into the output.
 2. ``x, y`` filled over time in the output (:func:`fill_over_time`).
-3. Height pass (a block of frames): ``z`` from the side cameras at those ``x, y``, the
-   parallax correction per point, the side-view outliers.
-4. ``z`` filled over time; 5. the points with a filled ``z`` moved along the bottom camera's
-   ray to it.
+3. Late heights: ``z`` of the points whose ``x, y`` were filled, from their side views, which
+   are picked out of the input point by point (a block of frames at a time).
+4. ``z`` filled over time; 5. with the parallax correction, every point with a height moved
+   along the bottom camera's ray to it.
+
+The parallax correction of a point is a function of its floor position and its height alone,
+``p + (p - c) z / depth``, so it is applied once at the end (step 5): the ``x, y`` fill runs on
+the floor positions, as it always did.  Only calibrators that are not polynomials (evaluated
+through ``predict``, with a fixed-point correction) take the heights of every point in step 3
+and move ``x, y`` there, and step 5 moves the points with a filled ``z``.
 
 The output is held as ``(n_keypoints, 3, n_frames)``, time last, so that the fills run along
 contiguous memory; the poses are a view of it, ``(n_frames, n_keypoints, 3)``.  Besides the
 output, the memory is two masks ``(n_keypoints, n_frames)`` and one block.  Every step is per
-point or carries its state across blocks, so the result is the same for any block size, to
-the bit (with the polynomial height calibrators; a floor map with a camera undistorts by
-Newton iterations that stop on the block's largest step).
+point or carries its state across blocks, so the result is the same for any block size or
+number of threads, to the bit (with the polynomial height calibrators; a floor map with a
+camera undistorts by Newton iterations that stop on the block's largest step).
 """
 
 from __future__ import annotations
@@ -25,9 +32,10 @@ import numpy as np
 import pandas as pd
 from sklearn.utils import Bunch
 
-from sklift.triangulation._orthogonal_blocks import block_starts
+from sklift.cameras._height import FloorHomography
+from sklift.triangulation._orthogonal_blocks import block_starts, product
 from sklift.triangulation._orthogonal_fill import fill_over_time
-from sklift.triangulation._orthogonal_heights import parallax_heights
+from sklift.triangulation._orthogonal_heights import point_heights
 from sklift.triangulation._orthogonal_outliers import (
     JUMP_WINDOW,
     jump_outliers,
@@ -35,21 +43,53 @@ from sklift.triangulation._orthogonal_outliers import (
 )
 from sklift.utils import sequence_bounds
 
-__all__ = ["coverage_table", "floor_positions", "reliable", "triangulate_blocks"]
+__all__ = [
+    "coverage_table",
+    "floor_positions",
+    "reliable",
+    "reliable_views",
+    "triangulate_blocks",
+]
+
+
+def reliable_views(lik, finite, threshold):
+    """Likelihood above ``threshold`` (and finite) where ``finite`` (the pixels) holds."""
+    with np.errstate(invalid="ignore"):
+        out = np.greater(lik, threshold)
+        out &= np.less(lik, np.inf)
+    out &= finite
+    return out
 
 
 def reliable(view, threshold):
     """Detections ``view = (x, y, likelihood)`` with finite pixels and a likelihood above."""
-    x, y, lik = view[0], view[1], view[2]
     with np.errstate(invalid="ignore"):
-        return (lik > threshold) & (lik < np.inf) & np.isfinite(x + y)
+        return reliable_views(view[2], np.isfinite(view[0] + view[1]), threshold)
 
 
-def floor_positions(floor_map, x, y):
-    """Floor positions of bottom pixels ``x, y`` (any shape): ``fx, fy`` of that shape."""
-    pts = np.stack([x.reshape(-1), y.reshape(-1)], axis=-1)
+def floor_positions(floor_map, xy, out=None):
+    """Floor positions ``fx, fy`` of bottom pixels ``xy`` (2, *shape), each of that shape.
+
+    A :class:`~sklift.cameras.FloorHomography` without a camera is one product of its matrix
+    with the pixels; any other map goes through its ``transform``.  ``out``: (2, *shape) to
+    write ``fx, fy`` into.
+    """
+    shape = xy.shape[1:]
+    if out is None:
+        out = np.empty(xy.shape)
+    if type(floor_map) is FloorHomography and floor_map.camera is None:
+        H = floor_map.H
+        h = product(H[:, :2], np.ascontiguousarray(xy).reshape(2, -1))
+        h += H[:, 2:]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            np.divide(h[0], h[2], out=out[0].reshape(-1))
+            np.divide(h[1], h[2], out=out[1].reshape(-1))
+        return out[0], out[1]
+    pts = np.stack([xy[0].reshape(-1), xy[1].reshape(-1)], axis=-1)
     floor = np.asarray(floor_map.transform(pts), dtype=float)
-    return floor[:, 0].reshape(x.shape), floor[:, 1].reshape(x.shape)
+    out[0] = floor[:, 0].reshape(shape)
+    out[1] = floor[:, 1].reshape(shape)
+    return out[0], out[1]
 
 
 def _map(fn, starts, n_workers):
@@ -60,127 +100,201 @@ def _map(fn, starts, n_workers):
         return list(pool.map(fn, starts))
 
 
-def _floor_pass(source, setup, groups, out, xy_measured, details, block_size, n_workers):
+def _write_details(details, a, b, used, rejected):
+    """Per point counts of the side views averaged and left out; per camera and keypoint."""
+    details["n_side_cameras"][:, a:b] = used.sum(axis=0)
+    details["n_side_rejected"][:, a:b] = rejected.sum(axis=0)
+    return used.sum(axis=2)
+
+
+def _measure_pass(source, setup, groups, out, masks, details, heights_now, blank, size, n_workers):
+    """Step 1: ``x, y`` (and, with ``heights_now``, ``z``) of the measured points, per block."""
+    xy_measured, z_measured = masks
     n_frames = source.n_frames
     halo = JUMP_WINDOW if setup.max_speed is not None else 0
     coefs = setup.side_coefs
     check_side = setup.side_tolerance is not None and any(c is not None for c in coefs)
 
     def one(a):
-        b = min(a + block_size, n_frames)
+        b = min(a + size, n_frames)
         a0, b0 = max(a - halo, 0), min(b + halo, n_frames)
-        block = source.read(a0, b0)  # (C, 3, K, n)
-        ok = reliable(block[0], setup.bottom_threshold)
-        fx, fy = floor_positions(setup.floor_map, block[0, 0], block[0, 1])
-        ok &= np.isfinite(fx + fy)
-        by_side = np.zeros_like(ok)
+        block, finite = source.read_finite(a0, b0)  # (C, 3, K, n), (C, K, n)
+        S = block.shape[0] - 1
+        ok = reliable_views(block[0, 2], finite[0], setup.bottom_threshold)
+        basis = np.empty((3, *ok.shape))  # 1, x, y of the floor positions
+        basis[0] = 1.0
+        fx, fy = floor_positions(setup.floor_map, block[0, :2], out=basis[1:])
+        with np.errstate(invalid="ignore"):
+            ok &= np.isfinite(fx + fy)
+        side_ok = reliable_views(block[1:, 2], finite[1:], setup.likelihood_threshold)
+        by_side = by_speed = None
         if check_side:
-            side = block[1:].reshape(block.shape[0] - 1, 3, -1)  # (S, 3, K * n)
-            side_ok = reliable(side.transpose(1, 0, 2), setup.likelihood_threshold)
             by_side = side_disagreement(
                 coefs,
-                fx.reshape(-1),
-                fy.reshape(-1),
-                side,
-                side_ok,
-                np.flatnonzero(ok),
+                basis.reshape(3, -1),
+                block[1:, 0].reshape(S, -1),
+                block[1:, 1].reshape(S, -1),
+                side_ok.reshape(S, -1),
+                ok.reshape(-1),
                 setup.side_tolerance,
             ).reshape(ok.shape)
             ok &= ~by_side
-        by_speed = np.zeros_like(ok)
         if setup.max_speed is not None:
             by_speed = jump_outliers(fx, fy, ok, groups[a0:b0], setup.max_speed)
             ok &= ~by_speed
         c = slice(a - a0, b - a0)
         keep = ok[:, c]
         xy_measured[:, a:b] = keep
-        out[:, 0, a:b] = np.where(keep, fx[:, c], np.nan)
-        out[:, 1, a:b] = np.where(keep, fy[:, c], np.nan)
+        for d, f in ((0, fx), (1, fy)):
+            dst = out[:, d, a:b]
+            np.copyto(dst, f[:, c])
+            np.copyto(dst, blank, where=~keep)
         if details is not None:
-            details["bottom_rejected_side"][:, a:b] = by_side[:, c]
-            details["bottom_rejected_speed"][:, a:b] = by_speed[:, c]
-
-    _map(one, block_starts(n_frames, block_size), n_workers)
-
-
-def _height_pass(source, setup, out, z_measured, details, block_size, n_workers):
-    n_frames, n_kp = source.n_frames, source.n_keypoints
-
-    def one(a):
-        n_iter, counts = 0, 0
-        b = min(a + block_size, n_frames)
-        n = b - a
-        block = source.read(a, b, check=False)
-        side = block[1:].reshape(block.shape[0] - 1, 3, -1)  # (S, 3, K * n)
-        fx = out[:, 0, a:b].reshape(-1)
-        fy = out[:, 1, a:b].reshape(-1)
-        used = reliable(side.transpose(1, 0, 2), setup.likelihood_threshold)
-        used &= np.isfinite(fx)
-        rows = np.flatnonzero(used.any(axis=0))
-        z = np.full(n_kp * n, np.nan)
-        if rows.size:
-            x_r, y_r, z_r, used_r, rejected_r, it = parallax_heights(
+            for name, rejected in (
+                ("bottom_rejected_side", by_side),
+                ("bottom_rejected_speed", by_speed),
+            ):
+                if rejected is not None:
+                    details[name][:, a:b] = rejected[:, c]
+        if not heights_now:
+            return 0, 0
+        used = side_ok[:, :, c]
+        used &= keep
+        n_iter = counts = 0
+        if used.any():
+            z, used, rejected, n_iter, _ = point_heights(
                 setup.heights,
-                side[:, 1, rows],
-                used[:, rows],
-                fx[rows],
-                fy[rows],
+                block[1:, 1, :, c],
+                used,
+                fx[:, c],
+                fy[:, c],
                 center=setup.center,
                 outlier_threshold=setup.outlier_threshold,
             )
-            n_iter = it
-            z[rows] = z_r
-            if setup.center is not None:
-                fx[rows], fy[rows] = x_r, y_r
-                out[:, 0, a:b] = fx.reshape(n_kp, n)
-                out[:, 1, a:b] = fy.reshape(n_kp, n)
-        out[:, 2, a:b] = z.reshape(n_kp, n)
-        z_measured[:, a:b] = np.isfinite(z).reshape(n_kp, n)
-        if details is not None:
-            final = np.zeros_like(used)
-            rejected = np.zeros_like(used)
-            if rows.size:
-                final[:, rows] = used_r
-                rejected[:, rows] = rejected_r
-            details["n_side_cameras"][:, a:b] = final.sum(axis=0).reshape(n_kp, n)
-            details["n_side_rejected"][:, a:b] = rejected.sum(axis=0).reshape(n_kp, n)
-            counts = final.reshape(-1, n_kp, n).sum(axis=2)
+            measured = np.isfinite(z)
+            z_measured[:, a:b] = measured
+            dst = out[:, 2, a:b]
+            np.copyto(dst, z)
+            np.copyto(dst, blank, where=~measured)
+            if details is not None:
+                counts = _write_details(details, a, b, used, rejected)
+        else:
+            out[:, 2, a:b] = blank
         return n_iter, counts
 
-    done = _map(one, block_starts(n_frames, block_size), n_workers)
-    if details is not None:
-        details["side_counts"] += sum(counts for _, counts in done)
-    return max((it for it, _ in done), default=0)
+    return _map(one, block_starts(n_frames, size), n_workers)
 
 
-def _parallax_pass(setup, out, z_measured, block_size, n_workers):
-    """Move the points whose ``z`` was filled along the bottom camera's ray to it."""
+# Above this share of a block's points, the late heights read the whole block rather than
+# pick the points' detections one by one.
+_DENSE_SHARE = 0.25
+_LATE_BLOCKS = 4  # blocks of frames per block of the late heights (its points are fewer)
+
+
+def _late_heights(source, setup, out, masks, details, every, size, n_workers):
+    """Step 3: heights of the points with a filled ``x, y``, from their side views.
+
+    ``every``: of all points with ``x, y``, moving them for the parallax (calibrators through
+    ``predict``).
+    """
+    xy_measured, z_measured = masks
+    n_frames, n_kp = source.n_frames, source.n_keypoints
+    side = list(range(1, len(source.camera_index)))
+    flat = out.reshape(-1)
+
+    def one(a):
+        b = min(a + size, n_frames)
+        n = b - a
+        with np.errstate(invalid="ignore"):
+            todo = np.isfinite(out[:, 0, a:b])
+        if not every:
+            todo &= ~xy_measured[:, a:b]
+        # Frame-major: the input is read row after row, not once per keypoint.
+        pos = np.flatnonzero(todo.T)
+        if not pos.size:
+            return 0, 0
+        t, k = np.divmod(pos, n_kp)
+        if pos.size > _DENSE_SHARE * n_kp * n:
+            block = source.read(a, b, check=False)
+            views = block[1:][:, :, k, t]  # (S, 3, m)
+        else:
+            views = source.points(a + t, k, side)
+        with np.errstate(invalid="ignore"):
+            finite = np.isfinite(views[:, 0] + views[:, 1])
+        used = reliable_views(views[:, 2], finite, setup.likelihood_threshold)
+        if not used.any():
+            return 0, 0
+        at = (k * 3) * out.shape[2] + (a + t)  # flat positions of x in the output
+        z, used, rejected, n_iter, moved = point_heights(
+            setup.heights,
+            np.where(finite, views[:, 1], 0.0),
+            used,
+            flat[at],
+            flat[at + out.shape[2]],
+            center=setup.center,
+            outlier_threshold=setup.outlier_threshold,
+        )
+        measured = np.isfinite(z)
+        flat[at[measured] + 2 * out.shape[2]] = z[measured]
+        z_measured[k[measured], a + t[measured]] = True
+        if moved is not None:  # x, y moved along the ray (calibrators through predict)
+            flat[at] = moved[0]
+            flat[at + out.shape[2]] = moved[1]
+        counts = 0
+        if details is not None:
+            details["n_side_cameras"][k, a + t] = used.sum(axis=0)
+            details["n_side_rejected"][k, a + t] = rejected.sum(axis=0)
+            counts = np.stack([np.bincount(k[u], minlength=n_kp) for u in used])
+        return n_iter, counts
+
+    return _map(one, block_starts(n_frames, size), n_workers)
+
+
+def _parallax_pass(setup, out, z_measured, filled_only, size, n_workers):
+    """Step 5: move the points with a height along the bottom camera's ray to it.
+
+    ``p + (p - c) z / depth``; ``filled_only``: the points with a filled height only.
+    """
     center = setup.center
     depth = -center[2]
 
     def one(a):
-        b = min(a + block_size, out.shape[2])
+        b = min(a + size, out.shape[2])
         z = out[:, 2, a:b]
-        k, t = np.nonzero(~z_measured[:, a:b] & np.isfinite(z))
-        if k.size:
-            scale = z[k, t] / depth  # along the ray: p + (p - c) z / depth
-            for d in (0, 1):  # x, y
-                p = out[k, d, a + t]
-                out[k, d, a + t] = p + (p - center[d]) * scale
+        move = np.isfinite(z)
+        if filled_only:
+            move &= ~z_measured[:, a:b]
+        if not move.any():
+            return
+        scale = z / depth
+        for d in (0, 1):  # x, y
+            p = out[:, d, a:b]
+            step = p - center[d]
+            step *= scale
+            step += p
+            np.copyto(p, step, where=move)
 
-    _map(one, block_starts(out.shape[2], block_size), n_workers)
+    _map(one, block_starts(out.shape[2], size), n_workers)
 
 
-def _fill(values, valid, bounds, n_workers, **fill):
+def _fill(out, valid, dims, bounds, n_workers, **fill):
     """:func:`fill_over_time` on groups of keypoints, one per thread (they do not interact)."""
-    n_kp = values.shape[0]
+    n_kp = out.shape[0]
     cuts = np.linspace(0, n_kp, min(n_workers, n_kp) + 1).astype(int)
 
     def one(i):
         k0, k1 = cuts[i], cuts[i + 1]
-        fill_over_time(values[k0:k1], valid[k0:k1], bounds, **fill)
+        fill_over_time(out[k0:k1], valid[k0:k1], bounds, dims=dims, zeroed=True, **fill)
 
     _map(one, range(len(cuts) - 1), n_workers)
+
+
+def _summed(done, details):
+    """The largest iteration count of the blocks, and their per camera counts added up."""
+    if details is not None:
+        for _, counts in done:
+            details["side_counts"] += counts
+    return max((it for it, _ in done), default=0)
 
 
 def triangulate_blocks(source, setup, groups, *, block_size, n_workers=1, details=False):
@@ -211,8 +325,7 @@ def triangulate_blocks(source, setup, groups, *, block_size, n_workers=1, detail
     """
     n_frames, n_kp, n_side = source.n_frames, source.n_keypoints, len(source.camera_index) - 1
     out = np.empty((n_kp, 3, n_frames))
-    xy_measured = np.zeros((n_kp, n_frames), dtype=bool)
-    z_measured = np.zeros((n_kp, n_frames), dtype=bool)
+    masks = (np.zeros((n_kp, n_frames), dtype=bool), np.zeros((n_kp, n_frames), dtype=bool))
     info = None
     if details:
         info = {
@@ -222,18 +335,32 @@ def triangulate_blocks(source, setup, groups, *, block_size, n_workers=1, detail
             "n_side_rejected": np.zeros((n_kp, n_frames), dtype=np.int16),
             "side_counts": np.zeros((n_side, n_kp), dtype=np.int64),
         }
+    # Calibrators through predict correct the parallax by rounds that need the filled x, y:
+    # their heights all wait for the fill (step 3).
+    at_once = setup.center is None or setup.heights.fast
+    # Entries without a value hold 0 until the fill overwrites them (its filters read them).
+    blank = np.nan if setup.fill is None else 0.0
     bounds = sequence_bounds(groups, n_frames)
     fill = dict(method=setup.fill, span=setup.span, max_gap=setup.max_gap)
-    _floor_pass(source, setup, groups, out, xy_measured, info, block_size, n_workers)
+    size = block_size
+    done = _measure_pass(source, setup, groups, out, masks, info, at_once, blank, size, n_workers)
+    n_iter = _summed(done, info)
     if setup.fill is not None:
-        _fill(out[:, :2], xy_measured, bounds, n_workers, **fill)
-    n_iter = _height_pass(source, setup, out, z_measured, info, block_size, n_workers)
+        _fill(out, masks[0], (0, 2), bounds, n_workers, **fill)
+    if setup.fill is not None or not at_once:
+        late = size * (_LATE_BLOCKS if at_once else 1)
+        done = _late_heights(source, setup, out, masks, info, not at_once, late, n_workers)
+        n_iter = max(n_iter, _summed(done, info))
+    if not at_once:
+        with np.errstate(invalid="ignore"):
+            np.copyto(out[:, 2], blank, where=~masks[1])
     if setup.fill is not None:
-        _fill(out[:, 2:], z_measured, bounds, n_workers, **fill)
-        if setup.center is not None:
-            _parallax_pass(setup, out, z_measured, block_size, n_workers)
+        _fill(out, masks[1], (2, 3), bounds, n_workers, **fill)
+    if setup.center is not None:
+        _parallax_pass(setup, out, masks[1], not at_once, size, n_workers)
     result = Bunch(poses=out.transpose(2, 0, 1), n_parallax_iterations=n_iter)
     if details:
+        xy_measured, z_measured = masks
         measured = (xy_measured & z_measured).T
         poses = result.poses
         result.update(

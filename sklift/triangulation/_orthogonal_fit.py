@@ -8,7 +8,7 @@ import numpy as np
 from sklearn.utils import Bunch
 
 from sklift.triangulation._orthogonal_blocks import block_starts, default_block_size
-from sklift.triangulation._orthogonal_core import floor_positions, reliable
+from sklift.triangulation._orthogonal_core import floor_positions, reliable, reliable_views
 from sklift.triangulation._orthogonal_heights import SideHeights
 from sklift.triangulation._orthogonal_outliers import (
     MIN_PAIRS,
@@ -24,19 +24,23 @@ FIT_FRAMES = 10_000  # frames that fit learns the side cameras' position models 
 def scan_detections(est, source, side):
     """Errors and warnings about the whole recording, read one block at a time.
 
-    Returns the side cameras without any reliable detection.
+    Once every camera has shown a reliable detection the blocks are only tested for inf
+    pixels, in place.  Returns the side cameras without any reliable detection.
     """
     threshold = est._bottom_threshold()
     any_xy = any_lik = False
     side_seen = np.zeros(len(side), dtype=bool)
     size = default_block_size(est.block_size, source.n_keypoints)
     for a in block_starts(source.n_frames, size):  # blocks of frames
-        block = source.read(a, min(a + size, source.n_frames))
-        bottom = block[0]
-        any_xy = any_xy or bool(np.isfinite(bottom[0] + bottom[1]).any())
-        any_lik = any_lik or bool(reliable(bottom, threshold).any())
-        views = block[1:].transpose(1, 0, 2, 3)  # (3, S, K, n)
-        side_seen |= reliable(views, est.likelihood_threshold).any(axis=(1, 2))
+        b = min(a + size, source.n_frames)
+        if any_xy and any_lik and side_seen.all():
+            source.check_rows(a, b)  # every camera has its detections: only the inf test
+            continue
+        block, finite = source.read_finite(a, b)
+        any_xy = any_xy or bool(finite[0].any())
+        any_lik = any_lik or bool(reliable_views(block[0, 2], finite[0], threshold).any())
+        side_ok = reliable_views(block[1:, 2], finite[1:], est.likelihood_threshold)
+        side_seen |= side_ok.any(axis=(1, 2))
     if not any_xy:
         raise ValueError(
             f"The bottom camera {est.bottom!r} has no detection at all (every x, y is "
@@ -71,7 +75,7 @@ def fit_side_models(est, source, side, silent):
     rows = np.unique(np.linspace(0, n - 1, min(n, FIT_FRAMES)).round().astype(np.int64))
     block = source.read_rows(rows)  # (C, 3, K, n)
     ok = reliable(block[0], est._bottom_threshold())
-    fx, fy = floor_positions(est.floor_map, block[0, 0], block[0, 1])
+    fx, fy = floor_positions(est.floor_map, block[0, :2])
     ok &= np.isfinite(fx + fy)
     models, few = {}, []
     for s, cam in enumerate(side):  # side cameras

@@ -8,10 +8,14 @@ which the bottom camera's ray through the floor point meets the side cameras' he
 ray ``x, y`` are linear in ``z``, so the mean height along it is a polynomial ``G(z)`` (of the
 calibrators' degree), and ``z = G(z)`` is solved by Newton's method from ``G(0)``, the height
 at the floor point (``NEWTON_STEPS`` steps: ``G'`` is about 0.02, the first step is already
-within 1e-5 mm).  Any other regressor is called through ``predict``, and the correction
-iterates ``x, y <- ray(z), z <- heights(x, y)`` until ``x, y`` move by less than
-``PARALLAX_TOL``.  Every sum runs term by term, not through BLAS, so a point's result does not
-depend on the other points of its block.
+within 1e-5 mm); the point is then ``p + (p - c) z / depth`` on the ray, which the caller
+applies.  Any other regressor is called through ``predict``, and the correction iterates
+``x, y <- ray(z), z <- heights(x, y)`` until ``x, y`` move by less than ``PARALLAX_TOL``.
+The sums over cameras and terms of the polynomial calibrators are one BLAS product whose
+entries for a point do not depend on the other points of its block
+(:func:`~sklift.triangulation._orthogonal_blocks.product`); the polynomials take points of
+any shape (a block's ``(n_keypoints, n_frames)``, whole), and a side view that is not used is
+masked, not gathered out.
 """
 
 from __future__ import annotations
@@ -24,8 +28,9 @@ from sklearn.frozen import FrozenEstimator
 from sklearn.preprocessing import PolynomialFeatures
 
 from sklift.cameras._height import HeightCalibrator
+from sklift.triangulation._orthogonal_blocks import product
 
-__all__ = ["SideHeights", "parallax", "parallax_heights"]
+__all__ = ["SideHeights", "parallax", "point_heights"]
 
 NEWTON_STEPS = 3
 PARALLAX_TOL = 1e-3  # mm, for calibrators that are not polynomials
@@ -86,6 +91,52 @@ def _polynomial_form(calibrator, x_mean, x_scale, xy_powers):
     return float(mean[0]), float(scale[0]), C
 
 
+class _CoefficientSums:
+    """``A_j = sum_s u_s C_s,j(zv_s)``, the polynomials in ``(X, Y)`` of the views used.
+
+    The side cameras' polynomials added up over the views used, for points in bulk.  A
+    camera's coefficient ``C_s,j`` is a polynomial in its standardised pixel row ``zv``, so
+    ``A`` is one matrix product (:func:`~sklift.triangulation._orthogonal_blocks.product`):
+    of the coefficients ``C_s,j,i`` with the features ``u_s zv_s**i`` of the points (``u_s``
+    1 for a view used, 0 otherwise), ``(n_xy, S (degree + 1)) @ (S (degree + 1), n)``.  The
+    features are a few array operations per camera; summing the terms camera by camera
+    would be a few per camera and term.
+    """
+
+    def __init__(self, forms):
+        S = len(forms)
+        self.v_mean = np.array([f[0] for f in forms])
+        self.v_scale = np.array([f[1] for f in forms])
+        degree = max(f[2].shape[0] for f in forms)
+        C = np.zeros((S, degree, forms[0][2].shape[1]))  # (camera, power of zv, term)
+        for s, f in enumerate(forms):  # side cameras
+            C[s, : f[2].shape[0]] = f[2]
+        # (term, power, camera), flat over power and camera: the features' order.
+        self.matrix = np.ascontiguousarray(C.transpose(2, 1, 0).reshape(C.shape[2], -1))
+        self.n_powers = degree
+
+    def __call__(self, v, used):
+        """``A`` (n_xy, *shape) and the number of views used (float), for ``v``, ``used``.
+
+        ``v``, ``used``: (S, *shape); ``v`` must be finite (any value where not used).
+        """
+        S = used.shape[0]
+        shape = used.shape[1:]
+        each = (S,) + (1,) * len(shape)  # a number per camera, broadcast over its points
+        features = np.empty((self.n_powers, *used.shape))  # u zv**i: (power, camera, ...)
+        weight = features[0]
+        np.copyto(weight, used)
+        if self.n_powers > 1:
+            zv = features[1]
+            np.subtract(v, self.v_mean.reshape(each), out=zv)
+            zv /= self.v_scale.reshape(each)
+            zv *= weight
+            for i in range(2, self.n_powers):  # higher powers of zv
+                np.multiply(features[i - 1], zv, out=features[i])
+        A = product(self.matrix, features.reshape(self.n_powers * S, -1))
+        return A.reshape(-1, *shape), weight.sum(axis=0)
+
+
 class SideHeights:
     """The side cameras' height calibrators, evaluated per point.
 
@@ -122,6 +173,7 @@ class SideHeights:
             None if f is None else [np.trim_zeros(f[2][:, j], "b") for j in range(f[2].shape[1])]
             for f in self.forms
         ]
+        self.sums = _CoefficientSums(self.forms) if self.fast else None
 
     def standardise(self, xy):
         """Shared floor coordinates ``X, Y`` of ``xy`` (n, 2)."""
@@ -135,7 +187,7 @@ class SideHeights:
         v_mean, v_scale, _ = self.forms[s]
         zv = (v - v_mean) / v_scale
         terms = self.terms[s]
-        out = np.empty((len(terms), v.shape[0]))
+        out = np.empty((len(terms), *v.shape))
         for j, c in enumerate(terms):  # terms of the polynomial in (X, Y), a few
             if c.size <= 1:
                 out[j] = c[0] if c.size else 0.0
@@ -149,8 +201,8 @@ class SideHeights:
         return out
 
     def monomials(self, X, Y):
-        """The monomials ``xy_powers`` of ``X, Y``: (n_xy, n)."""
-        out = np.empty((len(self.plan), X.shape[0]))
+        """The monomials ``xy_powers`` of ``X, Y``: (n_xy, *X.shape)."""
+        out = np.empty((len(self.plan), *X.shape))
         cols = (X, Y)
         for t, step in enumerate(self.plan):
             if step is None:
@@ -173,16 +225,16 @@ class SideHeights:
     def along_ray(self, A, X0, X1, Y0, Y1):
         """Coefficients (degree + 1, n) in ``z`` of ``sum_j A_j m_j(X0 + X1 z, Y0 + Y1 z)``."""
         degree = int(self.xy_powers.sum(axis=1).max())
-        g = np.zeros((degree + 1, A.shape[1]))
+        g = np.zeros((degree + 1, *A.shape[1:]))
         polys = []
         lines = ((X0, X1), (Y0, Y1))
         for t, step in enumerate(self.plan):  # monomials, a few
             if step is None:
-                p = np.ones((1, A.shape[1]))
+                p = np.ones((1, *A.shape[1:]))
             else:
                 parent = polys[step[0]]
                 c0, c1 = lines[step[1]]
-                p = np.empty((parent.shape[0] + 1, A.shape[1]))
+                p = np.empty((parent.shape[0] + 1, *A.shape[1:]))
                 p[:-1] = parent * c0
                 p[-1] = 0.0
                 p[1:] += parent * c1
@@ -274,63 +326,31 @@ def _iterate(heights, v, used, floor, center, n_used):
     return xy, z, n_iter
 
 
-def parallax_heights(heights, v, used, fx, fy, *, center, outlier_threshold):
-    """Heights of points with side views, and their parallax-corrected ``x, y``.
+def _flat(v, used, fx, fy):
+    """The points as 1D (the ``predict`` and outlier paths work on lists of points)."""
+    return (
+        v.reshape(v.shape[0], -1),
+        used.reshape(used.shape[0], -1),
+        fx.reshape(-1),
+        fy.reshape(-1),
+    )
 
-    Parameters
-    ----------
-    heights : SideHeights
-    v : ndarray of shape (S, n)
-        Pixel rows in the side cameras.
-    used : ndarray of shape (S, n), bool
-        Reliable side views of points with a floor position.
-    fx, fy : ndarray of shape (n,)
-        Floor positions (finite).
-    center : ndarray of shape (3,) or None
-        The bottom camera's centre; None: no parallax correction.
-    outlier_threshold : float or None
-        See :class:`OrthogonalTriangulator`; decided at the floor position.
 
-    Returns
-    -------
-    x, y, z : ndarray of shape (n,)
-        ``z`` is NaN where no view is left; ``x, y`` are the floor position there.
-    used, rejected : ndarray of shape (S, n), bool
-        The views averaged, the views left out.
-    n_iter : int
-        Newton steps or fixed-point rounds of the parallax correction.
-    """
-    floor = None
-    rejected = np.zeros_like(used)
-    if outlier_threshold is not None and np.any(used.sum(axis=0) >= 2):
-        floor = np.column_stack([fx, fy])
-        rejected = _side_outliers(heights, v, used, floor, outlier_threshold)
-        used = used & ~rejected
-    n_used = used.sum(axis=0)
-    if not heights.fast:
-        floor = np.column_stack([fx, fy]) if floor is None else floor
-        xy, z, n_iter = _iterate(heights, v, used, floor, center, n_used)
-        z = np.where(n_used > 0, z, np.nan)
-        return xy[:, 0], xy[:, 1], z, used, rejected, n_iter
-    X0 = (fx - heights.x_mean[0]) / heights.x_scale[0]
-    Y0 = (fy - heights.x_mean[1]) / heights.x_scale[1]
-    if center is None:  # the mean of each camera's height, on the points it sees
-        total = np.zeros(fx.shape[0])
-        for s in range(used.shape[0]):  # side cameras
-            rows = np.flatnonzero(used[s])
-            if rows.size:
-                coef = heights.coefficients(s, v[s, rows])
-                total[rows] += _dot(coef, heights.monomials(X0[rows], Y0[rows]))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            z = total / n_used
-        return fx, fy, np.where(n_used > 0, z, np.nan), used, rejected, 0
-    weight = used / np.maximum(n_used, 1)
-    A = np.zeros((len(heights.plan), fx.shape[0]))
-    for s in range(used.shape[0]):  # side cameras
-        vs = np.where(used[s], v[s], heights.forms[s][0])
-        coef = heights.coefficients(s, vs)
-        coef *= weight[s]
-        A += coef
+def _mean_height(heights, A, n_used, X0, Y0):
+    """``sum_j A_j m_j(X, Y)`` over the views used, divided by their number (NaN for none)."""
+    mono = heights.monomials(X0, Y0)
+    total = A[0].copy()
+    for t in range(1, A.shape[0]):  # terms in (X, Y), a few
+        mono[t] *= A[t]
+        total += mono[t]
+    total /= n_used
+    total[n_used == 0] = np.nan
+    return total
+
+
+def _ray_height(heights, A, n_used, fx, fy, X0, Y0, center):
+    """The height at which the bottom camera's ray meets the mean height (Newton)."""
+    A /= n_used
     depth = -center[2]
     X1 = (fx - center[0]) / (depth * heights.x_scale[0])
     Y1 = (fy - center[1]) / (depth * heights.x_scale[1])
@@ -339,13 +359,61 @@ def parallax_heights(heights, v, used, fx, fy, *, center, outlier_threshold):
     for _ in range(NEWTON_STEPS):  # Newton on G(z) - z
         value, slope = _horner(g, z)
         z -= (value - z) / (slope - 1.0)
-    z = np.where(n_used > 0, z, np.nan)
-    scale = np.where(n_used > 0, z / depth, 0.0)  # along the ray: p + (p - c) z / depth
-    return (
-        fx + (fx - center[0]) * scale,
-        fy + (fy - center[1]) * scale,
-        z,
-        used,
-        rejected,
-        NEWTON_STEPS,
-    )
+    z[n_used == 0] = np.nan
+    return z
+
+
+def point_heights(heights, v, used, fx, fy, *, center, outlier_threshold):
+    """Heights of points from their side views.
+
+    Parameters
+    ----------
+    heights : SideHeights
+    v : ndarray of shape (S, ...)
+        Pixel rows in the side cameras.
+    used : ndarray of shape (S, ...), bool
+        Reliable side views of points with a floor position.
+    fx, fy : ndarray of shape (...)
+        Floor positions (finite where a view is used).
+    center : ndarray of shape (3,) or None
+        The bottom camera's centre; None: no parallax correction.
+    outlier_threshold : float or None
+        See :class:`OrthogonalTriangulator`; decided at the floor position.
+
+    Returns
+    -------
+    z : ndarray of shape (...)
+        NaN where no view is left.  With ``center``, the height on the bottom camera's ray
+        (the point there is ``p + (p - c) z / depth``).
+    used, rejected : ndarray of shape (S, ...), bool
+        The views averaged, the views left out.
+    n_iter : int
+        Newton steps or fixed-point rounds of the parallax correction.
+    moved : tuple of ndarray of shape (...) or None
+        Only for calibrators through ``predict`` with ``center``: ``x, y`` after the
+        fixed-point rounds (the floor position where no view is used).
+    """
+    shape = fx.shape
+    rejected = np.zeros_like(used)
+    if outlier_threshold is not None and np.any(used.sum(axis=0) >= 2):
+        v1, u1, x1, y1 = _flat(v, used, fx, fy)
+        rejected = _side_outliers(
+            heights, v1, u1, np.column_stack([x1, y1]), outlier_threshold
+        ).reshape(used.shape)
+        used = used & ~rejected
+    if not heights.fast:
+        n_used = used.sum(axis=0)
+        v1, u1, x1, y1 = _flat(v, used, fx, fy)
+        floor = np.column_stack([x1, y1])
+        xy, z, n_iter = _iterate(heights, v1, u1, floor, center, n_used.reshape(-1))
+        z = np.where(n_used.reshape(-1) > 0, z, np.nan).reshape(shape)
+        moved = None if center is None else (xy[:, 0].reshape(shape), xy[:, 1].reshape(shape))
+        return z, used, rejected, n_iter, moved
+    A, n_used = heights.sums(v, used)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        X0 = (fx - heights.x_mean[0]) / heights.x_scale[0]
+        Y0 = (fy - heights.x_mean[1]) / heights.x_scale[1]
+        if center is None:
+            return _mean_height(heights, A, n_used, X0, Y0), used, rejected, 0, None
+        z = _ray_height(heights, A, n_used, fx, fy, X0, Y0, center)
+    return z, used, rejected, NEWTON_STEPS, None

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from sklift.triangulation._orthogonal_blocks import product
+
 __all__ = [
     "JUMP_WINDOW",
     "MIN_PAIRS",
@@ -128,7 +130,8 @@ def side_offset(model, x, y, v, u, *, gradient=False):
 def raw_coefficients(model):
     """``N`` and ``D`` of a side model on the raw basis ``1, x, y, v, v x, v y``: (2, 6).
 
-    Also the model's smallest gradient (px per mm), see :func:`side_far`.
+    Also the model's smallest gradient (px per mm), see :func:`side_far`, and the (4, 3)
+    coefficients of ``N`` and ``D`` as ``a + v b`` with ``a``, ``b`` on ``1, x, y``.
     """
     mx, my, mv = model["mean"]
     sx, sy, sv = model["scale"]
@@ -143,46 +146,63 @@ def raw_coefficients(model):
             np.array([mv * my, 0, -mv, -my, 0, 1]) / (sv * sy),
         ]
     )
-    return np.stack([T.T @ model["num"], T.T @ model["den"]]), model["min_gradient"]
+    num, den = T.T @ model["num"], T.T @ model["den"]
+    # N = (n0 + n1 x + n2 y) + v (n3 + n4 x + n5 y), D alike: four affine forms in x, y.
+    forms = np.array([num[:3], num[3:], den[:3], den[3:]])
+    return np.stack([num, den]), model["min_gradient"], forms
 
 
-def side_far(coef, x, y, v, u, tolerance):
+def side_far(coef, basis, v, u, tolerance, where=None):
     """Floor points further than ``tolerance`` mm from the lines of sight through ``u``.
 
     ``|u - N / D| > tolerance |grad (N / D)|``, without divisions:
     ``(u D - N)^2 D^2 > tolerance^2 |N_xy D - N D_xy|^2``.  A point whose pixel miss is
     below ``tolerance`` times the model's smallest gradient is within, without the gradient.
+
+    ``basis`` is ``(1, x, y)`` of the floor points, (3, n); ``v``, ``u`` (n,) their pixels;
+    ``where`` (bool, (n,)) limits the answer to those points (False elsewhere).  ``N`` and
+    ``D`` are ``a + v b`` with ``a`` and ``b`` affine in ``x, y``: the four affine forms are
+    one BLAS product of a (4, 3) matrix with the basis, not twelve array operations, and
+    every point is computed, not gathered: most are pairs of reliable views.
     """
-    (n, d), min_gradient = coef
-    vx, vy = v * x, v * y
-    N = n[0] + n[1] * x + n[2] * y + n[3] * v + n[4] * vx + n[5] * vy
-    D = d[0] + d[1] * x + d[2] * y + d[3] * v + d[4] * vx + d[5] * vy
-    miss = u * D - N
+    (n, d), min_gradient, _ = coef
+    forms = product(coef[2], basis)  # a_N, b_N, a_D, b_D
+    N = np.multiply(v, forms[1])
+    N += forms[0]
+    D = np.multiply(v, forms[3])
+    D += forms[2]
+    miss = np.multiply(u, D)
+    miss -= N
     with np.errstate(invalid="ignore"):
-        far = np.abs(miss) > (tolerance * min_gradient) * np.abs(D)
+        np.abs(miss, out=miss)
+        scaled = np.abs(D, out=forms[0])
+        scaled *= tolerance * min_gradient
+        far = np.greater(miss, scaled)
+    if where is not None:
+        far &= where
     sel = np.flatnonzero(far)
     if sel.size:
-        x, y, v, N, D, miss = x[sel], y[sel], v[sel], N[sel], D[sel], miss[sel]
+        v, N, D, miss = v[sel], N[sel], D[sel], miss[sel]
         gx = (n[1] + n[4] * v) * D - N * (d[1] + d[4] * v)
         gy = (n[2] + n[5] * v) * D - N * (d[2] + d[5] * v)
         far[sel] = miss * miss * (D * D) > tolerance * tolerance * (gx * gx + gy * gy)
     return far
 
 
-def side_disagreement(coefs, fx, fy, side, ok, rows, tolerance):
+def side_disagreement(coefs, basis, u, v, side_ok, ok, tolerance):
     """Bottom detections that more side views contradict than confirm.
 
     Parameters
     ----------
     coefs : list of tuple or None
         One per side camera (:func:`raw_coefficients`).
-    fx, fy : ndarray of shape (n,)
-        Floor positions of the block's points.
-    side : ndarray of shape (S, 3, n)
-        Side-camera ``u, v, likelihood`` of the points.
-    ok : ndarray of shape (S, n), bool
+    basis : ndarray of shape (3, n)
+        ``1, x, y``: the floor positions of the block's points.
+    u, v : ndarray of shape (S, n)
+        Side-camera pixels of the points.
+    side_ok : ndarray of shape (S, n), bool
         Reliable side views.
-    rows : ndarray of int
+    ok : ndarray of shape (n,), bool
         The points with a reliable bottom detection.
     tolerance : float
         mm.
@@ -190,16 +210,35 @@ def side_disagreement(coefs, fx, fy, side, ok, rows, tolerance):
     Returns
     -------
     rejected : ndarray of shape (n,), bool
+
+    Notes
+    -----
+    A point is rejected when ``against > 0`` and ``against >= within``.  Once the views left
+    cannot change that (``within - against`` above their number, or ``against`` at least
+    ``within`` plus their number), a point's other views are not looked at: the cameras after
+    the first few (the last of four) are evaluated on the undecided points only, picked out
+    when they are fewer than half; the answer is the same.
     """
-    against = np.zeros(fx.shape[0], dtype=np.int8)
-    within = np.zeros(fx.shape[0], dtype=np.int8)
-    for s, coef in enumerate(coefs):  # side cameras
-        if coef is None:
-            continue
-        sel = rows[ok[s, rows]]
-        far = side_far(coef, fx[sel], fy[sel], side[s, 1, sel], side[s, 0, sel], tolerance)
-        against[sel] += far
-        within[sel] += ~far
+    against = np.zeros(ok.shape, dtype=np.int8)
+    within = np.zeros(ok.shape, dtype=np.int8)
+    cams = [s for s, coef in enumerate(coefs) if coef is not None]
+    for i, s in enumerate(cams):  # side cameras
+        left = len(cams) - i  # views still to come, this one included
+        pair = side_ok[s] & ok
+        if 2 * left < len(cams):
+            margin = within - against
+            open_ = (margin <= left) & ((against == 0) | (against < within + left))
+            open_ &= pair
+            at = np.flatnonzero(open_)
+            if at.size < pair.size // 2:
+                far = side_far(coefs[s], basis[:, at], v[s, at], u[s, at], tolerance)
+                against[at] += far.view(np.int8)
+                within[at] += (~far).view(np.int8)
+                continue
+        far = side_far(coefs[s], basis, v[s], u[s], tolerance, where=pair)
+        against += far.view(np.int8)
+        pair ^= far  # the pairs within (far is a part of pair)
+        within += pair.view(np.int8)
     # A view sees an error only across its line of sight, so "within" is weak evidence: a tie
     # rejects.  One wrong side view among several does not.
     return (against > 0) & (against >= within)
@@ -222,33 +261,47 @@ def jump_outliers(fx, fy, ok, groups, max_speed):
     -------
     rejected : ndarray of shape (n_keypoints, n_frames), bool
     """
-    k_idx, t_idx = np.nonzero(ok)  # the detections, by keypoint, then in time
+    n_frames = ok.shape[1]
+    at = np.flatnonzero(ok)  # the detections, by keypoint, then in time
     rejected = np.zeros(ok.shape, dtype=bool)
-    m = k_idx.size
+    m = at.size
     if m < 3:
         return rejected
-    px, py = fx[k_idx, t_idx], fy[k_idx, t_idx]
-    # A step joins a detection to the previous one of its keypoint and sequence.
-    link = np.zeros(m, dtype=bool)
-    link[1:] = (k_idx[1:] == k_idx[:-1]) & (groups[t_idx[1:]] == groups[t_idx[:-1]])
-    chain = np.cumsum(~link)  # detections joined by steps share a chain
-    dx, dy, dt = np.diff(px), np.diff(py), np.diff(t_idx)
+    px, py = fx.reshape(-1)[at], fy.reshape(-1)[at]
+    # A step joins a detection to the previous one of its keypoint and sequence; within a
+    # keypoint, positions differ by frames.
+    link = np.ones(m, dtype=bool)
+    counts = ok.sum(axis=1)
+    link[(np.cumsum(counts) - counts)[counts > 0]] = False  # each keypoint's first
+    starts = np.flatnonzero(groups[1:] != groups[:-1]) + 1  # frames that start a sequence
+    if starts.size:
+        # A keypoint's first detection at or after such a frame is not linked to the one
+        # before: one search per keypoint and sequence start, not per detection.
+        first = np.searchsorted(at, (np.arange(ok.shape[0])[:, None] * n_frames + starts))
+        first = first[first < m].ravel()
+        link[first] = False
+    dt = np.diff(at)
+    dx, dy = np.diff(px), np.diff(py)
     with np.errstate(invalid="ignore"):
         fast = dx * dx + dy * dy > (max_speed * dt) ** 2
     jump = np.zeros(m, dtype=bool)  # the step into this detection is too fast
-    jump[1:] = link[1:] & fast
+    np.logical_and(link[1:], fast, out=jump[1:])
     entries = np.flatnonzero(jump)  # a run starts after a jump in, and ends before a jump out
     for run in range(1, JUMP_RUN + 1):  # runs of 1 to JUMP_RUN wrong detections
         before = entries - 1  # the bracket: the detections before and after the run
         after = before + run + 1
         ok_after = after < m
         before, after = before[ok_after], after[ok_after]
-        hit = jump[after] & (chain[before] == chain[after])
-        hit &= (t_idx[after] - t_idx[before]) <= JUMP_SPAN
-        before, after = before[hit], after[hit]
+        hit = jump[after]
+        for r in range(1, run + 2):  # one chain: every step from the bracket's start linked
+            hit &= link[before + r]
+        span = at[after] - at[before]
+        hit &= span <= JUMP_SPAN
+        before, after, span = before[hit], after[hit], span[hit]
         bx, by = px[after] - px[before], py[after] - py[before]
-        within = bx * bx + by * by <= (max_speed * (t_idx[after] - t_idx[before])) ** 2
+        within = bx * bx + by * by <= (max_speed * span) ** 2
         before = before[within]
+        flat = rejected.reshape(-1)
         for r in range(1, run + 1):  # the run's detections
-            rejected[k_idx[before + r], t_idx[before + r]] = True
+            flat[at[before + r]] = True
     return rejected
