@@ -678,3 +678,23 @@ def test_orthogonal_bad_detections_are_clear_errors(calib, session):
     for name, value in (("side_tolerance", 0.0), ("max_speed", -1.0), ("block_size", 0)):
         with pytest.raises(ValueError, match=name):
             clone(tri).set_params(**{name: value}).fit(X)
+
+
+def test_orthogonal_refuses_corrupt_pixels_and_likelihoods_naming_where(calib, session):
+    tri = OrthogonalTriangulator.from_calibration(calib)
+    X = session.detections
+    cases = [
+        (("bottom", "nose", "x"), 1e30, r"x = 1e\+30 \(beyond \+-1e\+06 px: corrupt\) at row 5, "),
+        (("side1", "nose", "likelihood"), 95.0, r"likelihood 95 at row 5, camera 'side1'.*Divide"),
+        (("bottom", "nose", "likelihood"), -0.5, r"probability in \[0, 1\]"),
+        (("side2", "nose", "y"), "n/a", r"holds 'n/a' at row 5, which is not a number"),
+    ]
+    for column, value, match in cases:
+        bad = X.astype(object) if isinstance(value, str) else X.copy()
+        bad.loc[bad.index[5], column] = value
+        with pytest.raises(ValueError, match=match):
+            tri.fit(X).transform(bad)
+    scores = X.copy()
+    scores.loc[scores.index[5], ("side1", "nose", "likelihood")] = 1.3
+    scores.attrs["source"] = "sleap"  # SLEAP's point scores may exceed 1
+    assert tri.fit(scores).transform(scores).shape[0] == len(X)

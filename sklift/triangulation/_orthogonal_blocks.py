@@ -15,7 +15,7 @@ import threading
 import numpy as np
 import pandas as pd
 
-from sklift.utils import check_multiview
+from sklift.utils import COORDINATE_BOUND, check_multiview
 
 __all__ = ["DetectionSource", "block_starts", "default_block_size", "product"]
 
@@ -84,6 +84,7 @@ class DetectionSource:
         *,
         has_likelihood=True,
         values=None,
+        scores=(),
     ):
         self._read = read
         self.n_frames = int(n_frames)
@@ -93,6 +94,9 @@ class DetectionSource:
         self.cameras = list(cameras)
         self.keypoints = list(keypoints)
         self.has_likelihood = has_likelihood
+        # The highest likelihood per camera: 1 (a probability), or none for SLEAP's scores.
+        high = [np.inf if c in set(scores) else 1.0 for c in self.cameras]
+        self._max_likelihood = np.asarray(high)[:, None, None]
         self._identity = self.camera_index == list(range(self.n_cameras_all))
         self._flat = None
         if (
@@ -211,7 +215,35 @@ class DetectionSource:
                         f"keypoint {self.keypoints[k]!r}, row {start + f}); use NaN for missing "
                         "points."
                     )
+            self._check_values(block, start)
         return block, finite
+
+    def _check_values(self, block, start):
+        """A pixel beyond the plausible bound, or a likelihood that is no probability, named."""
+        with np.errstate(invalid="ignore"):
+            far = np.abs(block[:, :2]) > COORDINATE_BOUND
+        if far.any():
+            c, d, k, f = (int(i[0]) for i in np.nonzero(far))
+            raise ValueError(
+                f"Detections hold {'xy'[d]} = {block[c, d, k, f]:g} (beyond +-"
+                f"{COORDINATE_BOUND:g} px: corrupt) at row {start + f}, camera "
+                f"{self.cameras[c]!r}, keypoint {self.keypoints[k]!r}; use NaN for a missing "
+                "point."
+            )
+        if not self.has_likelihood:
+            return
+        lik = block[:, 2]
+        with np.errstate(invalid="ignore"):
+            bad = (lik < 0) | (lik > self._max_likelihood) | np.isinf(lik)
+        if bad.any():
+            c, k, f = (int(i[0]) for i in np.nonzero(bad))
+            value = lik[c, k, f]
+            hint = " Percent-scaled? Divide by 100." if 1 < value <= 100 else ""
+            raise ValueError(
+                f"Detections hold likelihood {value:g} at row {start + f}, camera "
+                f"{self.cameras[c]!r}, keypoint {self.keypoints[k]!r}: a likelihood is a "
+                f"probability in [0, 1] (SLEAP's scores: not negative; NaN for none).{hint}"
+            )
 
 
 def _array_reader(arr):
@@ -281,12 +313,32 @@ def frame_source(X, cameras, keypoints):
         with lock:
             part = X.iloc[rows, positions]
             if not numeric:
+                raw = part
                 part = part.apply(pd.to_numeric, errors="coerce")
+                text = part.isna().to_numpy() & raw.notna().to_numpy()
+                if text.any():  # a text cell is no missing point: only an empty one is
+                    r, j = (int(i[0]) for i in np.nonzero(text))
+                    raise ValueError(
+                        f"Detections column {raw.columns[j]} holds {raw.iat[r, j]!r} at row "
+                        f"{raw.index[r]!r}, which is not a number; a missing point is NaN (an "
+                        "empty cell)."
+                    )
             return part.to_numpy(dtype=np.float64)
 
     n_cams = len(cameras)
+    source = X.attrs.get("source")
+    scores = [
+        c for c in cameras if (source.get(c) if isinstance(source, dict) else source) == "sleap"
+    ]
     return DetectionSource(
-        read, len(X), list(range(n_cams)), n_cams, len(keypoints), cameras, keypoints
+        read,
+        len(X),
+        list(range(n_cams)),
+        n_cams,
+        len(keypoints),
+        cameras,
+        keypoints,
+        scores=scores,
     )
 
 
