@@ -262,7 +262,12 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
         "side_tolerance": [Interval(numbers.Real, 0, None, closed="neither"), None],
         "max_speed": [Interval(numbers.Real, 0, None, closed="neither"), None],
         "block_size": [Interval(numbers.Integral, 1, None, closed="left"), None],
-        "n_jobs": [numbers.Integral, None],
+        # joblib's meaning: a number of threads, or -1 for all cores (0 means nothing).
+        "n_jobs": [
+            Interval(numbers.Integral, 1, None, closed="left"),
+            Interval(numbers.Integral, None, -1, closed="right"),
+            None,
+        ],
     }
 
     # Sequence ids reach transform whenever metadata routing passes them: a fill must never

@@ -86,6 +86,10 @@ class DetectionSource:
         values=None,
         scores=(),
     ):
+        if int(n_frames) == 0:
+            raise ValueError(
+                "The detections have 0 frames; triangulation needs at least one frame."
+            )
         self._read = read
         self.n_frames = int(n_frames)
         self.camera_index = list(camera_index)
