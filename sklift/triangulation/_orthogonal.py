@@ -218,7 +218,7 @@ class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
     whose ``x, y`` are filled over time then have their side views picked out of the input
     one by one (out of a DataFrame, their rows), for their heights.  Besides the input, the
     memory is the output, two masks and a few blocks: at 1e6 frames x 8 keypoints x 5 cameras
-    ``fit`` then ``transform`` add 200 to 214 MB to the peak for every input type, the 183 MB
+    ``fit`` then ``transform`` add 201 to 221 MB to the peak for every input type, the 183 MB
     output included (``benchmarks/bench_memory.py``).  There, with the defaults,
     ``transform`` takes 4.8 s on 2 shared cores (1.67 M points/s; the paper's method 1.91 M;
     ``fit`` 0.8 s; ``benchmarks/bench_orthogonal.py``).  The result does not depend on
