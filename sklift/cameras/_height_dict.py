@@ -15,54 +15,12 @@ import numbers
 import numpy as np
 
 from sklift.cameras._camera import Camera
+from sklift.utils._plain import integer, number_array, short
 
 __all__ = ["HeightDictMixin"]
 
 _REQUIRED = ("degree", "distance", "mean", "scale", "powers", "coef")
 _DISTANCES = ("floor_position", "camera_distance")
-
-
-def _short(value, n=80):
-    text = repr(value)
-    return text if len(text) <= n else text[: n - 3] + "..."
-
-
-def _has_non_number(value):
-    """True if a nested list holds something other than numbers or None (a str, a bool, ...)."""
-    if isinstance(value, (list, tuple)):
-        return any(_has_non_number(v) for v in value)
-    if isinstance(value, np.ndarray):
-        return not np.issubdtype(value.dtype, np.number) or value.dtype == bool
-    return value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real))
-
-
-def _numbers(value, key, ndim, *, finite=True):
-    """``value`` (nested lists, None for NaN, or an array) as a float array of ``ndim`` dims."""
-    if not isinstance(value, (list, tuple, np.ndarray)) or _has_non_number(value):
-        raise ValueError(f"{key} must be an array of numbers, got {_short(value)}.")
-    try:
-        arr = np.array(value if isinstance(value, np.ndarray) else _none_to_nan(value), dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{key} must be an array of numbers, got {_short(value)}.") from exc
-    if arr.ndim != ndim:
-        raise ValueError(f"{key} must be a {ndim}-D array, got shape {arr.shape}.")
-    if finite and not np.isfinite(arr).all():
-        raise ValueError(f"{key} must be finite numbers, got NaN or inf: {_short(value)}.")
-    return arr
-
-
-def _none_to_nan(value):
-    if isinstance(value, (list, tuple)):
-        return [_none_to_nan(v) for v in value]
-    return np.nan if value is None else value
-
-
-def _integer(value, key, minimum):
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(
-            f"{key} must be an integer >= {minimum}, got {type(value).__name__} {value!r}."
-        )
-    return int(value)
 
 
 def _position(value):
@@ -73,12 +31,12 @@ def _position(value):
         camera = value["camera"]
         return camera if isinstance(camera, Camera) else Camera.from_dict(camera)
     if isinstance(value, dict) and "position" in value:
-        return _numbers(value["position"], "camera_position.position", 1)
+        return number_array(value["position"], "camera_position.position", 1, finite=True)
     if isinstance(value, (list, tuple, np.ndarray)):
-        return _numbers(value, "camera_position", 1)
+        return number_array(value, "camera_position", 1, finite=True)
     raise ValueError(
         "camera_position must be None, {'camera': ...} or {'position': [x, y]}, got "
-        f"{_short(value)}."
+        f"{short(value)}."
     )
 
 
@@ -166,7 +124,7 @@ class HeightDictMixin:
         missing = [k for k in _REQUIRED if k not in d]
         if missing:
             raise ValueError(f"lacks {missing}.")
-        degree = _integer(d["degree"], "degree", 1)
+        degree = integer(d["degree"], "degree", 1)
         if d["distance"] not in _DISTANCES:
             raise ValueError(f"distance must be one of {_DISTANCES}, got {d['distance']!r}.")
         model = cls(
@@ -174,22 +132,22 @@ class HeightDictMixin:
             distance=d["distance"],
             camera_position=_position(d.get("camera_position")),
         )
-        mean = _numbers(d["mean"], "mean", 1)
-        scale = _numbers(d["scale"], "scale", 1)
+        mean = number_array(d["mean"], "mean", 1, finite=True)
+        scale = number_array(d["scale"], "scale", 1, finite=True)
         if not (scale > 0).all():
             raise ValueError(
                 f"scale must be positive (each input is divided by it), got {scale.tolist()}."
             )
-        powers_f = _numbers(d["powers"], "powers", 2)
+        powers_f = number_array(d["powers"], "powers", 2, finite=True)
         if (powers_f < 0).any() or (powers_f != np.round(powers_f)).any():
-            raise ValueError(f"powers must be integers >= 0, got {_short(d['powers'])}.")
+            raise ValueError(f"powers must be integers >= 0, got {short(d['powers'])}.")
         powers = powers_f.astype(int)
         if powers.size and powers.sum(axis=1).max() > degree:
             raise ValueError(
                 f"powers has a term of degree {int(powers.sum(axis=1).max())} above "
                 f"degree {degree}."
             )
-        coef = _numbers(d["coef"], "coef", 1)
+        coef = number_array(d["coef"], "coef", 1, finite=True)
         n_inputs = 2 if model.distance == "camera_distance" else mean.size
         if not (
             mean.size == scale.size == powers.shape[1] == n_inputs and powers.shape[0] == coef.size
@@ -204,8 +162,8 @@ class HeightDictMixin:
         if rmse is not None and (isinstance(rmse, bool) or not isinstance(rmse, numbers.Real)):
             raise ValueError(f"rmse_mm must be a number or null, got {rmse!r}.")
         model.mean_, model.scale_, model.powers_, model.coef_ = mean, scale, powers, coef
-        model.rank_ = _integer(d.get("rank", coef.size), "rank", 0)
-        model.residuals_ = _numbers(d.get("residuals_mm", []), "residuals_mm", 1, finite=False)
+        model.rank_ = integer(d.get("rank", coef.size), "rank", 0)
+        model.residuals_ = number_array(d.get("residuals_mm", []), "residuals_mm", 1)
         model.rmse_ = math.nan if rmse is None else float(rmse)
         model.n_features_in_ = 3 if model.distance == "camera_distance" else int(mean.size)
         return model

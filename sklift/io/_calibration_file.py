@@ -55,6 +55,7 @@ from sklearn.utils._param_validation import (
 
 from sklift.io._anipose import check_focal_lengths
 from sklift.io._files import atomic_write
+from sklift.utils._plain import number_array, short
 
 __all__ = ["read_orthogonal_calibration", "write_orthogonal_calibration"]
 
@@ -148,53 +149,12 @@ def _floats(a):
     return out
 
 
-def _nan(value):
-    """JSON's None (a NaN written by :func:`_floats`) back to NaN, in nested lists."""
-    if isinstance(value, list):
-        return [_nan(v) for v in value]
-    return np.nan if value is None else value
-
-
-def _array(value, where, ndim, *, finite=False):
-    if not isinstance(value, list) or _has_non_number(value):
-        raise ValueError(f"{where} must be an array of numbers, got {_short(value)}.")
-    try:
-        arr = np.array(_nan(value), dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{where} must be an array of numbers, got {_short(value)}.") from exc
-    if arr.ndim != ndim:
-        raise ValueError(f"{where} must be a {ndim}-D array, got shape {arr.shape}.")
-    if finite and not np.isfinite(arr).all():
-        raise ValueError(f"{where} must be finite numbers, got NaN or inf: {_short(value)}.")
-    return arr
-
-
-def _has_non_number(value):
-    """True if a nested list holds something other than numbers or null (a str, a bool, ...)."""
-    if isinstance(value, list):
-        return any(_has_non_number(v) for v in value)
-    return value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real))
-
-
-def _short(value, n=80):
-    text = repr(value)
-    return text if len(text) <= n else text[: n - 3] + "..."
-
-
 def _table(value, where):
     if not isinstance(value, dict):
         raise ValueError(
-            f"{where} must be a JSON object ({{...}}), got {type(value).__name__} {_short(value)}."
+            f"{where} must be a JSON object ({{...}}), got {type(value).__name__} {short(value)}."
         )
     return value
-
-
-def _integer(value, where, minimum):
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(
-            f"{where} must be an integer >= {minimum}, got {type(value).__name__} {value!r}."
-        )
-    return int(value)
 
 
 def _unfreeze(calibrator):
@@ -219,7 +179,7 @@ def _position_from_json(value, where):
     if isinstance(value, dict) and "camera" in value:
         return _camera(value["camera"], where)
     if isinstance(value, dict) and "position" in value:
-        return _array(value["position"], f"{where}.position", 1, finite=True)
+        return number_array(value["position"], f"{where}.position", 1, finite=True)
     raise ValueError(f"{where} must be null, {{'camera': ...}} or {{'position': [x, y]}}.")
 
 
@@ -228,7 +188,7 @@ def _camera(d, where):
 
     if not isinstance(d, dict):
         raise ValueError(
-            f"{where} must be a camera object (name, K, dist, R, t, size), got {_short(d)}."
+            f"{where} must be a camera object (name, K, dist, R, t, size), got {short(d)}."
         )
     try:
         camera = Camera.from_dict(d)
@@ -508,7 +468,9 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
         raise ValueError(f"{where} floor_map.rmse_mm must be a number or null, got {rmse!r}.")
     try:
         floor = FloorHomography(
-            _array(fm["H"], f"{where} floor_map.H", 2, finite=True), camera=floor_camera, rmse=rmse
+            number_array(fm["H"], f"{where} floor_map.H", 2, finite=True),
+            camera=floor_camera,
+            rmse=rmse,
         )
     except ValueError as exc:
         if str(exc).startswith(where):
@@ -527,7 +489,7 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
     elif isinstance(bc, dict) and "camera" in bc:
         bottom_camera = _camera(bc["camera"], f"{where} bottom_camera")
     elif isinstance(bc, dict) and "center" in bc:
-        bottom_camera = _array(bc["center"], f"{where} bottom_camera.center", 1, finite=True)
+        bottom_camera = number_array(bc["center"], f"{where} bottom_camera.center", 1, finite=True)
     else:
         raise ValueError(
             f"{where}: bottom_camera must be null, {{'camera': ...}} or {{'center': ...}}."

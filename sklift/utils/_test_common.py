@@ -110,8 +110,8 @@ _ALIGNER_CHECKS = [
     "check_n_features_in",
     "check_fit2d_predict1d",
 ]
-# ... for the triangulators (the columns must be a multiple of 3 * n_cameras) ...
-_TRIANGULATOR_CHECKS = [
+# ... for the triangulators and the view lifters alike (a fit on data of the wrong width) ...
+_FIT_CHECKS = [
     "check_dict_unchanged",
     "check_dont_overwrite_parameters",
     "check_dtype_object",
@@ -120,8 +120,6 @@ _TRIANGULATOR_CHECKS = [
     "check_estimators_overwrite_params",
     "check_estimators_pickle",
     "check_f_contiguous_array_estimator",
-    "check_fit2d_1feature",
-    "check_fit2d_1sample",
     "check_fit2d_predict1d",
     "check_fit_check_is_fitted",
     "check_fit_idempotent",
@@ -133,31 +131,19 @@ _TRIANGULATOR_CHECKS = [
     "check_pipeline_consistency",
     "check_positive_only_tag_during_fit",
     "check_readonly_memmap_input",
+]
+# ... then for the triangulators (the columns must be a multiple of 3 * n_cameras) ...
+_TRIANGULATOR_CHECKS = [
+    *_FIT_CHECKS,
+    "check_fit2d_1feature",
+    "check_fit2d_1sample",
     "check_transformer_data_not_an_array",
     "check_transformer_general",
     "check_transformer_preserve_dtypes",
 ]
 # ... and for the view lifters (a regressor from 2D views to 3D poses).
 _VIEW_LIFTER_CHECKS = [
-    "check_dict_unchanged",
-    "check_dont_overwrite_parameters",
-    "check_dtype_object",
-    "check_estimators_dtypes",
-    "check_estimators_fit_returns_self",
-    "check_estimators_overwrite_params",
-    "check_estimators_pickle",
-    "check_f_contiguous_array_estimator",
-    "check_fit2d_predict1d",
-    "check_fit_check_is_fitted",
-    "check_fit_idempotent",
-    "check_fit_score_takes_y",
-    "check_methods_sample_order_invariance",
-    "check_methods_subset_invariance",
-    "check_n_features_in",
-    "check_n_features_in_after_fitting",
-    "check_pipeline_consistency",
-    "check_positive_only_tag_during_fit",
-    "check_readonly_memmap_input",
+    *_FIT_CHECKS,
     "check_regressor_data_not_an_array",
     "check_regressor_multioutput",
     "check_regressors_int",
