@@ -15,7 +15,7 @@ from sklift.cameras import Camera, cameras_from_projection_matrices
 from sklift.datasets import look_at as datasets_look_at
 from sklift.io import write_anipose_calibration
 from sklift.triangulation import DLTTriangulator, triangulate_dlt
-from sklift.triangulation._dlt_linear import Views, block_scratch
+from sklift.triangulation._dlt_linear import block_scratch
 from sklift.utils import multiview_to_frame
 
 DATA = SHARED_DATA
@@ -376,16 +376,6 @@ def test_triangulate_dlt_bad_arguments(synthetic):
         triangulate_dlt(inf_lik, cams)
 
 
-def test_views_project_matches_camera_project(rng):
-    """The camera-major projection (all cameras at once) is Camera.project, with skew and
-    distortion."""
-    cams = [c.replace(K=np.array(c.K) + [[0, 2.0, 0], [0, 0, 0], [0, 0, 0]]) for c in ring_rig()]
-    X = rng.uniform(-40, 40, size=(3, 20))
-    u, v = Views(cams).project(X, block_scratch(len(cams), 20))
-    expected = np.stack([c.project(X.T) for c in cams])
-    assert_allclose(np.stack([u, v], axis=-1), expected, atol=1e-9)
-
-
 # ---------------------------------------------------------------- the transformer
 
 
@@ -619,28 +609,6 @@ def test_blocks_and_skew_give_the_same_report(rng, monkeypatch):
     assert_allclose(whole.reprojection_error, expected, rtol=1e-9)
     np.testing.assert_array_equal(whole.n_cameras, used.sum(axis=1))
     assert np.isnan(whole.points[4, 0]).all() and np.isfinite(whole.points[5, 1]).all()
-
-
-def test_undistort_float32_start_matches_exact_newton(dannce, rng):
-    """The triangulator's undistortion (float32 Newton, then a float64 chord step) agrees with
-    the float64 Newton inversion to 1e-10 on the real rig's lenses, over the whole image."""
-    from sklift.cameras._camera import undistort_normalized
-
-    cams = dannce[0]
-    K = np.stack([c.K for c in cams])
-    u = rng.uniform(0, 1152, size=(6, 4000))
-    v = rng.uniform(0, 1024, size=(6, 4000))
-    yd = (v - K[:, 1, 2, None]) / K[:, 1, 1, None]
-    xd = (u - K[:, 0, 2, None] - K[:, 0, 1, None] * yd) / K[:, 0, 0, None]
-    dist = np.stack([c.dist for c in cams]).T[:, :, None]
-    exact = undistort_normalized(xd, yd, dist, tol=1e-12)
-    coarse = [np.empty(xd.shape, np.float32) for _ in range(16)]
-    fast = undistort_normalized(xd, yd, dist, tol=1e-5, coarse=coarse)
-    assert_allclose(fast[0], exact[0], atol=1e-10)
-    assert_allclose(fast[1], exact[1], atol=1e-10)
-    for c, cam in enumerate(cams):
-        xn = np.stack([exact[0][c], exact[1][c]], axis=-1)
-        assert_allclose(cam._distort_normalized(xn), np.stack([u[c], v[c]], axis=-1), atol=1e-8)
 
 
 def test_warnings_point_at_the_callers_line(synthetic):

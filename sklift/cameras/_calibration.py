@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
 from sklift.cameras._camera import Camera
+from sklift.cameras._projection import distortion_coefficients, pixels
 
 __all__ = ["calibrate_cameras", "cameras_from_projection_matrices"]
 
@@ -91,19 +92,6 @@ def _mean_rotation(Rs):
     U, _, Vt = np.linalg.svd(np.sum(Rs, axis=0))
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
     return U @ D @ Vt
-
-
-def _distort_project(xc, intr):
-    """Pixels of camera-frame points ``xc`` (n, 3) with intrinsics ``fx fy cx cy k1 k2 p1 p2 k3``."""
-    fx, fy, cx, cy, k1, k2, p1, p2, k3 = intr
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = xc[:, 0] / xc[:, 2]
-        y = xc[:, 1] / xc[:, 2]
-    r2 = x * x + y * y
-    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    return np.column_stack([fx * xd + cx, fy * yd + cy])
 
 
 def _collect_views(views, board, camera_names, image_sizes):
@@ -278,7 +266,6 @@ def _bundle_adjust(
     c_idx, v_idx, n_idx = c_idx[keep], v_idx[keep], n_idx[keep]
     measured = obs[c_idx, v_idx, n_idx]
     vr_idx = np.array([view_rank[v] for v in v_idx], dtype=int)
-    by_cam = [np.flatnonzero(c_idx == c) for c in range(n_cams)]
 
     cam_ext = np.array([np.concatenate([_rvec(R), t]) for R, t in extrinsics])  # (C, 6)
     cam_int = np.array(intrinsics, dtype=float)  # (C, 9)
@@ -304,17 +291,28 @@ def _bundle_adjust(
         i[int_free] = x[n_ext : n_ext + n_int]
         return e, i, x[n_ext + n_int :].reshape(views.shape)
 
+    work = [np.empty(c_idx.size) for _ in range(12)]
+
     def residuals(x):
         e, i, vw = unpack(x)
         Rv = _rodrigues(vw[:, :3])
         world = np.einsum("vij,nj->vni", Rv, obj) + vw[:, None, 3:]
         Xw = world[vr_idx, n_idx]
-        Rc = _rodrigues(e[:, :3])
+        # Every observation in its camera's frame, then the package's one projection
+        # (cameras._projection) with each observation's intrinsics.
+        xc = np.matmul(_rodrigues(e[:, :3])[c_idx], Xw[:, :, None])[:, :, 0] + e[c_idx, 3:]
+        io = i[c_idx].T  # fx fy cx cy k1 k2 p1 p2 k3, one column per observation
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            u, v = pixels(
+                xc[:, 0] / xc[:, 2],
+                xc[:, 1] / xc[:, 2],
+                distortion_coefficients(io[4:], np.float64),
+                (io[0], io[1], io[2], io[3], None),
+                work,
+            )
         out = np.empty_like(measured)
-        for c in range(n_cams):
-            sel = by_cam[c]
-            xc = Xw[sel] @ Rc[c].T + e[c, 3:]
-            out[sel] = _distort_project(xc, i[c]) - measured[sel]
+        np.subtract(u, measured[:, 0], out=out[:, 0])
+        np.subtract(v, measured[:, 1], out=out[:, 1])
         return out.ravel()
 
     # Jacobian by forward differences, one residual evaluation per parameter *kind*: the two

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from sklift.cameras._projection import CameraStack
+
 __all__ = ["Camera"]
 
 
@@ -237,22 +239,9 @@ class Camera:
         pixels : ndarray of shape (..., 2)
             Pixel coordinates, identical to ``cv2.projectPoints``.
         """
-        xc = self.to_camera_frame(points)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xn = xc[..., :2] / xc[..., 2:3]
-        return self._distort_normalized(xn)
-
-    def _distort_normalized(self, xn):
-        k1, k2, p1, p2, k3 = self.dist
-        x, y = xn[..., 0], xn[..., 1]
-        r2 = x * x + y * y
-        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-        K = self.K
-        u = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
-        v = K[1, 1] * yd + K[1, 2]
-        return np.stack([u, v], axis=-1)
+        points = _check_points(points, 3)
+        u, v = CameraStack([self]).project(points.reshape(-1, 3).T)
+        return np.stack([u[0], v[0]], axis=-1).reshape(points.shape[:-1] + (2,))
 
     def normalize(self, pixels):
         """Undistorted normalized image coordinates ``(x / z, y / z)`` of pixels.
@@ -268,19 +257,15 @@ class Camera:
             ``(x / z, y / z)`` of the camera-frame rays through the pixels.
         """
         pixels = _check_points(pixels, 2)
-        K = self.K
-        yd = (pixels[..., 1] - K[1, 2]) / K[1, 1]
-        xd = (pixels[..., 0] - K[0, 2] - K[0, 1] * yd) / K[0, 0]
-        if not self.has_distortion:
-            return np.stack([xd, yd], axis=-1)
-        finite = np.isfinite(xd) & np.isfinite(yd)
-        if not finite.all():
-            xd, yd = np.where(finite, xd, 0.0), np.where(finite, yd, 0.0)
-        x, y = undistort_normalized(xd, yd, self.dist)
-        if not finite.all():
-            x[~finite] = np.nan
-            y[~finite] = np.nan
-        return np.stack([x, y], axis=-1)
+        flat = pixels.reshape(1, -1, 2)
+        u, v = flat[..., 0], flat[..., 1]
+        finite = np.isfinite(u) & np.isfinite(v)
+        missing = None if finite.all() else ~finite
+        x, y = CameraStack([self]).normalize(u, v, missing=missing, precise=True)
+        xn = np.stack([x[0], y[0]], axis=-1)
+        if missing is not None:
+            xn[missing[0]] = np.nan
+        return xn.reshape(pixels.shape)
 
     def undistort(self, pixels):
         """Remove lens distortion: the pixels an ideal pinhole camera with ``K`` would see.
@@ -296,10 +281,41 @@ class Camera:
             Undistorted pixel coordinates.
         """
         xn = self.normalize(pixels)
-        K = self.K
-        u = K[0, 0] * xn[..., 0] + K[0, 1] * xn[..., 1] + K[0, 2]
-        v = K[1, 1] * xn[..., 1] + K[1, 2]
-        return np.stack([u, v], axis=-1)
+        flat = xn.reshape(1, -1, 2)
+        u, v = np.empty(flat.shape[:2]), np.empty(flat.shape[:2])
+        CameraStack([self]).ideal_pixels(flat[..., 0], flat[..., 1], u, v)
+        return np.stack([u[0], v[0]], axis=-1).reshape(xn.shape)
+
+    def distort(self, pixels):
+        """Add lens distortion: the inverse of :meth:`undistort`.
+
+        Parameters
+        ----------
+        pixels : array-like of shape (..., 2)
+            Pixels of an ideal pinhole camera with ``K``; NaN stays NaN.
+
+        Returns
+        -------
+        pixels : ndarray of shape (..., 2)
+            The pixels this camera sees, with its distortion.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklift.cameras import Camera
+        >>> cam = Camera("c", [[800, 0, 320], [0, 800, 240], [0, 0, 1]], [-0.2, 0, 0, 0, 0],
+        ...              np.eye(3), [0, 0, 500])
+        >>> seen = cam.project([[30.0, 20.0, 0.0]])
+        >>> bool(np.allclose(cam.distort(cam.undistort(seen)), seen))
+        True
+        """
+        pixels = _check_points(pixels, 2)
+        flat = pixels.reshape(1, -1, 2)
+        stack = CameraStack([self])
+        x, y = np.empty(flat.shape[:2]), np.empty(flat.shape[:2])
+        stack.ideal_normalized(flat[..., 0], flat[..., 1], x, y)
+        u, v = stack.pixels(x, y)
+        return np.stack([u[0], v[0]], axis=-1).reshape(pixels.shape)
 
     def rays(self, pixels):
         """Unit viewing directions in world coordinates through the given pixels.
@@ -359,236 +375,6 @@ class Camera:
         True
         """
         return cls(d["name"], d["K"], d.get("dist"), d["R"], d["t"], size=d.get("size"))
-
-
-def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, work=None, coarse=None):
-    """Invert OpenCV's distortion on normalized image coordinates by Newton's method.
-
-    Solves ``distort(x, y) = (xd, yd)`` for all points at once. The coefficients may be
-    scalars or arrays that broadcast against the points, so that several cameras are solved
-    together: ``xd`` of shape ``(n_cameras, n)`` with ``dist`` of shape ``(5, n_cameras, 1)``.
-    Every operation writes into scratch arrays, since a fresh temporary for each of the ~50
-    operations of an iteration can cost more than the arithmetic.
-
-    Parameters
-    ----------
-    xd, yd : ndarray of float64
-        Distorted normalized coordinates of one shape, finite (callers mask NaN).
-    dist : array-like of shape (5, ...)
-        ``k1, k2, p1, p2, k3``, each a scalar or an array that broadcasts against ``xd``.
-    tol : float, default=1e-8
-        Newton converges quadratically: once the largest step is below ``tol`` the remaining
-        error is of order ``tol**2`` times the curvature of the distortion (about 1 for real
-        lenses).
-    max_iter : int, default=20
-        Most iterations.
-    work : list of 14 ndarray, default=None
-        Scratch arrays of ``xd``'s shape and dtype; the first two become ``x, y``.
-    coarse : list of 16 ndarray of float32, default=None
-        Scratch arrays of ``xd``'s shape: the iterations run in float32, at twice the speed,
-        until the step is below 3e-4, which leaves them within about 1e-7 of the solution
-        (float32's own precision). One step in float64 with the last float32 Jacobian
-        (taken at most 3e-4 away) then leaves an error of about 1e-7 times 3e-4; that step is
-        accepted when it is below ``tol`` and its product with the last float32 step below
-        1e-10, and full float64 iterations follow otherwise.
-
-    Returns
-    -------
-    x, y : ndarray
-        Undistorted normalized coordinates (``work[0]``, ``work[1]`` when given).
-    """
-    if work is None:
-        work = [np.empty_like(xd) for _ in range(14)]
-    x, y = work[0], work[1]
-    coef64 = distortion_coefficients(dist, np.float64)
-    if coarse is not None:
-        x32, y32, xd32, yd32 = coarse[:4]
-        np.copyto(xd32, xd, casting="same_kind")
-        np.copyto(yd32, yd, casting="same_kind")
-        np.copyto(x32, xd32)
-        np.copyto(y32, yd32)
-        coef32 = distortion_coefficients(dist, np.float32)
-        last = _newton(x32, y32, xd32, yd32, coef32, coarse[4:], 3e-4, max_iter)
-        np.copyto(x, x32)
-        np.copyto(y, y32)
-        # One chord step in float64 with the last float32 Jacobian, taken at most `last` from
-        # the root: its error is about the step times `last`. Newton goes on if that is large.
-        step = _chord(x, y, xd, yd, coef64, coarse[4:], work[2:])
-        if step < tol and step * last < 1e-10:
-            return x, y
-    else:
-        np.copyto(x, xd)
-        np.copyto(y, yd)
-    _newton(x, y, xd, yd, coef64, work[2:], tol, max_iter)
-    return x, y
-
-
-def _max_abs(a, b):
-    """``max(|a|, |b|)`` over all entries, by four reductions and no temporaries."""
-    step = np.max([a.max(initial=0), -a.min(initial=0), b.max(initial=0), -b.min(initial=0)])
-    if step != step:  # NaN: a singular Jacobian somewhere; judge the other points
-        step = np.nanmax(np.abs(a) + np.abs(b), initial=0.0)
-    return float(step)
-
-
-def distortion_terms(x, y, coefficients, work, jacobian=False):
-    """OpenCV's distortion at normalized ``(x, y)``, written into scratch arrays.
-
-    The map is ``(x, y) g + r^2 (p2, p1)`` with ``g = radial + 2 p1 y + 2 p2 x``: this leaves
-    ``x^2, y^2, r^2, g`` in ``work[0], work[1], work[3], work[4]`` and, if ``jacobian``, the
-    symmetric Jacobian ``[[a, b], [b, d]]`` in ``work[8], work[9], work[10]`` (``a = g + x^2
-    dr + 4 p2 x``, ``d = g + y^2 dr + 4 p1 y``, ``b = x y dr + 2 p1 x + 2 p2 y``, ``dr = 2 d
-    radial / d r^2`` in ``work[5]``, ``x y`` in ``work[2]``). ``work[11]`` is scratch.
-
-    Parameters
-    ----------
-    x, y : ndarray
-        Undistorted normalized coordinates.
-    coefficients : tuple
-        :func:`distortion_coefficients` of the distortion, in the dtype of ``x``.
-    work : list of 12 ndarray
-        Scratch arrays of ``x``'s shape and dtype.
-    jacobian : bool, default=False
-        Whether to compute the Jacobian too.
-
-    Returns
-    -------
-    g : ndarray
-        ``work[4]``.
-    """
-    k1, k2, k3, p1, p2, dk1, dk2, dk3, tp1, tp2, fp1, fp2 = coefficients
-    xx, yy, xy, r2, g, dr, _, _, a, b, d, t = work
-    mul = np.multiply
-    mul(x, x, out=xx)
-    mul(y, y, out=yy)
-    np.add(xx, yy, out=r2)
-    # g = 1 + r2 (k1 + r2 (k2 + r2 k3)) + 2 p1 y + 2 p2 x
-    mul(k3, r2, out=g)
-    g += k2
-    g *= r2
-    g += k1
-    g *= r2
-    g += 1
-    mul(tp1, y, out=t)
-    g += t
-    mul(tp2, x, out=t)
-    g += t
-    if jacobian:
-        mul(x, y, out=xy)
-        # dr = 2 k1 + r2 (4 k2 + 6 k3 r2)
-        mul(dk3, r2, out=dr)
-        dr += dk2
-        dr *= r2
-        dr += dk1
-        mul(xx, dr, out=a)
-        a += g
-        mul(fp2, x, out=t)
-        a += t
-        mul(yy, dr, out=d)
-        d += g
-        mul(fp1, y, out=t)
-        d += t
-        mul(xy, dr, out=b)
-        mul(tp1, x, out=t)
-        b += t
-        mul(tp2, y, out=t)
-        b += t
-    return g
-
-
-def _residual(x, y, xd, yd, coefficients, work, jacobian=False):
-    """The residual ``distort(x, y) - (xd, yd)``, into ``work[6], work[7]``.
-
-    The terms of :func:`distortion_terms` are left in ``work`` as it says.
-    """
-    _, _, _, p1, p2, *_ = coefficients
-    r2, fx, fy, t = work[3], work[6], work[7], work[11]
-    g = distortion_terms(x, y, coefficients, work, jacobian)
-    np.multiply(x, g, out=fx)
-    np.multiply(p2, r2, out=t)
-    fx += t
-    fx -= xd
-    np.multiply(y, g, out=fy)
-    np.multiply(p1, r2, out=t)
-    fy += t
-    fy -= yd
-    return fx, fy
-
-
-def _chord(x, y, xd, yd, coefficients, coarse_work, work):
-    """A Newton step on float64 ``x, y`` with the Jacobian left in float32 ``coarse_work``."""
-    fx, fy = _residual(x, y, xd, yd, coefficients, work)
-    a32, b32, d32, det32 = coarse_work[8], coarse_work[9], coarse_work[10], coarse_work[5]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a32 /= det32
-        b32 /= det32
-        d32 /= det32
-    ia, ib, id_, t = work[8], work[9], work[10], work[11]
-    np.copyto(ia, a32)
-    np.copyto(ib, b32)
-    np.copyto(id_, d32)
-    dx, dy = work[0], work[1]
-    np.multiply(id_, fx, out=dx)
-    np.multiply(ib, fy, out=t)
-    dx -= t
-    np.multiply(ia, fy, out=dy)
-    np.multiply(ib, fx, out=t)
-    dy -= t
-    x -= dx
-    y -= dy
-    return _max_abs(dx, dy)
-
-
-def distortion_coefficients(dist, dtype):
-    """The constants of :func:`distortion_terms`, computed once, in ``dtype``.
-
-    Parameters
-    ----------
-    dist : array-like of shape (5, ...)
-        ``k1, k2, p1, p2, k3``, each a scalar or an array (per-camera columns).
-    dtype : numpy dtype
-        float32 or float64, that of the points they will meet.
-
-    Returns
-    -------
-    coefficients : tuple of ndarray
-        ``k1, k2, k3, p1, p2`` and ``2 k1, 4 k2, 6 k3, 2 p1, 2 p2, 4 p1, 4 p2``.
-    """
-    k1, k2, p1, p2, k3 = (np.asarray(k, dtype=np.float64) for k in dist)
-    coef = (k1, k2, k3, p1, p2, 2 * k1, 4 * k2, 6 * k3, 2 * p1, 2 * p2, 4 * p1, 4 * p2)
-    return tuple(c.astype(dtype) for c in coef)
-
-
-def _newton(x, y, xd, yd, coefficients, work, tol, max_iter):
-    """Newton iterations on ``x, y`` in place until the largest step is below ``tol``.
-
-    Returns the last step. The last Jacobian ``[[a, b], [b, d]]`` and its determinant are
-    left in ``work[8], work[9], work[10]`` and ``work[5]``.
-    """
-    g, dr, fx, fy, a, b, d, t = work[4:]
-    mul = np.multiply
-    step = np.inf
-    for _ in range(max_iter):
-        _residual(x, y, xd, yd, coefficients, work, jacobian=True)
-        # Step (dx, dy) = J^-1 f into (g, t); det into dr; a, b, d are kept.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mul(a, d, out=dr)
-            mul(b, b, out=t)
-            dr -= t
-            mul(d, fx, out=g)
-            mul(b, fy, out=t)
-            g -= t
-            g /= dr
-            mul(a, fy, out=t)
-            mul(b, fx, out=fx)
-            t -= fx
-            t /= dr
-        x -= g
-        y -= t
-        step = _max_abs(g, t)
-        if not step > tol:
-            break
-    return step
 
 
 def _rq(M):

@@ -198,10 +198,7 @@ class FloorHomography:
         pixels = _apply_homography(self.H_inv, points)
         if self.camera is None:
             return pixels
-        K = self.camera.K
-        yn = (pixels[..., 1] - K[1, 2]) / K[1, 1]
-        xn = (pixels[..., 0] - K[0, 2] - K[0, 1] * yn) / K[0, 0]
-        return self.camera._distort_normalized(np.stack([xn, yn], axis=-1))
+        return self.camera.distort(pixels)
 
 
 def fit_floor_homography(pixels, points, *, camera=None):

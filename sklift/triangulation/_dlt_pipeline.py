@@ -9,9 +9,9 @@ import numpy as np
 from joblib import effective_n_jobs
 from sklearn.utils import Bunch
 
+from sklift.cameras._projection import CameraStack
 from sklift.triangulation._common import user_stacklevel
 from sklift.triangulation._dlt_linear import (
-    Views,
     block_scratch,
     linear_start,
     normal_basis,
@@ -109,7 +109,7 @@ def triangulate_blocks(
     n_points = n_frames * n_kps
     c0, s = world_normalization(cameras)
     P = normalized_projections(cameras, c0, s)
-    views = Views(cameras)
+    views = CameraStack(cameras)
     basis = normal_basis(P, full=False)
     basis_full = normal_basis(P, full=True) if solver != "linear" else None
     fit = RobustFit(P, basis, views.f2, loss, f_scale, max_iter, _XTOL)
