@@ -3,7 +3,8 @@
 from sklift.io._anipose import read_anipose_calibration, write_anipose_calibration
 from sklift.io._calibration_file import read_orthogonal_calibration, write_orthogonal_calibration
 from sklift.io._detections import read_detections
-from sklift.io._dlc import read_dlc, write_dlc
+from sklift.io._dlc import read_dlc
+from sklift.io._dlc_write import write_dlc
 from sklift.io._movement import from_movement, to_movement
 from sklift.io._sleap import read_sleap
 

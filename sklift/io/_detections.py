@@ -10,8 +10,8 @@ from pathlib import Path
 from sklearn.utils._param_validation import validate_params
 
 from sklift.io import _dlc, _sleap
-from sklift.io._dlc import combine_views
 from sklift.io._files import hdf5_layout, sniff
+from sklift.io._multiview import combine_views
 
 __all__ = ["read_detections"]
 

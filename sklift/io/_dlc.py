@@ -1,13 +1,13 @@
-"""DeepLabCut files: read one file or one file per camera, write files DeepLabCut reads.
+"""DeepLabCut files read: one file or one file per camera, into sklift's detections layout.
 
 The same layout holds DeepLabCut's and Lightning Pose's hand labels (``CollectedData_<scorer>``
 in a ``labeled-data`` folder): coords ``x, y`` without a likelihood, and one row per labelled
-image, indexed by the image's path.
+image, indexed by the image's path.  Writing is in ``_dlc_write``, the joining of several
+cameras (shared with the SLEAP reader) in ``_multiview``.
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import numbers
@@ -19,9 +19,10 @@ import numpy as np
 import pandas as pd
 from sklearn.utils._param_validation import validate_params
 
-from sklift.io._files import atomic_write, hdf5_layout, one_line, sniff
+from sklift.io._files import hdf5_layout, one_line, sniff
+from sklift.io._multiview import combine_views
 
-__all__ = ["read_dlc", "write_dlc"]
+__all__ = ["read_dlc"]
 
 _DLC_KEY = "df_with_missing"
 _H5_SUFFIXES = (".h5", ".hdf5", ".hdf")
@@ -31,11 +32,6 @@ CONFIDENCE_ALIASES = ("prob", "probability", "score", "scores", "confidence", "c
 
 def _quote(path):
     return repr(str(path))
-
-
-# ----------------------------------------------------------------------------------------------
-# Reading
-# ----------------------------------------------------------------------------------------------
 
 
 def _read_raw(path):
@@ -420,194 +416,3 @@ def read_dlc(path, *, individual=None):
             frames[str(camera)] = df
         return combine_views(frames)
     return _read_one(path, individual)
-
-
-def _image_names(index):
-    return [str(p).replace("\\", "/").rsplit("/", 1)[-1] for p in index]
-
-
-def _check_views_agree(frames):
-    """Check the cameras' frames against each other; return the index they share."""
-    counts = {c: len(f) for c, f in frames.items()}
-    if len(set(counts.values())) > 1:
-        raise ValueError(
-            f"Cameras differ in frame count: {counts}. Trim the videos to the same frames first."
-        )
-    kps = {
-        c: list(dict.fromkeys(f.columns.get_level_values("keypoint"))) for c, f in frames.items()
-    }
-    ref_cam, ref = next(iter(kps.items()))
-    for c, k in kps.items():
-        if set(k) != set(ref):
-            raise ValueError(
-                f"Cameras differ in keypoints: {ref_cam!r} has {ref}, {c!r} has {k} "
-                f"(missing in {c!r}: {sorted(set(ref) - set(k))}, extra: {sorted(set(k) - set(ref))})."
-            )
-    idx = {c: f.index for c, f in frames.items()}
-    first = next(iter(idx.values()))
-    if all(i.name == "image" for i in idx.values()):
-        # Hand labels: each camera's images sit in its own folder; the file names match.
-        names = {c: _image_names(i) for c, i in idx.items()}
-        ref_names = next(iter(names.values()))
-        for c, n in names.items():
-            if n != ref_names:
-                k = next(j for j, (a, b) in enumerate(zip(ref_names, n, strict=True)) if a != b)
-                raise ValueError(
-                    f"Cameras label different images: row {k} is {ref_names[k]!r} for "
-                    f"{ref_cam!r} but {n[k]!r} for {c!r}. Label the same frames in every camera, "
-                    "in the same order."
-                )
-        return pd.Index(ref_names, name="image")
-    if any(not i.equals(first) for i in idx.values()):
-        raise ValueError("Cameras have the same frame count but different frame indices.")
-    return first
-
-
-def combine_views(frames):
-    """Per-camera DataFrames ``(keypoint, coord)`` -> one ``(camera, keypoint, coord)`` frame."""
-    index = _check_views_agree(frames)
-    images = {c: list(f.index) for c, f in frames.items()} if index.name == "image" else None
-    parts = {c: f.set_axis(index, axis=0) for c, f in frames.items()}
-    out = pd.concat(parts, axis=1, names=["camera"])
-    out.columns = out.columns.set_names(["camera", "keypoint", "coord"])
-    keys = list(dict.fromkeys(k for f in frames.values() for k in f.attrs))
-    out.attrs = {k: {c: f.attrs.get(k) for c, f in frames.items()} for k in keys}
-    if images is not None:
-        out.attrs["image_paths"] = images
-    return out
-
-
-# ----------------------------------------------------------------------------------------------
-# Writing
-# ----------------------------------------------------------------------------------------------
-
-
-def write_dlc(detections, path, *, scorer="sklift", force=True):
-    """Write poses or detections as DeepLabCut files (``.h5`` or ``.csv``).
-
-    Each file is written to a temporary file beside it and renamed, all files of a call
-    together: an error leaves no file changed and no temporary file behind.
-
-    Parameters
-    ----------
-    detections : DataFrame
-        Columns MultiIndex ``(keypoint, coord)`` or ``(individual, keypoint, coord)``, as
-        :func:`read_dlc` returns, or the multi-view ``(camera, keypoint, coord)`` layout.  Coords
-        may be ``x, y, likelihood`` (2D) or ``x, y, z`` and more (3D).  An integer index is
-        written as the frame numbers, an index named ``"image"`` (hand labels) as the image
-        paths; any other as 0, 1, ...
-    path : str, path-like or dict of {camera: path}
-        The file; ``.h5`` (key ``df_with_missing``, as DeepLabCut writes) or ``.csv``.  For
-        multi-view input: a dict from camera to path, or a string with ``{camera}`` in it.
-    scorer : str, default="sklift"
-        The scorer level DeepLabCut files carry.
-    force : bool, default=True
-        Overwrite existing files; if False, raise ``FileExistsError`` before writing anything.
-
-    Returns
-    -------
-    paths : list of str
-        The files written.
-
-    Raises
-    ------
-    ValueError
-        If ``detections`` is not in one of the layouts above, holds non-numeric values, or a
-        path has another suffix.
-    FileExistsError
-        If a file exists and ``force`` is False.
-
-    See Also
-    --------
-    read_dlc : Read them back.
-
-    Examples
-    --------
-    >>> import numpy as np, tempfile, os
-    >>> import pandas as pd
-    >>> from sklift.io import read_dlc, write_dlc
-    >>> cols = pd.MultiIndex.from_product([["nose"], ["x", "y", "likelihood"]])
-    >>> df = pd.DataFrame(np.ones((3, 3)), columns=cols)
-    >>> with tempfile.TemporaryDirectory() as tmp:
-    ...     _ = write_dlc(df, os.path.join(tmp, "cam.h5"))
-    ...     back = read_dlc(os.path.join(tmp, "cam.h5"))
-    >>> np.array_equal(back.to_numpy(), df.to_numpy())
-    True
-    """
-    if not isinstance(detections, pd.DataFrame) or not isinstance(
-        detections.columns, pd.MultiIndex
-    ):
-        raise ValueError(
-            "Expected a DataFrame with MultiIndex columns (keypoint, coord), (individual, keypoint, "
-            f"coord) or (camera, keypoint, coord); got {type(detections).__name__}."
-        )
-    names = list(detections.columns.names)
-    if names and names[0] == "camera":
-        cameras = list(dict.fromkeys(detections.columns.get_level_values(0)))
-        if isinstance(path, Mapping):
-            missing = [c for c in cameras if c not in path]
-            if missing:
-                raise ValueError(f"No output path for camera(s) {missing}.")
-            paths = {c: path[c] for c in cameras}
-        elif "{camera}" in str(path):
-            paths = {c: str(path).format(camera=c) for c in cameras}
-        else:
-            raise ValueError(
-                "Multi-view detections need one file per camera: pass a dict {camera: path} or a "
-                "path containing '{camera}'."
-            )
-        jobs = [(detections[c], p) for c, p in paths.items()]
-    else:
-        jobs = [(detections, path)]
-    prepared = [(_with_scorer(df, scorer), Path(os.fspath(p))) for df, p in jobs]
-    for _, p in prepared:
-        if len(detections) == 0 and p.suffix.lower() != ".csv":
-            raise ValueError(
-                f"write_dlc got 0 frames for {str(p)!r}: pandas writes no table for them to an "
-                ".h5 file, which read_dlc would then refuse; write a .csv (a header only)."
-            )
-        if p.suffix.lower() not in (".h5", ".hdf5", ".csv"):
-            raise ValueError(f"Unsupported output {_quote(p)}: expected .h5 or .csv.")
-        if not force and p.exists():
-            raise FileExistsError(f"{_quote(p)} exists; pass force=True to overwrite it.")
-    with contextlib.ExitStack() as stack:
-        for df, p in prepared:
-            tmp = stack.enter_context(atomic_write(p, force=force))
-            if p.suffix.lower() == ".csv":
-                df.to_csv(tmp)
-            else:
-                df.to_hdf(tmp, key=_DLC_KEY, format="table", mode="w")
-    return [str(p) for _, p in prepared]
-
-
-def _is_frame_index(index):
-    return pd.api.types.is_integer_dtype(index)
-
-
-def _with_scorer(df, scorer):
-    nlev = df.columns.nlevels
-    if nlev == 2:
-        levels = ["scorer", "bodyparts", "coords"]
-    elif nlev == 3:
-        levels = ["scorer", "individuals", "bodyparts", "coords"]
-    else:
-        raise ValueError(
-            f"Expected 2 or 3 column levels ((individual,) keypoint, coord), got {nlev}."
-        )
-    if _is_frame_index(df.index):
-        index = df.index.rename(None)
-    elif df.index.name == "image":
-        index = pd.Index([str(i) for i in df.index])
-    else:
-        index = pd.RangeIndex(len(df))
-    try:
-        values = np.asarray(df.to_numpy(), dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"Expected numeric detections or poses to write: {exc}") from exc
-    return pd.DataFrame(
-        values,
-        index=index,
-        columns=pd.MultiIndex.from_tuples(
-            [(scorer, *map(str, c)) for c in df.columns], names=levels
-        ),
-    )

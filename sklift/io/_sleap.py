@@ -15,8 +15,8 @@ import numpy as np
 import pandas as pd
 from sklearn.utils._param_validation import validate_params
 
-from sklift.io._dlc import combine_views
 from sklift.io._files import hdf5_layout, one_line, sniff
+from sklift.io._multiview import combine_views
 
 __all__ = ["read_sleap"]
 

@@ -6,7 +6,7 @@ import numbers
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
-from sklearn.utils import check_array, check_random_state
+from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
@@ -18,27 +18,26 @@ from sklift.lifting._augment import (
     stack_sequences,
 )
 from sklift.lifting._camera import _BottomView
-from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, _ZERO_RTOL, find_keypoint
-from sklift.lifting._gaps import _fill_keep, _fill_missing, _hide_runs, _view_coords
+from sklift.lifting._gaps import _fill_missing, _hide_runs, _view_coords
 from sklift.lifting._output import PoseOutputMixin
+from sklift.lifting._poses3d import check_poses3d, require_poses3d
 from sklift.lifting._presets import _lifter_params
+from sklift.lifting._view_frame import (
+    body_frame,
+    heading_indices,
+    lifted_poses,
+    to_view_frame,
+    view_points,
+    zero_mask,
+)
 from sklift.metrics._pose import mpjpe
 from sklift.metrics._scorer import _has_explicit_param
 from sklift.nn import LinearLifter, TemporalConvLifter
 from sklift.preprocessing import PoseScaler
 from sklift.preprocessing._common import pose_keypoints
-from sklift.preprocessing._egocentric import _apply, _compute_transform, _unapply
+from sklift.preprocessing._egocentric import _apply
 from sklift.preprocessing._views import SCENARIOS, _parse_view
-from sklift.utils import (
-    COORDS_3D,
-    check_coordinate_bound,
-    check_keypoint_indices,
-    make_feature_names,
-    parse_feature_names,
-    sequence_ids,
-    to_flat,
-    to_pose_array,
-)
+from sklift.utils import check_coordinate_bound, sequence_ids, to_flat, to_pose_array
 
 __all__ = ["ViewLifter"]
 
@@ -297,78 +296,18 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
 
     def _check_y(self, y, n_frames):
         """Y3d as (n_frames, n_keypoints, 3), its columns matched to ``keypoints_`` by name."""
-        if y is None:
-            raise ValueError(
-                "ViewLifter requires y to be passed, but the target y is None: pass the 3D poses "
-                "Y3d of the frames of X2d."
-            )
-        names = getattr(y, "columns", None)
-        values = check_array(
-            y, dtype=np.float64, ensure_all_finite="allow-nan", ensure_2d=False, input_name="Y3d"
-        )
-        check_coordinate_bound(values, what="Y3d", columns=None if names is None else list(names))
-        if values.ndim != 2 or values.shape[0] != n_frames:
-            raise ValueError(
-                f"Y3d must be 3D poses of shape (n_frames, n_keypoints * 3) = ({n_frames}, "
-                f"{3 * len(self.keypoints_)}) with keypoint-major columns (nose_x, nose_y, "
-                f"nose_z, ...), one row per row of X2d; got shape {values.shape}."
-            )
-        if names is not None:
-            wanted = list(make_feature_names(self.keypoints_, COORDS_3D))
-            have = [str(c) for c in names]
-            for key in (str, str.lower):  # by name, then by name in any case
-                lookup = {key(c): i for i, c in enumerate(have)}
-                if len(lookup) == len(have) and all(key(c) in lookup for c in wanted):
-                    return to_pose_array(values[:, [lookup[key(c)] for c in wanted]], 3)
-            try:
-                parse_feature_names(have, n_dims=3)
-            except ValueError:
-                pass  # not pose names (0, 1, 2, ...): the columns are taken in order
-            else:
-                lower = {c.lower() for c in have}
-                absent = [c for c in wanted if c.lower() not in lower]
-                raise ValueError(
-                    f"Y3d's columns name other keypoints than X2d's: {absent[:6]} are missing "
-                    f"(X2d has the keypoints {self.keypoints_[:6]}). Give Y3d the columns "
-                    "{keypoint}_x, {keypoint}_y, {keypoint}_z of X2d's keypoints; a DataFrame "
-                    "is matched by name, never by position."
-                )
-        if values.shape[1] != 3 * len(self.keypoints_):
-            raise ValueError(
-                f"Y3d must have 3 columns (x, y, z) per keypoint of X2d: {len(self.keypoints_)} "
-                f"keypoint(s) {self.keypoints_[:6]} need {3 * len(self.keypoints_)} columns, got "
-                f"{values.shape[1]}."
-            )
-        return to_pose_array(values, 3)
+        return check_poses3d(y, n_frames, self.keypoints_)
 
     # ----------------------------------------------------------------- the steps
     def _view_points(self, X, groups):
-        """The view's coordinates (n_frames, n_keypoints, 2), floor mm for a camera.
-
-        Gaps are filled over time (``missing="fill"``; with ``"mask"`` too, where a value
-        exists in the sequence) or an error (``"error"``).
-        """
-        V = to_pose_array(X, 2)
-        if self.camera is not None:
-            V = self._camera_.to_floor(V)
-        if self.missing == "fill":
-            return _fill_missing(V, groups, what="X2d")
-        if self.missing == "mask":
-            return _fill_keep(V, groups)
-        if self.missing == "error" and np.isnan(V).any():
-            rows = np.flatnonzero(np.isnan(V).any(axis=(1, 2)))
-            raise ValueError(
-                f"X2d has missing keypoints (NaN) in {rows.size} frame(s), first at rows "
-                f"{rows[:5].tolist()}, and missing='error'; use missing='fill' to fill them "
-                "over time or missing='mask' to let the lifter see what is missing."
-            )
-        return V
+        """The view's coordinates (n_frames, n_keypoints, 2), floor mm for a camera."""
+        return view_points(X, None if self.camera is None else self._camera_, self.missing, groups)
 
     def _frame(self, V, groups):
         """Heading and offset of the body frame from the view's points (bottom view), or None."""
         if not self._bottom:
             return None
-        return _compute_transform(V, self.nose_index_, self.tail_index_, None, "carry", groups)
+        return body_frame(V, self.nose_index_, self.tail_index_, groups)
 
     def _align(self, V, frame):
         """Lifter inputs (n_frames, n_keypoints * 2) from the view's points, aligned from 2D."""
@@ -376,7 +315,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         inputs = to_flat(_apply(V, *frame)) if frame is not None else to_flat(V).copy()
         zero = getattr(self, "zero_columns_", None)
         if zero is None:  # fit: the columns that the alignment makes zero
-            zero = self.zero_columns_ = self._zero_mask(inputs)
+            zero = self.zero_columns_ = zero_mask(inputs)
         inputs[:, zero] = np.where(np.isnan(inputs[:, zero]), np.nan, 0.0)
         return inputs
 
@@ -389,26 +328,14 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         if self.missing != "mask":
             Y = _fill_missing(Y, groups, what="Y3d")
         if frame is None or self.missing != "mask":
-            frame = _compute_transform(Y, self.nose_index_, self.tail_index_, None, "carry", groups)
-        P = _apply(Y, *frame)
-        rotation, _, _ = _parse_view(self.view)
-        if rotation is not None:
-            P = P @ rotation.T
-        return P
+            frame = body_frame(Y, self.nose_index_, self.tail_index_, groups)
+        return to_view_frame(Y, frame, self.view)
 
     def _target_columns(self, P):
         """What the lifter learns: the depth (n, K), or with ``missing="mask"`` all of P."""
         if self.missing == "mask":
             return to_flat(P)
         return P[..., _parse_view(self.view)[2]].copy()
-
-    @staticmethod
-    def _zero_mask(values):
-        tiny = _ZERO_RTOL * max(1.0, float(np.nanmax(np.abs(values), initial=0.0)))
-        with np.errstate(invalid="ignore"):
-            return (np.isnan(values) | (np.abs(values) <= tiny)).all(axis=0) & ~np.isnan(
-                values
-            ).all(axis=0)
 
     def _call(self, method, *args, groups):
         func = getattr(self.lifter_, method)
@@ -485,8 +412,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             The fitted estimator.
         """
         self._check_view()
-        if y is None:
-            self._check_y(y, 0)  # the clear error, before any shape of X is checked
+        require_poses3d(y)  # the clear error, before any shape of X is checked
         seq = sequence_ids(X, groups)
         X = validate_data(
             self,
@@ -505,20 +431,9 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             coords=coords if self.camera is None else ["x", "y"],
             who="ViewLifter",
         )
-        if len(self.keypoints_) < 2:
-            raise ValueError(
-                f"ViewLifter needs at least 2 keypoints (the nose and the tail base give the "
-                f"heading); X2d has {X.shape[1]} column(s), i.e. {len(self.keypoints_)} keypoint."
-            )
-        nose = find_keypoint(self.nose, self.keypoints_, _NOSE_NAMES, "nose", who="ViewLifter")
-        tail = find_keypoint(self.tail, self.keypoints_, _TAIL_NAMES, "tail", who="ViewLifter")
-        self.nose_index_ = check_keypoint_indices(nose, self.keypoints_, param="nose")
-        self.tail_index_ = check_keypoint_indices(tail, self.keypoints_, param="tail")
-        if self.nose_index_ == self.tail_index_:
-            raise ValueError(
-                f"nose and tail are the same keypoint {self.keypoints_[self.nose_index_]!r}; "
-                "the heading needs two."
-            )
+        self.nose_index_, self.tail_index_ = heading_indices(
+            self.keypoints_, self.nose, self.tail, X.shape[1]
+        )
         self._bottom = _view_coords(self.view)[0] == ["x", "y"]
         self._camera_ = None if self.camera is None else _BottomView(self.camera)
         Y = self._check_y(y, X.shape[0])
@@ -529,7 +444,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         frame = self._frame(V, seq)
         inputs = self._align(V, frame)
         targets = self._target_columns(self._targets(Y, seq, frame))
-        targets[:, self._zero_mask(targets)] = 0.0
+        targets[:, zero_mask(targets)] = 0.0
         self.input_scaler_ = PoseScaler().fit(inputs)
         self.target_scaler_ = PoseScaler(n_dims=1).fit(targets)
         seen = self._seen(X) if self.missing == "mask" else None
@@ -545,7 +460,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             Vo = self._view_points(Xo, seq)
             frame_o = self._frame(Vo, seq)
             To = self._target_columns(self._targets(Y, seq, frame_o))
-            To[:, self._zero_mask(targets)] = 0.0
+            To[:, zero_mask(targets)] = 0.0
             Z = np.concatenate([Z, self._lifter_inputs(self._align(Vo, frame_o), seen_o)])
             T = np.concatenate([T, self.target_scaler_.transform(To)])
             parts.append(seq)
@@ -568,29 +483,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             self._call("predict", self._lifter_inputs(inputs, seen), groups=seq), dtype=float
         ).reshape(len(X), -1)
         out = self.target_scaler_.inverse_transform(z)
-        rotation, axes, target = _parse_view(self.view)
-        n, K = V.shape[:2]
-        if self.missing == "mask":
-            # Whole keypoints in the view's frame.  The view coordinates are the observed ones
-            # and, for a missing keypoint, its fill over time (closer than the lifted ones in
-            # a trial on the bundled mouse); the lifted ones only where nothing could be
-            # filled.
-            P = out.reshape(n, K, 3)
-            aligned = inputs.reshape(n, K, 2)
-            known = np.isfinite(aligned).all(axis=-1)
-            P[..., axes] = np.where(known[..., None], aligned, P[..., axes])
-        else:
-            P = np.empty((n, K, 3))
-            P[..., axes] = inputs.reshape(n, K, 2)
-            P[..., target] = out
-            seen = np.ones((n, K), dtype=bool)
-        if rotation is not None:
-            P = P @ rotation
-        if frame is not None:
-            P = _unapply(P, *frame)
-        if self._camera_ is not None:
-            on_ray = self._camera_.on_ray(np.nan_to_num(V), P[..., 2])
-            P[..., :2] = np.where(seen[..., None], on_ray, P[..., :2])
+        P = lifted_poses(out, inputs, V, seen, frame, self.view, self.missing, self._camera_)
         return P, z, seq, frame
 
     def predict(self, X, groups=None):
@@ -619,9 +512,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         Y = self._check_y(y, n_frames)
         if self._bottom:
             return Y
-        heading, offset = _compute_transform(
-            Y, self.nose_index_, self.tail_index_, None, "carry", groups
-        )
+        heading, offset = body_frame(Y, self.nose_index_, self.tail_index_, groups)
         return _apply(Y, heading, offset)
 
     def score(self, X, y, sample_weight=None, groups=None):

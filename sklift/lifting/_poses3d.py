@@ -1,0 +1,73 @@
+"""Y3d of a :class:`ViewLifter`: the 3D poses it learns from, matched to X2d's keypoints by name."""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.utils import check_array
+
+from sklift.utils import (
+    COORDS_3D,
+    check_coordinate_bound,
+    make_feature_names,
+    parse_feature_names,
+    to_pose_array,
+)
+
+__all__ = []
+
+
+def require_poses3d(y):
+    """The clear error of a missing Y3d (``y=None``), before any shape is checked."""
+    if y is None:
+        raise ValueError(
+            "ViewLifter requires y to be passed, but the target y is None: pass the 3D poses "
+            "Y3d of the frames of X2d."
+        )
+
+
+def check_poses3d(y, n_frames, keypoints):
+    """Y3d as (n_frames, n_keypoints, 3), its columns matched to ``keypoints`` by name.
+
+    A DataFrame's columns ``{keypoint}_x, {keypoint}_y, {keypoint}_z`` are matched by name
+    (then by name in any case), never by position; columns that are not pose names
+    (``0, 1, 2, ...``) and arrays are taken in order.
+    """
+    require_poses3d(y)
+    names = getattr(y, "columns", None)
+    values = check_array(
+        y, dtype=np.float64, ensure_all_finite="allow-nan", ensure_2d=False, input_name="Y3d"
+    )
+    check_coordinate_bound(values, what="Y3d", columns=None if names is None else list(names))
+    if values.ndim != 2 or values.shape[0] != n_frames:
+        raise ValueError(
+            f"Y3d must be 3D poses of shape (n_frames, n_keypoints * 3) = ({n_frames}, "
+            f"{3 * len(keypoints)}) with keypoint-major columns (nose_x, nose_y, "
+            f"nose_z, ...), one row per row of X2d; got shape {values.shape}."
+        )
+    if names is not None:
+        wanted = list(make_feature_names(keypoints, COORDS_3D))
+        have = [str(c) for c in names]
+        for key in (str, str.lower):  # by name, then by name in any case
+            lookup = {key(c): i for i, c in enumerate(have)}
+            if len(lookup) == len(have) and all(key(c) in lookup for c in wanted):
+                return to_pose_array(values[:, [lookup[key(c)] for c in wanted]], 3)
+        try:
+            parse_feature_names(have, n_dims=3)
+        except ValueError:
+            pass  # not pose names (0, 1, 2, ...): the columns are taken in order
+        else:
+            lower = {c.lower() for c in have}
+            absent = [c for c in wanted if c.lower() not in lower]
+            raise ValueError(
+                f"Y3d's columns name other keypoints than X2d's: {absent[:6]} are missing "
+                f"(X2d has the keypoints {keypoints[:6]}). Give Y3d the columns "
+                "{keypoint}_x, {keypoint}_y, {keypoint}_z of X2d's keypoints; a DataFrame "
+                "is matched by name, never by position."
+            )
+    if values.shape[1] != 3 * len(keypoints):
+        raise ValueError(
+            f"Y3d must have 3 columns (x, y, z) per keypoint of X2d: {len(keypoints)} "
+            f"keypoint(s) {keypoints[:6]} need {3 * len(keypoints)} columns, got "
+            f"{values.shape[1]}."
+        )
+    return to_pose_array(values, 3)
