@@ -470,6 +470,17 @@ def test_fit_bad_input(files, tmp_path, capsys, args, message):
     assert not out.exists()
 
 
+def test_fit_on_one_frame_says_it_needs_two(files, tmp_path, capsys):
+    # scikit-learn's "Found array with 1 sample(s) (shape=(1, 16))" named no file.
+    one = tmp_path / "one.csv"
+    write_dlc(read_dlc(files["root"] / "truth3d.h5").iloc[:1], one)
+    out = tmp_path / "m.skops"
+    assert main(["fit", str(one), "--out", str(out), *TINY]) == 1
+    line = _error_line(capsys, "fit")
+    assert f"{str(one)!r} has 1 frame; sklift fit needs at least 2 frames" in line
+    assert not out.exists()
+
+
 def test_fit_refuses_a_2d_file(files, tmp_path, capsys):
     out = tmp_path / "m.skops"
     assert main(["fit", str(files["root"] / "truth_xy.csv"), "--out", str(out), *TINY]) == 1

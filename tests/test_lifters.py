@@ -562,3 +562,25 @@ def test_occlusion_hides_whole_keypoints_in_runs():
     # A hidden run is contiguous: the visibility changes at most twice along the window.
     changes = (vis[:, 1:] != vis[:, :-1]).sum(dim=1)
     assert int(changes.max()) <= 2
+
+
+@pytest.mark.parametrize("make", [_small_linear, _small_temporal])
+def test_lifter_names_a_text_cell_in_x_or_y(make):
+    # pandas raised "could not convert string to float: 'n/a'" from deep inside.
+    X, y = _sequences(n=40)
+    X = pd.DataFrame(X, columns=make_feature_names(["a", "b", "c"], ["x", "y"]))
+    y = pd.DataFrame(y, columns=["a_z", "b_z", "c_z"])
+    X_bad, y_bad = X.astype(object), y.astype(object)
+    X_bad.iloc[7, 3] = "n/a"
+    y_bad.iloc[9, 2] = "abc"
+    name = make().__class__.__name__
+    with pytest.raises(ValueError, match=rf"{name}: X: column 'b_y' holds 'n/a' at row 7"):
+        make().fit(X_bad, y)
+    with pytest.raises(ValueError, match=rf"{name}: y: column 'c_z' holds 'abc' at row 9"):
+        make().fit(X, y_bad)
+    lifter = make().fit(X, y)
+    with pytest.raises(ValueError, match=r"column 'b_y' holds 'n/a' at row 7"):
+        lifter.predict(X_bad)
+    with pytest.raises(ValueError, match=r"column 'c_z' holds 'abc' at row 9"):
+        lifter.score(X, y_bad)
+    assert X_bad.iloc[7, 3] == "n/a" and y_bad.iloc[9, 2] == "abc"  # inputs unchanged

@@ -418,3 +418,42 @@ def test_scorer_pickles(rng):
     X = rng.normal(size=(10, 3))
     model = LinearRegression().fit(X, X)
     assert_allclose(scorer(model, X, X), 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("metric", [*METRICS, per_keypoint_error])
+@pytest.mark.parametrize("which", ["y_true", "y_pred"])
+def test_metrics_refuse_a_coordinate_beyond_the_bound(metric, which, rng):
+    # One corrupt 1e30 would be the whole score, without a word.
+    cols = make_feature_names([f"k{i}" for i in range(8)])
+    y = {
+        "y_true": pd.DataFrame(to_flat(_poses(rng)), columns=cols, index=range(100, 106)),
+        "y_pred": pd.DataFrame(to_flat(_poses(rng)), columns=cols, index=range(100, 106)),
+    }
+    y[which].iloc[4, 7] = -1e30
+    before = y[which].copy()
+    with pytest.raises(
+        ValueError,
+        match=rf"{which} has 1 value.* beyond \+-1e\+06.*row 4 \(index 104\), "
+        r"column 7 \(k2_y\): -1e\+30",
+    ):
+        metric(y["y_true"], y["y_pred"])
+    pd.testing.assert_frame_equal(y[which], before)
+    # The same with arrays: the row and column are named; 1e6 itself is allowed.
+    true, pred = _poses(rng), _poses(rng)
+    pred[2, 1, 0] = 1e30
+    with pytest.raises(ValueError, match=r"y_pred .* row 2, column 3: 1e\+30"):
+        metric(true, pred)
+    pred[2, 1, 0] = 1e6
+    assert np.isfinite(np.asarray(metric(true, pred))).all()
+
+
+def test_metrics_name_a_text_cell(rng):
+    cols = make_feature_names(["nose", "tail"])
+    y_true = pd.DataFrame(to_flat(_poses(rng, n_keypoints=2)), columns=cols)
+    y_pred = y_true.astype(object)
+    y_pred.iloc[3, 4] = "n/a"
+    for metric in [*METRICS, per_keypoint_error]:
+        with pytest.raises(ValueError, match=r"y_pred: column 'tail_y' holds 'n/a' at row 3"):
+            metric(y_true, y_pred)
+    y_pred.iloc[3, 4] = str(y_true.iloc[3, 4])  # a number written as text is a number
+    assert_allclose(mpjpe(y_true, y_pred), 0.0, atol=1e-12)

@@ -341,3 +341,38 @@ def test_movement_round_trip_of_a_sleap_labels_file(movement_io, tmp_path, rng):
     assert_allclose(theirs.to_numpy(), ours.to_numpy(), rtol=1e-6)
     ds = to_movement(ours, source_software="SLEAP")
     assert ds.position.dims[2:] == _installed_dims()
+
+
+@pytest.mark.parametrize("bad", [1e30, -1e12, np.inf])
+def test_to_movement_refuses_a_corrupt_coordinate_by_name(poses3d, bad):
+    poses = poses3d.set_axis(range(200, 225))
+    poses.iloc[6, 5] = bad  # Ear_R, z
+    before = poses.copy()
+    match = (
+        r"inf at row 6 \(frame 206\), column Ear_R_z"
+        if np.isinf(bad)
+        else (r"beyond \+-1e\+06.*row 6 \(index 206\), column 5 \(Ear_R_z\)")
+    )
+    with pytest.raises(ValueError, match=match):
+        to_movement(poses)
+    pd.testing.assert_frame_equal(poses, before)
+    P = poses3d.to_numpy().reshape(25, 4, 3).copy()
+    P[6, 1, 2] = bad
+    with pytest.raises(ValueError, match=r"row 6.*Ear_R_z"):
+        to_movement(P, keypoints=["Nose", "Ear_R", "Ear_L", "Tail_0"])
+
+
+def test_from_movement_refuses_a_corrupt_position(rng):
+    ds = _movement_style_dataset(rng, "singular")
+    position = ds.position.values.copy()
+    position[4, 0, 1, 0] = 1e30  # time 4, x, second keypoint, first individual
+    ds["position"] = (ds.position.dims, position)
+    with pytest.raises(ValueError, match=r"from_movement: .*'position' has 1 value.*1e\+30"):
+        from_movement(ds)
+
+
+def test_to_movement_names_a_text_cell(poses3d):
+    poses = poses3d.astype(object)
+    poses.iloc[7, 3] = "n/a"
+    with pytest.raises(ValueError, match=r"column \('Ear_R', 'x'\) holds 'n/a' at row 7"):
+        to_movement(poses)

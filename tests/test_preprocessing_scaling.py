@@ -153,3 +153,30 @@ def test_per_axis_scaling_refuses_columns_out_of_keypoint_order(rng):
         with pytest.raises(ValueError, match="keypoint-major"):
             run()
     assert_allclose(PoseScaler(per="axis").fit_transform(X), scale_poses(X, per="axis"))
+
+
+def test_a_text_cell_is_an_error_naming_the_column_and_row(rng):
+    # pandas raised "could not convert string to float: 'n/a'" from deep inside, not saying where.
+    X = pd.DataFrame(
+        rng.normal(size=(20, 6)), columns=[f"k{i // 3}_{'xyz'[i % 3]}" for i in range(6)]
+    )
+    bad = X.astype(object)
+    bad.iloc[5, 4] = "n/a"
+    before = bad.copy()
+    fitted = PoseScaler().fit(X)
+    for run in (
+        lambda: PoseScaler().fit(bad),
+        lambda: PoseScaler().fit_transform(bad),
+        lambda: fitted.transform(bad),
+        lambda: fitted.inverse_transform(bad),
+        lambda: scale_poses(bad),
+    ):
+        with pytest.raises(ValueError, match=r"column 'k1_y' holds 'n/a' at row 5, which is not a"):
+            run()
+    pd.testing.assert_frame_equal(bad, before)
+    # Numbers written as text are numbers; an empty cell is a missing value.
+    as_text = X.astype(str).astype(object)
+    as_text.iloc[2, 0] = None
+    expected = X.copy()
+    expected.iloc[2, 0] = np.nan
+    assert_allclose(PoseScaler().fit_transform(as_text), PoseScaler().fit_transform(expected))

@@ -171,3 +171,66 @@ def test_check_multiview_refuses_a_confidence_under_another_name(coord):
     df = pd.DataFrame(np.ones((3, 6)), columns=cols)
     with pytest.raises(ValueError, match=f"got coord '{coord}' where sklift expects 'likelihood'"):
         check_multiview(df, require_likelihood=False)
+
+
+def test_check_numeric_cells_names_the_column_row_and_text():
+    from sklift.utils._validation import check_numeric_cells
+
+    df = pd.DataFrame(
+        {"nose_x": [1.0, 2.0, 3.0], "nose_y": np.array([1.0, "n/a", "1,5"], dtype=object)},
+        index=[10, 11, 12],
+    )
+    with pytest.raises(
+        ValueError,
+        match=r"^X: column 'nose_y' holds 'n/a' at row 1 \(index 11\), which is not a number "
+        r"\(1 more row\(s\) of it hold text too\); expected numbers",
+    ):
+        check_numeric_cells(df)
+    assert df["nose_y"].tolist() == [1.0, "n/a", "1,5"]  # the input is left as it was
+    with pytest.raises(TypeError, match="column 'when' holds datetime64"):
+        check_numeric_cells(pd.DataFrame({"when": pd.to_datetime(["2024-01-01"])}))
+
+
+def test_check_numeric_cells_converts_numbers_and_passes_the_rest():
+    from sklift.utils._validation import check_numeric_cells
+
+    numeric = pd.DataFrame(np.ones((3, 2)), columns=["a_x", "a_y"])
+    assert check_numeric_cells(numeric) is numeric  # nothing to convert: no copy
+    array = np.ones((3, 2))
+    assert check_numeric_cells(array) is array
+    text = pd.DataFrame(
+        {"a_x": np.array(["512.25", None, 3], dtype=object), "a_y": [1.0, 2.0, 3.0]}
+    )
+    text.attrs["path"] = "p.csv"
+    out = check_numeric_cells(text)
+    assert out.dtypes.tolist() == [np.float64, np.float64]
+    assert_array_equal(out["a_x"], [512.25, np.nan, 3.0])
+    assert out.attrs == {"path": "p.csv"}
+    assert text["a_x"].dtype == object  # a new frame: the input keeps its text
+
+
+def test_make_lifting_data_names_a_text_cell():
+    from sklift.lifting import make_lifting_data
+
+    rng = np.random.default_rng(0)
+    cols = make_feature_names(["Nose", "Ear", "Tail_0"])
+    poses = pd.DataFrame(rng.normal(scale=20.0, size=(12, 9)), columns=cols).astype(object)
+    poses.iloc[5, 0] = "n/a"
+    with pytest.raises(
+        ValueError, match=r"make_lifting_data: poses: column 'Nose_x' holds 'n/a' at row 5"
+    ):
+        make_lifting_data(poses)
+    poses.iloc[5, 0] = "1.5"  # a number as text is a number
+    X, _ = make_lifting_data(poses)
+    assert np.isfinite(X.to_numpy()).all()
+
+
+def test_check_coordinate_bound_names_the_row_label():
+    from sklift.utils import check_coordinate_bound
+
+    values = np.zeros((3, 2))
+    values[2, 1] = 1e30
+    with pytest.raises(ValueError, match=r"row 2 \(index 'c'\), column 1 \(b_x\): 1e\+30"):
+        check_coordinate_bound(values, columns=["a_x", "b_x"], index=["a", "b", "c"])
+    with pytest.raises(ValueError, match=r"first at row 2, column 1: 1e\+30"):
+        check_coordinate_bound(values, index=[0, 1, 2])  # the label is the position

@@ -380,6 +380,11 @@ def run_fit(args):
     camera = None if args.calibration is None else _read_camera(args.calibration, args.view)
     with progress.step(f"reading {len(args.poses3d)} 3D file(s)"):
         poses, keypoints, groups = read_poses3d(args.poses3d)
+        if len(poses) < 2:  # each file has a frame (read_poses3d): one file of one frame
+            raise CommandError(
+                f"{str(args.poses3d[0])!r} has 1 frame; sklift fit needs at least 2 frames "
+                "to train a lifter"
+            )
         nose, tail = alignment_keypoints(keypoints, args.nose, args.tail)
         select = keypoints
         if args.keypoints:

@@ -17,7 +17,12 @@ from importlib import metadata
 import numpy as np
 import pandas as pd
 
-from sklift.utils._validation import parse_feature_names, to_pose_array
+from sklift.utils._validation import (
+    check_coordinate_bound,
+    check_numeric_cells,
+    parse_feature_names,
+    to_pose_array,
+)
 
 __all__ = ["from_movement", "to_movement"]
 
@@ -118,8 +123,9 @@ def _from_frame(df):
             "Every keypoint (of every individual) needs every coordinate; missing columns "
             f"{absent[:5]}{' ...' if len(absent) > 5 else ''}."
         )
+    picked = check_numeric_cells(df.reindex(columns=full), what="to_movement: poses")
     try:
-        values = np.array(df.reindex(columns=full).to_numpy(dtype=float), dtype=float, copy=True)
+        values = np.array(picked.to_numpy(dtype=float), dtype=float, copy=True)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"Expected numeric pose values: {exc}") from exc
     values = values.reshape(len(df), len(individuals), len(keypoints), len(coords))
@@ -178,7 +184,10 @@ def to_movement(
     ImportError
         If xarray is not installed.
     ValueError
-        If the input is not one of the layouts above, e.g. multi-view detections.
+        If the input is not one of the layouts above, e.g. multi-view detections, a cell
+        holds text (naming the column and row), or a coordinate is inf or lies beyond
+        :data:`sklift.utils.COORDINATE_BOUND` (1e6 mm or px; naming the frame, keypoint
+        and coordinate).
 
     See Also
     --------
@@ -268,6 +277,9 @@ def to_movement(
         individuals = [str(i) for i in individuals]
 
     n_space = sum(c in _SPACE for c in coords)
+    _check_positions(
+        values[..., :n_space], individuals, kps, coords[:n_space], frames, "to_movement: poses"
+    )
     # (n_frames, n_individuals, n_keypoints, n_coords) -> movement's axis order
     position = values[..., :n_space].transpose(0, 3, 2, 1)
     if "likelihood" in coords:
@@ -298,6 +310,24 @@ def to_movement(
         },
         attrs=attrs,
     )
+
+
+def _check_positions(position, individuals, keypoints, space, frames, what):
+    """Refuse an inf position or one beyond the plausible bound, naming where it is.
+
+    ``position`` is ``(n_frames, n_individuals, n_keypoints, n_space)``; a column is named
+    ``keypoint_coord`` (``individual/keypoint_coord`` with several individuals).
+    """
+    prefix = [""] if len(individuals) == 1 else [f"{i}/" for i in individuals]
+    columns = [f"{p}{k}_{c}" for p in prefix for k in keypoints for c in space]
+    flat = position.reshape(len(position), -1)
+    if np.isinf(flat).any():
+        row, col = (int(i) for i in np.argwhere(np.isinf(flat))[0])
+        raise ValueError(
+            f"{what} holds {flat[row, col]:g} at row {row} (frame {frames[row]}), "
+            f"column {columns[col]}; a missing point is NaN."
+        )
+    check_coordinate_bound(flat, what=what, columns=columns, index=frames)
 
 
 def _dim_names(ds):
@@ -346,7 +376,9 @@ def from_movement(ds, *, individual=None):
     Raises
     ------
     ValueError
-        If ``ds`` is not a movement poses Dataset, or the individual is unknown.
+        If ``ds`` is not a movement poses Dataset, the individual is unknown, or a position
+        is inf or beyond :data:`sklift.utils.COORDINATE_BOUND` (naming the frame, keypoint
+        and coordinate).
 
     See Also
     --------
@@ -404,6 +436,14 @@ def from_movement(ds, *, individual=None):
         confidence = np.full(position.shape[:-1], np.nan)
     position, confidence = position[:, keep], confidence[:, keep]
     n_frames = position.shape[0]
+    _check_positions(
+        position,
+        [individuals[i] for i in keep],
+        keypoints,
+        space,
+        np.asarray(ds["time"].values),
+        "from_movement: the Dataset's 'position'",
+    )
 
     coords = list(space)
     parts = [position]

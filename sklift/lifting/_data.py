@@ -8,6 +8,7 @@ from sklift.preprocessing import align_egocentric, split_view
 from sklift.preprocessing._common import as_poses
 from sklift.preprocessing._egocentric import _apply as _apply_alignment
 from sklift.utils import check_keypoint_indices
+from sklift.utils._validation import check_numeric_cells
 
 __all__ = ["find_keypoint", "make_lifting_data"]
 
@@ -90,7 +91,8 @@ def make_lifting_data(
     Raises
     ------
     ValueError
-        If the nose or tail base cannot be found, or a selected keypoint is unknown.
+        If the nose or tail base cannot be found, a selected keypoint is unknown, or a
+        DataFrame cell holds text (naming its column and row).
 
     See Also
     --------
@@ -119,6 +121,7 @@ def make_lifting_data(
 
 def _lifting_data(poses, keypoints, scenario, nose, tail, center, select, groups, truth=None):
     """:func:`make_lifting_data`, and ``truth`` aligned with the heading and centre of ``poses``."""
+    poses = check_numeric_cells(poses, what="make_lifting_data: poses")
     P, kps, _, _, index = as_poses(poses, 3, keypoints, who="make_lifting_data")
     nose = find_keypoint(nose, kps, _NOSE_NAMES, "nose")
     tail = find_keypoint(tail, kps, _TAIL_NAMES, "tail")
@@ -126,6 +129,7 @@ def _lifting_data(poses, keypoints, scenario, nose, tail, center, select, groups
         P, nose=nose, tail=tail, center=center, keypoints=kps, groups=groups
     )
     if truth is not None:
+        truth = check_numeric_cells(truth, what="make_lifting_data: truth")
         T = as_poses(truth, 3, kps, who="make_lifting_data (truth)")[0]
         if T.shape != P.shape:
             raise ValueError(

@@ -14,7 +14,8 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from sklift.utils import check_n_dims, parse_feature_names, to_pose_array
+from sklift.utils import check_coordinate_bound, check_n_dims, parse_feature_names, to_pose_array
+from sklift.utils._validation import check_numeric_cells
 
 __all__ = ["mpjpe", "n_mpjpe", "p_mpjpe", "per_keypoint_error"]
 
@@ -72,8 +73,8 @@ def _check_poses(y_true, y_pred, n_dims, sample_weight, *, metric, min_dims=1):
         n_dims = check_n_dims(n_dims)
     keypoints, n_dims = _infer_keypoints(names, n_dims)
 
-    true = _as_float_array(y_true, "y_true")
-    pred = _as_float_array(y_pred, "y_pred")
+    true = _as_float_array(check_numeric_cells(y_true, what=f"{metric}: y_true"), "y_true")
+    pred = _as_float_array(check_numeric_cells(y_pred, what=f"{metric}: y_pred"), "y_pred")
     if n_dims is None:
         if true.ndim == 3:
             n_dims = true.shape[2]
@@ -103,9 +104,17 @@ def _check_poses(y_true, y_pred, n_dims, sample_weight, *, metric, min_dims=1):
         raise ValueError(f"{metric}: got 0 frames; need at least one.")
     if keypoints is not None and len(keypoints) != true.shape[1]:
         keypoints = None
-    for arr, name in ((true, "y_true"), (pred, "y_pred")):
+    columns = names if names is not None and len(names) == true[0].size else None
+    for arr, name, y in ((true, "y_true", y_true), (pred, "y_pred", y_pred)):
         if np.isinf(arr).any():
             raise ValueError(f"{metric}: {name} contains inf; use NaN for missing keypoints.")
+        # One corrupt 1e30 would otherwise be the whole score, without a word.
+        check_coordinate_bound(
+            arr.reshape(len(arr), -1),
+            what=f"{metric}: {name}",
+            columns=columns,
+            index=y.index if isinstance(y, (pd.DataFrame, pd.Series)) else None,
+        )
 
     # Sums over the coordinates are NaN exactly where a coordinate is NaN (inf is excluded
     # above); the whole-array checks first keep the common case (nothing missing) fast.
@@ -186,8 +195,10 @@ def mpjpe(y_true, y_pred, *, n_dims=None, sample_weight=None):
     Raises
     ------
     ValueError
-        If the shapes differ, ``n_dims`` cannot be inferred, ``y_true`` is all NaN or ``y_pred``
-        is NaN where ``y_true`` is valid.
+        If the shapes differ, ``n_dims`` cannot be inferred, ``y_true`` is all NaN, ``y_pred``
+        is NaN where ``y_true`` is valid, a coordinate is inf or beyond
+        :data:`sklift.utils.COORDINATE_BOUND` (1e6; naming its row and column), or a
+        DataFrame cell holds text (naming its column and row).
 
     See Also
     --------

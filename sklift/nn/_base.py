@@ -25,6 +25,7 @@ from sklift.nn._callbacks import BatchNormMomentumDecay, EpochProgressBar, StopC
 from sklift.nn._data import _batch_collate, _HoldOut, _Occlusion
 from sklift.nn._modules import MPJPELoss
 from sklift.utils import check_coordinate_bound, parse_feature_names, sequence_ids
+from sklift.utils._validation import check_numeric_cells
 
 __all__ = []
 
@@ -238,13 +239,19 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             )
         # A NaN target is a missing keypoint, left out of the loss; scikit-learn's check_X_y
         # would reject it, so y is checked on its own.
+        who = type(self).__name__
         y = check_array(
-            y, dtype=_FLOAT, ensure_all_finite="allow-nan", ensure_2d=False, input_name="y"
+            check_numeric_cells(y, what=f"{who}: y"),
+            dtype=_FLOAT,
+            ensure_all_finite="allow-nan",
+            ensure_2d=False,
+            input_name="y",
         )
         if np.isinf(y).any():
             raise ValueError("Input y contains infinity; a missing target is NaN.")
         if np.isnan(y).all():
             raise ValueError("Input y contains NaN only: no target to train on.")
+        X = check_numeric_cells(X, what=f"{who}: X")
         X = validate_data(self, X, dtype=_FLOAT, ensure_all_finite=False, ensure_min_samples=2)
         check_consistent_length(X, y)
         _check_bound(X, "X")
@@ -348,6 +355,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
         """
         check_is_fitted(self)
         groups = sequence_ids(X, groups)
+        X = check_numeric_cells(X, what=f"{type(self).__name__}: X")
         X = validate_data(self, X, reset=False, dtype=_FLOAT, ensure_all_finite=False)
         _check_bound(X, "X")
         X = self._network_inputs(X)
@@ -389,6 +397,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             ``-mpjpe(y, self.predict(X, groups=groups))``.
         """
         pred = self.predict(X, groups=groups)
+        y = check_numeric_cells(y, what=f"{type(self).__name__}: y")
         y = np.asarray(y, dtype=np.float64).reshape(len(pred), -1)
         return -float(
             mpjpe(

@@ -12,6 +12,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.preprocessing._common import check_inverse_input, check_pose_columns
 from sklift.utils import check_coordinate_bound, parse_feature_names
+from sklift.utils._validation import check_numeric_cells
 
 __all__ = ["PoseScaler", "scale_poses"]
 
@@ -110,6 +111,7 @@ def scale_poses(X, *, per="feature", n_dims=3, with_mean=True, with_std=True):
            [ 1.,  1.]])
     """
     names = getattr(X, "columns", None)
+    X = check_numeric_cells(X, what="scale_poses: X")
     X = check_array(X, dtype=np.float64, ensure_all_finite="allow-nan", input_name="X")
     mean, scale, _ = _fit_scaling(
         X, per, n_dims, with_mean, with_std, who="scale_poses", feature_names=names
@@ -197,6 +199,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         self : PoseScaler
             The fitted estimator.
         """
+        X = check_numeric_cells(X, what="PoseScaler: X")
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
         self.mean_, self.scale_, self.var_ = _fit_scaling(
             X,
@@ -223,6 +226,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             The z-scored poses; NaN stays NaN.
         """
         check_is_fitted(self)
+        X = check_numeric_cells(X, what="PoseScaler: X")
         X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
         check_coordinate_bound(X, what="X", columns=getattr(self, "feature_names_in_", None))
         return (X - self.mean_) / self.scale_
@@ -240,7 +244,7 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         X_original : ndarray of shape (n_frames, n_features)
             The poses before the transform.
         """
-        X = check_inverse_input(self, X)
+        X = check_inverse_input(self, check_numeric_cells(X, what="PoseScaler: X"))
         return X * self.scale_ + self.mean_
 
     def __sklearn_tags__(self):

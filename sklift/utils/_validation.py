@@ -24,6 +24,7 @@ __all__ = [
     "check_keypoint_indices",
     "check_multiview",
     "check_n_dims",
+    "check_numeric_cells",
     "make_feature_names",
     "multiview_to_frame",
     "parse_feature_names",
@@ -323,7 +324,7 @@ COORDINATE_BOUND = 1e6
 """Largest plausible absolute coordinate (mm or px): a value beyond it is a corrupt one."""
 
 
-def check_coordinate_bound(values, *, what="X", bound=COORDINATE_BOUND, columns=None):
+def check_coordinate_bound(values, *, what="X", bound=COORDINATE_BOUND, columns=None, index=None):
     """Raise a clear error for a finite coordinate beyond ``bound`` (NaN and inf pass here).
 
     One corrupt value (say 1e30 in one keypoint of one frame) would otherwise dominate every
@@ -339,6 +340,8 @@ def check_coordinate_bound(values, *, what="X", bound=COORDINATE_BOUND, columns=
         The largest absolute value allowed (1e6 mm or px).
     columns : sequence of str, default=None
         Column names (``nose_x, ...``), to name the column in the message.
+    index : sequence, default=None
+        Row labels (a DataFrame's index, frame numbers), to name the row's label too.
 
     Raises
     ------
@@ -365,10 +368,96 @@ def check_coordinate_bound(values, *, what="X", bound=COORDINATE_BOUND, columns=
         if columns is not None and values.ndim == 2 and len(columns) == values.shape[1]:
             name = f"column {col} ({columns[col]})"
         raise ValueError(
-            f"{what} has {int(bad.sum())} value(s) beyond +-{bound:g} (mm or px), first at row "
-            f"{row}, {name}: {values[tuple(where)]:g}. Such a value is corrupt and would "
-            "dominate every mean and scale; mark it missing (NaN) or fix the input."
+            f"{what} has {int(bad.sum())} value(s) beyond +-{bound:g} (mm or px), first at "
+            f"{_row_name(row, index, len(values))}, {name}: {values[tuple(where)]:g}. Such a "
+            "value is corrupt and would dominate every mean and scale; mark it missing (NaN) "
+            "or fix the input."
         )
+
+
+def _row_name(row, index, n_rows):
+    """``row 5``, with its label when ``index`` gives one that differs: ``row 5 (index 105)``."""
+    if index is None or len(index) != n_rows:
+        return f"row {row}"
+    label = index[row]
+    label = label.item() if isinstance(label, np.generic) else label
+    return f"row {row}" if label == row else f"row {row} (index {label!r})"
+
+
+def check_numeric_cells(X, *, what="X"):
+    """A DataFrame as numbers: a text cell is an error naming its column, row and text.
+
+    pandas and scikit-learn would raise ``could not convert string to float: 'n/a'`` from
+    deep inside, without saying where; ``pd.to_numeric(..., errors="coerce")`` would turn
+    the text into a silent NaN.  Only an empty cell (None, NaN) is a missing value here.
+
+    Parameters
+    ----------
+    X : object
+        The input to check.  A DataFrame is checked; anything else is returned as it is
+        (arrays go to scikit-learn's or sklift's own validation).
+    what : str, default="X"
+        The name in the message.
+
+    Returns
+    -------
+    X : object
+        ``X`` itself when every column of a DataFrame is numeric (or boolean), or when
+        ``X`` is no DataFrame; otherwise a new DataFrame (same index, columns and
+        ``attrs``) whose text columns are float64, numbers written as text (``"512.25"``)
+        converted.  ``X`` is never modified.
+
+    Raises
+    ------
+    ValueError
+        Naming the first column that holds text, the row, the text, and how many more
+        cells of that column hold text.
+    TypeError
+        For a column of dates or time spans, which are no coordinates.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from sklift.utils._validation import check_numeric_cells
+    >>> check_numeric_cells(pd.DataFrame({"nose_x": ["1.5", None]})).dtypes.tolist()
+    [dtype('float64')]
+    >>> check_numeric_cells(pd.DataFrame({"nose_x": [1.0, "n/a"]}))
+    Traceback (most recent call last):
+    ...
+    ValueError: X: column 'nose_x' holds 'n/a' at row 1, which is not a number; ...
+    """
+    if not isinstance(X, pd.DataFrame):
+        return X
+    text_columns = [
+        j
+        for j, dtype in enumerate(X.dtypes)
+        if not (pd.api.types.is_numeric_dtype(dtype) or pd.api.types.is_bool_dtype(dtype))
+    ]
+    if not text_columns:
+        return X
+    out = X.copy(deep=False)  # copy-on-write: replacing a column leaves X as it is
+    for j in text_columns:
+        raw = X.iloc[:, j]
+        name = X.columns[j]
+        if pd.api.types.is_datetime64_any_dtype(raw.dtype) or pd.api.types.is_timedelta64_dtype(
+            raw.dtype
+        ):
+            raise TypeError(
+                f"{what}: column {name!r} holds {raw.dtype} values; expected numbers (mm or px)."
+            )
+        num = pd.to_numeric(raw.astype(object), errors="coerce")
+        text = num.isna().to_numpy() & raw.notna().to_numpy()
+        if text.any():
+            rows = np.flatnonzero(text)
+            more = f" ({rows.size - 1} more row(s) of it hold text too)" if rows.size > 1 else ""
+            raise ValueError(
+                f"{what}: column {name!r} holds {raw.iloc[rows[0]]!r} at "
+                f"{_row_name(int(rows[0]), X.index, len(X))}, which is not a number{more}; "
+                "expected numbers, and NaN (an empty cell) for a missing value."
+            )
+        kind = complex if num.dtype.kind == "c" else float
+        out.isetitem(j, num.to_numpy(dtype=kind, na_value=np.nan))
+    return out
 
 
 def _detection_error(msg):
