@@ -297,3 +297,12 @@ def test_calibrate_heights_refuses_two_heights(calib, floor):
         calibrate_heights(det, calib.heights[:2], floor)
     with pytest.raises(ValueError, match=r"Camera\(s\) \['side7'\]"):
         calibrate_heights(calib.detections, calib.heights, floor, cameras=["side7"])
+
+
+@pytest.mark.parametrize("where", ["pixels", "points"])
+def test_fit_floor_homography_refuses_a_corrupt_value_by_name(calib, where):
+    """One 1e30 among the marks is named, not reported as a singular homography."""
+    pixels, points = calib.floor_pixels.copy(), np.array(calib.floor_points, dtype=float)
+    (pixels if where == "pixels" else points)[3, 0] = 1e30
+    with pytest.raises(ValueError, match=rf"fit_floor_homography: {where} .*beyond.*row 3"):
+        fit_floor_homography(pixels, points)

@@ -501,3 +501,21 @@ def test_lift_help_warns_about_pickles(capsys):
     assert "--trust-pickle" in text and "RUNS CODE" in text
     assert main(["fit", "--help"]) == 0
     assert "MODEL.skops" in capsys.readouterr().out
+
+
+def test_models_saved_before_the_floor_homography_moved_still_load(rig, tmp_path):
+    """Files name FloorHomography by its old module path (sklift.cameras._height) and load."""
+    _, session, tri = rig
+    new = tmp_path / "new.skops"
+    save_model(tri, new)
+    with zipfile.ZipFile(new) as z:
+        entries = {name: z.read(name) for name in z.namelist()}
+    schema = entries["schema.json"].decode()
+    assert '"sklift.cameras._floor"' in schema
+    entries["schema.json"] = schema.replace('"sklift.cameras._floor"', '"sklift.cameras._height"')
+    old = tmp_path / "old.skops"
+    with zipfile.ZipFile(old, "w") as z:
+        for name, data in entries.items():
+            z.writestr(name, data)
+    loaded = load_model(old)
+    assert_array_equal(loaded.transform(session.detections), tri.transform(session.detections))

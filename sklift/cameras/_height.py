@@ -1,4 +1,4 @@
-"""The paper's height calibration: a floor homography and a polynomial per side camera.
+"""The paper's height calibration: a polynomial per side camera (the floor map is in _floor).
 
 The paper's rig cannot show one checkerboard to every camera, so its cameras are calibrated
 separately: the bottom camera maps image points to the floor (a homography from marks on the
@@ -26,7 +26,6 @@ from __future__ import annotations
 import numbers
 import warnings
 
-import cv2
 import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
@@ -38,9 +37,12 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from sklift.cameras._camera import Camera
+from sklift.cameras._floor import FloorHomography, fit_floor_homography
 from sklift.cameras._height_dict import HeightDictMixin
 from sklift.utils import check_multiview
 
+# FloorHomography stays importable from here: models saved before it had its own module name
+# its type by this path.
 __all__ = [
     "FloorHomography",
     "HeightCalibrator",
@@ -48,231 +50,6 @@ __all__ = [
     "fit_floor_homography",
     "height_calibration_data",
 ]
-
-
-# --------------------------------------------------------------------------------------------
-# Floor homography
-# --------------------------------------------------------------------------------------------
-
-
-def _check_xy(points, name, n=2):
-    arr = np.asarray(points, dtype=float)
-    if arr.ndim == 0 or arr.shape[-1] != n:
-        raise ValueError(f"{name} must have shape (..., {n}), got an array of shape {arr.shape}.")
-    if np.isinf(arr).any():
-        raise ValueError(f"{name} contains inf; use NaN for missing points.")
-    return arr
-
-
-def _apply_homography(H, points):
-    """``H`` applied to points of shape (..., 2); NaN rows stay NaN."""
-    h = points @ H[:, :2].T + H[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return h[..., :2] / h[..., 2:3]
-
-
-class FloorHomography:
-    """The map between the bottom camera's pixels and floor positions in mm.
-
-    ``transform`` takes pixels to the point of the floor plane (``z = 0``) that they see;
-    ``inverse_transform`` goes back.  With a ``camera``, pixels are undistorted first with its
-    intrinsics (``K`` and ``dist``; its pose is not used), so the homography is exact for a
-    pinhole camera; without one, the homography alone absorbs the lens distortion as well as it
-    can: with the simulated bottom camera's barrel distortion (``k1 = -0.06``) and noise-free
-    marks, that costs 0.18 mm median, 0.32 mm p95 and 0.38 mm at worst over the arena floor
-    (0.5 px of mark noise adds about 0.1 mm either way; ``benchmarks/bench_orthogonal.py``).
-    Build it from floor marks with :func:`fit_floor_homography`.
-
-    A point above the floor is seen where its line of sight crosses the floor, so its floor
-    position is off by the parallax; :class:`~sklift.triangulation.OrthogonalTriangulator`
-    can correct that.
-
-    Parameters
-    ----------
-    H : array-like of shape (3, 3)
-        Homography from (undistorted) pixels to floor ``x, y`` in mm, homogeneous coordinates.
-    camera : Camera, default=None
-        The bottom camera whose ``K`` and ``dist`` undistort pixels before ``H``.
-    rmse : float, default=None
-        Root mean square error (mm) of the fit on its floor marks, for the record.
-
-    Attributes
-    ----------
-    H : ndarray of shape (3, 3)
-        Read-only.
-    H_inv : ndarray of shape (3, 3)
-        Floor mm to (undistorted) pixels.
-    camera : Camera or None
-    rmse : float or None
-
-    See Also
-    --------
-    fit_floor_homography : Fit one from floor marks.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from sklift.cameras import FloorHomography
-    >>> floor = FloorHomography(np.diag([0.5, 0.5, 1.0]))   # 2 px per mm
-    >>> floor.transform([[100.0, 40.0]])
-    array([[50., 20.]])
-    >>> floor.inverse_transform([[50.0, 20.0]])
-    array([[100.,  40.]])
-    """
-
-    __slots__ = ("H", "H_inv", "camera", "rmse")
-
-    def __init__(self, H, camera=None, rmse=None):
-        H = np.array(H, dtype=float)
-        if H.shape != (3, 3) or not np.isfinite(H).all():
-            raise ValueError(f"H must be a finite (3, 3) homography, got shape {H.shape}.")
-        if abs(np.linalg.det(H)) <= 1e-12 * np.abs(H).max() ** 3:
-            raise ValueError("H is singular: not a homography between two planes.")
-        if camera is not None and not isinstance(camera, Camera):
-            raise ValueError(
-                f"camera must be a sklift.cameras.Camera or None, got {type(camera).__name__}."
-            )
-        H = H / H[2, 2] if H[2, 2] != 0 else H
-        H_inv = np.linalg.inv(H)
-        H.setflags(write=False)
-        H_inv.setflags(write=False)
-        object.__setattr__(self, "H", H)
-        object.__setattr__(self, "H_inv", H_inv)
-        object.__setattr__(self, "camera", camera)
-        object.__setattr__(self, "rmse", None if rmse is None else float(rmse))
-
-    def __setattr__(self, key, value):
-        raise AttributeError("FloorHomography is immutable; build a new one.")
-
-    def __reduce__(self):
-        return (FloorHomography, (self.H, self.camera, self.rmse))
-
-    def __deepcopy__(self, memo):
-        return self  # immutable
-
-    def __eq__(self, other):
-        if not isinstance(other, FloorHomography):
-            return NotImplemented
-        return np.array_equal(self.H, other.H) and self.camera == other.camera
-
-    def __hash__(self):
-        return hash((self.H.tobytes(), self.camera))
-
-    def __repr__(self):
-        cam = "None" if self.camera is None else repr(self.camera.name)
-        rmse = "None" if self.rmse is None else f"{self.rmse:.3g} mm"
-        return f"FloorHomography(camera={cam}, rmse={rmse})"
-
-    def transform(self, pixels):
-        """Floor positions (mm) seen at the given bottom-camera pixels.
-
-        Parameters
-        ----------
-        pixels : array-like of shape (..., 2)
-            Pixel coordinates (distorted, as detected); NaN stays NaN.
-
-        Returns
-        -------
-        points : ndarray of shape (..., 2)
-            Floor ``x, y`` in mm.
-        """
-        pixels = _check_xy(pixels, "pixels")
-        if self.camera is not None:
-            pixels = self.camera.undistort(pixels)
-        return _apply_homography(self.H, pixels)
-
-    def inverse_transform(self, points):
-        """Bottom-camera pixels of floor positions.
-
-        Parameters
-        ----------
-        points : array-like of shape (..., 2)
-            Floor ``x, y`` in mm; NaN stays NaN.
-
-        Returns
-        -------
-        pixels : ndarray of shape (..., 2)
-            Distorted pixels when the homography has a camera.
-        """
-        points = _check_xy(points, "points")
-        pixels = _apply_homography(self.H_inv, points)
-        if self.camera is None:
-            return pixels
-        return self.camera.distort(pixels)
-
-
-def fit_floor_homography(pixels, points, *, camera=None):
-    """Fit the homography from bottom-camera pixels to floor positions.
-
-    Least squares on all marks (:func:`cv2.findHomography` with method 0, which refines the
-    normalised DLT by Levenberg-Marquardt).
-
-    Parameters
-    ----------
-    pixels : array-like of shape (n_marks, 2)
-        Detected pixels of floor marks in the bottom camera.
-    points : array-like of shape (n_marks, 2) or (n_marks, 3)
-        The marks' floor positions in mm (``z``, if given, must be 0).
-    camera : Camera, default=None
-        Undistort the pixels with this camera's ``K`` and ``dist`` first (see
-        :class:`FloorHomography`).
-
-    Returns
-    -------
-    floor_map : FloorHomography
-        With ``rmse``, the root mean square error (mm) on the marks.
-
-    See Also
-    --------
-    FloorHomography : The map.
-    sklift.datasets.simulate_calibration_session : Simulated floor marks.
-
-    Examples
-    --------
-    >>> from sklift.cameras import fit_floor_homography
-    >>> from sklift.datasets import simulate_calibration_session
-    >>> calib = simulate_calibration_session(n_positions=5, random_state=0)
-    >>> floor = fit_floor_homography(calib.floor_pixels, calib.floor_points)
-    >>> bool(floor.rmse < 1.0)
-    True
-    >>> floor.transform(calib.floor_pixels[:1]).shape
-    (1, 2)
-    """
-    pixels = _check_xy(pixels, "pixels")
-    pts = np.asarray(points, dtype=float)
-    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
-        raise ValueError(
-            f"points must have shape (n_marks, 2) or (n_marks, 3) in mm, got {pts.shape}."
-        )
-    if pixels.ndim != 2 or pixels.shape[0] != pts.shape[0]:
-        raise ValueError(
-            f"pixels must have shape (n_marks, 2) with one row per floor point; got pixels of "
-            f"shape {pixels.shape} for {pts.shape[0]} points."
-        )
-    if pts.shape[1] == 3:
-        if np.nanmax(np.abs(pts[:, 2]), initial=0.0) > 1e-6 * max(np.nanmax(np.abs(pts)), 1.0):
-            raise ValueError("Floor points must lie on the floor (z = 0); some have z != 0.")
-        pts = pts[:, :2]
-    if camera is not None and not isinstance(camera, Camera):
-        raise ValueError(
-            f"camera must be a sklift.cameras.Camera or None, got {type(camera).__name__}."
-        )
-    ok = np.isfinite(pixels).all(axis=1) & np.isfinite(pts).all(axis=1)
-    if ok.sum() < 4:
-        raise ValueError(
-            f"A floor homography needs at least 4 marks with finite pixels and positions, got "
-            f"{int(ok.sum())}."
-        )
-    src = camera.undistort(pixels[ok]) if camera is not None else pixels[ok]
-    dst = pts[ok]
-    centred = dst - dst.mean(axis=0)
-    if np.linalg.matrix_rank(centred, tol=1e-6 * max(np.abs(centred).max(), 1e-12)) < 2:
-        raise ValueError("The floor marks are collinear; a homography needs marks spanning 2D.")
-    H, _ = cv2.findHomography(src.astype(np.float64), dst.astype(np.float64), 0)
-    if H is None or not np.isfinite(H).all():
-        raise ValueError("cv2.findHomography failed on these marks (degenerate configuration).")
-    err = np.linalg.norm(_apply_homography(H, src) - dst, axis=1)
-    return FloorHomography(H, camera=camera, rmse=float(np.sqrt(np.mean(err**2))))
 
 
 # --------------------------------------------------------------------------------------------

@@ -35,6 +35,8 @@ FORMAT_VERSION = 1
 # saved arrays: no code comes from the file.
 TRUSTED_TYPES = (
     "sklift.cameras._camera.Camera",
+    "sklift.cameras._floor.FloorHomography",
+    # Models saved before the floor homography had its own module name it by this path.
     "sklift.cameras._height.FloorHomography",
     "sklift.cameras._height.HeightCalibrator",
     "sklift.lifting._camera._BottomView",
