@@ -234,3 +234,43 @@ def test_check_coordinate_bound_names_the_row_label():
         check_coordinate_bound(values, columns=["a_x", "b_x"], index=["a", "b", "c"])
     with pytest.raises(ValueError, match=r"first at row 2, column 1: 1e\+30"):
         check_coordinate_bound(values, index=[0, 1, 2])  # the label is the position
+
+
+@pytest.mark.parametrize("name", ["align_egocentric", "fill_gaps", "rotate_view"])
+def test_pose_functions_name_a_text_cell(name):
+    """Every function that reads poses through the shared reader names the text cell."""
+    import sklift.preprocessing as pp
+
+    rng = np.random.default_rng(0)
+    cols = make_feature_names(["Nose", "Ear", "Tail_0"])
+    poses = pd.DataFrame(rng.normal(scale=20.0, size=(12, 9)), columns=cols).astype(object)
+    poses.iloc[4, 3] = "nan?"
+    kwargs = {"align_egocentric": {"nose": "Nose", "tail": "Tail_0"}, "rotate_view": {"angle": 0.3}}
+    with pytest.raises(ValueError, match=r"column 'Ear_x' holds 'nan\?' at row 4"):
+        getattr(pp, name)(poses, **kwargs.get(name, {}))
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda pp: pp.GapFiller(),
+        lambda pp: pp.EgocentricAligner(nose="Nose", tail="Tail_0"),
+        lambda pp: pp.ViewSelector("xy"),
+        lambda pp: pp.ViewRotator(),
+        lambda pp: pp.PoseScaler(),
+    ],
+    ids=["GapFiller", "EgocentricAligner", "ViewSelector", "ViewRotator", "PoseScaler"],
+)
+def test_pose_transformers_name_a_text_cell(make):
+    import sklift.preprocessing as pp
+
+    rng = np.random.default_rng(0)
+    cols = make_feature_names(["Nose", "Ear", "Tail_0"])
+    poses = pd.DataFrame(rng.normal(scale=20.0, size=(12, 9)), columns=cols).astype(object)
+    poses.iloc[4, 3] = "nan?"
+    est = make(pp)
+    with pytest.raises(ValueError, match=rf"{type(est).__name__}: X: column 'Ear_x' holds"):
+        est.fit(poses)
+    est.fit(poses.drop(index=4).astype(float))
+    with pytest.raises(ValueError, match=r"column 'Ear_x' holds 'nan\?' at row 4"):
+        est.transform(poses)

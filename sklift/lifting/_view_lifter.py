@@ -8,7 +8,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import check_is_fitted
 
 from sklift.lifting._augment import (
     augmented_copies,
@@ -38,6 +38,7 @@ from sklift.preprocessing._common import pose_keypoints
 from sklift.preprocessing._egocentric import _apply
 from sklift.preprocessing._views import SCENARIOS, _parse_view
 from sklift.utils import check_coordinate_bound, sequence_ids, to_flat, to_pose_array
+from sklift.utils._validation import validate_poses
 
 __all__ = ["ViewLifter"]
 
@@ -414,13 +415,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         self._check_view()
         require_poses3d(y)  # the clear error, before any shape of X is checked
         seq = sequence_ids(X, groups)
-        X = validate_data(
-            self,
-            X,
-            dtype=np.float64,
-            ensure_all_finite="allow-nan",
-            ensure_min_samples=2,
-        )
+        X = validate_poses(self, X, ensure_min_samples=2)
         check_coordinate_bound(X, what="X2d", columns=getattr(self, "feature_names_in_", None))
         coords = self._input_coords()
         self.keypoints_ = pose_keypoints(
@@ -473,7 +468,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         """``(poses (n, K, 3), lifter output z-scored, sequence ids, body frame)`` of 2D input."""
         check_is_fitted(self)
         seq = sequence_ids(X, groups)
-        X = validate_data(self, X, reset=False, dtype=np.float64, ensure_all_finite="allow-nan")
+        X = validate_poses(self, X, reset=False)
         check_coordinate_bound(X, what="X2d", columns=getattr(self, "feature_names_in_", None))
         V = self._view_points(X, seq)
         frame = self._frame(V, seq)

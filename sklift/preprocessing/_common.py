@@ -17,6 +17,7 @@ import pandas as pd
 from sklift.utils import (
     COORDS_3D,
     check_coordinate_bound,
+    check_numeric_cells,
     make_feature_names,
     parse_feature_names,
     to_flat,
@@ -148,6 +149,7 @@ def as_poses(poses, n_dims=None, keypoints=None, *, coords=None, who="poses"):
     index = None
     feature_names = None
     if isinstance(poses, pd.DataFrame):
+        poses = check_numeric_cells(poses, what=who)
         index = poses.index
         feature_names = [str(c) for c in poses.columns]
         values = poses.to_numpy()

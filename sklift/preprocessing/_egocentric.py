@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import check_is_fitted
 
 from sklift.preprocessing._common import (
     as_poses,
@@ -25,6 +25,7 @@ from sklift.utils import (
     to_flat,
     to_pose_array,
 )
+from sklift.utils._validation import validate_poses
 
 __all__ = ["EgocentricAligner", "align_egocentric", "unalign_egocentric"]
 
@@ -418,7 +419,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         self : EgocentricAligner
             The fitted estimator.
         """
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
+        X = validate_poses(self, X)
         self.keypoints_ = pose_keypoints(
             X.shape[1],
             self.n_dims,
@@ -445,7 +446,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
 
     def _validate(self, X, n_dims=None):
         check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        X = validate_poses(self, X, reset=False)
         return to_pose_array(X, self.n_dims if n_dims is None else n_dims)
 
     def compute_transform(self, X, groups=None):

@@ -8,9 +8,10 @@ import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import check_is_fitted
 
 from sklift.utils import check_coordinate_bound, check_groups, sequence_bounds, sequence_ids
+from sklift.utils._validation import validate_poses
 
 __all__ = ["GapFiller", "fill_gaps"]
 
@@ -143,7 +144,7 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         self : GapFiller
             The fitted estimator.
         """
-        validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
+        validate_poses(self, X)
         return self
 
     def transform(self, X, groups=None):
@@ -163,7 +164,7 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         """
         check_is_fitted(self)
         groups = sequence_ids(X, groups)
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        X = validate_poses(self, X, reset=False)
         # One corrupt value next to a gap would be spread into it.
         check_coordinate_bound(X, what="X", columns=getattr(self, "feature_names_in_", None))
         return _fill(X, groups, self.method, self.span, self.max_gap)

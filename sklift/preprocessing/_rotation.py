@@ -8,7 +8,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import StrOptions
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import check_is_fitted
 
 from sklift.preprocessing._common import (
     as_poses,
@@ -17,6 +17,7 @@ from sklift.preprocessing._common import (
     pose_keypoints,
 )
 from sklift.utils import COORDS_3D, to_flat, to_pose_array
+from sklift.utils._validation import validate_poses
 
 __all__ = ["ViewRotator", "rotate_view", "rotation_matrix"]
 
@@ -177,7 +178,7 @@ class ViewRotator(TransformerMixin, BaseEstimator):
         self : ViewRotator
             The fitted estimator.
         """
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
+        X = validate_poses(self, X)
         self.keypoints_ = pose_keypoints(
             X.shape[1], 3, feature_names=getattr(self, "feature_names_in_", None), who="ViewRotator"
         )
@@ -198,7 +199,7 @@ class ViewRotator(TransformerMixin, BaseEstimator):
             The poses, each keypoint rotated.
         """
         check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        X = validate_poses(self, X, reset=False)
         return to_flat(to_pose_array(X, 3) @ self.rotation_.T)
 
     def inverse_transform(self, X):

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
-from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
+from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
 
 from sklift.preprocessing._common import as_poses, pose_keypoints
 from sklift.preprocessing._rotation import rotation_matrix
 from sklift.utils import COORDS_3D, make_feature_names, to_flat, to_pose_array
+from sklift.utils._validation import validate_poses
 
 __all__ = ["SCENARIOS", "ViewSelector", "merge_view", "split_view"]
 
@@ -247,7 +248,7 @@ class ViewSelector(TransformerMixin, BaseEstimator):
             The fitted estimator.
         """
         rotation, inputs, _ = _parse_view(self.view)
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan")
+        X = validate_poses(self, X)
         self.keypoints_ = pose_keypoints(
             X.shape[1],
             3,
@@ -274,7 +275,7 @@ class ViewSelector(TransformerMixin, BaseEstimator):
             The view's two coordinates per keypoint.
         """
         check_is_fitted(self)
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
+        X = validate_poses(self, X, reset=False)
         if self.rotation_ is not None:
             X = to_flat(to_pose_array(X, 3) @ self.rotation_.T)
         return X[:, self.columns_]

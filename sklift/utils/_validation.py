@@ -25,6 +25,7 @@ __all__ = [
     "check_multiview",
     "check_n_dims",
     "check_numeric_cells",
+    "validate_poses",
     "make_feature_names",
     "multiview_to_frame",
     "parse_feature_names",
@@ -382,6 +383,32 @@ def _row_name(row, index, n_rows):
     label = index[row]
     label = label.item() if isinstance(label, np.generic) else label
     return f"row {row}" if label == row else f"row {row} (index {label!r})"
+
+
+def validate_poses(estimator, X, *, reset=True, **kwargs):
+    """``validate_data`` for poses: text cells named by column and row first, then float64.
+
+    Parameters
+    ----------
+    estimator : estimator
+        The estimator whose ``n_features_in_`` and ``feature_names_in_`` are set or checked.
+    X : DataFrame or array-like of shape (n_frames, n_features)
+        Poses; NaN (missing) is allowed.
+    reset : bool, default=True
+        As for :func:`sklearn.utils.validation.validate_data`.
+    **kwargs
+        Passed on to ``validate_data`` (``ensure_min_samples``, ...).
+
+    Returns
+    -------
+    X : ndarray of shape (n_frames, n_features), float64
+    """
+    from sklearn.utils.validation import validate_data
+
+    X = check_numeric_cells(X, what=f"{type(estimator).__name__}: X")
+    return validate_data(
+        estimator, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=reset, **kwargs
+    )
 
 
 def check_numeric_cells(X, *, what="X"):
