@@ -499,9 +499,13 @@ class Data:
 
     def __init__(self, root):
         from sklift.datasets import load_mouse3d, simulate_calibration_session, simulate_session
-        from sklift.io import write_anipose_calibration, write_dlc, write_orthogonal_calibration
+        from sklift.io import write_anipose_calibration, write_dlc
         from sklift.lifting import make_lifting_data, view_coordinates
-        from sklift.triangulation import DLTTriangulator, OrthogonalTriangulator
+        from sklift.triangulation import (
+            DLTTriangulator,
+            OrthogonalTriangulator,
+            write_orthogonal_calibration,
+        )
 
         self.root = Path(root)
         self.rng = np.random.default_rng(0)
@@ -1130,8 +1134,8 @@ def likelihood_cases(d):
 
 def calibration_cases(d):
     from sklift.cameras import Camera, FloorHomography
-    from sklift.io import read_anipose_calibration, read_orthogonal_calibration
-    from sklift.triangulation import DLTTriangulator
+    from sklift.io import read_anipose_calibration
+    from sklift.triangulation import DLTTriangulator, read_orthogonal_calibration
 
     toml_edits = {
         "fx = 0": [(r"^matrix = \[\[1200\.0", "matrix = [[0.0")],
@@ -1291,8 +1295,7 @@ def calibration_cases(d):
     }
 
     def bottom_cam_fx0(c):
-        from sklift.io import write_orthogonal_calibration
-        from sklift.triangulation import OrthogonalTriangulator
+        from sklift.triangulation import OrthogonalTriangulator, write_orthogonal_calibration
 
         tri = OrthogonalTriangulator.from_calibration(
             d.calib, parallax_correction=True, bottom_camera=d.calib.rig["bottom"]
@@ -1389,9 +1392,9 @@ def file_cases(d):
         read_anipose_calibration,
         read_detections,
         read_dlc,
-        read_orthogonal_calibration,
         read_sleap,
     )
+    from sklift.triangulation import read_orthogonal_calibration
     from sklift.utils import load_model
 
     r = d.root
@@ -2845,8 +2848,8 @@ def output_cases(d):
         read_dlc,
         write_anipose_calibration,
         write_dlc,
-        write_orthogonal_calibration,
     )
+    from sklift.triangulation import write_orthogonal_calibration
     from sklift.utils import load_model, save_model
 
     r = d.root

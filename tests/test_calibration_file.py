@@ -11,8 +11,11 @@ from sklearn.linear_model import LinearRegression
 
 from sklift.cameras import calibrate_heights, fit_floor_homography
 from sklift.datasets import make_rig, simulate_calibration_session, simulate_session
-from sklift.io import read_orthogonal_calibration, write_orthogonal_calibration
-from sklift.triangulation import OrthogonalTriangulator
+from sklift.triangulation import (
+    OrthogonalTriangulator,
+    read_orthogonal_calibration,
+    write_orthogonal_calibration,
+)
 
 
 @pytest.fixture(scope="module")

@@ -12,8 +12,8 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from sklift.cli import main
 from sklift.datasets import simulate_calibration_session, simulate_session
-from sklift.io import read_dlc, read_orthogonal_calibration, write_dlc
-from sklift.triangulation import OrthogonalTriangulator
+from sklift.io import read_dlc, write_dlc
+from sklift.triangulation import OrthogonalTriangulator, read_orthogonal_calibration
 from sklift.utils import load_model
 
 REPO = Path(__file__).resolve().parents[1]

@@ -23,8 +23,8 @@ import pytest
 
 from sklift.cli import main
 from sklift.datasets import simulate_calibration_session, simulate_session
-from sklift.io import read_dlc, write_dlc, write_orthogonal_calibration
-from sklift.triangulation import OrthogonalTriangulator
+from sklift.io import read_dlc, write_dlc
+from sklift.triangulation import OrthogonalTriangulator, write_orthogonal_calibration
 from sklift.utils._files import atomic_write
 
 REPO = Path(__file__).resolve().parents[1]

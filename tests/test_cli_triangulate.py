@@ -13,12 +13,15 @@ from sklift.io import (
     read_anipose_calibration,
     read_detections,
     read_dlc,
-    read_orthogonal_calibration,
     write_anipose_calibration,
     write_dlc,
+)
+from sklift.triangulation import (
+    DLTTriangulator,
+    OrthogonalTriangulator,
+    read_orthogonal_calibration,
     write_orthogonal_calibration,
 )
-from sklift.triangulation import DLTTriangulator, OrthogonalTriangulator
 
 h5py = pytest.importorskip("h5py")
 

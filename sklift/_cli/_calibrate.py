@@ -285,7 +285,7 @@ def _cylinder_threshold(given, sources):
 
 def run_cylinder(args):
     from sklift._cli._triangulate import _read_detections
-    from sklift.io import write_orthogonal_calibration
+    from sklift.triangulation import write_orthogonal_calibration
 
     progress = Progress(3)
     check_probability(args.likelihood_threshold, "--likelihood-threshold")

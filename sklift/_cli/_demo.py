@@ -177,8 +177,8 @@ def _run(folder, s, progress, *, figures, quick):
         simulate_calibration_session,
         simulate_session,
     )
-    from sklift.io import write_dlc, write_orthogonal_calibration
-    from sklift.triangulation import OrthogonalTriangulator
+    from sklift.io import write_dlc
+    from sklift.triangulation import OrthogonalTriangulator, write_orthogonal_calibration
 
     summary = {"size": "quick" if quick else "full", "origin": ORIGIN}
 

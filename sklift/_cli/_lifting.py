@@ -361,7 +361,7 @@ def alignment_keypoints(keypoints, nose=None, tail=None):
 
 
 def _read_camera(path, view):
-    from sklift.io import read_orthogonal_calibration
+    from sklift.triangulation import read_orthogonal_calibration
 
     if view != "xy":
         raise CommandError("--calibration gives the bottom camera: it needs --view xy")

@@ -370,7 +370,7 @@ def likelihood_threshold(given, sources):
 
 
 def _read_orthogonal(calibration, args):
-    from sklift.io import read_orthogonal_calibration
+    from sklift.triangulation import read_orthogonal_calibration
 
     params = {}
     if args.no_fill:

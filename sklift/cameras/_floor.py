@@ -8,11 +8,14 @@ one camera model, :mod:`sklift.cameras._projection`).
 
 from __future__ import annotations
 
+import numbers
+
 import cv2
 import numpy as np
 
 from sklift.cameras._camera import Camera
 from sklift.utils import check_coordinate_bound
+from sklift.utils._plain import number_array, plain_floats, short
 
 __all__ = ["FloorHomography", "fit_floor_homography"]
 
@@ -119,6 +122,74 @@ class FloorHomography:
 
     def __hash__(self):
         return hash((self.H.tobytes(), self.camera))
+
+    def to_dict(self):
+        """The map as plain Python types (for JSON).
+
+        Returns
+        -------
+        d : dict
+            ``H`` (nested lists), ``rmse_mm`` (a float or None) and ``camera``
+            (:meth:`Camera.to_dict` or None).
+        """
+        return {
+            "H": plain_floats(self.H),
+            "rmse_mm": self.rmse,
+            "camera": None if self.camera is None else self.camera.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d):
+        """Inverse of :meth:`to_dict`, with every value checked.
+
+        Parameters
+        ----------
+        d : dict
+            With ``H`` and optionally ``rmse_mm`` and ``camera``.
+
+        Returns
+        -------
+        floor_map : FloorHomography
+
+        Raises
+        ------
+        ValueError
+            Naming the key: ``H`` missing, not a finite invertible 3x3 array, ``rmse_mm`` not a
+            number, ``camera`` not a camera.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sklift.cameras import FloorHomography
+        >>> floor = FloorHomography(np.diag([0.5, 0.5, 1.0]), rmse=0.1)
+        >>> FloorHomography.from_dict(floor.to_dict()) == floor
+        True
+        """
+        if not isinstance(d, dict):
+            raise ValueError(f"A floor map must be a dict with 'H', got {short(d)}.")
+        if "H" not in d:
+            raise ValueError("H: the floor map must hold the homography 'H'.")
+        rmse = d.get("rmse_mm")
+        if rmse is not None and (isinstance(rmse, bool) or not isinstance(rmse, numbers.Real)):
+            raise ValueError(f"rmse_mm must be a number or null, got {rmse!r}.")
+        camera = d.get("camera")
+        if camera is not None:
+            if not isinstance(camera, dict):
+                raise ValueError(
+                    f"camera must be a camera object (name, K, dist, R, t, size), got "
+                    f"{short(camera)}."
+                )
+            try:
+                camera = Camera.from_dict(camera)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ValueError(
+                    f"camera is not a camera (name, K, dist, R, t, size): {exc}"
+                ) from exc
+        H = number_array(d["H"], "H", 2, finite=True)
+        try:
+            return cls(H, camera=camera, rmse=rmse)
+        except ValueError as exc:
+            raise ValueError(f"H: {exc}") from exc
 
     def __repr__(self):
         cam = "None" if self.camera is None else repr(self.camera.name)

@@ -1,7 +1,6 @@
-"""File formats: DeepLabCut, SLEAP, hand labels, anipose and sklift calibrations, movement."""
+"""File formats: DeepLabCut, SLEAP, hand labels, anipose calibrations, movement."""
 
 from sklift.io._anipose import read_anipose_calibration, write_anipose_calibration
-from sklift.io._calibration_file import read_orthogonal_calibration, write_orthogonal_calibration
 from sklift.io._detections import read_detections
 from sklift.io._dlc import read_dlc
 from sklift.io._dlc_write import write_dlc
@@ -13,10 +12,8 @@ __all__ = [
     "read_anipose_calibration",
     "read_detections",
     "read_dlc",
-    "read_orthogonal_calibration",
     "read_sleap",
     "to_movement",
     "write_anipose_calibration",
     "write_dlc",
-    "write_orthogonal_calibration",
 ]

@@ -2,5 +2,16 @@
 
 from sklift.triangulation._dlt import DLTTriangulator, triangulate_dlt
 from sklift.triangulation._orthogonal import OrthogonalTriangulator, triangulate_orthogonal
+from sklift.triangulation._orthogonal_file import (
+    read_orthogonal_calibration,
+    write_orthogonal_calibration,
+)
 
-__all__ = ["DLTTriangulator", "OrthogonalTriangulator", "triangulate_dlt", "triangulate_orthogonal"]
+__all__ = [
+    "DLTTriangulator",
+    "OrthogonalTriangulator",
+    "read_orthogonal_calibration",
+    "triangulate_dlt",
+    "triangulate_orthogonal",
+    "write_orthogonal_calibration",
+]

@@ -18,12 +18,8 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
 
 from sklift.cameras._camera import Camera
-from sklift.cameras._height import (
-    FloorHomography,
-    HeightCalibrator,
-    calibrate_heights,
-    fit_floor_homography,
-)
+from sklift.cameras._floor import FloorHomography, fit_floor_homography
+from sklift.cameras._height import HeightCalibrator, calibrate_heights
 from sklift.triangulation._orthogonal_blocks import default_block_size
 from sklift.triangulation._orthogonal_checks import (
     check_calibrators,
@@ -31,6 +27,7 @@ from sklift.triangulation._orthogonal_checks import (
     detection_source,
 )
 from sklift.triangulation._orthogonal_core import coverage_table, triangulate_blocks
+from sklift.triangulation._orthogonal_dict import OrthogonalDictMixin
 from sklift.triangulation._orthogonal_fit import (
     fit_side_models,
     scan_detections,
@@ -43,7 +40,7 @@ from sklift.utils._threads import one_blas_thread
 __all__ = ["OrthogonalTriangulator", "triangulate_orthogonal"]
 
 
-class OrthogonalTriangulator(TransformerMixin, BaseEstimator):
+class OrthogonalTriangulator(OrthogonalDictMixin, TransformerMixin, BaseEstimator):
     """The paper's orthogonal triangulation: x, y from the bottom view, z from the side views.
 
     For every frame and keypoint:
@@ -393,7 +390,7 @@ default=None
 
         See Also
         --------
-        sklift.io.write_orthogonal_calibration : Save the calibration as a JSON file.
+        sklift.triangulation.write_orthogonal_calibration : Save the calibration as a JSON file.
 
         Examples
         --------

@@ -57,3 +57,18 @@ def integer(value, where, minimum):
             f"{where} must be an integer >= {minimum}, got {type(value).__name__} {value!r}."
         )
     return int(value)
+
+
+def plain_floats(a):
+    """A numpy array as nested lists of Python floats, NaN as None (which JSON can hold)."""
+    arr = np.asarray(a, dtype=float)
+    out = arr.tolist()
+    if np.isnan(arr).any():
+
+        def clean(x):
+            if isinstance(x, list):
+                return [clean(v) for v in x]
+            return None if x != x else x
+
+        out = clean(out)
+    return out
