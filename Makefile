@@ -54,3 +54,19 @@ bench: $(STAMP) $(BENCH_STAMP)
 paper: $(STAMP)
 	$(PY) benchmarks/paper.py --quick
 	$(PY) benchmarks/window_sweep.py --quick
+
+# Mutation testing, not run in CI (hours on 2 cores). mutmut copies sklift/ and tests/ into
+# mutants/ (git-ignored), mutates sklift/cameras, triangulation, preprocessing and nn, and runs
+# the tests that cover each mutant ([tool.mutmut] in pyproject.toml). One child process unless
+# MUTATION_CHILDREN says otherwise; MUTANTS='sklift.preprocessing._rotation.*' runs only the
+# mutants of that module. A second run resumes: delete mutants/ to start again.
+MUTATION_CHILDREN ?= 1
+MUTANTS ?=
+
+.PHONY: mutation
+mutation: $(STAMP)
+	$(PY) -m pip install -q -e ".[mutation]"
+	$(VENV)/bin/mutmut run --max-children $(MUTATION_CHILDREN) $(MUTANTS)
+	$(VENV)/bin/mutmut results
+	$(VENV)/bin/mutmut export-cicd-stats
+	cat mutants/mutmut-cicd-stats.json

@@ -24,19 +24,16 @@ body's heading from the 2D, so a rotated copy would be the same frame again (and
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import time
 from pathlib import Path
 
-import torch
+from _results import RESULTS, machine_info, write_results
 
 from sklift.datasets import load_mouse3d
 from sklift.lifting import make_view_lifter, view_coordinates
 from sklift.model_selection import BlockShuffleSplit, evaluate_lifter
 
-REPO = Path(__file__).resolve().parents[1]
 KEYPOINTS = ["Nose", "Ear_L", "Ear_R", "Forepaw_L", "Forepaw_R", "MTP_L", "MTP_R", "Tail_0"]
 SETTINGS = {
     "none": (),
@@ -50,7 +47,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n-splits", type=int, default=2)
     parser.add_argument("--n-jobs", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
+    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
     mouse = load_mouse3d(return_X=True, as_frame=True)
@@ -90,16 +87,10 @@ def main(argv=None):
         "protocol": f"{cv!r}; test MPJPE (mm) of all keypoints' lifted 3D poses",
         "lifter": probe.lifter.get_params(),
         "rows": rows,
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "platform": platform.platform(),
-            "torch": torch.__version__,
-            "load_average_at_end": os.getloadavg(),
-        },
+        "machine": machine_info(load_average_at_end=os.getloadavg()),
         "total_wall_time_s": round(time.perf_counter() - t0, 1),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "augment.json").write_text(json.dumps(payload, indent=1, default=str) + "\n")
+    write_results(args.out / "augment.json", payload)
     print(f"wrote {args.out / 'augment.json'}")
 
 

@@ -26,22 +26,19 @@ of sight).  Writes ``benchmarks/results/cameras.json`` and ``cameras.md``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import torch
+from _results import RESULTS, machine_info, write_results
 from sklearn.dummy import DummyRegressor
 
 from sklift.datasets import load_dannce_rig, load_mouse3d, make_virtual_views
 from sklift.lifting import CameraLifter
 from sklift.nn import LinearLifter
 
-REPO = Path(__file__).resolve().parents[1]
 KEYPOINTS = ["Nose", "Ear_L", "Ear_R", "Forepaw_L", "Forepaw_R", "MTP_L", "MTP_R", "Tail_0"]
 NOISE_PX = 1.0
 
@@ -70,7 +67,7 @@ def main(argv=None):
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--per-camera-epochs", type=int, default=100)
     parser.add_argument("--hidden", type=int, default=512)
-    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
+    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
 
@@ -142,16 +139,9 @@ def main(argv=None):
         "per_camera_max_epochs": args.per_camera_epochs,
         "rows": rows,
         "max_ratio": float(table["ratio"].max()),
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "platform": platform.platform(),
-            "torch": torch.__version__,
-            "load_average_at_end": os.getloadavg(),
-        },
+        "machine": machine_info(load_average_at_end=os.getloadavg()),
         "total_wall_time_s": round(time.perf_counter() - t0, 1),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "cameras.json").write_text(json.dumps(payload, indent=1, default=str) + "\n")
     columns = {
         "elevation_deg": "elevation (deg)",
         "error_invariant": "one model, all cameras (mm)",
@@ -163,7 +153,7 @@ def main(argv=None):
         "train_error_per_camera": "per camera, on its training frames (mm)",
     }
     md = table[list(columns)].rename(columns=columns).to_markdown(floatfmt=".2f")
-    (args.out / "cameras.md").write_text(md + "\n")
+    write_results(args.out / "cameras.json", payload, markdown=md)
     print(md)
     print(f"wrote {args.out / 'cameras.json'} and cameras.md")
 

@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _results import RESULTS, machine_info, write_results
 from skorch.callbacks import Callback
 
 REPO = Path(__file__).resolve().parents[1]
-RESULTS = REPO / "benchmarks" / "results" / "lifters.json"
 N_KEYPOINTS = 8  # bottom view: 8 keypoints (x, y) -> 8 depths
 N_IN, N_OUT = 2 * N_KEYPOINTS, N_KEYPOINTS
 
@@ -259,7 +259,7 @@ def main(argv=None):
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--only", nargs="*", default=None, help="configuration names")
     parser.add_argument("--run", default=None, help=argparse.SUPPRESS)  # child process
-    parser.add_argument("--output", type=Path, default=RESULTS)
+    parser.add_argument("--output", type=Path, default=RESULTS / "lifters.json")
     args = parser.parse_args(argv)
 
     if args.run is not None:
@@ -321,14 +321,12 @@ def main(argv=None):
     report = {
         "benchmark": "bench_lifters",
         "command": "python benchmarks/bench_lifters.py " + " ".join(argv or sys.argv[1:]),
-        "machine": {
-            "processor": platform.processor() or platform.machine(),
-            "cpu_count": os.cpu_count(),
-            "threads": args.threads,
-            "torch": torch.__version__,
-            "load_average_start": load_start,
-            "load_average_end": os.getloadavg(),
-        },
+        "machine": machine_info(
+            processor=platform.processor() or platform.machine(),
+            threads=args.threads,
+            load_average_start=load_start,
+            load_average_end=os.getloadavg(),
+        ),
         "matmul_peak_gflops": {
             "wall": {"before": peak_before[0], "after": peak_after[0], "used": peak},
             "cpu_time": {"before": peak_before[1], "after": peak_after[1], "used": peak_cpu},
@@ -346,8 +344,7 @@ def main(argv=None):
         "results": results,
         "wall_s": time.perf_counter() - started,
     }
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(report, indent=2) + "\n")
+    write_results(args.output, report)
     print(f"wrote {args.output} in {report['wall_s']:.0f} s")
 
 

@@ -23,20 +23,17 @@ splits.  Writes ``benchmarks/results/occlusion.json`` and ``occlusion.png``.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
-import torch
+from _results import RESULTS, atomic_write, machine_info, write_results
 
 from sklift.datasets import load_mouse3d
 from sklift.lifting import make_view_lifter, view_coordinates
 from sklift.model_selection import BlockShuffleSplit, evaluate_lifter
 
-REPO = Path(__file__).resolve().parents[1]
 KEYPOINTS = ["Nose", "Ear_L", "Ear_R", "Forepaw_L", "Forepaw_R", "MTP_L", "MTP_R", "Tail_0"]
 FRACTIONS = (0.0, 0.1, 0.25, 0.5)
 RUN_LENGTH = 25
@@ -71,7 +68,7 @@ def main(argv=None):
     parser.add_argument("--n-splits", type=int, default=2)
     parser.add_argument("--n-jobs", type=int, default=2)
     parser.add_argument("--max-epochs", type=int, default=None)
-    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
+    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
     mouse = load_mouse3d(return_X=True, as_frame=True)
@@ -122,16 +119,10 @@ def main(argv=None):
         "settings": SETTINGS,
         "run_length_frames": RUN_LENGTH,
         "rows": rows,
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "platform": platform.platform(),
-            "torch": torch.__version__,
-            "load_average_at_end": os.getloadavg(),
-        },
+        "machine": machine_info(load_average_at_end=os.getloadavg()),
         "total_wall_time_s": round(time.perf_counter() - t0, 1),
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "occlusion.json").write_text(json.dumps(payload, indent=1, default=str) + "\n")
+    write_results(args.out / "occlusion.json", payload)
     figure(rows, args.out / "occlusion.png")
     print(f"wrote {args.out / 'occlusion.json'} and occlusion.png")
 
@@ -164,7 +155,8 @@ def figure(rows, path):
     ax.set_ylabel("test MPJPE, blocked protocol (mm)")
     ax.set_title("Real mouse, bottom view -> 3D: error against occlusion")
     ax.legend()
-    fig.savefig(path, dpi=110)
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=110)
 
 
 if __name__ == "__main__":

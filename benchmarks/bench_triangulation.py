@@ -71,7 +71,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -811,6 +810,9 @@ def main(argv=None):
         kind, n_frames, out = args.memory_worker
         _memory_worker(kind, int(n_frames), out)
         return
+    # The results writer imports sklift, which the aniposelib workers' interpreter lacks.
+    from _results import machine_info, write_results
+
     if not DANNCE.is_file():
         sys.exit(f"{DANNCE} is missing: the benchmark needs the shared DANNCE rig.")
     n = args.points - args.points % N_KEYPOINTS
@@ -830,13 +832,7 @@ def main(argv=None):
             "worker process of its own interpreter on the same points, before each round and "
             "after the last, and its best time counts"
         ),
-        "machine": {
-            "python": platform.python_version(),
-            "numpy": np.__version__,
-            "cpu_count": os.cpu_count(),
-            "load_average_before": os.getloadavg(),
-            "platform": platform.platform(),
-        },
+        "machine": machine_info(load_average_before=os.getloadavg()),
     }
     # Rounds of (aniposelib, sklift): the load of a shared machine drifts, and each method's
     # best over the rounds sees the quietest moment of the run.
@@ -887,11 +883,9 @@ def main(argv=None):
         _progress("memory")
         result["memory"] = bench_memory(args.memory_frames)
     result["machine"]["load_average_after"] = os.getloadavg()
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    out.with_suffix(".md").write_text(_markdown(result))
-    print(out.with_suffix(".md").read_text())
+    markdown = _markdown(result)
+    write_results(args.output, result, markdown=markdown)
+    print(markdown)
 
 
 if __name__ == "__main__":

@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -40,6 +39,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import torch
+from _results import RESULTS, machine_info, write_results
 
 from sklift.datasets import load_mouse3d, simulate_calibration_session, simulate_session
 from sklift.model_selection import (
@@ -50,7 +50,6 @@ from sklift.model_selection import (
 )
 from sklift.triangulation import OrthogonalTriangulator
 
-REPO = Path(__file__).resolve().parents[1]
 MOUSE3D_KEYPOINTS = [
     "Nose",
     "Ear_L",
@@ -245,16 +244,6 @@ def verdict(result, label):
     return lines
 
 
-def machine_info():
-    return {
-        "cpu_count": os.cpu_count(),
-        "platform": platform.platform(),
-        "torch": torch.__version__,
-        "cuda": torch.cuda.is_available(),
-        "load_average_at_end": os.getloadavg(),
-    }
-
-
 def markdown(results, command, settings, n_jobs, machine, elapsed):
     preset = settings["preset"]
     lifters = PRESETS[preset]
@@ -386,9 +375,7 @@ def rerender(path, out):
         payload["machine"],
         payload["total_wall_time_s"],
     )
-    Path(out).mkdir(parents=True, exist_ok=True)
-    target = Path(out) / (Path(path).stem + ".md")
-    target.write_text(text + "\n")
+    (target,) = write_results(Path(out) / (Path(path).stem + ".json"), markdown=text)
     print(f"wrote {target}", file=sys.stderr)
 
 
@@ -399,7 +386,7 @@ def main(argv=None):
     mode.add_argument("--full", dest="mode", action="store_const", const="full")
     parser.set_defaults(mode="quick")
     parser.add_argument("--data", choices=("mouse3d", "simulated", "both"), default="both")
-    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
+    parser.add_argument("--out", type=Path, default=RESULTS)
     parser.add_argument(
         "--n-jobs",
         type=int,
@@ -447,10 +434,9 @@ def main(argv=None):
         print(results[name][3].to_markdown(units=("z", "mm"), train="eval"), flush=True)
     elapsed = time.perf_counter() - t0
 
-    args.out.mkdir(parents=True, exist_ok=True)
     stem = f"paper_{args.mode}" if not args.preset else f"paper_{args.mode}_{args.preset}"
     command = " ".join(["benchmarks/paper.py", *(argv if argv is not None else sys.argv[1:])])
-    machine = machine_info()
+    machine = machine_info(cuda=torch.cuda.is_available(), load_average_at_end=os.getloadavg())
     payload = {
         "command": command,
         "mode": args.mode,
@@ -469,9 +455,8 @@ def main(argv=None):
             for name, (result, notes, label, blocked) in results.items()
         },
     }
-    (args.out / f"{stem}.json").write_text(json.dumps(payload, indent=1, default=float) + "\n")
     text = markdown(results, command, settings, args.n_jobs, machine, elapsed)
-    (args.out / f"{stem}.md").write_text(text + "\n")
+    write_results(args.out / f"{stem}.json", payload, markdown=text)
     print(f"wrote {args.out / stem}.json and .md ({elapsed / 60:.1f} min)", file=sys.stderr)
 
 

@@ -16,9 +16,7 @@ scored on the same test frames), and writes ``window_sweep_<mode>.json`` and
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -29,8 +27,8 @@ import torch
 from sklift.datasets import load_mouse3d
 from sklift.model_selection import PRESETS, make_lifting_data, window_sweep
 
-REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import RESULTS, atomic_write, machine_info, write_results  # noqa: E402
 from paper import MOUSE3D_KEYPOINTS  # noqa: E402
 
 SETTINGS = {
@@ -80,7 +78,7 @@ def main(argv=None):
         help="override the lifter preset (e.g. 'small' for a smoke test)",
     )
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results")
+    parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     settings = dict(SETTINGS[args.mode])
     if args.preset:
@@ -133,7 +131,6 @@ def main(argv=None):
     print(f"paired against window {best}: {paired}")
     print(f"best window {best}; {elapsed:.0f} s", file=sys.stderr)
 
-    args.out.mkdir(parents=True, exist_ok=True)
     stem = f"window_sweep_{args.mode}" + (f"_{args.preset}" if args.preset else "")
     lifter = {**PRESETS[settings["preset"]]["temporal"], **params}
     lifter.pop("window")
@@ -152,18 +149,14 @@ def main(argv=None):
         ),
         "best_window": best,
         "wall_time_s": round(elapsed, 1),
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "platform": platform.platform(),
-            "torch": torch.__version__,
-            "cuda": torch.cuda.is_available(),
-            "load_average_at_end": os.getloadavg(),
-        },
+        "machine": machine_info(
+            cuda=torch.cuda.is_available(), load_average_at_end=os.getloadavg()
+        ),
         "sweep": table.reset_index().to_dict(orient="records"),
         "test_error_z_per_split": per_split,
         "paired_against_best": paired,
     }
-    (args.out / f"{stem}.json").write_text(json.dumps(payload, indent=1, default=float) + "\n")
+    write_results(args.out / f"{stem}.json", payload)
 
     import matplotlib
 
@@ -185,7 +178,8 @@ def main(argv=None):
     )
     ax.legend()
     ax.figure.tight_layout()
-    ax.figure.savefig(args.out / f"{stem}.png", dpi=120)
+    with atomic_write(args.out / f"{stem}.png") as tmp:
+        ax.figure.savefig(tmp, dpi=120)
     plt.close(ax.figure)
     print(f"wrote {args.out / stem}.json and .png", file=sys.stderr)
 

@@ -193,3 +193,67 @@ def test_shuffled_pose_columns_are_an_error_not_taken_by_position():
         with pytest.raises(ValueError, match="never taken by position"):
             est.fit(shuffled)
         est.fit(df)  # in order: fine
+
+
+# Gaps found by mutation testing (benchmarks/results/mutation.md): each test kills mutants of
+# sklift/preprocessing/_rotation.py that the tests above let survive.
+
+
+def test_rotation_matrix_default_axis_is_x():
+    assert_allclose(rotation_matrix(90), rotation_matrix(90, "x"))
+    assert_allclose(rotation_matrix(90) @ [0, 1, 0], [0, 0, 1], atol=1e-12)
+
+
+@pytest.mark.parametrize("angle", [True, "45", None, np.inf])
+def test_rotation_matrix_rejects_an_angle_that_is_not_a_finite_number(angle):
+    with pytest.raises(ValueError, match="angle must be a finite number"):
+        rotation_matrix(angle)
+
+
+@pytest.mark.parametrize(
+    "axis", [[1.0, 0.0], [np.nan, 0.0, 1.0], [np.inf, 0.0, 0.0], [[1.0, 0.0, 0.0]]]
+)
+def test_rotation_matrix_rejects_an_axis_that_is_not_a_finite_3_vector(axis):
+    # A NaN axis would otherwise give a matrix of NaN, a short one a traceback from scipy.
+    with pytest.raises(ValueError, match="finite non-zero 3-vector"):
+        rotation_matrix(10, axis)
+
+
+def test_rotate_view_takes_radians(poses):
+    assert_allclose(
+        rotate_view(poses, np.pi / 2, "z", degrees=False), rotate_view(poses, 90.0, "z")
+    )
+
+
+def test_rotate_view_rejects_2d_poses_and_wrong_keypoints_by_name(poses):
+    with pytest.raises(
+        ValueError, match=r"rotate_view expects poses of shape \(n_frames, n_keypoints, 3\)"
+    ):
+        rotate_view(poses[..., :2])
+    with pytest.raises(ValueError, match="keypoints has 2 name"):
+        rotate_view(poses, keypoints=["nose", "ear"])
+
+
+def test_view_rotator_transform_rejects_another_width_than_fit(poses):
+    rot = ViewRotator().fit(to_flat(poses))
+    with pytest.raises(ValueError, match="expecting 9 features"):
+        rot.transform(np.zeros((2, 12)))
+    assert rot.n_features_in_ == 9
+
+
+def test_view_rotator_feature_names_out_are_the_given_names(poses):
+    rot = ViewRotator().fit(to_flat(poses))
+    names = make_feature_names(KEYPOINTS)
+    assert rot.get_feature_names_out(names).tolist() == list(names)
+
+
+def test_view_rotator_passes_missing_keypoints_through(poses):
+    X = to_flat(poses)
+    X[3, 3:6] = np.nan
+    X_before = X.copy()
+    rot = ViewRotator(angle=30, axis="z").fit(X)
+    assert rot.__sklearn_tags__().input_tags.allow_nan
+    Xt = rot.transform(X)
+    np.testing.assert_array_equal(np.isnan(Xt), np.isnan(X))
+    assert_allclose(rot.inverse_transform(Xt), X, atol=1e-9)
+    np.testing.assert_array_equal(X, X_before)
