@@ -7,11 +7,11 @@ import numbers
 import numpy as np
 import pandas as pd
 from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, _fit_context
-from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils._param_validation import Interval, StrOptions, validate_params
+from sklearn.utils.validation import check_array, check_is_fitted
 
 from sklift.utils import check_coordinate_bound, check_groups, sequence_bounds, sequence_ids
-from sklift.utils._validation import validate_poses
+from sklift.utils._validation import check_numeric_cells, validate_poses
 
 __all__ = ["GapFiller", "fill_gaps"]
 
@@ -195,6 +195,10 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         return tags
 
 
+@validate_params(
+    {"X": ["array-like"], **GapFiller._parameter_constraints, "groups": ["array-like", None]},
+    prefer_skip_nested_validation=True,
+)
 def fill_gaps(X, *, method="ewma", span=5, max_gap=None, groups=None):
     """Fill missing values (NaN) over time, per sequence.
 
@@ -227,8 +231,17 @@ def fill_gaps(X, *, method="ewma", span=5, max_gap=None, groups=None):
     >>> fill_gaps(np.array([[1.0], [np.nan], [5.0]]), method="linear").ravel()
     array([1., 3., 5.])
     """
-    filler = GapFiller(method=method, span=span, max_gap=max_gap)
-    out = filler.fit(X).transform(X, groups=groups)
+    groups = sequence_ids(X, groups)
+    values = check_array(
+        check_numeric_cells(X, what="fill_gaps: X"),
+        dtype=np.float64,
+        ensure_all_finite="allow-nan",
+        input_name="X",
+    )
+    columns = [str(c) for c in X.columns] if isinstance(X, pd.DataFrame) else None
+    # One corrupt value next to a gap would be spread into it.
+    check_coordinate_bound(values, what="X", columns=columns)
+    out = _fill(values, groups, method, span, max_gap)
     if isinstance(X, pd.DataFrame):
         return pd.DataFrame(out, index=X.index, columns=X.columns)
     return out
