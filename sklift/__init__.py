@@ -6,6 +6,6 @@ Subpackages: :mod:`sklift.datasets` (rig simulator, bundled real mouse), :mod:`s
 :mod:`sklift.model_selection` and :mod:`sklift.plotting`.  Importing sklift has no side effects.
 """
 
-__version__ = "0.1.0"
+from sklift._version import __version__
 
 __all__ = ["__version__"]

@@ -10,6 +10,7 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 from threadpoolctl import threadpool_limits
 
+from sklift.cameras._board import Checkerboard, _as_gray, _check_board
 from sklift.cameras._camera import Camera
 from sklift.cameras._projection import distortion_coefficients, pixels
 
@@ -135,8 +136,6 @@ def _collect_views(views, board, camera_names, image_sizes):
                 f"Corners of camera {names[i]!r} must have shape (n_views, {n_corners}, 2) for "
                 f"{board!r}, got {arr.shape}."
             )
-        from sklift.cameras._board import _as_gray
-
         # One image at a time: a calibration video need not fit in memory.
         rows, shape = [], None
         for image in entry:
@@ -475,8 +474,6 @@ def calibrate_cameras(
     >>> bool(report["reprojection_error_px"].max() < 1e-3)
     True
     """
-    from sklift.cameras._board import _check_board
-
     board = _check_board(board)
     if loss not in _LOSSES:
         raise ValueError(f"loss must be one of {list(_LOSSES)}, got {loss!r}.")
@@ -497,8 +494,6 @@ def calibrate_cameras(
             )
     obj = board.object_points()
     if min_corners is None:
-        from sklift.cameras._board import Checkerboard
-
         min_corners = board.n_corners if isinstance(board, Checkerboard) else 6
     flags = (cv2.CALIB_FIX_K3 if fix_k3 else 0) | (
         cv2.CALIB_ZERO_TANGENT_DIST if zero_tangent_dist else 0

@@ -150,6 +150,7 @@ class FloorHomography:
         Returns
         -------
         floor_map : FloorHomography
+            The map the dict describes, with its camera and rmse.
 
         Raises
         ------

@@ -415,18 +415,21 @@ class CameraStack:
     def __init__(self, cameras):
         K = np.stack([c.K for c in cameras])
         self.n_cameras = len(cameras)
-        self.fx = K[:, 0, 0][:, None]
-        self.fy = K[:, 1, 1][:, None]
-        self.cx = K[:, 0, 2][:, None]
-        self.cy = K[:, 1, 2][:, None]
-        self.s = K[:, 0, 1][:, None]
+        # One camera's constants are scalars: numpy's scalar loops beat broadcasting a (1, 1)
+        # column by about a fifth (Camera.normalize, benchmarks/bench_projection.py).
+        shape = () if self.n_cameras == 1 else (self.n_cameras, 1)
+        self.fx = K[:, 0, 0].reshape(shape)
+        self.fy = K[:, 1, 1].reshape(shape)
+        self.cx = K[:, 0, 2].reshape(shape)
+        self.cy = K[:, 1, 2].reshape(shape)
+        self.s = K[:, 0, 1].reshape(shape)
         self.ifx = 1.0 / self.fx
         self.ify = 1.0 / self.fy
         self.has_skew = bool(np.any(self.s != 0))
         # Pixels per normalized unit, squared: a residual in the undistorted normalized image
         # times this is px^2, up to the lens distortion's local scale.
         self.f2 = self.fx * self.fy
-        self.dist = np.stack([c.dist for c in cameras]).T[:, :, None]  # (5, C, 1)
+        self.dist = np.stack([c.dist for c in cameras]).T.reshape((5, *shape))  # (5, C, 1)
         # [R | t] rows ordered coordinate-major: all cameras' x rows, then y, then z.
         Rt = np.stack([np.hstack([c.R, c.t[:, None]]) for c in cameras])  # (C, 3, 4)
         self.Rt = np.ascontiguousarray(Rt.transpose(1, 0, 2).reshape(-1, 4))

@@ -5,7 +5,10 @@ from __future__ import annotations
 from importlib import resources
 
 import numpy as np
+import pandas as pd
 from sklearn.utils import Bunch
+
+from sklift.utils import make_feature_names, to_flat
 
 __all__ = ["load_mouse3d"]
 
@@ -104,13 +107,9 @@ def load_mouse3d(*, frame="z_up", return_X=False, as_frame=False):
         description=_DESCRIPTION,
     )
     if return_X:
-        from sklift.utils import make_feature_names, to_flat
-
         data.X = to_flat(poses)
         data.feature_names = make_feature_names(keypoints, ("x", "y", "z"))
         if as_frame:
-            import pandas as pd
-
             index = pd.RangeIndex(len(poses), name="frame")
             data.X = pd.DataFrame(data.X, index=index, columns=data.feature_names)
     return data

@@ -10,6 +10,7 @@ from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, _ZERO_RTOL, find_keyp
 from sklift.lifting._gaps import _view_coords
 from sklift.lifting._presets import _check_model, make_lifter
 from sklift.lifting._view_lifter import ViewLifter
+from sklift.preprocessing._common import as_poses
 from sklift.preprocessing._egocentric import _apply, _compute_transform
 from sklift.preprocessing._views import _parse_view
 from sklift.utils import check_keypoint_indices, make_feature_names, to_flat
@@ -59,8 +60,6 @@ def view_coordinates(poses, view="xy", *, keypoints=None, nose=None, tail=None, 
     >>> view_coordinates(poses, "xz", keypoints=["nose", "tailbase"]).to_numpy().round(6)
     array([[ 10.,   5., -10.,   3.]])
     """
-    from sklift.preprocessing._common import as_poses
-
     P, kps, named, _, index = as_poses(poses, 3, keypoints, who="view_coordinates")
     coords, _ = _view_coords(view)
     if camera is not None:

@@ -149,6 +149,10 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
     __metadata_request__predict = {"groups": True}
     __metadata_request__score = {"groups": True}
 
+    # sklift.utils.save_model's protocol: the fitted attribute holding the skorch net, which a
+    # model file keeps as plain values and weights (sklift.utils._persistence._SavedNet).
+    __sklift_saved_net__ = "net_"
+
     # Subclasses define _module_class, _module_params(n_inputs, n_outputs),
     # _prepare(X, groups, targets) -> training Dataset, and
     # _predict_frames(module, X, groups, device) -> float32 ndarray.

@@ -7,6 +7,7 @@ import pandas as pd
 
 from sklift.cameras import Camera
 from sklift.plotting._base import as_float_array, check_matplotlib, get_axes, set_equal_3d
+from sklift.plotting._pose import plot_pose_3d
 
 __all__ = ["plot_height_calibration", "plot_rig"]
 
@@ -260,8 +261,6 @@ def plot_rig(rig, *, ax=None, arena_radius=None, frustum_depth=None, pose=None, 
         )
     ax = get_axes(plt, ax, caller, projection="3d", figsize=(7, 6))
     if pose is not None:
-        from sklift.plotting._pose import plot_pose_3d
-
         plot_pose_3d(pose, keypoints, ax=ax, color="0.2", floor=False)
     colors = plt.rcParams["axes.prop_cycle"].by_key().get("color", ["C0"])
     points = [centers]

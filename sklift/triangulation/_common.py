@@ -8,9 +8,12 @@ import warnings
 
 import numpy as np
 import pandas as pd
+import sklearn
 
+from sklift.cameras._calibration import cameras_from_projection_matrices
 from sklift.cameras._camera import Camera
-from sklift.utils._validation import COORDINATE_BOUND, _detection_error
+from sklift.io._anipose import read_anipose_calibration
+from sklift.utils._validation import COORDINATE_BOUND, _detection_error, check_multiview
 
 __all__ = [
     "DetectionBlocks",
@@ -21,6 +24,9 @@ __all__ = [
     "resolve_keypoints",
     "user_stacklevel",
 ]
+
+# sklift's folder (this file is sklift/triangulation/_common.py), as frames name their files.
+_SKLIFT_DIR = os.path.dirname(os.path.dirname(__file__)) + os.sep
 
 
 def user_stacklevel():
@@ -34,11 +40,7 @@ def user_stacklevel():
     -------
     stacklevel : int
     """
-    import sklearn
-
-    import sklift
-
-    skip = tuple(os.path.dirname(m.__file__) + os.sep for m in (sklift, sklearn))
+    skip = (_SKLIFT_DIR, os.path.dirname(sklearn.__file__) + os.sep)
     frame, level = sys._getframe(1), 1
     while frame is not None and frame.f_code.co_filename.startswith(skip):
         frame, level = frame.f_back, level + 1
@@ -63,8 +65,6 @@ def check_cameras(cameras, *, min_cameras=2, what="cameras"):
     cameras : list of Camera
     """
     if isinstance(cameras, (str, os.PathLike)):
-        from sklift.io._anipose import read_anipose_calibration
-
         out = read_anipose_calibration(cameras)
     elif isinstance(cameras, Camera):
         raise ValueError(f"{what} must be a list of Camera objects, got a single Camera.")
@@ -80,8 +80,6 @@ def check_cameras(cameras, *, min_cameras=2, what="cameras"):
         if items and all(isinstance(c, Camera) for c in items):
             out = items
         elif items and not any(isinstance(c, Camera) for c in items):
-            from sklift.cameras._calibration import cameras_from_projection_matrices
-
             try:
                 Ps = np.asarray(items, dtype=float)
             except (TypeError, ValueError) as exc:
@@ -140,8 +138,6 @@ def flat_to_multiview(flat, camera_names, *, clean=True):
     -------
     values : ndarray of shape (n_frames, n_cameras, n_keypoints, 3)
     """
-    from sklift.utils import check_multiview
-
     n_cams, n_cols = len(camera_names), flat.shape[1]
     if n_cols % (3 * n_cams):
         raise ValueError(

@@ -10,7 +10,7 @@ import os
 
 from sklearn.utils._param_validation import validate_params
 
-from sklift import __version__
+from sklift._version import __version__
 from sklift.io._calibration_file import read_calibration_file, write_calibration_file
 from sklift.triangulation._orthogonal import OrthogonalTriangulator
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
 import pkgutil
 
 from sklearn.base import BaseEstimator
@@ -31,10 +32,10 @@ def all_estimators():
     >>> isinstance(names, list)
     True
     """
-    import sklift
-
+    # The package's folder, from this file (sklift/utils/_discovery.py): no import of the top.
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     found = {}
-    for info in pkgutil.walk_packages(sklift.__path__, prefix="sklift."):
+    for info in pkgutil.walk_packages([root], prefix="sklift."):
         name = info.name
         if any(part.startswith("_") for part in name.split(".")[1:]):
             continue

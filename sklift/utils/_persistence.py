@@ -8,19 +8,28 @@ history, and rebuilt on load from a short list of sklift module classes.  Loadin
 only the types of :data:`TRUSTED_TYPES`, those scikit-learn and skops trust by default, and
 those the caller lists; any other type in a file is an error that names it, and nothing is
 constructed.
+
+A lifter says where its net is through a class attribute, ``__sklift_saved_net__``: the name
+of the fitted attribute that holds its skorch net (``"net_"`` on sklift's lifters).  This
+module, at the bottom of the package, defines the protocol and the lifters, above it,
+implement it: it imports none of them (loading imports a saved net's torch module by name, from
+the short list of sklift's modules it trusts).
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import warnings
 import zipfile
 from pathlib import Path
 
 import numpy as np
+import sklearn
 from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import validate_params
 
+from sklift._version import __version__
 from sklift.utils._files import atomic_write
 
 __all__ = ["TRUSTED_TYPES", "load_model", "save_model"]
@@ -169,8 +178,6 @@ class _SavedNet:
 
     def rebuild(self, where):
         """The skorch net with the saved weights, on the saved device (the CPU without CUDA)."""
-        import importlib
-
         import torch
         from skorch.history import History
 
@@ -241,10 +248,16 @@ def _walkable(obj):
     return module == "sklift" or module.startswith("sklift.")
 
 
-def _fitted_lifter(obj):
-    from sklift.nn._base import _BaseLifter
+# The class attribute by which a lifter names its fitted attribute that holds a skorch net, for
+# save_model to write as a _SavedNet.  Read from the class, never from an instance: a file
+# cannot declare one.
+_NET_PROTOCOL = "__sklift_saved_net__"
 
-    return isinstance(obj, _BaseLifter) and "net_" in vars(obj)
+
+def _net_attribute(obj):
+    """The name of ``obj``'s fitted net where ``obj`` is a fitted lifter, else None."""
+    name = getattr(type(obj), _NET_PROTOCOL, None)
+    return name if isinstance(name, str) and name in vars(obj) else None
 
 
 def _check_no_torch(obj, where):
@@ -295,10 +308,11 @@ def _strip(obj, where, memo):
 def _strip_attrs(obj, where, memo):
     """An estimator (or sklift object) with its attributes stripped: a copy if any changes."""
     attrs = vars(obj)
+    net = _net_attribute(obj)
     changed = {}
     for name, value in attrs.items():
-        if name == "net_" and _fitted_lifter(obj):
-            changed[name] = _SavedNet.from_net(value, f"{where}.net_")
+        if name == net:
+            changed[name] = _SavedNet.from_net(value, f"{where}.{name}")
             continue
         stripped = _strip(value, f"{where}.{name}", memo)
         if stripped is not value:
@@ -324,13 +338,14 @@ def _restore(obj, where, seen):
         for i, v in enumerate(obj):
             _restore(v, f"{where}[{i}]", seen)
     elif _walkable(obj) and hasattr(obj, "__dict__"):
-        if _fitted_lifter(obj) and not isinstance(vars(obj)["net_"], _SavedNet):
-            raise ValueError(f"{where}.net_: a fitted lifter without its saved net")
+        net = _net_attribute(obj)
+        if net is not None and not isinstance(vars(obj)[net], _SavedNet):
+            raise ValueError(f"{where}.{net}: a fitted lifter without its saved net")
         for name, value in list(vars(obj).items()):
             if isinstance(value, _SavedNet):
-                if name != "net_" or not _fitted_lifter(obj):
+                if name != net:
                     raise ValueError(f"{where}.{name}: a saved net outside a lifter's net_")
-                obj.__dict__[name] = value.rebuild(f"{where}.net_")
+                obj.__dict__[name] = value.rebuild(f"{where}.{name}")
             else:
                 _restore(value, f"{where}.{name}", seen)
 
@@ -424,18 +439,15 @@ def save_model(model, path):
     >>> bool(np.array_equal(load_model(path).predict(X), lifter.predict(X)))
     True
     """
-    import sklearn
     import skops
     import skops.io as sio
-
-    import sklift
 
     estimator = _strip(model, type(model).__name__, {})
     header = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "versions": {
-            "sklift": sklift.__version__,
+            "sklift": __version__,
             "sklearn": sklearn.__version__,
             "skops": skops.__version__,
             **_torch_versions(),
@@ -514,8 +526,6 @@ def load_model(path, *, trusted=None):
     """
     import skops.io as sio
 
-    import sklift
-
     path = Path(path)
     name = str(path)
     if not path.is_file():
@@ -571,15 +581,15 @@ def load_model(path, *, trusted=None):
     if version > FORMAT_VERSION:
         raise ValueError(
             f"{name!r} has model format version {version}, newer than this sklift "
-            f"{sklift.__version__} reads (version {FORMAT_VERSION}): upgrade sklift"
+            f"{__version__} reads (version {FORMAT_VERSION}): upgrade sklift"
         )
     if "estimator" not in header:
         raise ValueError(f"{name!r} holds no estimator")
     versions = header.get("versions")
     saved = versions.get("sklift") if isinstance(versions, dict) else None
-    if isinstance(saved, str) and saved != sklift.__version__:
+    if isinstance(saved, str) and saved != __version__:
         warnings.warn(
-            f"{name!r} was saved with sklift {saved}; this is sklift {sklift.__version__}: "
+            f"{name!r} was saved with sklift {saved}; this is sklift {__version__}: "
             "check its predictions",
             UserWarning,
             stacklevel=2,
