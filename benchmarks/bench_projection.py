@@ -1,6 +1,7 @@
 """The camera model's speed: projection, undistortion, and the methods built on them.
 
-Every workload runs in a fresh process on one thread (BLAS and OpenMP limited to 1), and with
+Every workload runs in a fresh process on one thread (BLAS and OpenMP limited to 1) and is timed
+in CPU seconds (``time.process_time``), and with
 ``--baseline DIR`` also against another copy of the package (``DIR/sklift``, for example a
 checkout before a change): the two alternate, round after round, and each gets its best time,
 so that a ratio compares them under the same load.  Writes ``benchmarks/results/projection.json``
@@ -14,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -48,11 +48,13 @@ def _dannce_cameras():
 
 
 def _best(fn, repeats):
+    """The least CPU time of ``repeats`` runs, in s: the workloads run on one thread, and CPU
+    time moves far less than wall time when other processes share the cores."""
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best
 
 
@@ -188,38 +190,32 @@ def main(argv=None):
         if "baseline" in trees:
             row["ratio_current_over_baseline"] = row["current_per_s"] / row["baseline_per_s"]
         rows.append(row)
-    commit = subprocess.run(
-        ["git", "rev-parse", "--short=10", "HEAD"], cwd=ROOT, capture_output=True, text=True
-    ).stdout.strip()
-    dirty = bool(
-        subprocess.run(
-            ["git", "status", "--porcelain", "sklift"], cwd=ROOT, capture_output=True, text=True
-        ).stdout.strip()
-    )
+    import pandas as pd  # (not in the workers, which import only what they time)
+    from _results import machine_info, write_results
+
+    machine = machine_info(load_average=os.getloadavg())
     result = {
         "benchmark": "projection",
-        "commit": commit,
-        "uncommitted_changes": dirty,
         "baseline": args.baseline,
-        "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count()},
+        "machine": machine,
         "threads": 1,
+        "timer": "time.process_time (CPU seconds of the one-thread workload)",
         "rounds": args.rounds,
         "repeats": args.repeats,
         "scale": args.scale,
         "rows": rows,
     }
-    out = Path(args.output)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(result, indent=2) + "\n")
-    import pandas as pd
-
     table = pd.DataFrame(rows).set_index("workload")
     header = (
-        f"# Camera model speed\n\nOne thread, best of {args.repeats} runs x {args.rounds} rounds, "
-        f"commit {commit}{' with uncommitted changes' if dirty else ''}; baseline: "
+        f"# Camera model speed\n\nOne thread, CPU time, best of {args.repeats} runs x "
+        f"{args.rounds} rounds; machine and commit in the JSON; baseline: "
         f"{args.baseline or 'none'}. Made by `benchmarks/bench_projection.py`.\n\n"
     )
-    out.with_suffix(".md").write_text(header + table.to_markdown(floatfmt=".4g") + "\n")
+    write_results(
+        Path(args.output).with_suffix(".json"),
+        result,
+        markdown=header + table.to_markdown(floatfmt=".4g"),
+    )
     print(table.to_markdown(floatfmt=".4g"))
 
 
