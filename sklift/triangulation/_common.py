@@ -21,7 +21,7 @@ __all__ = [
     "detection_blocks",
     "flat_detection_blocks",
     "flat_to_multiview",
-    "resolve_keypoints",
+    "detection_keypoints",
     "user_stacklevel",
 ]
 
@@ -149,7 +149,7 @@ def flat_to_multiview(flat, camera_names, *, clean=True):
     return check_multiview(values)[0] if clean else values
 
 
-def resolve_keypoints(estimator, X, n_keypoints, reset, frame_keypoints=None):
+def detection_keypoints(estimator, X, n_keypoints, reset, frame_keypoints=None):
     """The keypoint names of a triangulator's input, checked against ``fit``'s.
 
     Parameters

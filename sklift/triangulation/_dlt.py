@@ -15,8 +15,8 @@ from sklift.cameras._camera import Camera
 from sklift.triangulation._common import (
     check_cameras,
     detection_blocks,
+    detection_keypoints,
     flat_detection_blocks,
-    resolve_keypoints,
 )
 from sklift.triangulation._dlt_pipeline import check_weights, triangulate_blocks, warn_no_detections
 from sklift.triangulation._dlt_robust import LOSSES
@@ -349,7 +349,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
             kps = None if kps is None else [str(k) for k in kps]
             blocks = detection_blocks(X, names, kps)
             self._check_width(blocks, reset)
-            return blocks, resolve_keypoints(self, X, blocks.n_keypoints, reset, blocks.keypoints)
+            return blocks, detection_keypoints(self, X, blocks.n_keypoints, reset, blocks.keypoints)
         if isinstance(X, pd.DataFrame):
             ndim = 2
         else:
@@ -360,7 +360,7 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
         else:
             flat = validate_data(self, X, reset=reset, ensure_all_finite=False, dtype="numeric")
             blocks = flat_detection_blocks(flat, names)
-        return blocks, resolve_keypoints(self, X, blocks.n_keypoints, reset)
+        return blocks, detection_keypoints(self, X, blocks.n_keypoints, reset)
 
     def _check_width(self, blocks, reset):
         # n_features_in_ of the flat equivalent, checked on a stub that takes no memory.

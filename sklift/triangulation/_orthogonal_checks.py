@@ -9,7 +9,7 @@ from sklearn.exceptions import NotFittedError
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.cameras._camera import Camera
-from sklift.triangulation._common import resolve_keypoints
+from sklift.triangulation._common import detection_keypoints
 from sklift.triangulation._orthogonal_blocks import array_source, frame_source
 from sklift.utils import check_multiview
 
@@ -115,7 +115,7 @@ def detection_source(estimator, X, side, reset):
             kps = list(dict.fromkeys(cols.get_level_values(1))) if cols.nlevels > 1 else None
         source = frame_source(X, wanted, kps)
         validate_data(estimator, _first_rows(source), reset=reset, ensure_all_finite="allow-nan")
-        keypoints = resolve_keypoints(
+        keypoints = detection_keypoints(
             estimator, X, source.n_keypoints, reset, frame_keypoints=list(kps)
         )
         source.keypoints = list(keypoints)
@@ -146,6 +146,6 @@ def detection_source(estimator, X, side, reset):
             estimator, first, reset=reset, ensure_all_finite="allow-nan", dtype=np.float64
         )
         source = array_source(X, names, wanted)
-    keypoints = resolve_keypoints(estimator, X, source.n_keypoints, reset)
+    keypoints = detection_keypoints(estimator, X, source.n_keypoints, reset)
     source.keypoints = list(keypoints)
     return source, keypoints
