@@ -114,7 +114,9 @@ def test_triangulate_dlt_dannce_noise_default_as_good_as_plain(dannce, rng):
             "soft_l1": {"loss": "soft_l1", "f_scale": 2.0},
         }.items()
     }
-    assert errors["plain"] < 0.5
+    # 1 px of noise on the real rig gives 0.150-0.151 mm (seeds 0-2): a lost undistortion or
+    # weighting moves it far beyond 0.17.
+    assert errors["plain"] < 0.17
     assert errors["default"] <= errors["plain"] * 1.005
     # A loss that down-weights every view gives up a little on pure Gaussian noise.
     assert errors["soft_l1"] <= errors["plain"] * 1.03
