@@ -330,7 +330,7 @@ def run_cylinder(args):
         write_orthogonal_calibration(tri, tmp, metadata=metadata)
     print(f"Floor map: {len(pixels)} marks, RMS error {floor.rmse:.3f} mm")
     print("Height residuals per side camera (mm; cv_*: on cylinder positions left out):")
-    print(format_table(report, floatfmt="{:.3f}"))
+    print(format_table(report, digits=3))
     print(f"Wrote {out}")
     return 0
 
@@ -383,6 +383,6 @@ def run_board(args):
             metadata={"board": f"{args.board[0]}x{args.board[1]}", "square_mm": args.square},
         )
     print("Reprojection error per camera (px):")
-    print(format_table(report, floatfmt="{:.3f}"))
+    print(format_table(report, digits=3))
     print(f"Wrote {out}")
     return 0

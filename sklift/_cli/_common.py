@@ -266,48 +266,24 @@ class Progress:
         return time.perf_counter() - self.start
 
 
-def _cells(df, floatfmt, index):
-    """Header and rows of strings of a DataFrame; floats formatted, ints kept as ints."""
+def _table(df, tablefmt, digits, index):
+    """``DataFrame.to_markdown`` (tabulate): floats with ``digits`` decimals, ints as ints."""
     import pandas as pd
 
-    def cell(v, is_int):
-        if isinstance(v, (float, np.floating)):
-            if not np.isfinite(v):
-                return "nan"
-            return str(int(v)) if is_int else floatfmt.format(v)
-        return str(v)
-
-    columns = []
-    for col in df.columns:
-        is_int = pd.api.types.is_integer_dtype(df[col])
-        columns.append([cell(v, is_int) for v in df[col].to_numpy()])
-    header = [str(c) for c in df.columns]
-    if index:
-        header = [str(df.index.name or ""), *header]
-        columns = [[str(i) for i in df.index], *columns]
-    rows = [[col[r] for col in columns] for r in range(len(df))]
-    return header, rows
+    # tabulate reads the rows of the frame's values, which a float column turns to floats:
+    # integer columns go as Python ints.
+    ints = {c: object for c in df.columns if pd.api.types.is_integer_dtype(df[c])}
+    return df.astype(ints).to_markdown(tablefmt=tablefmt, floatfmt=f".{digits}f", index=index)
 
 
-def format_table(df, *, floatfmt="{:.2f}", index=True):
-    """A pandas DataFrame as a plain-text table (no extra dependency); ints stay ints."""
-    header, rows = _cells(df, floatfmt, index)
-    widths = [max([len(h), *(len(r[k]) for r in rows)]) for k, h in enumerate(header)]
-
-    def line(cells):
-        return "  ".join(
-            c.ljust(w) if (index and k == 0) else c.rjust(w)
-            for k, (c, w) in enumerate(zip(cells, widths, strict=True))
-        ).rstrip()
-
-    return "\n".join([line(header), "  ".join("-" * w for w in widths), *map(line, rows)])
+def format_table(df, *, digits=2, index=True):
+    """A pandas DataFrame as a plain-text table for the terminal."""
+    return _table(df, "simple", digits, index)
 
 
-def markdown_table(df, *, floatfmt="{:.2f}", index=True):
-    """A pandas DataFrame as a Markdown table; ints stay ints."""
-    header, rows = _cells(df, floatfmt, index)
-    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
-    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+def markdown_table(df, *, digits=2, index=True):
+    """A pandas DataFrame as a Markdown table."""
+    return _table(df, "pipe", digits, index)
 
 
 # ----------------------------------------------------------------------------------------------

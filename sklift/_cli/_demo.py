@@ -209,7 +209,7 @@ def _run(folder, s, progress, *, figures, quick):
     print(
         format_table(
             heights.report[["n_positions", "rmse_mm", "p95_abs_mm", "cv_rmse_mm", "cv_p95_abs_mm"]],
-            floatfmt="{:.3f}",
+            digits=3,
         )
     )
     summary["calibration"] = {
@@ -274,7 +274,7 @@ def _run(folder, s, progress, *, figures, quick):
         "\nOrthogonal triangulation: 3D error against the truth (mm); 'measured': x, y from "
         "a reliable bottom view and z from a reliable side view, the rest filled over time"
     )
-    print(format_table(table, floatfmt="{:.2f}"))
+    print(format_table(table, digits=2))
     summary["triangulation"] = table.round(4).to_dict(orient="index")
 
     # 5. The lifting table -----------------------------------------------------------------------
@@ -313,7 +313,7 @@ def _run(folder, s, progress, *, figures, quick):
         f"\nHeld-out last {final['n_test']} frames of the real mouse, lifted by the saved "
         "model (3D error, mm):"
     )
-    print(format_table(pd.DataFrame(final["errors"]).T, floatfmt="{:.2f}"))
+    print(format_table(pd.DataFrame(final["errors"]).T, digits=2))
     summary["final_model"] = {k: v for k, v in final.items() if k not in ("figure_data",)}
 
     # 7. Figures ---------------------------------------------------------------------------------
