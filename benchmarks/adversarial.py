@@ -55,9 +55,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _results import RESULTS, git_state, write_results
 
 REPO = Path(__file__).resolve().parents[1]
-RESULTS = REPO / "benchmarks" / "results"
 SHARED_DATA = REPO.parent / "shared" / "data"
 CASE_TIMEOUT_S = 60
 
@@ -3444,10 +3444,6 @@ def read_dlc_values(path):
 
 
 def write_reports(records, meta):
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "adversarial.json").write_text(
-        json.dumps({"meta": meta, "cases": records}, indent=1) + "\n"
-    )
     df = pd.DataFrame(records)
     table = pd.crosstab(df["category"], df["outcome"], margins=True, margins_name="total")
     table = table.reindex(columns=[*[o for o in OUTCOMES if o in table.columns], "total"])
@@ -3479,7 +3475,9 @@ def write_reports(records, meta):
         shown = bad[["outcome", "category", "name", "message"]].copy()
         shown["message"] = shown["message"].str.replace("|", "\\|", regex=False)
         lines.append(shown.to_markdown(index=False))
-    (RESULTS / "adversarial.md").write_text("\n".join(lines) + "\n")
+    write_results(
+        RESULTS / "adversarial.json", {"meta": meta, "cases": records}, markdown="\n".join(lines)
+    )
     return table
 
 
@@ -3499,24 +3497,6 @@ GROUPS = {
     "misc": misc_cases,
     "processes": process_cases,
 }
-
-
-def _git_state():
-    """The commit tried and the sklift files that differ from it (others edit the tree)."""
-
-    def git(*args):
-        try:
-            out = subprocess.run(
-                ["git", *args], cwd=REPO, capture_output=True, text=True, timeout=30
-            )
-        except (OSError, subprocess.SubprocessError):
-            return ""
-        return out.stdout.strip()
-
-    changed = [
-        line.split(maxsplit=1)[-1] for line in git("status", "--porcelain", "sklift").splitlines()
-    ]
-    return {"commit": git("rev-parse", "HEAD"), "sklift_files_changed_since": changed}
 
 
 def main(argv=None):
@@ -3571,7 +3551,11 @@ def main(argv=None):
         + (f" --only {args.only!r}" if args.only else "")
         + (" --no-processes" if args.no_processes else ""),
     }
-    meta.update(_git_state())
+    state = git_state()
+    meta.update(
+        commit=state["commit"] or "?",
+        sklift_files_changed_since=[f for f in state["changed_files"] if f.startswith("sklift/")],
+    )
     df = pd.DataFrame(records)
     print(pd.crosstab(df["category"], df["outcome"], margins=True).to_string())
     print(f"{len(records)} cases in {seconds:.0f} s")
