@@ -257,15 +257,20 @@ class Camera:
             ``(x / z, y / z)`` of the camera-frame rays through the pixels.
         """
         pixels = _check_points(pixels, 2)
-        flat = pixels.reshape(1, -1, 2)
-        u, v = flat[..., 0], flat[..., 1]
+        x, y = self._normalized(pixels)
+        return np.stack([x, y], axis=-1).reshape(pixels.shape)
+
+    def _normalized(self, pixels):
+        """Flat ``x, y`` of :meth:`normalize`, NaN where a pixel is NaN."""
+        flat = pixels.reshape(-1, 2)
+        u, v = flat[None, :, 0], flat[None, :, 1]
         finite = np.isfinite(u) & np.isfinite(v)
         missing = None if finite.all() else ~finite
         x, y = CameraStack([self]).normalize(u, v, missing=missing, precise=True)
-        xn = np.stack([x[0], y[0]], axis=-1)
         if missing is not None:
-            xn[missing[0]] = np.nan
-        return xn.reshape(pixels.shape)
+            x[missing] = np.nan
+            y[missing] = np.nan
+        return x[0], y[0]
 
     def undistort(self, pixels):
         """Remove lens distortion: the pixels an ideal pinhole camera with ``K`` would see.
@@ -280,11 +285,10 @@ class Camera:
         pixels : ndarray of shape (..., 2)
             Undistorted pixel coordinates.
         """
-        xn = self.normalize(pixels)
-        flat = xn.reshape(1, -1, 2)
-        u, v = np.empty(flat.shape[:2]), np.empty(flat.shape[:2])
-        CameraStack([self]).ideal_pixels(flat[..., 0], flat[..., 1], u, v)
-        return np.stack([u[0], v[0]], axis=-1).reshape(xn.shape)
+        pixels = _check_points(pixels, 2)
+        x, y = self._normalized(pixels)
+        CameraStack([self]).ideal_pixels(x, y, x, y)  # in place: u reads y before v is written
+        return np.stack([x, y], axis=-1).reshape(pixels.shape)
 
     def distort(self, pixels):
         """Add lens distortion: the inverse of :meth:`undistort`.
