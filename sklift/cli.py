@@ -84,7 +84,7 @@ def main(argv=None):
     """
     from sklift._cli import _common
     from sklift._cli._common import CommandError
-    from sklift.utils._signals import Stopped, clear_stop, raise_if_stopped
+    from sklift._signals import Stopped, clear_stop, raise_if_stopped
 
     parser = _parser()
     try:
@@ -115,7 +115,7 @@ def main(argv=None):
 
 
 def _raise_stopped(signum, frame):
-    from sklift.utils._signals import request_stop
+    from sklift._signals import request_stop
 
     signal.signal(signum, signal.SIG_IGN)  # a second signal does not cut the cleanup short
     request_stop(128 + signum)  # raises; the record outlives the exception if it is lost
@@ -124,7 +124,7 @@ def _raise_stopped(signum, frame):
 class _signals_raise:
     """While a command runs, SIGINT and SIGTERM raise a ``Stopped`` (main thread only).
 
-    ``Stopped`` is :class:`sklift.utils._signals.Stopped`; the stop is also recorded, so that
+    ``Stopped`` is :class:`sklift._signals.Stopped`; the stop is also recorded, so that
     training and the final rename of an output ask for it again (the first raise may be lost).
     """
 

@@ -344,8 +344,8 @@ def test_signal_while_training_stops_fit_without_a_model(files, tmp_path, signum
 def test_a_stop_whose_exception_was_lost_still_stops_fit(files, tmp_path, monkeypatch, capsys):
     # A signal handler's exception can be swallowed by code that calls back into Python from
     # C; the recorded stop ends training at the next batch and leaves no model.
+    from sklift._signals import Stopped, request_stop
     from sklift.nn import _callbacks
-    from sklift.utils._signals import Stopped, request_stop
 
     real = _callbacks.EpochProgressBar.on_epoch_end
 
@@ -365,7 +365,7 @@ def test_a_stop_whose_exception_was_lost_still_stops_fit(files, tmp_path, monkey
 
 
 def test_atomic_write_commits_nothing_after_a_lost_stop(tmp_path):
-    from sklift.utils._signals import Stopped, clear_stop, request_stop
+    from sklift._signals import Stopped, clear_stop, request_stop
 
     out = tmp_path / "poses.csv"
     try:

@@ -40,6 +40,7 @@ PACKAGE = ROOT / "sklift"
 LAYERS = {
     "sklift.utils": 0,
     "sklift._version": 0,
+    "sklift._signals": 0,
     "sklift.cameras": 1,
     "sklift.metrics": 1,
     "sklift.preprocessing": 1,

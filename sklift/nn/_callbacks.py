@@ -5,8 +5,8 @@ from __future__ import annotations
 from skorch.callbacks import Callback
 from tqdm.auto import tqdm
 
+from sklift._signals import raise_if_stopped
 from sklift.nn._modules import _set_bn_momentum
-from sklift.utils._signals import raise_if_stopped
 
 __all__ = ["BatchNormMomentumDecay", "EpochProgressBar", "StopCheck"]
 
@@ -134,7 +134,7 @@ class StopCheck(Callback):
 
     The command's SIGINT / SIGTERM handler raises at once, but an exception raised in a
     signal handler can be lost inside code that calls back into Python from C; the stop it
-    recorded is not (:mod:`sklift.utils._signals`).  Outside the command it does nothing.
+    recorded is not (:mod:`sklift._signals`).  Outside the command it does nothing.
 
     Examples
     --------

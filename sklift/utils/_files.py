@@ -24,7 +24,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-from sklift.utils._signals import raise_if_stopped
+from sklift._signals import raise_if_stopped
 
 __all__ = ["atomic_write"]
 
