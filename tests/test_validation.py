@@ -274,3 +274,18 @@ def test_pose_transformers_name_a_text_cell(make):
     est.fit(poses.drop(index=4).astype(float))
     with pytest.raises(ValueError, match=r"column 'Ear_x' holds 'nan\?' at row 4"):
         est.transform(poses)
+
+
+@pytest.mark.parametrize("how", ["class", "function"])
+def test_confidence_filter_names_a_text_cell_instead_of_dropping_it(how):
+    """A text cell in a detection table was silently turned into a missing point."""
+    from sklift.datasets import simulate_session
+    from sklift.preprocessing import ConfidenceFilter, filter_by_confidence
+
+    det = simulate_session(n_frames=20, random_state=0).detections.astype(object)
+    det.iloc[3, 0] = "n/a"
+    with pytest.raises(ValueError, match=r"column \('bottom', '\w+', 'x'\) holds 'n/a' at row 3"):
+        if how == "class":
+            ConfidenceFilter().fit_transform(det)
+        else:
+            filter_by_confidence(det)

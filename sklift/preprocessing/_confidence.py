@@ -12,6 +12,7 @@ from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, v
 
 from sklift.preprocessing._common import check_pose_columns, default_keypoints
 from sklift.utils import DETECTION_COORDS, check_multiview, make_feature_names, parse_feature_names
+from sklift.utils._validation import check_numeric_cells
 
 __all__ = ["ConfidenceFilter", "filter_by_confidence"]
 
@@ -125,7 +126,8 @@ def filter_by_confidence(detections, threshold=0.95):
         )
     if _is_multiview_frame(detections):
         check_multiview(detections)
-        values = detections.apply(pd.to_numeric, errors="coerce").to_numpy(np.float64)
+        values = check_numeric_cells(detections, what="filter_by_confidence: detections")
+        values = values.to_numpy(np.float64)
         xy, lik = _multiview_columns(detections.columns)
         scores = _sleap_scores(detections)
         out = _mask(values, xy, lik, threshold, scores=scores, who="filter_by_confidence")
@@ -226,7 +228,7 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
                     "ConfidenceFilter was fitted on other columns; transform expects the same "
                     "(camera, keypoint, coord) columns in the same order."
                 )
-            X = X.apply(pd.to_numeric, errors="coerce")
+            X = check_numeric_cells(X, what="ConfidenceFilter: X")
         elif not reset and self.layout_ == "multiview":
             raise ValueError(
                 "ConfidenceFilter was fitted on a multi-view DataFrame with (camera, keypoint, "
