@@ -157,3 +157,21 @@ def test_camera_methods_keep_the_leading_shape(rng):
         assert method(px).shape == (3, 4, 2)
     assert cam.project([1.0, 2.0, 3.0]).shape == (2,)
     assert_allclose(cam.undistort(px[0, 0]), cam.undistort(px)[0, 0])
+
+
+def test_reprojection_error_is_the_mean_px_distance_over_the_used_views(rng):
+    """Each point's mean distance over the views it uses; NaN where it uses none."""
+    cams = ring()
+    stack = CameraStack(cams)
+    X = rng.uniform(-40, 40, size=(3, 5))
+    u, v = (a.copy() for a in stack.project(X))
+    u[0] += 3.0  # camera 0 off by (3, 4) px: 5 px
+    v[0] += 4.0
+    used = np.ones(u.shape, dtype=bool)
+    used[:, 3] = [True, False, False, True]  # point 3: cameras 0 and 3
+    used[:, 4] = False  # point 4: no view
+    out = np.empty(5)
+    stack.reprojection_error(X, u, v, used, None, out)
+    assert_allclose(out[:3], 5.0 / 4, atol=1e-9)
+    assert_allclose(out[3], 5.0 / 2, atol=1e-9)
+    assert np.isnan(out[4])
