@@ -174,7 +174,7 @@ def test_check_multiview_refuses_a_confidence_under_another_name(coord):
 
 
 def test_check_numeric_cells_names_the_column_row_and_text():
-    from sklift.utils._validation import check_numeric_cells
+    from sklift.utils._guards import check_numeric_cells
 
     df = pd.DataFrame(
         {"nose_x": [1.0, 2.0, 3.0], "nose_y": np.array([1.0, "n/a", "1,5"], dtype=object)},
@@ -192,7 +192,7 @@ def test_check_numeric_cells_names_the_column_row_and_text():
 
 
 def test_check_numeric_cells_converts_numbers_and_passes_the_rest():
-    from sklift.utils._validation import check_numeric_cells
+    from sklift.utils._guards import check_numeric_cells
 
     numeric = pd.DataFrame(np.ones((3, 2)), columns=["a_x", "a_y"])
     assert check_numeric_cells(numeric) is numeric  # nothing to convert: no copy

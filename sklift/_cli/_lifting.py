@@ -233,7 +233,7 @@ def load_model(path, *, trust_pickle=False):
     """
     from sklift.lifting import ViewLifter
     from sklift.utils import load_model as _load
-    from sklift.utils._persistence import model_file_format
+    from sklift.utils._sniff import model_file_format
 
     p = check_input(path, "model file")
     kind = model_file_format(p)

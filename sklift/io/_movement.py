@@ -17,12 +17,8 @@ from importlib import metadata
 import numpy as np
 import pandas as pd
 
-from sklift.utils._validation import (
-    check_coordinate_bound,
-    check_numeric_cells,
-    parse_feature_names,
-    to_pose_array,
-)
+from sklift.utils._guards import check_coordinate_bound, check_numeric_cells
+from sklift.utils._validation import parse_feature_names, to_pose_array
 
 __all__ = ["from_movement", "to_movement"]
 

@@ -8,7 +8,7 @@ from sklift.preprocessing import align_egocentric, split_view
 from sklift.preprocessing._common import as_poses
 from sklift.preprocessing._egocentric import _apply as _apply_alignment
 from sklift.utils import check_keypoint_indices
-from sklift.utils._validation import check_numeric_cells
+from sklift.utils._guards import check_numeric_cells
 
 __all__ = ["find_keypoint", "make_lifting_data"]
 

@@ -38,7 +38,7 @@ from sklift.preprocessing._common import pose_keypoints
 from sklift.preprocessing._egocentric import _apply
 from sklift.preprocessing._views import SCENARIOS, _parse_view
 from sklift.utils import check_coordinate_bound, sequence_ids, to_flat, to_pose_array
-from sklift.utils._validation import validate_poses
+from sklift.utils._guards import validate_poses
 
 __all__ = ["ViewLifter"]
 

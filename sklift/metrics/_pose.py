@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 from sklift.utils import check_coordinate_bound, check_n_dims, parse_feature_names, to_pose_array
-from sklift.utils._validation import check_numeric_cells
+from sklift.utils._guards import check_numeric_cells
 
 __all__ = ["mpjpe", "n_mpjpe", "p_mpjpe", "per_keypoint_error"]
 

@@ -25,7 +25,7 @@ from sklift.nn._callbacks import BatchNormMomentumDecay, EpochProgressBar, StopC
 from sklift.nn._data import _batch_collate, _HoldOut, _Occlusion
 from sklift.nn._modules import MPJPELoss
 from sklift.utils import check_coordinate_bound, parse_feature_names, sequence_ids
-from sklift.utils._validation import check_numeric_cells
+from sklift.utils._guards import check_numeric_cells
 
 __all__ = []
 

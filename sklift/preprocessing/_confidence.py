@@ -12,7 +12,7 @@ from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, v
 
 from sklift.preprocessing._common import check_pose_columns, default_keypoints
 from sklift.utils import DETECTION_COORDS, check_multiview, make_feature_names, parse_feature_names
-from sklift.utils._validation import check_numeric_cells
+from sklift.utils._guards import check_numeric_cells
 
 __all__ = ["ConfidenceFilter", "filter_by_confidence"]
 

@@ -25,7 +25,7 @@ from sklift.utils import (
     to_flat,
     to_pose_array,
 )
-from sklift.utils._validation import validate_poses
+from sklift.utils._guards import validate_poses
 
 __all__ = ["EgocentricAligner", "align_egocentric", "unalign_egocentric"]
 

@@ -11,7 +11,7 @@ from sklearn.utils._param_validation import Interval, StrOptions, validate_param
 from sklearn.utils.validation import check_array, check_is_fitted
 
 from sklift.utils import check_coordinate_bound, check_groups, sequence_bounds, sequence_ids
-from sklift.utils._validation import check_numeric_cells, validate_poses
+from sklift.utils._guards import check_numeric_cells, validate_poses
 
 __all__ = ["GapFiller", "fill_gaps"]
 

@@ -17,7 +17,7 @@ from sklift.preprocessing._common import (
     pose_keypoints,
 )
 from sklift.utils import COORDS_3D, to_flat, to_pose_array
-from sklift.utils._validation import validate_poses
+from sklift.utils._guards import validate_poses
 
 __all__ = ["ViewRotator", "rotate_view", "rotation_matrix"]
 

@@ -12,7 +12,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.preprocessing._common import check_inverse_input, check_pose_columns
 from sklift.utils import check_coordinate_bound, parse_feature_names
-from sklift.utils._validation import check_numeric_cells
+from sklift.utils._guards import check_numeric_cells
 
 __all__ = ["PoseScaler", "scale_poses"]
 

@@ -10,7 +10,7 @@ from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
 from sklift.preprocessing._common import as_poses, pose_keypoints
 from sklift.preprocessing._rotation import rotation_matrix
 from sklift.utils import COORDS_3D, make_feature_names, to_flat, to_pose_array
-from sklift.utils._validation import validate_poses
+from sklift.utils._guards import validate_poses
 
 __all__ = ["SCENARIOS", "ViewSelector", "merge_view", "split_view"]
 

@@ -13,7 +13,8 @@ import sklearn
 from sklift.cameras._calibration import cameras_from_projection_matrices
 from sklift.cameras._camera import Camera
 from sklift.io._anipose import read_anipose_calibration
-from sklift.utils._validation import COORDINATE_BOUND, _detection_error, check_multiview
+from sklift.utils._guards import COORDINATE_BOUND
+from sklift.utils._validation import _detection_error, check_multiview
 
 __all__ = [
     "DetectionBlocks",

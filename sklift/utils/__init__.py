@@ -1,18 +1,16 @@
 """Array conventions, validation helpers, estimator discovery and safe model files."""
 
 from sklift.utils._discovery import all_estimators
+from sklift.utils._guards import COORDINATE_BOUND, check_coordinate_bound, check_numeric_cells
 from sklift.utils._persistence import TRUSTED_TYPES, load_model, save_model
 from sklift.utils._sequences import check_groups, sequence_bounds, sequence_ids
 from sklift.utils._validation import (
-    COORDINATE_BOUND,
     COORDS_2D,
     COORDS_3D,
     DETECTION_COORDS,
-    check_coordinate_bound,
     check_keypoint_indices,
     check_multiview,
     check_n_dims,
-    check_numeric_cells,
     make_feature_names,
     multiview_to_frame,
     parse_feature_names,

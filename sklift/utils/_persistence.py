@@ -31,6 +31,7 @@ from sklearn.utils._param_validation import validate_params
 
 from sklift._version import __version__
 from sklift.utils._files import atomic_write
+from sklift.utils._sniff import model_file_format
 
 __all__ = ["TRUSTED_TYPES", "load_model", "save_model"]
 
@@ -66,18 +67,6 @@ _MODULES = {
 _CRITERIA = {"sklift.nn._modules.MPJPELoss": ("sklift.nn._modules", "MPJPELoss")}
 _NETS = {"skorch.regressor.NeuralNetRegressor": ("skorch.regressor", "NeuralNetRegressor")}
 
-_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
-# What pickle and joblib files start with: a pickle protocol 2-5 header, or joblib's
-# compressed containers (zlib, gzip, bz2, xz, lzma, lz4).
-_PICKLE_MAGIC = (
-    *(bytes([0x80, protocol]) for protocol in range(2, 6)),
-    *(b"\x78" + level for level in (b"\x01", b"\x5e", b"\x9c", b"\xda")),
-    b"\x1f\x8b",
-    b"BZh",
-    b"\xfd7zXZ",
-    b"]\x00\x00",
-    b"\x04\x22M\x18",
-)
 _JSON_SCALARS = (bool, int, float, str, type(None))
 # The skorch settings a rebuilt net gets back (plain values only): sizes, learning rate, flags.
 # Callbacks, classes and functions are never read from a file.
@@ -367,17 +356,6 @@ def _write_atomic(path, data):
         f.write(data)
         f.flush()
         os.fsync(f.fileno())
-
-
-def model_file_format(path):
-    """What a file holds, from its first bytes: ``"sklift"`` (a zip), ``"pickle"`` or None."""
-    with open(path, "rb") as f:
-        head = f.read(8)
-    if head.startswith(_ZIP_MAGIC):
-        return "sklift"
-    if head.startswith(_PICKLE_MAGIC):
-        return "pickle"
-    return None
 
 
 @validate_params(
