@@ -254,7 +254,9 @@ class Camera:
         Returns
         -------
         xn : ndarray of shape (..., 2)
-            ``(x / z, y / z)`` of the camera-frame rays through the pixels.
+            ``(x / z, y / z)`` of the camera-frame rays through the pixels.  Newton's method
+            starts in float32 and ends in float64, within about 1e-10 of the exact inverse
+            on the real DANNCE lenses (``tests/test_projection.py``).
         """
         pixels = _check_points(pixels, 2)
         x, y = self._normalized(pixels)
@@ -262,15 +264,16 @@ class Camera:
 
     def _normalized(self, pixels):
         """Flat ``x, y`` of :meth:`normalize`, NaN where a pixel is NaN."""
+        # One camera's stack has scalar constants: flat (n,) vectors serve as its block.
         flat = pixels.reshape(-1, 2)
-        u, v = flat[None, :, 0], flat[None, :, 1]
+        u, v = flat[:, 0], flat[:, 1]
         finite = np.isfinite(u) & np.isfinite(v)
         missing = None if finite.all() else ~finite
-        x, y = CameraStack([self]).normalize(u, v, missing=missing, precise=True)
+        x, y = CameraStack([self]).normalize(u, v, missing=missing)
         if missing is not None:
             x[missing] = np.nan
             y[missing] = np.nan
-        return x[0], y[0]
+        return x, y
 
     def undistort(self, pixels):
         """Remove lens distortion: the pixels an ideal pinhole camera with ``K`` would see.
