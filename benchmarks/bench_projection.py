@@ -27,6 +27,7 @@ DANNCE = ROOT.parent / "shared" / "data" / "dannce_mouse2_calibration_labels.npz
 WORKLOADS = {
     "Camera.project": "points/s",
     "Camera.normalize": "points/s",
+    "Camera.normalize (beyond the image)": "points/s",
     "FloorHomography.transform": "points/s",
     "FloorHomography.inverse_transform": "points/s",
     "triangulate_dlt (default)": "points/s",
@@ -69,8 +70,13 @@ def run_workload(name, size, repeats):
         if name == "Camera.project":
             return _best(lambda: cam.project(X), repeats), size
         px = cam.project(X)
-        if name == "Camera.normalize":
+        if name == "Camera.normalize (beyond the image)":
+            # Points of a 20 cm cube seen by one DANNCE camera: many project far outside its
+            # 1152 x 1024 image, where the lens model has no inverse and Newton runs out.
             return _best(lambda: cam.normalize(px), repeats), size
+        if name == "Camera.normalize":
+            inside = rng.uniform([0.0, 0.0], [1152.0, 1024.0], size=(size, 2))
+            return _best(lambda: cam.normalize(inside), repeats), size
         from sklift.cameras import fit_floor_homography
         from sklift.datasets import make_rig, simulate_calibration_session
 
@@ -134,6 +140,7 @@ def run_workload(name, size, repeats):
 SIZES = {
     "Camera.project": 1_000_000,
     "Camera.normalize": 1_000_000,
+    "Camera.normalize (beyond the image)": 1_000_000,
     "FloorHomography.transform": 1_000_000,
     "FloorHomography.inverse_transform": 1_000_000,
     "triangulate_dlt (default)": 200_000,

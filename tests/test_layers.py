@@ -64,12 +64,7 @@ DEFERRED_ALLOWED = {
 }
 
 # (importing file, imported module or package) -> why it is still there.  Only shrinks.
-KNOWN_CROSSINGS = {
-    ("sklift/triangulation/_orthogonal_function.py", "sklift.triangulation._orthogonal"): (
-        "triangulate_orthogonal builds an OrthogonalTriangulator, whose module imports it: a "
-        "module cycle, gone once the function calls the private core (one rule for twins)"
-    ),
-}
+KNOWN_CROSSINGS = {}
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,12 @@
 """Triangulation of multi-view detections into 3D poses."""
 
 from sklift.triangulation._dlt import DLTTriangulator, triangulate_dlt
-from sklift.triangulation._orthogonal import OrthogonalTriangulator, triangulate_orthogonal
+from sklift.triangulation._orthogonal import OrthogonalTriangulator
 from sklift.triangulation._orthogonal_file import (
     read_orthogonal_calibration,
     write_orthogonal_calibration,
 )
+from sklift.triangulation._orthogonal_function import triangulate_orthogonal
 
 __all__ = [
     "DLTTriangulator",

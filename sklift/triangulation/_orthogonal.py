@@ -33,11 +33,10 @@ from sklift.triangulation._orthogonal_fit import (
     scan_detections,
     triangulation_setup,
 )
-from sklift.triangulation._orthogonal_function import triangulate_orthogonal
 from sklift.utils import check_groups, make_feature_names, to_flat
 from sklift.utils._threads import one_blas_thread
 
-__all__ = ["OrthogonalTriangulator", "triangulate_orthogonal"]
+__all__ = ["OrthogonalTriangulator"]
 
 
 class OrthogonalTriangulator(OrthogonalDictMixin, TransformerMixin, BaseEstimator):
@@ -196,7 +195,7 @@ class OrthogonalTriangulator(OrthogonalDictMixin, TransformerMixin, BaseEstimato
 
     See Also
     --------
-    triangulate_orthogonal : The function twin.
+    sklift.triangulation.triangulate_orthogonal : The function twin.
     sklift.cameras.calibrate_heights : The height calibrators.
     sklift.cameras.fit_floor_homography : The floor map.
     sklift.datasets.coverage_report : How often each camera detects each keypoint reliably.

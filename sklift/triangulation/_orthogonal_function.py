@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from sklift.triangulation._orthogonal import OrthogonalTriangulator
+
 __all__ = ["triangulate_orthogonal"]
 
 
@@ -101,8 +103,6 @@ def triangulate_orthogonal(
     >>> result.poses.shape
     (100, 8, 3)
     """
-    from sklift.triangulation._orthogonal import OrthogonalTriangulator
-
     tri = OrthogonalTriangulator(
         floor_map,
         height_calibrators,
