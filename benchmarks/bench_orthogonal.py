@@ -4,14 +4,19 @@ Run from the repository root::
 
     PYTHONPATH=$PWD python benchmarks/bench_orthogonal.py [--frames 1000000]
         [--only accuracy outliers jumps models throughput] [--output results.json]
+        [--baseline FOLDER [--rounds 5]]
 
 Prints the floor-map error, the height-calibration residuals, the 3D error of measured and
 filled points with and without the parallax correction (all frames and rearing frames), a sweep
 of the bottom camera's likelihood threshold, the error on the real mouse's poses, the
 bottom-view outlier tests (``side_tolerance``, ``max_speed``: what they catch, what they reject
 wrongly, the error), and the throughput at 1e6 frames x 8 keypoints x 5 cameras (and a sweep of
-``block_size`` on its first 2e5 frames; ``--only throughput`` runs in about a minute), and writes
-the same figures to ``benchmarks/results/orthogonal.json``. Each triangulation runs the paper's
+``block_size`` on its first 2e5 frames, and the CPU time per point of the stages of
+``transform``; ``--only throughput`` runs in about two minutes), and writes the same figures to
+``benchmarks/results/orthogonal.json``.  ``--baseline FOLDER`` (a folder holding another
+``sklift``, e.g. a copy of the code before a change) also runs the defaults' ``transform`` of
+both trees in turn, in two fresh processes: on a shared machine only such a same-run
+comparison says what a change gained. Each triangulation runs the paper's
 method (no outlier test), then the defaults (bottom-view outliers rejected) without and with
 the parallax correction, and with it and ``outlier_threshold=5`` (mm): side views that disagree
 are left out.
@@ -21,6 +26,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -421,6 +427,7 @@ def throughput(n_frames):
             f"  {name:55s} fit {fit_s:5.2f} s, transform {best[0]:5.2f} s wall "
             f"({best[1]:5.2f} s CPU): {n_points / best[0] / 1e6:.2f} M points/s"
         )
+    stage_profile(calib, X, groups, out)
     block_sizes(calib, X[: min(n_frames, 200_000)], groups[: min(n_frames, 200_000)], out)
     out["load_average_after"] = os.getloadavg()
     out["reference_add_ns_per_element_after"] = _reference_add()
@@ -430,6 +437,60 @@ def throughput(n_frames):
         f"{out['reference_add_ns_per_element_before']:.2f} and "
         f"{out['reference_add_ns_per_element_after']:.2f} ns per element)"
     )
+
+
+# The stages of transform timed by stage_profile: (module, attribute, label).  The measure
+# pass holds the block reads, the bottom-view tests and the heights; the late heights hold
+# the pick of the side views of the points with a filled x, y.
+STAGES = (
+    ("_orthogonal_core", "_measure_pass", "measure pass (one read of the input)"),
+    ("_orthogonal_blocks.DetectionSource", "read_finite", "  block read and checks"),
+    ("_orthogonal_core", "side_disagreement", "  bottom-view test: side cameras"),
+    ("_orthogonal_core", "jump_outliers", "  bottom-view test: speed"),
+    ("_orthogonal_core", "point_heights", "  heights (measure pass and late)"),
+    ("_orthogonal_core", "_fill", "fills over time (x, y and z)"),
+    ("_orthogonal_core", "_late_heights", "late heights (points with a filled x, y)"),
+    ("_orthogonal_blocks.DetectionSource", "points", "  pick of their side views"),
+)
+
+
+def stage_profile(calib, X, groups, out):
+    """CPU time per point of the stages of ``transform`` (defaults, one thread), nested:
+    each stage's own functions are wrapped with a ``time.process_time`` timer for one run."""
+    import importlib
+
+    tri = OrthogonalTriangulator.from_calibration(calib).fit(X)
+    spent, patched = {}, []
+    for where, name, label in STAGES:
+        module, _, cls = where.partition(".")
+        owner = importlib.import_module(f"sklift.triangulation.{module}")
+        owner = getattr(owner, cls) if cls else owner
+        original = getattr(owner, name)
+
+        def timed(*args, _f=original, _label=label, **kwargs):
+            t0 = time.process_time()
+            try:
+                return _f(*args, **kwargs)
+            finally:
+                spent[_label] = spent.get(_label, 0.0) + time.process_time() - t0
+
+        setattr(owner, name, timed)
+        patched.append((owner, name, original))
+    try:
+        c0 = time.process_time()
+        tri.transform(X, groups=groups)
+        total = time.process_time() - c0
+    finally:
+        for owner, name, original in patched:
+            setattr(owner, name, original)
+    n_points = X.shape[0] * 8
+    profile = {"transform": total / n_points * 1e9}
+    profile.update({label.strip(): spent.get(label, 0.0) / n_points * 1e9 for *_, label in STAGES})
+    out["stage_profile_cpu_ns_per_point"] = profile
+    print("  stage profile, defaults, CPU ns per point (one run, timers on):")
+    print(f"    {'transform':45s} {profile['transform']:6.0f}")
+    for *_, label in STAGES:
+        print(f"    {label:45s} {profile[label.strip()]:6.0f}")
 
 
 def block_sizes(calib, X, groups, out):
@@ -454,6 +515,79 @@ def block_sizes(calib, X, groups, out):
         print(f"    {size:6d}: {n_points / best[0] / 1e6:.2f} M points/s ({best[1]:.2f} s CPU)")
 
 
+def _transform_worker(n_frames):
+    """Fit the defaults, then one ``transform`` per line read; print its CPU and wall time."""
+    import sklift
+
+    warnings.simplefilter("ignore", UserWarning)
+    calib = simulate_calibration_session(random_state=0)
+    X, groups = _tiled(n_frames)
+    tri = OrthogonalTriangulator.from_calibration(calib).fit(X)
+    print(json.dumps({"ready": str(Path(sklift.__file__).parent)}), flush=True)
+    for _ in sys.stdin:  # one turn per line
+        t0, c0 = time.perf_counter(), time.process_time()
+        tri.transform(X, groups=groups)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+        print(json.dumps({"cpu_s": cpu, "wall_s": wall}), flush=True)
+
+
+def same_run(n_frames, baseline, rounds):
+    """The defaults' ``transform`` of this tree and of ``baseline`` in one run, in turn.
+
+    The machine is shared, so its speed drifts over a run: two fresh processes (one per
+    tree, ``PYTHONPATH``) build the input and fit, then transform in turn, ``rounds`` times
+    each; the medians of the CPU times and their ratio are kept.
+    """
+    import statistics
+    import subprocess
+
+    here = Path(__file__).resolve()
+    trees = {"this tree": here.parents[1], "baseline": Path(baseline).resolve()}
+    procs = {}
+    for name, tree in trees.items():
+        env = {**os.environ, "PYTHONPATH": str(tree)}
+        cmd = [sys.executable, str(here), "--worker", str(n_frames)]
+        procs[name] = subprocess.Popen(
+            cmd, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+        )
+    found = {name: json.loads(p.stdout.readline())["ready"] for name, p in procs.items()}
+    runs = {name: [] for name in procs}
+    for _ in range(rounds):  # turns
+        for name, p in procs.items():
+            p.stdin.write("go\n")
+            p.stdin.flush()
+            runs[name].append(json.loads(p.stdout.readline()))
+    for p in procs.values():
+        p.stdin.close()
+        p.wait()
+    n_points = n_frames * 8
+    out = RESULTS["throughput"]["same_run"] = {
+        "config": "defaults, one thread",
+        "rounds": rounds,
+        "load_average_after": os.getloadavg(),
+    }
+    print(f"  same run, defaults, {rounds} turns each (median CPU, median wall):")
+    for name, r in runs.items():
+        cpu = statistics.median(x["cpu_s"] for x in r)
+        wall = statistics.median(x["wall_s"] for x in r)
+        out[name] = {
+            "sklift": found[name],
+            "transform_cpu_s_median": cpu,
+            "transform_s_median": wall,
+            "cpu_ns_per_point": cpu / n_points * 1e9,
+            "transform_points_per_cpu_s": n_points / cpu,
+            "transform_points_per_s": n_points / wall,
+        }
+        print(
+            f"    {name:10s} {cpu:5.2f} s CPU ({cpu / n_points * 1e9:4.0f} ns per point, "
+            f"{n_points / cpu / 1e6:.2f} M points per CPU second), {wall:5.2f} s wall"
+        )
+    out["cpu_ratio"] = (
+        out["this tree"]["transform_cpu_s_median"] / (out["baseline"]["transform_cpu_s_median"])
+    )
+    print(f"    CPU time, this tree over the baseline: {out['cpu_ratio']:.3f}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=1_000_000, help="for the throughput")
@@ -469,7 +603,19 @@ def main(argv=None):
         default=RESULTS_PATH,
         help="JSON file to write (with --only, its other sections are kept)",
     )
+    parser.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        help="with throughput: a folder holding another sklift (the code before a change); "
+        "its transform and this tree's run in turn, in two fresh processes",
+    )
+    parser.add_argument("--rounds", type=int, default=5, help="turns of each, with --baseline")
+    parser.add_argument("--worker", nargs=1, metavar="N_FRAMES", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.worker:
+        _transform_worker(int(args.worker[0]))
+        return
     sections = set(args.only or ["accuracy", "outliers", "jumps", "models", "throughput"])
     if args.output.is_file() and args.only:
         RESULTS.update(json.loads(args.output.read_text()))
@@ -484,6 +630,8 @@ def main(argv=None):
         models_and_speeds()
     if "throughput" in sections:
         throughput(args.frames)
+        if args.baseline is not None:
+            same_run(args.frames, args.baseline, args.rounds)
     RESULTS["machine"] = {
         "python": platform.python_version(),
         "numpy": np.__version__,

@@ -578,6 +578,38 @@ def test_orthogonal_blocked_equals_unblocked(calib, session, params):
         pd.testing.assert_frame_equal(blocked.coverage, whole.coverage)
 
 
+def test_orthogonal_block_checks_name_the_bad_detection_among_missing_ones(calib, session):
+    """A block with missing pixels (NaN) is checked as thoroughly as one without: the corrupt
+    pixel or likelihood is named, and NaN likelihoods are no error."""
+    X = session.detections.iloc[:300]
+    tri = OrthogonalTriangulator.from_calibration(calib, block_size=128).fit(X)
+    holes = X.copy()
+    holes.iloc[[3, 140, 141], holes.columns.get_loc(("side2", "nose", "x"))] = np.nan
+    holes.iloc[[7, 150], holes.columns.get_loc(("side4", "ear_left", "likelihood"))] = np.nan
+    poses = tri.transform(holes)
+    assert np.isfinite(poses).all()
+    cases = [
+        (
+            ("bottom", "tailbase", "y"),
+            -1e30,
+            r"y = -1e\+30 \(beyond \+-1e\+06 px: corrupt\) at row 145",
+        ),
+        (
+            ("side1", "ear_right", "likelihood"),
+            np.inf,
+            r"likelihood inf at row 145, camera 'side1'",
+        ),
+        (("side3", "nose", "likelihood"), 1.5, r"likelihood 1.5 at row 145, camera 'side3'"),
+        (("side2", "nose", "y"), np.inf, r"inf pixel.*'side2', keypoint 'nose', row 145"),
+    ]
+    for column, value, match in cases:
+        bad = holes.copy()
+        bad.iloc[145, bad.columns.get_loc(column)] = value
+        for a in (bad, bad.to_numpy()):
+            with pytest.raises(ValueError, match=match):
+                tri.transform(a)
+
+
 def test_orthogonal_stream_fill_is_fill_gaps():
     """The blocked fill is :func:`sklift.preprocessing.fill_gaps` (pandas' EWMA) up to
     rounding, and the same for every chunk size."""
@@ -594,16 +626,24 @@ def test_orthogonal_stream_fill_is_fill_gaps():
     valid[:, 3] = False  # nothing observed
     groups = np.repeat([0, 1, 2], [400, 1, 499])
     bounds = sequence_bounds(groups, n)
-    for method, max_gap in (("ewma", None), ("ewma", 5), ("linear", 3)):
+    # Spans from a nearly last-value EWMA to a slow one (the weights' byte tables differ).
+    cases = (("ewma", 5, None), ("ewma", 5, 5), ("linear", 5, 3), ("ewma", 1.2, None))
+    for method, span, max_gap in (*cases, ("ewma", 60, 7)):
         gaps = np.where(valid[..., None], values, np.nan)
         expected = fill_gaps(
-            gaps.reshape(n, -1), method=method, span=5, max_gap=max_gap, groups=groups
+            gaps.reshape(n, -1), method=method, span=span, max_gap=max_gap, groups=groups
         ).reshape(n, k, 2)
         outs = []
         for chunk in (1, 7, 1000):
             out = np.ascontiguousarray(gaps.transpose(1, 2, 0))  # time last, as the output
             fill_over_time(
-                out, valid.T.copy(), bounds, method=method, span=5, max_gap=max_gap, chunk=chunk
+                out,
+                valid.T.copy(),
+                bounds,
+                method=method,
+                span=span,
+                max_gap=max_gap,
+                chunk=chunk,
             )
             outs.append(out.transpose(2, 0, 1))
         assert_allclose(outs[0], expected, rtol=1e-12, atol=1e-12)

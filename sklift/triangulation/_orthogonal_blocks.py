@@ -120,16 +120,20 @@ class DetectionSource:
         return self._finish(self._read(slice(start, stop)), start, check)[0]
 
     def read_finite(self, start, stop):
-        """:meth:`read` and ``isfinite(x + y)`` of every detection, ``(1 + n_side, K, n)``.
+        """:meth:`read`, every detection without finite pixels made unreliable.
 
-        The pixels of the detections that are not finite are set to 0 in the block (the
-        mask says which they were), so that arithmetic masked by it stays finite.
+        Returns the block and ``isfinite(x + y)`` of every detection, ``(1 + n_side, K, n)``,
+        or None when every one is finite.  The pixels of the detections that are not finite
+        are set to 0 in the block and their likelihood to NaN, so that arithmetic masked by
+        the likelihood stays finite and ``likelihood > threshold`` alone says which
+        detections are reliable.
         """
         block, finite = self._finish(self._read(slice(start, stop)), start, True)
-        if not finite.all():
+        if finite is not None:
             bad = ~finite
             block[:, 0][bad] = 0.0
             block[:, 1][bad] = 0.0
+            block[:, 2][bad] = np.nan
         return block, finite
 
     def check_rows(self, start, stop):
@@ -206,24 +210,58 @@ class DetectionSource:
             raise ValueError(f"Detections must be numeric; converting them failed: {err}") from err
         if n_c == 2:
             block[:, 2] = 1.0
-        finite = None
-        if check:
-            finite = np.isfinite(np.add(block[:, 0], block[:, 1]))
-            # x + y is finite unless x or y is NaN or inf: only the others can hold an inf.
-            if not finite.all():
-                bad = ~finite
-                if np.isinf(block[:, 0][bad]).any() or np.isinf(block[:, 1][bad]).any():
-                    c, _, k, f = (int(i[0]) for i in np.nonzero(np.isinf(block[:, :2])))
-                    raise ValueError(
-                        f"Detections contain inf pixel coordinates (camera {self.cameras[c]!r}, "
-                        f"keypoint {self.keypoints[k]!r}, row {start + f}); use NaN for missing "
-                        "points."
-                    )
-            self._check_values(block, start)
+        finite = self._check(block, start) if check else None
         return block, finite
 
-    def _check_values(self, block, start):
-        """A pixel beyond the plausible bound, or a likelihood that is no probability, named."""
+    def _check(self, block, start):
+        """The checks of a block: inf pixels, pixels beyond the bound, likelihoods.
+
+        Returns ``isfinite(x + y)`` of every detection, or None when all are finite.  A
+        block's pixels are first reduced to their extremes, two passes without temporaries:
+        a NaN among them makes those NaN, and only then is the mask computed.
+        """
+        if block.size == 0:
+            return None
+        pixels = block[:, :2].reshape(block.shape[0], -1)
+        hi = np.maximum.reduce(pixels, axis=None)
+        lo = np.minimum.reduce(pixels, axis=None)
+        finite = None
+        if not (np.isfinite(hi) and np.isfinite(lo)):
+            finite = np.isfinite(np.add(block[:, 0], block[:, 1]))
+            # x + y is finite unless x or y is NaN or inf: only the others can hold an inf.
+            bad = ~finite
+            if np.isinf(block[:, 0][bad]).any() or np.isinf(block[:, 1][bad]).any():
+                c, _, k, f = (int(i[0]) for i in np.nonzero(np.isinf(block[:, :2])))
+                raise ValueError(
+                    f"Detections contain inf pixel coordinates (camera {self.cameras[c]!r}, "
+                    f"keypoint {self.keypoints[k]!r}, row {start + f}); use NaN for missing "
+                    "points."
+                )
+            hi = np.fmax.reduce(pixels, axis=None)  # NaN left out
+            lo = np.fmin.reduce(pixels, axis=None)
+        self._check_values(block, start, hi, lo)
+        return finite
+
+    def _check_values(self, block, start, hi, lo):
+        """A pixel beyond the plausible bound, or a likelihood that is no probability, named.
+
+        ``hi``, ``lo``: the block's extreme pixels.  Each camera's likelihoods are reduced to
+        their extremes (``fmin``, ``fmax``: NaN left out), without temporaries; only a block
+        that fails is searched for the detection to name.
+        """
+        if hi > COORDINATE_BOUND or lo < -COORDINATE_BOUND:
+            self._name_far(block, start)
+        if not self.has_likelihood:
+            return
+        lik = block[:, 2].reshape(block.shape[0], -1)
+        high = np.fmax.reduce(lik, axis=1)
+        if (np.fmin.reduce(lik, axis=1) < 0).any() or (
+            (high > self._max_likelihood[:, 0, 0]) | np.isinf(high)
+        ).any():
+            self._name_likelihood(block, start)
+
+    def _name_far(self, block, start):
+        """The error for the first pixel beyond the plausible bound."""
         with np.errstate(invalid="ignore"):
             far = np.abs(block[:, :2]) > COORDINATE_BOUND
         if far.any():
@@ -234,8 +272,9 @@ class DetectionSource:
                 f"{self.cameras[c]!r}, keypoint {self.keypoints[k]!r}; use NaN for a missing "
                 "point."
             )
-        if not self.has_likelihood:
-            return
+
+    def _name_likelihood(self, block, start):
+        """The error for the first likelihood that is no probability (or score)."""
         lik = block[:, 2]
         with np.errstate(invalid="ignore"):
             bad = (lik < 0) | (lik > self._max_likelihood) | np.isinf(lik)

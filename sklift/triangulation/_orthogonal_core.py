@@ -52,19 +52,23 @@ __all__ = [
 ]
 
 
-def reliable_views(lik, finite, threshold):
-    """Likelihood above ``threshold`` (and finite) where ``finite`` (the pixels) holds."""
-    with np.errstate(invalid="ignore"):
-        out = np.greater(lik, threshold)
-        out &= np.less(lik, np.inf)
-    out &= finite
+def reliable_views(lik, threshold, finite=None):
+    """Likelihood above ``threshold`` and, with ``finite`` (the pixels), where that holds.
+
+    The likelihoods are checked (never inf; NaN is never above), and those of detections
+    read by ``DetectionSource.read_finite`` are NaN where the pixels are not finite: for
+    those the likelihood alone says it.
+    """
+    out = np.greater(lik, threshold)
+    if finite is not None:
+        out &= finite
     return out
 
 
 def reliable(view, threshold):
     """Detections ``view = (x, y, likelihood)`` with finite pixels and a likelihood above."""
     with np.errstate(invalid="ignore"):
-        return reliable_views(view[2], np.isfinite(view[0] + view[1]), threshold)
+        return reliable_views(view[2], threshold, np.isfinite(view[0] + view[1]))
 
 
 def floor_positions(floor_map, xy, out=None):
@@ -107,6 +111,25 @@ def _write_details(details, a, b, used, rejected):
     return used.sum(axis=2)
 
 
+def _write(out, coords, a, values, keep, blank):
+    """``out[:, coords, a:a + n]``: ``values`` (len(coords), K, n) where ``keep``, else blank.
+
+    A plain copy, then blank scattered onto the points not kept, a minority: a copy masked
+    with ``where=`` takes a much slower path in numpy.
+    """
+    n = keep.shape[1]
+    for d, v in zip(coords, values, strict=True):  # coordinates, one to three
+        np.copyto(out[:, d, a : a + n], v)
+    drop = np.flatnonzero(~keep)
+    if drop.size:
+        k, t = np.divmod(drop, n)
+        at = k * (3 * out.shape[2])
+        at += t + a
+        flat = out.reshape(-1)
+        for d in coords:  # coordinates
+            flat[at + d * out.shape[2]] = blank
+
+
 def _measure_pass(source, setup, groups, out, masks, details, heights_now, blank, size, n_workers):
     """Step 1: ``x, y`` (and, with ``heights_now``, ``z``) of the measured points, per block."""
     xy_measured, z_measured = masks
@@ -118,15 +141,15 @@ def _measure_pass(source, setup, groups, out, masks, details, heights_now, blank
     def one(a):
         b = min(a + size, n_frames)
         a0, b0 = max(a - halo, 0), min(b + halo, n_frames)
-        block, finite = source.read_finite(a0, b0)  # (C, 3, K, n), (C, K, n)
+        block, _ = source.read_finite(a0, b0)  # (C, 3, K, n)
         S = block.shape[0] - 1
-        ok = reliable_views(block[0, 2], finite[0], setup.bottom_threshold)
+        ok = reliable_views(block[0, 2], setup.bottom_threshold)
         basis = np.empty((3, *ok.shape))  # 1, x, y of the floor positions
         basis[0] = 1.0
         fx, fy = floor_positions(setup.floor_map, block[0, :2], out=basis[1:])
         with np.errstate(invalid="ignore"):
             ok &= np.isfinite(fx + fy)
-        side_ok = reliable_views(block[1:, 2], finite[1:], setup.likelihood_threshold)
+        side_ok = reliable_views(block[1:, 2], setup.likelihood_threshold)
         by_side = by_speed = None
         if check_side:
             by_side = side_disagreement(
@@ -138,17 +161,14 @@ def _measure_pass(source, setup, groups, out, masks, details, heights_now, blank
                 ok.reshape(-1),
                 setup.side_tolerance,
             ).reshape(ok.shape)
-            ok &= ~by_side
+            np.greater(ok, by_side, out=ok)  # ok and not by_side, for bools
         if setup.max_speed is not None:
             by_speed = jump_outliers(fx, fy, ok, groups[a0:b0], setup.max_speed)
-            ok &= ~by_speed
+            np.greater(ok, by_speed, out=ok)
         c = slice(a - a0, b - a0)
         keep = ok[:, c]
         xy_measured[:, a:b] = keep
-        for d, f in ((0, fx), (1, fy)):
-            dst = out[:, d, a:b]
-            np.copyto(dst, f[:, c])
-            np.copyto(dst, blank, where=~keep)
+        _write(out, (0, 1), a, basis[1:, :, c], keep, blank)
         if details is not None:
             for name, rejected in (
                 ("bottom_rejected_side", by_side),
@@ -173,13 +193,9 @@ def _measure_pass(source, setup, groups, out, masks, details, heights_now, blank
             )
             measured = np.isfinite(z)
             z_measured[:, a:b] = measured
-            dst = out[:, 2, a:b]
-            np.copyto(dst, z)
-            np.copyto(dst, blank, where=~measured)
+            _write(out, (2,), a, z[None], measured, blank)
             if details is not None:
                 counts = _write_details(details, a, b, used, rejected)
-        else:
-            out[:, 2, a:b] = blank
         return n_iter, counts
 
     return _map(one, block_starts(n_frames, size), n_workers)
@@ -221,7 +237,7 @@ def _late_heights(source, setup, out, masks, details, every, size, n_workers):
             views = source.points(a + t, k, side)
         with np.errstate(invalid="ignore"):
             finite = np.isfinite(views[:, 0] + views[:, 1])
-        used = reliable_views(views[:, 2], finite, setup.likelihood_threshold)
+        used = reliable_views(views[:, 2], setup.likelihood_threshold, finite)
         if not used.any():
             return 0, 0
         at = (k * 3) * out.shape[2] + (a + t)  # flat positions of x in the output
@@ -266,13 +282,14 @@ def _parallax_pass(setup, out, z_measured, filled_only, size, n_workers):
             move &= ~z_measured[:, a:b]
         if not move.any():
             return
-        scale = z / depth
+        # A point not moved gets a step of 0 (a copy masked with where= is much slower).
+        scale = np.where(move, z, 0.0)
+        scale /= depth
         for d in (0, 1):  # x, y
             p = out[:, d, a:b]
             step = p - center[d]
             step *= scale
-            step += p
-            np.copyto(p, step, where=move)
+            p += step
 
     _map(one, block_starts(out.shape[2], size), n_workers)
 
@@ -324,7 +341,10 @@ def triangulate_blocks(source, setup, groups, *, block_size, n_workers=1, detail
         ``details`` the masks, (n_frames, n_keypoints) views as well.
     """
     n_frames, n_kp, n_side = source.n_frames, source.n_keypoints, len(source.camera_index) - 1
-    out = np.empty((n_kp, 3, n_frames))
+    # Entries without a value hold blank: 0 until the fill overwrites them (its filters read
+    # them), or NaN without a fill.  np.zeros costs no pass (the pages come zeroed).
+    blank = np.nan if setup.fill is None else 0.0
+    out = np.zeros((n_kp, 3, n_frames)) if blank == 0.0 else np.full((n_kp, 3, n_frames), blank)
     masks = (np.zeros((n_kp, n_frames), dtype=bool), np.zeros((n_kp, n_frames), dtype=bool))
     info = None
     if details:
@@ -338,8 +358,6 @@ def triangulate_blocks(source, setup, groups, *, block_size, n_workers=1, detail
     # Calibrators through predict correct the parallax by rounds that need the filled x, y:
     # their heights all wait for the fill (step 3).
     at_once = setup.center is None or setup.heights.fast
-    # Entries without a value hold 0 until the fill overwrites them (its filters read them).
-    blank = np.nan if setup.fill is None else 0.0
     bounds = sequence_bounds(groups, n_frames)
     fill = dict(method=setup.fill, span=setup.span, max_gap=setup.max_gap)
     size = block_size
@@ -351,9 +369,6 @@ def triangulate_blocks(source, setup, groups, *, block_size, n_workers=1, detail
         late = size * (_LATE_BLOCKS if at_once else 1)
         done = _late_heights(source, setup, out, masks, info, not at_once, late, n_workers)
         n_iter = max(n_iter, _summed(done, info))
-    if not at_once:
-        with np.errstate(invalid="ignore"):
-            np.copyto(out[:, 2], blank, where=~masks[1])
     if setup.fill is not None:
         _fill(out, masks[1], (2, 3), bounds, n_workers, **fill)
     if setup.center is not None:

@@ -37,9 +37,9 @@ def scan_detections(est, source, side):
             source.check_rows(a, b)  # every camera has its detections: only the inf test
             continue
         block, finite = source.read_finite(a, b)
-        any_xy = any_xy or bool(finite[0].any())
-        any_lik = any_lik or bool(reliable_views(block[0, 2], finite[0], threshold).any())
-        side_ok = reliable_views(block[1:, 2], finite[1:], est.likelihood_threshold)
+        any_xy = any_xy or finite is None or bool(finite[0].any())
+        any_lik = any_lik or bool(reliable_views(block[0, 2], threshold).any())
+        side_ok = reliable_views(block[1:, 2], est.likelihood_threshold)
         side_seen |= side_ok.any(axis=(1, 2))
     if not any_xy:
         raise ValueError(

@@ -95,22 +95,26 @@ class _CoefficientSums:
     """``A_j = sum_s u_s C_s,j(zv_s)``, the polynomials in ``(X, Y)`` of the views used.
 
     The side cameras' polynomials added up over the views used, for points in bulk.  A
-    camera's coefficient ``C_s,j`` is a polynomial in its standardised pixel row ``zv``, so
-    ``A`` is one matrix product (:func:`~sklift.triangulation._orthogonal_blocks.product`):
-    of the coefficients ``C_s,j,i`` with the features ``u_s zv_s**i`` of the points (``u_s``
-    1 for a view used, 0 otherwise), ``(n_xy, S (degree + 1)) @ (S (degree + 1), n)``.  The
-    features are a few array operations per camera; summing the terms camera by camera
-    would be a few per camera and term.
+    camera's coefficient ``C_s,j`` is a polynomial in its standardised pixel row
+    ``zv = (v - v_mean) / v_scale``, so ``A`` is one matrix product
+    (:func:`~sklift.triangulation._orthogonal_blocks.product`): of the coefficients with
+    the features ``u_s (v_s - v_mean_s)**i`` of the points (``u_s`` 1 for a view used, 0
+    otherwise; the scales ``v_scale**-i`` are in the coefficients),
+    ``(n_xy, S (degree + 1)) @ (S (degree + 1), n)``.  The features are a few array
+    operations per camera; summing the terms camera by camera would be a few per camera and
+    term.  (Products of the terms' groups with fewer features would skip the zeros, but
+    OpenBLAS's small-matrix kernels then give a point other bits for other block sizes.)
     """
 
     def __init__(self, forms):
         S = len(forms)
         self.v_mean = np.array([f[0] for f in forms])
-        self.v_scale = np.array([f[1] for f in forms])
+        v_scale = np.array([f[1] for f in forms])
         degree = max(f[2].shape[0] for f in forms)
         C = np.zeros((S, degree, forms[0][2].shape[1]))  # (camera, power of zv, term)
         for s, f in enumerate(forms):  # side cameras
             C[s, : f[2].shape[0]] = f[2]
+        C /= v_scale[:, None, None] ** np.arange(degree)[:, None]  # on (v - v_mean)**i
         # (term, power, camera), flat over power and camera: the features' order.
         self.matrix = np.ascontiguousarray(C.transpose(2, 1, 0).reshape(C.shape[2], -1))
         self.n_powers = degree
@@ -123,16 +127,15 @@ class _CoefficientSums:
         S = used.shape[0]
         shape = used.shape[1:]
         each = (S,) + (1,) * len(shape)  # a number per camera, broadcast over its points
-        features = np.empty((self.n_powers, *used.shape))  # u zv**i: (power, camera, ...)
+        features = np.empty((self.n_powers, *used.shape))  # u (v - m)**i: (power, camera, ...)
         weight = features[0]
         np.copyto(weight, used)
         if self.n_powers > 1:
-            zv = features[1]
-            np.subtract(v, self.v_mean.reshape(each), out=zv)
-            zv /= self.v_scale.reshape(each)
-            zv *= weight
-            for i in range(2, self.n_powers):  # higher powers of zv
-                np.multiply(features[i - 1], zv, out=features[i])
+            dv = features[1]
+            np.subtract(v, self.v_mean.reshape(each), out=dv)
+            dv *= weight
+            for i in range(2, self.n_powers):  # higher powers (u**2 is u)
+                np.multiply(features[i - 1], dv, out=features[i])
         A = product(self.matrix, features.reshape(self.n_powers * S, -1))
         return A.reshape(-1, *shape), weight.sum(axis=0)
 
@@ -155,6 +158,10 @@ class SideHeights:
         )
         self.xy_powers = _graded_powers(2, max(degree, 1))
         self.plan = _plan(self.xy_powers)
+        # For Horner's scheme: per power of X (descending), its terms by power of Y (descending).
+        index = {tuple(p): t for t, p in enumerate(self.xy_powers)}
+        top = int(self.xy_powers.sum(axis=1).max())
+        self.horner = [[index[(a, b)] for b in range(top - a, -1, -1)] for a in range(top, -1, -1)]
         if any(poly):
             self.x_mean = np.mean(
                 [e.mean_[1:3] for e, p in zip(ests, poly, strict=True) if p], axis=0
@@ -207,6 +214,8 @@ class SideHeights:
         for t, step in enumerate(self.plan):
             if step is None:
                 out[t] = 1.0
+            elif self.plan[step[0]] is None:  # a variable itself (1 times it)
+                np.copyto(out[t], cols[step[1]])
             else:
                 np.multiply(out[step[0]], cols[step[1]], out=out[t])
         return out
@@ -337,14 +346,24 @@ def _flat(v, used, fx, fy):
 
 
 def _mean_height(heights, A, n_used, X0, Y0):
-    """``sum_j A_j m_j(X, Y)`` over the views used, divided by their number (NaN for none)."""
-    mono = heights.monomials(X0, Y0)
-    total = A[0].copy()
-    for t in range(1, A.shape[0]):  # terms in (X, Y), a few
-        mono[t] *= A[t]
-        total += mono[t]
+    """``sum_j A_j m_j(X, Y)`` over the views used, divided by their number (NaN for none).
+
+    Horner's scheme, in ``Y`` within each power of ``X``, then in ``X``, in place in ``A``
+    (the product's, not read again).  A point without a view has ``A = 0``, so the division
+    makes it NaN by itself (0 / 0, or NaN / 0 where ``X, Y`` are not finite).
+    """
+    total = None
+    for terms in heights.horner:  # powers of X, from the highest
+        inner = A[terms[0]]
+        for t in terms[1:]:  # powers of Y, from the highest
+            inner *= Y0
+            inner += A[t]
+        if total is None:
+            total = inner
+        else:
+            total *= X0
+            total += inner
     total /= n_used
-    total[n_used == 0] = np.nan
     return total
 
 

@@ -42,6 +42,7 @@ __all__ = [
 JUMP_RUN = 3  # longest run of wrong detections the speed test catches
 JUMP_SPAN = 2 * JUMP_RUN + 2  # frames between the detections that bracket a run, at most
 JUMP_WINDOW = JUMP_SPAN  # frames each block reads beyond its ends for the test
+_COMPACT = 0.5  # below this share of a block's points to test, a camera's are picked out
 _TRIM_SIGMAS = 3.0
 _TRIM_ROUNDS = 5
 N_SIDE_COEF = 11
@@ -155,38 +156,49 @@ def raw_coefficients(model):
 def side_far(coef, basis, v, u, tolerance, where=None):
     """Floor points further than ``tolerance`` mm from the lines of sight through ``u``.
 
-    ``|u - N / D| > tolerance |grad (N / D)|``, without divisions:
-    ``(u D - N)^2 D^2 > tolerance^2 |N_xy D - N D_xy|^2``.  A point whose pixel miss is
-    below ``tolerance`` times the model's smallest gradient is within, without the gradient.
+    ``|u - N / D| > tolerance |grad (N / D)|``, tested without dividing by the gradient:
+    ``(u D - N)^2 D^2 > tolerance^2 |N_xy D - N D_xy|^2``.  A point whose pixel miss
+    ``|u - N / D|`` is below ``tolerance`` times the model's smallest gradient is within,
+    without the gradient: only the others are tested exactly.
 
     ``basis`` is ``(1, x, y)`` of the floor points, (3, n); ``v``, ``u`` (n,) their pixels;
     ``where`` (bool, (n,)) limits the answer to those points (False elsewhere).  ``N`` and
     ``D`` are ``a + v b`` with ``a`` and ``b`` affine in ``x, y``: the four affine forms are
-    one BLAS product of a (4, 3) matrix with the basis, not twelve array operations, and
-    every point is computed, not gathered: most are pairs of reliable views.
+    one BLAS product of a (4, 3) matrix with the basis, not twelve array operations, worked
+    on in place.
     """
     (n, d), min_gradient, _ = coef
-    forms = product(coef[2], basis)  # a_N, b_N, a_D, b_D
-    N = np.multiply(v, forms[1])
+    forms = product(coef[2], basis)  # a_N, b_N, a_D, b_D, then worked on in place
+    N = np.multiply(v, forms[1], out=forms[1])
     N += forms[0]
-    D = np.multiply(v, forms[3])
+    D = np.multiply(v, forms[3], out=forms[3])
     D += forms[2]
-    miss = np.multiply(u, D)
-    miss -= N
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        miss = np.divide(N, D, out=forms[0])  # the pixel the model puts the point at
+        miss -= u
         np.abs(miss, out=miss)
-        scaled = np.abs(D, out=forms[0])
-        scaled *= tolerance * min_gradient
-        far = np.greater(miss, scaled)
+        far = np.greater(miss, tolerance * min_gradient)
     if where is not None:
         far &= where
     sel = np.flatnonzero(far)
     if sel.size:
-        v, N, D, miss = v[sel], N[sel], D[sel], miss[sel]
+        v, N, D = v[sel], N[sel], D[sel]
+        miss = u[sel] * D - N
         gx = (n[1] + n[4] * v) * D - N * (d[1] + d[4] * v)
         gy = (n[2] + n[5] * v) * D - N * (d[2] + d[5] * v)
         far[sel] = miss * miss * (D * D) > tolerance * tolerance * (gx * gx + gy * gy)
     return far
+
+
+def _columns(a, at):
+    """``a[:, at]`` for a 2D ``a`` with a few rows, a ``take`` per row.
+
+    numpy's fancy index on the second axis takes a slower path.
+    """
+    out = np.empty((a.shape[0], at.size))
+    for r in range(a.shape[0]):  # rows, a few
+        np.take(a[r], at, out=out[r])
+    return out
 
 
 def side_disagreement(coefs, basis, u, v, side_ok, ok, tolerance):
@@ -216,32 +228,33 @@ def side_disagreement(coefs, basis, u, v, side_ok, ok, tolerance):
     A point is rejected when ``against > 0`` and ``against >= within``.  Once the views left
     cannot change that (``within - against`` above their number, or ``against`` at least
     ``within`` plus their number), a point's other views are not looked at: the cameras after
-    the first few (the last of four) are evaluated on the undecided points only, picked out
-    when they are fewer than half; the answer is the same.
+    the first few (the last of four) are evaluated on the undecided points only.  A camera
+    whose points to test are fewer than half of the block's is evaluated on those, picked
+    out; otherwise on every point, masked.  The answer is the same.
     """
     against = np.zeros(ok.shape, dtype=np.int8)
-    within = np.zeros(ok.shape, dtype=np.int8)
+    looked = np.zeros(ok.shape, dtype=np.int8)  # views looked at: against, or within
     cams = [s for s, coef in enumerate(coefs) if coef is not None]
     for i, s in enumerate(cams):  # side cameras
         left = len(cams) - i  # views still to come, this one included
-        pair = side_ok[s] & ok
+        todo = side_ok[s] & ok
         if 2 * left < len(cams):
+            within = looked - against
             margin = within - against
-            open_ = (margin <= left) & ((against == 0) | (against < within + left))
-            open_ &= pair
-            at = np.flatnonzero(open_)
-            if at.size < pair.size // 2:
-                far = side_far(coefs[s], basis[:, at], v[s, at], u[s, at], tolerance)
-                against[at] += far.view(np.int8)
-                within[at] += (~far).view(np.int8)
-                continue
-        far = side_far(coefs[s], basis, v[s], u[s], tolerance, where=pair)
+            todo &= (margin <= left) & ((against == 0) | (against < within + left))
+        if np.count_nonzero(todo) < _COMPACT * todo.size:
+            at = np.flatnonzero(todo)
+            far = side_far(coefs[s], _columns(basis, at), v[s].take(at), u[s].take(at), tolerance)
+            against[at] += far.view(np.int8)
+            looked[at] += 1
+            continue
+        far = side_far(coefs[s], basis, v[s], u[s], tolerance, where=todo)
         against += far.view(np.int8)
-        pair ^= far  # the pairs within (far is a part of pair)
-        within += pair.view(np.int8)
+        looked += todo.view(np.int8)
     # A view sees an error only across its line of sight, so "within" is weak evidence: a tie
     # rejects.  One wrong side view among several does not.
-    return (against > 0) & (against >= within)
+    looked -= against  # within
+    return (against > 0) & (against >= looked)
 
 
 def jump_outliers(fx, fy, ok, groups, max_speed):
@@ -280,12 +293,20 @@ def jump_outliers(fx, fy, ok, groups, max_speed):
         first = np.searchsorted(at, (np.arange(ok.shape[0])[:, None] * n_frames + starts))
         first = first[first < m].ravel()
         link[first] = False
-    dt = np.diff(at)
-    dx, dy = np.diff(px), np.diff(py)
-    with np.errstate(invalid="ignore"):
-        fast = dx * dx + dy * dy > (max_speed * dt) ** 2
+    # Squared steps; a step of k >= 1 frames is too fast beyond (max_speed k)**2, so only the
+    # steps beyond max_speed**2 need their number of frames.
+    step = np.subtract(px[1:], px[:-1])
+    step *= step
+    dy = np.subtract(py[1:], py[:-1])
+    dy *= dy
+    step += dy
     jump = np.zeros(m, dtype=bool)  # the step into this detection is too fast
-    np.logical_and(link[1:], fast, out=jump[1:])
+    with np.errstate(invalid="ignore"):
+        np.greater(step, max_speed * max_speed, out=jump[1:])
+    jump[1:] &= link[1:]
+    far = np.flatnonzero(jump)
+    dt = (at[far] - at[far - 1]).astype(float)
+    jump[far] = step[far - 1] > (max_speed * dt) ** 2
     entries = np.flatnonzero(jump)  # a run starts after a jump in, and ends before a jump out
     for run in range(1, JUMP_RUN + 1):  # runs of 1 to JUMP_RUN wrong detections
         before = entries - 1  # the bracket: the detections before and after the run
