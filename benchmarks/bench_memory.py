@@ -2,7 +2,7 @@
 
 Run from the repository root::
 
-    PYTHONPATH=$PWD python benchmarks/bench_memory.py
+    PYTHONPATH=$PWD python benchmarks/bench_memory.py [--output results.json]
 
 For each triangulator (``OrthogonalTriangulator`` and ``DLTTriangulator``, through their public
 API: ``fit(X)`` then ``transform(X)``) and each input type (a flat float64 array, a flat
@@ -20,7 +20,6 @@ import argparse
 import gc
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -30,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _results import REPO, RESULTS, machine_info, write_results
 
-RESULTS = Path(__file__).resolve().parent / "results"
 N_FRAMES = 1_000_000
 N_BASE = 10_000  # frames simulated, then tiled
 TRIANGULATORS = ("OrthogonalTriangulator", "DLTTriangulator")
@@ -124,6 +123,7 @@ def main(argv=None):
     parser.add_argument("--frames", type=int, default=N_FRAMES)
     parser.add_argument("--triangulators", nargs="+", default=list(TRIANGULATORS))
     parser.add_argument("--inputs", nargs="+", default=list(INPUTS))
+    parser.add_argument("--output", type=Path, default=RESULTS / "memory.json")
     parser.add_argument("--worker", nargs=5, metavar=("NAME", "KIND", "BASE", "COLUMNS", "N"))
     args = parser.parse_args(argv)
     if args.worker:
@@ -135,7 +135,9 @@ def main(argv=None):
         base_path = Path(tmp) / "base.npy"
         cols_path = Path(tmp) / "columns.json"
         cols_path.write_text(json.dumps(_base_session(base_path)))
-        env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+        # The workers import the sklift this process imported (this tree, or the one that
+        # PYTHONPATH names, e.g. a copy of the code before a change).
+        env = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH") or str(REPO)}
         for name in args.triangulators:
             for kind in args.inputs:
                 cmd = [sys.executable, __file__, "--worker", name, kind]
@@ -155,17 +157,9 @@ def main(argv=None):
             "transform)"
         ),
         "target_mb": TARGET_MB,
-        "machine": {
-            "python": platform.python_version(),
-            "numpy": np.__version__,
-            "pandas": pd.__version__,
-            "cpu_count": os.cpu_count(),
-            "load_average": os.getloadavg(),
-        },
+        "machine": machine_info(pandas=pd.__version__, load_average=os.getloadavg()),
         "rows": rows,
     }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "memory.json").write_text(json.dumps(result, indent=2) + "\n")
     cols = ["triangulator", "input", "input_mb", "peak_increase_mb", "fit_transform_seconds"]
     shown = table[[c for c in cols if c in table]].copy()
     shown.columns = [c.replace("_", " ") for c in shown.columns]
@@ -175,7 +169,7 @@ def main(argv=None):
         + shown.to_markdown(index=False, floatfmt=("", "", ".0f", ".0f", ".1f"))
         + "\n"
     )
-    (RESULTS / "memory.md").write_text(md)
+    write_results(args.output, result, markdown=md, indent=2)
     print(md)
 
 

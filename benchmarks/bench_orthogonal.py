@@ -25,13 +25,13 @@ are left out.
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
+from _results import machine_info, write_results
 
 from sklift.cameras import calibrate_heights, fit_floor_homography
 from sklift.datasets import (
@@ -632,13 +632,8 @@ def main(argv=None):
         throughput(args.frames)
         if args.baseline is not None:
             same_run(args.frames, args.baseline, args.rounds)
-    RESULTS["machine"] = {
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "cpu_count": os.cpu_count(),
-    }
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps(RESULTS, indent=2))
+    RESULTS["machine"] = machine_info(load_average_at_end=os.getloadavg())
+    write_results(args.output, RESULTS, indent=2)
     print(f"wrote {args.output}")
 
 
