@@ -305,6 +305,36 @@ def test_orthogonal_function_twin_and_from_calibration_arguments(calib, session)
         OrthogonalTriangulator.from_calibration(calib.detections)
 
 
+def test_orthogonal_function_twin_is_the_class_on_every_output(calib, session):
+    """The function and the class share one core: the same result, masks, counts and table;
+    the same constraints; warnings point at the caller's line, not at the package."""
+    tri = OrthogonalTriangulator.from_calibration(calib, block_size=128)
+    X = session.detections.iloc[:400]
+    ours = tri.fit(X).triangulate(X, groups=np.repeat([0, 1], 200))
+    twin = triangulate_orthogonal(
+        X, tri.floor_map, tri.height_calibrators, block_size=128, groups=np.repeat([0, 1], 200)
+    )
+    assert set(twin) == set(ours)
+    for key in ours:
+        if isinstance(ours[key], np.ndarray):
+            assert_array_equal(twin[key], ours[key], err_msg=key)
+    pd.testing.assert_frame_equal(twin.coverage, ours.coverage)
+    assert twin.keypoints == ours.keypoints and twin.side_cameras == ours.side_cameras
+    with pytest.raises(ValueError, match="'span' parameter of triangulate_orthogonal"):
+        triangulate_orthogonal(X, tri.floor_map, tri.height_calibrators, span=0.5)
+    with pytest.raises(ValueError, match="'span' parameter of OrthogonalTriangulator"):
+        OrthogonalTriangulator.from_calibration(calib, span=0.5).fit(X)
+    dark = X.copy()
+    dark.loc[:, ("bottom", slice(None), "likelihood")] = 0.0
+    for call in (
+        lambda: triangulate_orthogonal(dark, tri.floor_map, tri.height_calibrators),
+        lambda: clone(tri).fit(dark),
+    ):
+        with pytest.warns(UserWarning, match="bottom_threshold") as caught:
+            call()
+        assert {w.filename for w in caught} == {__file__}
+
+
 def test_orthogonal_fit_errors(calib, session):
     tri = OrthogonalTriangulator.from_calibration(calib)
     X = session.detections

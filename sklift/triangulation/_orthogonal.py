@@ -12,7 +12,6 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
-from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
@@ -20,21 +19,14 @@ from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
 from sklift.cameras._camera import Camera
 from sklift.cameras._floor import FloorHomography, fit_floor_homography
 from sklift.cameras._height import HeightCalibrator, calibrate_heights
-from sklift.triangulation._orthogonal_blocks import default_block_size
 from sklift.triangulation._orthogonal_checks import (
     check_calibrators,
     check_center,
     detection_source,
 )
-from sklift.triangulation._orthogonal_core import coverage_table, triangulate_blocks
 from sklift.triangulation._orthogonal_dict import OrthogonalDictMixin
-from sklift.triangulation._orthogonal_fit import (
-    fit_side_models,
-    scan_detections,
-    triangulation_setup,
-)
+from sklift.triangulation._orthogonal_fit import learn_side_models, report, run_triangulation
 from sklift.utils import check_groups, make_feature_names, to_flat
-from sklift.utils._threads import one_blas_thread
 
 __all__ = ["OrthogonalTriangulator"]
 
@@ -448,9 +440,6 @@ default=None
         center = check_center(self.bottom_camera, self.parallax_correction)
         return side, calibrators, center
 
-    def _bottom_threshold(self):
-        return self.likelihood_threshold if self.bottom_threshold is None else self.bottom_threshold
-
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y=None):
         """Check the calibration and the detections against each other.
@@ -472,9 +461,8 @@ default=None
         """
         side, _, center = self._check_setup()
         source, keypoints = detection_source(self, X, side, reset=True)
-        silent = scan_detections(self, source, side)
-        with one_blas_thread():
-            self.side_position_models_ = fit_side_models(self, source, side, silent)
+        # A warning points at the caller of fit, above _fit_context's wrapper.
+        self.side_position_models_ = learn_side_models(self, source, side, stacklevel=3)
         self.side_cameras_ = side
         self.camera_names_ = [self.bottom, *side]
         self.bottom_center_ = center
@@ -487,13 +475,10 @@ default=None
         source, keypoints = detection_source(self, X, side, reset=False)
         groups = check_groups(groups, source.n_frames)
         _, calibrators = check_calibrators(self.height_calibrators, self.bottom)
-        setup = triangulation_setup(self, side, calibrators)
-        size = default_block_size(self.block_size, source.n_keypoints)
-        with one_blas_thread():
-            n_workers = effective_n_jobs(self.n_jobs)
-            result = triangulate_blocks(
-                source, setup, groups, block_size=size, n_workers=n_workers, details=details
-            )
+        models, center = self.side_position_models_, self.bottom_center_
+        result = run_triangulation(
+            self, source, side, calibrators, models, center, groups, details=details
+        )
         return result, keypoints
 
     def triangulate(self, X, groups=None):
@@ -529,12 +514,7 @@ default=None
             - ``keypoints``, ``side_cameras``, ``n_parallax_iterations`` (the most rounds any
               point took).
         """
-        result, keypoints = self._run(X, groups, details=True)
-        result.coverage = coverage_table(result, keypoints, self.side_cameras_)
-        result.keypoints = list(keypoints)
-        result.side_cameras = list(self.side_cameras_)
-        del result["side_counts"]
-        return result
+        return report(*self._run(X, groups, details=True), self.side_cameras_)
 
     def transform(self, X, groups=None):
         """Triangulate detections into flat 3D poses.

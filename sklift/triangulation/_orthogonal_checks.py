@@ -85,19 +85,30 @@ def _first_rows(source):
     return block.transpose(3, 0, 2, 1).reshape(block.shape[3], -1)
 
 
-def detection_source(estimator, X, side, reset):
-    """A :class:`DetectionSource` over ``X`` and the output keypoints; sets ``n_features_in_``.
+def detection_source(estimator, X, side, reset, validate=None):
+    """A :class:`DetectionSource` over ``X`` and the output keypoints.
 
     Parameters
     ----------
-    estimator : OrthogonalTriangulator
+    estimator : OrthogonalTriangulator or Bunch
+        The parameters (``bottom``, ``cameras``, ``keypoints``) and, with ``reset=False``,
+        the fitted ``keypoints_``.
     X : DataFrame or array-like
         Detections, see the class notes.
     side : list of str
         The side cameras.
     reset : bool
-        True in ``fit``.
+        True in ``fit`` (and in the function).
+    validate : callable, default=None
+        Checks the first row (and a sparse ``X``) as ``validate(A, **check_array_kwargs)``;
+        None is ``validate_data(estimator, A, reset=reset, ...)``, which sets
+        ``n_features_in_`` and the feature names.  The function passes ``check_array``.
     """
+    if validate is None:
+
+        def validate(A, **kwargs):
+            return validate_data(estimator, A, reset=reset, **kwargs)
+
     bottom = estimator.bottom
     wanted = [bottom, *side]
     kp_param = None if estimator.keypoints is None else [str(k) for k in estimator.keypoints]
@@ -114,7 +125,7 @@ def detection_source(estimator, X, side, reset):
         if kps is None:
             kps = list(dict.fromkeys(cols.get_level_values(1))) if cols.nlevels > 1 else None
         source = frame_source(X, wanted, kps)
-        validate_data(estimator, _first_rows(source), reset=reset, ensure_all_finite="allow-nan")
+        validate(_first_rows(source), ensure_all_finite="allow-nan")
         keypoints = detection_keypoints(
             estimator, X, source.n_keypoints, reset, frame_keypoints=list(kps)
         )
@@ -128,7 +139,7 @@ def detection_source(estimator, X, side, reset):
             f"not among cameras={names}, the names of the detections' camera axis."
         )
     if sparse.issparse(X):
-        validate_data(estimator, X, reset=reset)  # scikit-learn's error for sparse input
+        validate(X)  # scikit-learn's error for sparse input
     if not isinstance(X, pd.DataFrame) and not hasattr(X, "shape"):
         X = np.asarray(X)  # a list: its copy cannot be avoided
     if not isinstance(X, pd.DataFrame) and getattr(X, "ndim", 2) == 4:
@@ -137,14 +148,10 @@ def detection_source(estimator, X, side, reset):
         first = np.empty((min(source.n_frames, 1), len(names), source.n_keypoints, 3))
         first[..., : X.shape[-1]] = X[:1]
         first[..., X.shape[-1] :] = 1.0
-        validate_data(
-            estimator, first.reshape(first.shape[0], -1), reset=reset, ensure_all_finite="allow-nan"
-        )
+        validate(first.reshape(first.shape[0], -1), ensure_all_finite="allow-nan")
     else:
         first = X.iloc[:1] if isinstance(X, pd.DataFrame) else X[:1]
-        validate_data(
-            estimator, first, reset=reset, ensure_all_finite="allow-nan", dtype=np.float64
-        )
+        validate(first, ensure_all_finite="allow-nan", dtype=np.float64)
         source = array_source(X, names, wanted)
     keypoints = detection_keypoints(estimator, X, source.n_keypoints, reset)
     source.keypoints = list(keypoints)

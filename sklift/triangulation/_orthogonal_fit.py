@@ -1,33 +1,73 @@
-"""What ``OrthogonalTriangulator.fit`` learns from the detections, and what it checks."""
+"""The core that :class:`OrthogonalTriangulator` and :func:`triangulate_orthogonal` share.
+
+What the method learns from the detections (``fit``) and checks of them, then the streamed
+triangulation and its report.  Each function takes ``params``: an object with the
+estimator's parameters as attributes, the estimator itself or a :class:`~sklearn.utils.Bunch`
+of the function's arguments, validated by the caller (``_fit_context``, ``validate_params``).
+"""
 
 from __future__ import annotations
 
 import warnings
 
 import numpy as np
+from joblib import effective_n_jobs
 from sklearn.utils import Bunch
 
 from sklift.triangulation._orthogonal_blocks import block_starts, default_block_size
-from sklift.triangulation._orthogonal_core import floor_positions, reliable, reliable_views
+from sklift.triangulation._orthogonal_core import (
+    coverage_table,
+    floor_positions,
+    reliable,
+    reliable_views,
+    triangulate_blocks,
+)
 from sklift.triangulation._orthogonal_heights import SideHeights
 from sklift.triangulation._orthogonal_outliers import (
     MIN_PAIRS,
     fit_side_position_model,
     raw_coefficients,
 )
+from sklift.utils._threads import one_blas_thread
 
-__all__ = ["FIT_FRAMES", "fit_side_models", "scan_detections", "triangulation_setup"]
+__all__ = [
+    "FIT_FRAMES",
+    "bottom_threshold",
+    "fit_side_models",
+    "learn_side_models",
+    "report",
+    "run_triangulation",
+    "scan_detections",
+    "triangulation_setup",
+]
 
 FIT_FRAMES = 10_000  # frames that fit learns the side cameras' position models from, at most
 
 
-def scan_detections(est, source, side):
+def bottom_threshold(params):
+    """The bottom camera's likelihood threshold: ``bottom_threshold``, or the side cameras'."""
+    if params.bottom_threshold is None:
+        return params.likelihood_threshold
+    return params.bottom_threshold
+
+
+def learn_side_models(params, source, side, *, stacklevel):
+    """What ``fit`` learns: the side cameras' position models, after the recording's checks.
+
+    ``stacklevel`` is that of a warning raised here, as seen from the caller.
+    """
+    silent = scan_detections(params, source, side, stacklevel=stacklevel + 1)
+    with one_blas_thread():
+        return fit_side_models(params, source, side, silent, stacklevel=stacklevel + 1)
+
+
+def scan_detections(est, source, side, *, stacklevel):
     """Errors and warnings about the whole recording, read one block at a time.
 
     Once every camera has shown a reliable detection the blocks are only tested for inf
     pixels, in place.  Returns the side cameras without any reliable detection.
     """
-    threshold = est._bottom_threshold()
+    threshold = bottom_threshold(est)
     any_xy = any_lik = False
     side_seen = np.zeros(len(side), dtype=bool)
     size = default_block_size(est.block_size, source.n_keypoints)
@@ -51,7 +91,7 @@ def scan_detections(est, source, side):
             f"No detection of the bottom camera {est.bottom!r} has a likelihood above "
             f"bottom_threshold={threshold}; every x, y will be NaN.",
             UserWarning,
-            stacklevel=4,
+            stacklevel=stacklevel + 1,
         )
     silent = [c for c, ok in zip(side, side_seen, strict=True) if not ok]
     if silent:
@@ -60,12 +100,12 @@ def scan_detections(est, source, side):
             f"likelihood_threshold={est.likelihood_threshold}; they give no height (the "
             "coverage table of triangulate shows z_from_<camera> = 0).",
             UserWarning,
-            stacklevel=4,
+            stacklevel=stacklevel + 1,
         )
     return silent
 
 
-def fit_side_models(est, source, side, silent):
+def fit_side_models(est, source, side, silent, *, stacklevel):
     """Each side camera's pixel column as a function of ``(x, y, v)``, from the detections.
 
     Fitted on at most ``FIT_FRAMES`` frames, evenly spaced; a dict camera -> model (a plain
@@ -74,7 +114,7 @@ def fit_side_models(est, source, side, silent):
     n = source.n_frames
     rows = np.unique(np.linspace(0, n - 1, min(n, FIT_FRAMES)).round().astype(np.int64))
     block = source.read_rows(rows)  # (C, 3, K, n)
-    ok = reliable(block[0], est._bottom_threshold())
+    ok = reliable(block[0], bottom_threshold(est))
     fx, fy = floor_positions(est.floor_map, block[0, :2])
     ok &= np.isfinite(fx + fy)
     models, few = {}, []
@@ -91,25 +131,48 @@ def fit_side_models(est, source, side, silent):
             f"bottom camera {est.bottom!r}; the bottom view is not checked against them "
             "(side_tolerance).",
             UserWarning,
-            stacklevel=4,
+            stacklevel=stacklevel + 1,
         )
     return models
 
 
-def triangulation_setup(est, side, calibrators):
-    """What the streamed triangulation needs of a fitted estimator, as a Bunch."""
-    models = est.side_position_models_
+def triangulation_setup(est, side, calibrators, models, center):
+    """What the streamed triangulation needs, as a Bunch.
+
+    ``models``: the side cameras' position models (:func:`learn_side_models`); ``center``:
+    the bottom camera's optical centre or None.
+    """
     return Bunch(
         floor_map=est.floor_map,
         heights=SideHeights(calibrators),
         side_coefs=[None if models.get(c) is None else raw_coefficients(models[c]) for c in side],
         likelihood_threshold=est.likelihood_threshold,
-        bottom_threshold=est._bottom_threshold(),
+        bottom_threshold=bottom_threshold(est),
         side_tolerance=est.side_tolerance,
         max_speed=est.max_speed,
         outlier_threshold=est.outlier_threshold,
-        center=est.bottom_center_,
+        center=center,
         fill=est.fill,
         span=est.span,
         max_gap=est.max_gap,
     )
+
+
+def run_triangulation(params, source, side, calibrators, models, center, groups, *, details):
+    """The streamed triangulation of ``source``; a Bunch (see ``triangulate_blocks``)."""
+    setup = triangulation_setup(params, side, calibrators, models, center)
+    size = default_block_size(params.block_size, source.n_keypoints)
+    with one_blas_thread():
+        n_workers = effective_n_jobs(params.n_jobs)
+        return triangulate_blocks(
+            source, setup, groups, block_size=size, n_workers=n_workers, details=details
+        )
+
+
+def report(result, keypoints, side):
+    """``triangulate``'s result: the masks and counts, their coverage table and the names."""
+    result.coverage = coverage_table(result, keypoints, side)
+    result.keypoints = list(keypoints)
+    result.side_cameras = list(side)
+    del result["side_counts"]
+    return result

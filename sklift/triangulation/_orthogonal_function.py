@@ -1,12 +1,30 @@
-"""The function twin of :class:`OrthogonalTriangulator`."""
+"""The function twin of :class:`OrthogonalTriangulator`: its constraints plus the shared core."""
 
 from __future__ import annotations
 
+from sklearn.utils import Bunch, check_array
+from sklearn.utils._param_validation import validate_params
+
 from sklift.triangulation._orthogonal import OrthogonalTriangulator
+from sklift.triangulation._orthogonal_checks import (
+    check_calibrators,
+    check_center,
+    detection_source,
+)
+from sklift.triangulation._orthogonal_fit import learn_side_models, report, run_triangulation
+from sklift.utils import check_groups
 
 __all__ = ["triangulate_orthogonal"]
 
 
+@validate_params(
+    {
+        "detections": ["array-like"],
+        **OrthogonalTriangulator._parameter_constraints,
+        "groups": ["array-like", None],
+    },
+    prefer_skip_nested_validation=True,
+)
 def triangulate_orthogonal(
     detections,
     floor_map,
@@ -103,9 +121,9 @@ def triangulate_orthogonal(
     >>> result.poses.shape
     (100, 8, 3)
     """
-    tri = OrthogonalTriangulator(
-        floor_map,
-        height_calibrators,
+    params = Bunch(
+        floor_map=floor_map,
+        height_calibrators=height_calibrators,
         bottom=bottom,
         cameras=cameras,
         keypoints=keypoints,
@@ -122,4 +140,13 @@ def triangulate_orthogonal(
         block_size=block_size,
         n_jobs=n_jobs,
     )
-    return tri.fit(detections).triangulate(detections, groups=groups)
+    side, calibrators = check_calibrators(height_calibrators, bottom)
+    center = check_center(bottom_camera, parallax_correction)
+    source, names = detection_source(params, detections, side, reset=True, validate=check_array)
+    groups = check_groups(groups, source.n_frames)
+    # A warning points at the caller, above validate_params' wrapper.
+    models = learn_side_models(params, source, side, stacklevel=3)
+    result = run_triangulation(
+        params, source, side, calibrators, models, center, groups, details=True
+    )
+    return report(result, names, side)
