@@ -275,7 +275,8 @@ def main(argv=None):
         f"(CPU time: {peak_before[1]:.1f}); load {load_start[0]:.1f}",
         flush=True,
     )
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    # The runs import the sklift this process imported: this tree, or the one PYTHONPATH names.
+    env = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH") or str(REPO)}
     results = {}
     for name in names:
         proc = subprocess.run(
