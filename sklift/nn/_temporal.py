@@ -182,11 +182,11 @@ class TemporalConvLifter(_BaseLifter):
     On a CPU one training window costs ``3 * sum_l 2 * positions_l * fan_in_l * channels``
     floating-point operations, where a layer of width ``w_l`` runs at ``window / (w_0 ... w_l)``
     positions: at 1024 channels and 8 keypoints about 0.10 GFLOP at window 27, 0.55 at 135 and
-    1.03 at 243.  On 2 CPU cores this implementation trains about 240 windows per second at
-    window 135 and 120 at 243 (0.7 to 0.75 of the float32 matrix-multiply peak, about twice the
-    usual Conv1d layout; ``benchmarks/bench_lifters.py``) and predicts 4000 to 6000 frames per
-    second, so an hour at 50 Hz takes about 12 minutes per epoch: the papers' 150 epochs on such
-    data are a GPU job.  Torch computes in float32; predictions are float64.  ``X`` must not
+    1.03 at 243.  On 2 shared CPU cores this implementation trained 132 windows per second at
+    window 135 and 65 at 243 in the latest run (0.58 and 0.53 of the float32 matrix-multiply
+    peak measured in the same run, 2.6 times the usual Conv1d layout;
+    ``benchmarks/bench_lifters.py``) and predicted 3000 to 3900 frames per second, so an hour at
+    50 Hz takes about 23 minutes per epoch: the papers' 150 epochs on such data are a GPU job.  Torch computes in float32; predictions are float64.  ``X`` must not
     hold NaN or inf.  VideoPose3D's own code uses Adam with AMSGrad; here Adam is plain, as in
     the papers.
 
