@@ -32,6 +32,8 @@ WORKLOADS = {
     "FloorHomography.inverse_transform": "points/s",
     "triangulate_dlt (default)": "points/s",
     "triangulate_dlt (plain)": "points/s",
+    "triangulate_dlt (plain, eigh)": "points/s",
+    "DLTTriangulator.transform (default)": "points/s",
     "OrthogonalTriangulator.triangulate": "points/s",
     "calibrate_cameras": "calibrations/s",
 }
@@ -88,15 +90,21 @@ def run_workload(name, size, repeats):
             return _best(lambda: floor.transform(pixels), repeats), size
         points = floor.transform(pixels)
         return _best(lambda: floor.inverse_transform(points), repeats), size
-    if name.startswith("triangulate_dlt"):
-        from sklift.triangulation import triangulate_dlt
+    if name.startswith("triangulate_dlt") or name.startswith("DLTTriangulator"):
+        from sklift.triangulation import DLTTriangulator, triangulate_dlt
 
         cams = _dannce_cameras()
         X = rng.uniform(-60, 60, size=(size // 10, 10, 3)) + [0.0, 0.0, 60.0]
         px = np.stack([c.project(X) for c in cams], axis=1)
         px += rng.normal(size=px.shape)
         det = np.concatenate([px, np.ones(px.shape[:-1] + (1,))], axis=-1)
+        if name.startswith("DLTTriangulator"):
+            flat = det.reshape(len(det), -1)
+            tri = DLTTriangulator(cams).fit(flat)
+            return _best(lambda: tri.transform(flat), repeats), size
         kw = {} if name.endswith("(default)") else {"refine": False, "outlier_threshold": None}
+        if name.endswith("eigh)"):
+            kw["solver"] = "eigh"
         return _best(lambda: triangulate_dlt(det, cams, **kw), repeats), size
     if name.startswith("OrthogonalTriangulator"):
         import pandas as pd
@@ -145,6 +153,8 @@ SIZES = {
     "FloorHomography.inverse_transform": 1_000_000,
     "triangulate_dlt (default)": 200_000,
     "triangulate_dlt (plain)": 200_000,
+    "triangulate_dlt (plain, eigh)": 100_000,
+    "DLTTriangulator.transform (default)": 200_000,
     "OrthogonalTriangulator.triangulate": 800_000,
     "calibrate_cameras": 1,
 }
