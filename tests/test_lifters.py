@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 import sklearn
 import torch
+from _lifters_common import _sequences, _small_linear, _small_temporal
 from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
 from sklearn.compose import TransformedTargetRegressor
@@ -26,25 +27,6 @@ from sklift.nn._temporal import _widths_for_window
 from sklift.utils import make_feature_names
 
 REPO = Path(__file__).resolve().parents[1]
-SMALL = dict(max_epochs=2, batch_size=32, num_threads=1, random_state=0)
-
-
-def _small_linear(**kw):
-    return LinearLifter(**{"hidden_size": 16, "n_blocks": 1, **SMALL, **kw})
-
-
-def _small_temporal(**kw):
-    return TemporalConvLifter(**{"window": 9, "channels": 16, **SMALL, **kw})
-
-
-def _sequences(n=240, n_keypoints=3, seed=0):
-    """Smooth 2D trajectories of a few keypoints and a depth per keypoint that lags them."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n)[:, None] / 10.0
-    phase = rng.uniform(0, 2 * np.pi, size=(1, 2 * n_keypoints))
-    X = np.sin(t + phase) + 0.05 * rng.normal(size=(n, 2 * n_keypoints))
-    y = np.cos(t - 0.3 + phase[:, :n_keypoints]) * X[:, ::2]
-    return X, y
 
 
 @pytest.mark.parametrize("make", [_small_linear, _small_temporal])

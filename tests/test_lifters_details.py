@@ -7,29 +7,11 @@ threads of the temporal lifter."""
 import numpy as np
 import pytest
 import torch
+from _lifters_common import _sequences, _small_linear, _small_temporal
 from numpy.testing import assert_allclose, assert_array_equal
 
-from sklift.nn import LinearLifter, TemporalConvLifter
+from sklift.nn import TemporalConvLifter
 from sklift.nn._data import _HoldOut, _Occlusion, padded_index
-
-SMALL = dict(max_epochs=2, batch_size=32, num_threads=1, random_state=0)
-
-
-def _small_linear(**kw):
-    return LinearLifter(**{"hidden_size": 16, "n_blocks": 1, **SMALL, **kw})
-
-
-def _small_temporal(**kw):
-    return TemporalConvLifter(**{"window": 9, "channels": 16, **SMALL, **kw})
-
-
-def _sequences(n=240, n_keypoints=3, seed=0):
-    rng = np.random.default_rng(seed)
-    t = np.arange(n)[:, None] / 10.0
-    phase = rng.uniform(0, 2 * np.pi, size=(1, 2 * n_keypoints))
-    X = np.sin(t + phase) + 0.05 * rng.normal(size=(n, 2 * n_keypoints))
-    y = np.cos(t - 0.3 + phase[:, :n_keypoints]) * X[:, ::2]
-    return X, y
 
 
 # ------------------------------------------------------------------ _Occlusion
