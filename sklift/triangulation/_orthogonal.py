@@ -157,8 +157,8 @@ class OrthogonalTriangulator(OrthogonalDictMixin, TransformerMixin, BaseEstimato
         Frames read and processed at a time; None: about 32 000 points (4096 frames of 8
         keypoints), the fastest in the benchmark's sweep from 512 to 16384 frames (on 2e5
         frames: 1.53 M points/s at 4096, 1.47 at 8192, 1.44 at 16384, 1.38 at 2048, 1.32 at
-        1024, 0.95 at 512).  It sets the memory and the speed only: any block size gives the same result,
-        to the bit.
+        1024, 0.95 at 512).  It sets the memory and the speed only: any block size gives the
+        same result, to the bit.
     n_jobs : int, default=None
         Threads that process blocks (numpy and BLAS let go of the GIL); None is 1, -1 is
         every core.  It does not change the result.  At 1e6 frames x 8 keypoints x 5 cameras
