@@ -512,10 +512,9 @@ def test_triangulate_dlt_threads_give_same_points(synthetic, monkeypatch):
     monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 64)  # several blocks for the threads to share
     one = triangulate_dlt(det, cams)
     two = triangulate_dlt(det, cams, n_jobs=2)
-    # Threads take larger blocks; Newton's iteration count follows each block's worst point,
-    # so the results agree to rounding (noise-free: errors of 1e-11 px), not bit for bit.
-    assert_allclose(two.points, one.points, atol=1e-9)
-    assert_allclose(two.reprojection_error, one.reprojection_error, atol=1e-9)
+    # Threads take larger blocks; every point's iterations are its own, so nothing changes.
+    assert_array_equal(two.points, one.points)
+    assert_array_equal(two.reprojection_error, one.reprojection_error)
 
 
 def test_triangulate_dlt_rejects_inf_pixels(synthetic):

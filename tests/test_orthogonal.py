@@ -1,3 +1,4 @@
+import itertools
 import pickle
 
 import numpy as np
@@ -641,8 +642,8 @@ def test_orthogonal_block_checks_name_the_bad_detection_among_missing_ones(calib
 
 
 def test_orthogonal_stream_fill_is_fill_gaps():
-    """The blocked fill is :func:`sklift.preprocessing.fill_gaps` (pandas' EWMA) up to
-    rounding, and the same for every chunk size."""
+    """The in-place fill is :func:`sklift.preprocessing.fill_gaps` (pandas' EWMA) up to
+    rounding, and the same for any split of the keypoints (the threads' shares)."""
     from sklift.preprocessing import fill_gaps
     from sklift.triangulation._orthogonal_fill import fill_over_time
     from sklift.utils import sequence_bounds
@@ -664,22 +665,21 @@ def test_orthogonal_stream_fill_is_fill_gaps():
             gaps.reshape(n, -1), method=method, span=span, max_gap=max_gap, groups=groups
         ).reshape(n, k, 2)
         outs = []
-        for chunk in (1, 7, 1000):
+        for cuts in ((0, k), (0, 1, 3, k)):  # all keypoints at once, or in shares
             out = np.ascontiguousarray(gaps.transpose(1, 2, 0))  # time last, as the output
-            fill_over_time(
-                out,
-                valid.T.copy(),
-                bounds,
-                method=method,
-                span=span,
-                max_gap=max_gap,
-                chunk=chunk,
-            )
+            ok = valid.T.copy()
+            for k0, k1 in itertools.pairwise(cuts):
+                opts = {"method": method, "span": span, "max_gap": max_gap}
+                fill_over_time(out[k0:k1], ok[k0:k1], bounds, **opts)
             outs.append(out.transpose(2, 0, 1))
         assert_allclose(outs[0], expected, rtol=1e-12, atol=1e-12)
         assert_array_equal(np.isnan(outs[0]), np.isnan(expected))
-        for out in outs[1:]:
-            assert_array_equal(out, outs[0])
+        assert_array_equal(outs[1], outs[0])
+        # One coordinate alone (the orthogonal method fills z apart from x, y).
+        one = np.ascontiguousarray(gaps.transpose(1, 2, 0))
+        fill_over_time(one, valid.T.copy(), bounds, dims=(1, 2), **opts)
+        assert_array_equal(one[:, 1], outs[0].transpose(1, 2, 0)[:, 1])
+        assert_array_equal(np.isnan(one[:, 0]), ~valid.T)
 
 
 def test_orthogonal_input_types_give_one_result_and_stay_unchanged(calib, session):

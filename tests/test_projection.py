@@ -66,7 +66,7 @@ def test_camera_is_the_one_camera_stack(rng):
 
 
 def test_normalize_inverts_the_projection_with_the_given_scratch(rng):
-    """Pixels -> normalized rays -> pixels round-trips to 1e-7 px with the fast float32 start,
+    """Pixels -> normalized rays -> pixels round-trips to 1e-7 px with the fast tolerance,
     in a scratch laid out once for the largest block and reused for a smaller one."""
     cams = ring(skew=1.5)
     stack = CameraStack(cams)
@@ -114,9 +114,9 @@ def test_camera_distort_inverts_undistort_and_keeps_nan(rng):
     assert_allclose(np.delete(back, 5, axis=0), np.delete(px, 5, axis=0), atol=1e-7)
 
 
-def test_undistort_float32_start_matches_exact_newton(dannce_cameras, rng):
-    """The float32 Newton start, then a float64 chord step, agrees with the float64 Newton
-    inversion to 1e-10 on the real rig's lenses, over the whole image; distorting the result
+def test_undistort_fast_tolerance_matches_exact_newton(dannce_cameras, rng):
+    """The tolerance ``normalize`` uses (a last step below 1e-5) agrees with Newton run to
+    1e-12 within 1e-10 on the real rig's lenses, over the whole image; distorting the result
     gives the pixels back."""
     cams = dannce_cameras
     stack = CameraStack(cams)
@@ -124,8 +124,7 @@ def test_undistort_float32_start_matches_exact_newton(dannce_cameras, rng):
     v = rng.uniform(0, 1024, size=(6, 4000))
     xd, yd = stack.ideal_normalized(u, v, np.empty(u.shape), np.empty(u.shape))
     exact = undistort_normalized(xd, yd, stack.dist, tol=1e-12)
-    coarse = [np.empty(xd.shape, np.float32) for _ in range(16)]
-    fast = undistort_normalized(xd, yd, stack.dist, tol=1e-5, coarse=coarse)
+    fast = undistort_normalized(xd, yd, stack.dist, tol=1e-5)
     assert_allclose(fast[0], exact[0], atol=1e-10)
     assert_allclose(fast[1], exact[1], atol=1e-10)
     pu, pv = stack.pixels(exact[0], exact[1])

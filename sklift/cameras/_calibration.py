@@ -12,7 +12,7 @@ from threadpoolctl import threadpool_limits
 
 from sklift.cameras._board import Checkerboard, _as_gray, _check_board
 from sklift.cameras._camera import Camera
-from sklift.cameras._projection import distortion_coefficients, pixels
+from sklift.cameras._projection import pixels
 
 __all__ = ["calibrate_cameras", "cameras_from_projection_matrices"]
 
@@ -290,7 +290,7 @@ def _bundle_adjust(
         i[int_free] = x[n_ext : n_ext + n_int]
         return e, i, x[n_ext + n_int :].reshape(views.shape)
 
-    work = [np.empty(c_idx.size) for _ in range(12)]
+    out = (np.empty((c_idx.size, 1)), np.empty((c_idx.size, 1)))
 
     def residuals(x):
         e, i, vw = unpack(x)
@@ -300,19 +300,16 @@ def _bundle_adjust(
         # Every observation in its camera's frame, then the package's one projection
         # (cameras._projection) with each observation's intrinsics.
         xc = np.matmul(_rodrigues(e[:, :3])[c_idx], Xw[:, :, None])[:, :, 0] + e[c_idx, 3:]
-        io = i[c_idx].T  # fx fy cx cy k1 k2 p1 p2 k3, one column per observation
+        io = i[c_idx]  # fx fy cx cy k1 k2 p1 p2 k3, one row per observation
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            u, v = pixels(
-                xc[:, 0] / xc[:, 2],
-                xc[:, 1] / xc[:, 2],
-                distortion_coefficients(io[4:], np.float64),
-                (io[0], io[1], io[2], io[3], None),
-                work,
-            )
-        out = np.empty_like(measured)
-        np.subtract(u, measured[:, 0], out=out[:, 0])
-        np.subtract(v, measured[:, 1], out=out[:, 1])
-        return out.ravel()
+            x, y = xc[:, :1] / xc[:, 2:], xc[:, 1:2] / xc[:, 2:]
+        # One row per observation, each with its camera's distortion and K (skew 0).
+        intrinsics = np.concatenate([io[:, :4], np.zeros((len(io), 1))], axis=1)
+        u, v = pixels(x, y, io[:, 4:], intrinsics, out)
+        res = np.empty_like(measured)
+        np.subtract(u[:, 0], measured[:, 0], out=res[:, 0])
+        np.subtract(v[:, 0], measured[:, 1], out=res[:, 1])
+        return res.ravel()
 
     # Jacobian by forward differences, one residual evaluation per parameter *kind*: the two
     # residuals of an observation depend only on its camera and its view, so moving parameter

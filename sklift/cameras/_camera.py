@@ -254,9 +254,9 @@ class Camera:
         Returns
         -------
         xn : ndarray of shape (..., 2)
-            ``(x / z, y / z)`` of the camera-frame rays through the pixels.  Newton's method
-            starts in float32 and ends in float64, within about 1e-10 of the exact inverse
-            on the real DANNCE lenses (``tests/test_projection.py``).
+            ``(x / z, y / z)`` of the camera-frame rays through the pixels.  Newton's method,
+            each point until its step is below 1e-5, ends within about 1e-10 of the exact
+            inverse on the real DANNCE lenses (``tests/test_projection.py``).
         """
         pixels = _check_points(pixels, 2)
         x, y = self._normalized(pixels)

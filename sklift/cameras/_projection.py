@@ -1,10 +1,11 @@
 """The camera model of the package: a stack of cameras on camera-major blocks.
 
-OpenCV's pinhole camera with its 5-coefficient distortion (``k1, k2, p1, p2, k3``) is written
-here once: :func:`distort` is the polynomial, :func:`undistort_normalized` its inverse by Newton's
-method with the polynomial's Jacobian, and :class:`CameraStack` applies ``[R | t]``, the
-distortion and ``K`` to ``(n_cameras, n_points)`` blocks, each camera's constants a ``(n_cameras,
-1)`` column, so that every operation is one numpy call over all cameras.  A
+OpenCV's pinhole camera with its 5-coefficient distortion (``k1, k2, p1, p2, k3``): the
+polynomial is written once, in the compiled loops of :mod:`sklift.cameras._kernels`;
+:func:`pixels` applies it and ``K``, :func:`undistort_normalized` inverts it by Newton's method
+with the polynomial's Jacobian, and :class:`CameraStack` applies ``[R | t]``, the distortion and
+``K`` to ``(n_cameras, n_points)`` blocks, each camera's constants a ``(n_cameras, 1)`` column
+or a row of the loops' tables.  A
 :class:`~sklift.cameras.Camera` is the one-camera stack; the DLT, the orthogonal method (through
 the floor homography), the bundle adjustment and the floor homography all project and undistort
 through this module.
@@ -18,6 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from sklift.cameras import _kernels
 
 __all__ = []
 
@@ -67,261 +70,65 @@ class Scratch:
         return view
 
 
-def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, work=None, coarse=None):
+def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, out=None):
     """Invert OpenCV's distortion on normalized image coordinates by Newton's method.
 
-    Solves ``distort(x, y) = (xd, yd)`` for all points at once. The coefficients may be
-    scalars or arrays that broadcast against the points, so that several cameras are solved
-    together: ``xd`` of shape ``(n_cameras, n)`` with ``dist`` of shape ``(5, n_cameras, 1)``.
-    Every operation writes into scratch arrays, since a fresh temporary for each of the ~50
-    operations of an iteration can cost more than the arithmetic.
+    Solves ``distort(x, y) = (xd, yd)`` for every point, each until its own step is below
+    ``tol``, in a compiled loop (:func:`sklift.cameras._kernels.undistort_rows`; as numpy
+    operations over whole arrays it took 6 to 8 times as long). The coefficients may be scalars
+    or arrays that broadcast against the points, so that several cameras are solved together:
+    ``xd`` of shape ``(n_cameras, n)`` with ``dist`` of shape ``(5, n_cameras, 1)``; they may
+    not vary along the points' last axis.
 
     Parameters
     ----------
     xd, yd : ndarray of float64
-        Distorted normalized coordinates of one shape, finite (callers mask NaN).
+        Distorted normalized coordinates of one shape; NaN stays NaN.
     dist : array-like of shape (5, ...)
         ``k1, k2, p1, p2, k3``, each a scalar or an array that broadcasts against ``xd``.
     tol : float, default=1e-8
-        Newton converges quadratically: once the largest step is below ``tol`` the remaining
+        Newton converges quadratically: once a point's step is below ``tol`` its remaining
         error is of order ``tol**2`` times the curvature of the distortion (about 1 for real
         lenses).
     max_iter : int, default=20
-        Most iterations.
-    work : list of 14 ndarray, default=None
-        Scratch arrays of ``xd``'s shape and dtype; the first two become ``x, y``.
-    coarse : list of 16 ndarray of float32, default=None
-        Scratch arrays of ``xd``'s shape: the iterations run in float32, at twice the speed,
-        until the step is below 3e-4, which leaves them within about 1e-7 of the solution
-        (float32's own precision). One step in float64 with the last float32 Jacobian
-        (taken at most 3e-4 away) then leaves an error of about 1e-7 times 3e-4; that step is
-        accepted when it is below ``tol`` and its product with the last float32 step below
-        1e-10, and full float64 iterations follow otherwise.
+        Most iterations per point (at least 2 are taken).
+    out : tuple of 2 ndarray, default=None
+        Float64 arrays of ``xd``'s shape for ``x, y``.
 
     Returns
     -------
     x, y : ndarray
-        Undistorted normalized coordinates (``work[0]``, ``work[1]`` when given).
+        Undistorted normalized coordinates (``out`` when given).
     """
-    if work is None:
-        work = [np.empty_like(xd) for _ in range(14)]
-    x, y = work[0], work[1]
-    coef64 = distortion_coefficients(dist, np.float64)
-    if coarse is not None:
-        x32, y32, xd32, yd32 = coarse[:4]
-        np.copyto(xd32, xd, casting="same_kind")
-        np.copyto(yd32, yd, casting="same_kind")
-        np.copyto(x32, xd32)
-        np.copyto(y32, yd32)
-        coef32 = distortion_coefficients(dist, np.float32)
-        last = _newton(x32, y32, xd32, yd32, coef32, coarse[4:], 3e-4, max_iter)
-        np.copyto(x, x32)
-        np.copyto(y, y32)
-        # One chord step in float64 with the last float32 Jacobian, taken at most `last` from
-        # the root: its error is about the step times `last`. Newton goes on if that is large.
-        step = _chord(x, y, xd, yd, coef64, coarse[4:], work[2:])
-        if step < tol and step * last < 1e-10:
-            return x, y
-    else:
-        np.copyto(x, xd)
-        np.copyto(y, yd)
-    _newton(x, y, xd, yd, coef64, work[2:], tol, max_iter)
+    xd = np.asarray(xd, dtype=np.float64)
+    yd = np.asarray(yd, dtype=np.float64)
+    x, y = (np.empty(xd.shape), np.empty(xd.shape)) if out is None else out
+    if xd.size == 0:
+        return x, y
+    # One row of five coefficients per row of points: (5, *lead, 1) -> (n_rows, 5).
+    dist = np.asarray(dist, dtype=np.float64)
+    lead, extra = xd.shape[:-1], dist.shape[1:]
+    dist = dist.reshape((5,) + (1,) * (xd.ndim - len(extra)) + extra)
+    if xd.ndim and dist.shape[-1] != 1:
+        raise ValueError(
+            f"Distortion coefficients of shape {extra} vary along the points' last axis "
+            f"(points of shape {xd.shape}); give one set per row of points."
+        )
+    coefficients = np.ascontiguousarray(np.broadcast_to(dist, (5, *lead, 1)).reshape(5, -1).T)
+    rows = (-1, xd.shape[-1]) if xd.ndim else (1, 1)
+    results = [np.ascontiguousarray(a).reshape(rows) for a in (x, y)]
+    _kernels.undistort_rows(
+        np.ascontiguousarray(xd).reshape(rows),
+        np.ascontiguousarray(yd).reshape(rows),
+        coefficients,
+        *results,
+        float(tol),
+        max(int(max_iter), 2),
+    )
+    for target, result in zip((x, y), results, strict=True):
+        if not np.shares_memory(target, result):  # a non-contiguous ``out``
+            target[...] = result.reshape(target.shape)
     return x, y
-
-
-def _max_abs(a, b):
-    """``max(|a|, |b|)`` over all entries, by four reductions and no temporaries."""
-    step = np.max([a.max(initial=0), -a.min(initial=0), b.max(initial=0), -b.min(initial=0)])
-    if step != step:  # NaN: a singular Jacobian somewhere; judge the other points
-        step = np.nanmax(np.abs(a) + np.abs(b), initial=0.0)
-    return float(step)
-
-
-def distortion_terms(x, y, coefficients, work, jacobian=False):
-    """OpenCV's distortion at normalized ``(x, y)``, written into scratch arrays.
-
-    The map is ``(x, y) g + r^2 (p2, p1)`` with ``g = radial + 2 p1 y + 2 p2 x``: this leaves
-    ``x^2, y^2, r^2, g`` in ``work[0], work[1], work[3], work[4]`` and, if ``jacobian``, the
-    symmetric Jacobian ``[[a, b], [b, d]]`` in ``work[8], work[9], work[10]`` (``a = g + x^2
-    dr + 4 p2 x``, ``d = g + y^2 dr + 4 p1 y``, ``b = x y dr + 2 p1 x + 2 p2 y``, ``dr = 2 d
-    radial / d r^2`` in ``work[5]``, ``x y`` in ``work[2]``). ``work[11]`` is scratch.
-
-    Parameters
-    ----------
-    x, y : ndarray
-        Undistorted normalized coordinates.
-    coefficients : tuple
-        :func:`distortion_coefficients` of the distortion, in the dtype of ``x``.
-    work : list of 12 ndarray
-        Scratch arrays of ``x``'s shape and dtype.
-    jacobian : bool, default=False
-        Whether to compute the Jacobian too.
-
-    Returns
-    -------
-    g : ndarray
-        ``work[4]``.
-    """
-    k1, k2, k3, p1, p2, dk1, dk2, dk3, tp1, tp2, fp1, fp2 = coefficients
-    xx, yy, xy, r2, g, dr, _, _, a, b, d, t = work
-    mul = np.multiply
-    mul(x, x, out=xx)
-    mul(y, y, out=yy)
-    np.add(xx, yy, out=r2)
-    # g = 1 + r2 (k1 + r2 (k2 + r2 k3)) + 2 p1 y + 2 p2 x
-    mul(k3, r2, out=g)
-    g += k2
-    g *= r2
-    g += k1
-    g *= r2
-    g += 1
-    mul(tp1, y, out=t)
-    g += t
-    mul(tp2, x, out=t)
-    g += t
-    if jacobian:
-        mul(x, y, out=xy)
-        # dr = 2 k1 + r2 (4 k2 + 6 k3 r2)
-        mul(dk3, r2, out=dr)
-        dr += dk2
-        dr *= r2
-        dr += dk1
-        mul(xx, dr, out=a)
-        a += g
-        mul(fp2, x, out=t)
-        a += t
-        mul(yy, dr, out=d)
-        d += g
-        mul(fp1, y, out=t)
-        d += t
-        mul(xy, dr, out=b)
-        mul(tp1, x, out=t)
-        b += t
-        mul(tp2, y, out=t)
-        b += t
-    return g
-
-
-def distort(x, y, coefficients, work, jacobian=False):
-    """OpenCV's distortion of undistorted normalized ``(x, y)``: the model's one polynomial.
-
-    ``(x, y) g + r^2 (p2, p1)`` (:func:`distortion_terms`), written into ``work[6]``,
-    ``work[7]``; with ``jacobian`` the Jacobian of :func:`distortion_terms` is left in
-    ``work`` too.
-
-    Parameters
-    ----------
-    x, y : ndarray
-        Undistorted normalized coordinates.
-    coefficients : tuple
-        :func:`distortion_coefficients`, broadcasting against ``x``.
-    work : list of 12 ndarray
-        Scratch arrays of ``x``'s shape and dtype.
-    jacobian : bool, default=False
-        Whether to leave the Jacobian in ``work``.
-
-    Returns
-    -------
-    xd, yd : ndarray
-        ``work[6]``, ``work[7]``: the distorted normalized coordinates.
-    """
-    p1, p2 = coefficients[3], coefficients[4]
-    r2, xd, yd, t = work[3], work[6], work[7], work[11]
-    g = distortion_terms(x, y, coefficients, work, jacobian)
-    np.multiply(x, g, out=xd)
-    np.multiply(p2, r2, out=t)
-    xd += t
-    np.multiply(y, g, out=yd)
-    np.multiply(p1, r2, out=t)
-    yd += t
-    return xd, yd
-
-
-def _residual(x, y, xd, yd, coefficients, work, jacobian=False):
-    """The residual ``distort(x, y) - (xd, yd)``, into ``work[6], work[7]``.
-
-    The terms of :func:`distortion_terms` are left in ``work`` as it says.
-    """
-    fx, fy = distort(x, y, coefficients, work, jacobian)
-    fx -= xd
-    fy -= yd
-    return fx, fy
-
-
-def _chord(x, y, xd, yd, coefficients, coarse_work, work):
-    """A Newton step on float64 ``x, y`` with the Jacobian left in float32 ``coarse_work``."""
-    fx, fy = _residual(x, y, xd, yd, coefficients, work)
-    a32, b32, d32, det32 = coarse_work[8], coarse_work[9], coarse_work[10], coarse_work[5]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a32 /= det32
-        b32 /= det32
-        d32 /= det32
-    ia, ib, id_, t = work[8], work[9], work[10], work[11]
-    np.copyto(ia, a32)
-    np.copyto(ib, b32)
-    np.copyto(id_, d32)
-    dx, dy = work[0], work[1]
-    np.multiply(id_, fx, out=dx)
-    np.multiply(ib, fy, out=t)
-    dx -= t
-    np.multiply(ia, fy, out=dy)
-    np.multiply(ib, fx, out=t)
-    dy -= t
-    x -= dx
-    y -= dy
-    return _max_abs(dx, dy)
-
-
-def distortion_coefficients(dist, dtype):
-    """The constants of :func:`distortion_terms`, computed once, in ``dtype``.
-
-    Parameters
-    ----------
-    dist : array-like of shape (5, ...)
-        ``k1, k2, p1, p2, k3``, each a scalar or an array (per-camera columns).
-    dtype : numpy dtype
-        float32 or float64, that of the points they will meet.
-
-    Returns
-    -------
-    coefficients : tuple of ndarray
-        ``k1, k2, k3, p1, p2`` and ``2 k1, 4 k2, 6 k3, 2 p1, 2 p2, 4 p1, 4 p2``.
-    """
-    k1, k2, p1, p2, k3 = (np.asarray(k, dtype=np.float64) for k in dist)
-    coef = (k1, k2, k3, p1, p2, 2 * k1, 4 * k2, 6 * k3, 2 * p1, 2 * p2, 4 * p1, 4 * p2)
-    return tuple(c.astype(dtype) for c in coef)
-
-
-def _newton(x, y, xd, yd, coefficients, work, tol, max_iter):
-    """Newton iterations on ``x, y`` in place until the largest step is below ``tol``.
-
-    Returns the last step. The last Jacobian ``[[a, b], [b, d]]`` and its determinant are
-    left in ``work[8], work[9], work[10]`` and ``work[5]``.
-    """
-    g, dr, fx, fy, a, b, d, t = work[4:]
-    mul = np.multiply
-    step = np.inf
-    for _ in range(max_iter):
-        _residual(x, y, xd, yd, coefficients, work, jacobian=True)
-        # Step (dx, dy) = J^-1 f into (g, t); det into dr; a, b, d are kept.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mul(a, d, out=dr)
-            mul(b, b, out=t)
-            dr -= t
-            mul(d, fx, out=g)
-            mul(b, fy, out=t)
-            g -= t
-            g /= dr
-            mul(a, fy, out=t)
-            mul(b, fx, out=fx)
-            t -= fx
-            t /= dr
-        x -= g
-        y -= t
-        step = _max_abs(g, t)
-        if not step > tol:
-            break
-    return step
 
 
 class _Arrays:
@@ -345,56 +152,48 @@ class _Arrays:
 def projection_slots(n):
     """Scratch slots of :meth:`CameraStack.project` for blocks of ``n`` views.
 
-    ``pxc`` (camera-frame points, ``3 n``) and ``p0`` ... ``p11`` (the distortion's terms).
+    ``pxc`` (camera-frame points, ``3 n``) and ``pu``, ``pv`` (the pixels).
     """
-    slots = {"pxc": (3 * n, np.float64)}
-    slots.update({f"p{i}": (n, np.float64) for i in range(12)})
-    return slots
+    return {"pxc": (3 * n, np.float64), "pu": (n, np.float64), "pv": (n, np.float64)}
 
 
 def normalization_slots(n):
     """Scratch slots of :meth:`CameraStack.normalize` for blocks of ``n`` views.
 
-    ``xd``, ``yd``, ``tmp`` (the distorted normalized points), ``newton2`` ... ``newton13``
-    (float64 Newton iterations) and ``coarse0`` ... ``coarse15`` (the float32 ones).
+    ``xd``, ``yd`` (the distorted normalized points) and ``tmp``.
     """
-    slots = {name: (n, np.float64) for name in ("xd", "yd", "tmp")}
-    slots.update({f"newton{i}": (n, np.float64) for i in range(2, 14)})
-    slots.update({f"coarse{i}": (n, np.float32) for i in range(16)})
-    return slots
+    return {name: (n, np.float64) for name in ("xd", "yd", "tmp")}
 
 
-def pixels(x, y, coefficients, intrinsics, work):
-    """Pixels of undistorted normalized points: the distortion, then ``K``.
+def pixels(x, y, coefficients, intrinsics, out=None):
+    """Pixels of undistorted normalized points: OpenCV's distortion, then ``K``.
+
+    The polynomial is :func:`sklift.cameras._kernels.pixels_rows`'s, a compiled loop.
 
     Parameters
     ----------
-    x, y : ndarray
+    x, y : ndarray of float64, shape (n_rows, n)
         Undistorted normalized image coordinates (``X / Z``, ``Y / Z`` in the camera frame).
-    coefficients : tuple
-        :func:`distortion_coefficients` of the distortion, broadcasting against ``x``.
-    intrinsics : tuple of 5 (fx, fy, cx, cy, skew)
-        ``K``'s entries, each a scalar or an array broadcasting against ``x`` (``skew``
-        may be None for none).
-    work : list of 12 ndarray
-        Scratch arrays of ``x``'s shape (:func:`distortion_terms`).
+    coefficients : ndarray of shape (n_rows, 5)
+        Each row's ``k1, k2, p1, p2, k3``.
+    intrinsics : ndarray of shape (n_rows, 5)
+        Each row's ``fx, fy, cx, cy`` and skew ``K[0, 1]``.
+    out : tuple of 2 ndarray, default=None
+        C-contiguous float64 arrays of ``x``'s shape for ``u, v``.
 
     Returns
     -------
-    u, v : ndarray
-        ``work[6]``, ``work[7]``.
+    u, v : ndarray of shape (n_rows, n)
     """
-    fx, fy, cx, cy, skew = intrinsics
-    u, v = distort(x, y, coefficients, work)
-    if skew is not None:
-        t = work[11]
-        np.multiply(skew, v, out=t)
-    u *= fx
-    if skew is not None:
-        u += t
-    u += cx
-    v *= fy
-    v += cy
+    u, v = (np.empty(x.shape), np.empty(x.shape)) if out is None else out
+    _kernels.pixels_rows(
+        np.ascontiguousarray(x, dtype=np.float64),
+        np.ascontiguousarray(y, dtype=np.float64),
+        np.ascontiguousarray(coefficients, dtype=np.float64),
+        np.ascontiguousarray(intrinsics, dtype=np.float64),
+        u,
+        v,
+    )
     return u, v
 
 
@@ -434,12 +233,11 @@ class CameraStack:
         Rt = np.stack([np.hstack([c.R, c.t[:, None]]) for c in cameras])  # (C, 3, 4)
         self.Rt = np.ascontiguousarray(Rt.transpose(1, 0, 2).reshape(-1, 4))
         self.has_distortion = bool(np.any(self.dist != 0))
-        self.coefficients = distortion_coefficients(self.dist, np.float64)
-
-    @property
-    def intrinsics(self):
-        """``(fx, fy, cx, cy, skew)`` columns for :func:`pixels` (``skew`` None if all 0)."""
-        return self.fx, self.fy, self.cx, self.cy, (self.s if self.has_skew else None)
+        # Each camera's row of constants for the compiled loops (:func:`pixels`).
+        self.dist_rows = np.ascontiguousarray(np.stack([c.dist for c in cameras]), np.float64)
+        self.intrinsics_rows = np.ascontiguousarray(
+            np.stack([K[:, 0, 0], K[:, 1, 1], K[:, 0, 2], K[:, 1, 2], K[:, 0, 1]], axis=1)
+        )
 
     @staticmethod
     def _scratch(scratch):
@@ -450,7 +248,7 @@ class CameraStack:
     def project(self, X, scratch=None):
         """Pixels ``u, v`` (C, m) of world points ``X`` (3, m) in every camera, with distortion.
 
-        Both are scratch arrays (``p6``, ``p7``); NaN or inf where ``X`` is NaN or in a
+        Both are scratch arrays (``pu``, ``pv``); NaN or inf where ``X`` is NaN or in a
         camera's focal plane.
         """
         scratch = self._scratch(scratch)
@@ -467,12 +265,11 @@ class CameraStack:
     def pixels(self, x, y, scratch=None):
         """Pixels ``u, v`` (C, m) of undistorted normalized points ``x, y`` (C, m).
 
-        Scratch arrays ``p6``, ``p7``; NaN stays NaN.
+        Scratch arrays ``pu``, ``pv``; NaN stays NaN.
         """
         scratch = self._scratch(scratch)
-        work = [scratch.get(f"p{i}", x.shape) for i in range(12)]
-        with np.errstate(invalid="ignore", over="ignore"):
-            return pixels(x, y, self.coefficients, self.intrinsics, work)
+        out = (scratch.get("pu", x.shape), scratch.get("pv", x.shape))
+        return pixels(x, y, self.dist_rows, self.intrinsics_rows, out)
 
     def reprojection_error(self, X, u, v, used, scratch, out):
         """Mean px distance over the used views between projections and detections.
@@ -522,8 +319,8 @@ class CameraStack:
         """Undistorted normalized coordinates of pixels ``u, v`` (C, n), written into ``x, y``.
 
         Views in the mask ``missing`` (NaN pixels) come back as the principal point (0, 0);
-        NaN views must be in it.  The Newton iterations start in float32 and end within 1e-7
-        px, or with ``precise`` run in float64 to a step of 1e-8 (normalized).
+        NaN views must be in it.  Each point's Newton iterations end with a step below 1e-5
+        (normalized), within about 1e-7 px, or with ``precise`` below 1e-8.
         """
         shape = u.shape
         scratch = self._scratch(scratch)
@@ -538,9 +335,6 @@ class CameraStack:
             yd[missing] = 0.0
         if not self.has_distortion:
             return x, y
-        work = [x, y] + [scratch.get(f"newton{i}", shape) for i in range(2, 14)]
-        if precise:
-            return undistort_normalized(xd, yd, self.dist, work=work)
-        coarse = [scratch.get(f"coarse{i}", shape, np.float32) for i in range(16)]
-        # tol=1e-5 after a float32 start: errors near 1e-10 (normalized), 1e-7 px.
-        return undistort_normalized(xd, yd, self.dist, tol=1e-5, work=work, coarse=coarse)
+        # A last step below 1e-5 leaves errors near 1e-10 (normalized), 1e-7 px.
+        tol = 1e-8 if precise else 1e-5
+        return undistort_normalized(xd, yd, self.dist, tol=tol, out=(x, y))

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from sklift.cameras._projection import Scratch, normalization_slots, projection_slots
+from sklift.triangulation import _kernels
 
 __all__ = []
 
@@ -74,53 +75,15 @@ def normal_entries(xyq, coef, basis, out):
     return np.matmul(basis.T, coef, out=out)
 
 
-def solve_sym3(entries, out, singular, work):
+def solve_sym3(entries, out, singular):
     """Solve ``H x = -g`` for symmetric 3x3 ``H``, in closed form for every column at once.
 
     ``entries`` (9, n) holds the rows ``H00, H01, H02, H11, H12, H22, g0, g1, g2``; writes the
-    solutions into ``out`` (3, n) and a mask of (numerically) singular ``H`` into ``singular``
-    (n,); ``work`` (8, n) is scratch and ``entries`` is left as it was.
+    solutions into ``out`` (3, n) and a mask of (numerically) singular ``H``, ``det H`` not above
+    ``1e-10 (trace H / 3)^3``, into ``singular`` (n,); ``entries`` is left as it was. A compiled
+    loop (:func:`sklift.triangulation._kernels.solve_sym3`).
     """
-    a, b, c, d, e, f, g0, g1, g2 = entries
-    caa, cab, cac, cbb, cbc, ccc, det, t = work
-    mul = np.multiply
-    # Cofactors of [[a, b, c], [b, d, e], [c, e, f]].
-    for cof, (p, q, r, s) in (
-        (caa, (d, f, e, e)),
-        (cab, (c, e, b, f)),
-        (cac, (b, e, c, d)),
-        (cbb, (a, f, c, c)),
-        (cbc, (b, c, a, e)),
-        (ccc, (a, d, b, b)),
-    ):
-        mul(p, q, out=cof)
-        mul(r, s, out=t)
-        cof -= t
-    mul(a, caa, out=det)
-    mul(b, cab, out=t)
-    det += t
-    mul(c, cac, out=t)
-    det += t
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        # Singular unless det > tol * (trace / 3)^3; out[0] is free scratch until the solve.
-        np.add(a, d, out=t)
-        t += f
-        t *= 1 / 3
-        mul(t, t, out=out[0])
-        out[0] *= t
-        out[0] *= _DEGENERATE_TOL
-        np.greater(det, out[0], out=singular)
-        np.logical_not(singular, out=singular)
-        np.negative(det, out=det)
-        for row, (p, q, r) in zip(
-            out, ((caa, cab, cac), (cab, cbb, cbc), (cac, cbc, ccc)), strict=True
-        ):
-            mul(p, g0, out=row)
-            mul(q, g1, out=t)
-            row += t
-            mul(r, g2, out=t)
-            row += t
-            row /= det
+    _kernels.solve_sym3(entries, out, singular, _DEGENERATE_TOL)
     return out, singular
 
 
@@ -164,7 +127,7 @@ def linear_start(xyq, W, basis, basis_full, solver, scratch, out):
         np.copyto(out, X.T)
         return out, degenerate
     entries = normal_entries(xyq, coef, basis, get("entries", (9, n)))
-    return solve_sym3(entries, out, get("degenerate", (n,), bool), get("solve", (8, n)))
+    return solve_sym3(entries, out, get("degenerate", (n,), bool))
 
 
 def block_scratch(n_cams, n):
@@ -184,7 +147,7 @@ def block_scratch(n_cams, n):
         main[name] = (n, np.bool_)
     undistort = {"lik": (cn, np.float64), **normalization_slots(cn)}
     solve = {"coef": (4 * cn, np.float64), "entries16": (16 * n, np.float64)}
-    solve.update({"entries": (9 * n, np.float64), "solve": (8 * n, np.float64)})
+    solve["entries"] = (9 * n, np.float64)
     solve.update({"degenerate": (n, np.bool_), "singular": (n, np.bool_)})
     solve.update({"proj": (3 * cn, np.float64), "Xnew": (3 * n, np.float64)})
     solve.update({name: (cn, np.float64) for name in ("iz", "res")})

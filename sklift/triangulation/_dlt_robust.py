@@ -144,9 +144,7 @@ def irls(fit, X, xyq, w2, active, scratch, loss=None, max_iter=None):
             iz *= iz
             W *= iz
             entries = normal_entries(xyqc, coef, fit.basis, get("entries", (9, m)))
-            Xnew, singular = solve_sym3(
-                entries, get("Xnew", (3, m)), get("singular", (m,), bool), get("solve", (8, m))
-            )
+            Xnew, singular = solve_sym3(entries, get("Xnew", (3, m)), get("singular", (m,), bool))
             step = np.subtract(Xnew, Xc[:3], out=get("step", (3, m)))
             step *= step
             step2 = np.add.reduce(step, axis=0, out=get("step2", (m,)))

@@ -20,8 +20,8 @@ The output is held as ``(n_keypoints, 3, n_frames)``, time last, so that the fil
 contiguous memory; the poses are a view of it, ``(n_frames, n_keypoints, 3)``.  Besides the
 output, the memory is two masks ``(n_keypoints, n_frames)`` and one block.  Every step is per
 point or carries its state across blocks, so the result is the same for any block size or
-number of threads, to the bit (with the polynomial height calibrators; a floor map with a
-camera undistorts by Newton iterations that stop on the block's largest step).
+number of threads, to the bit (a floor map with a camera undistorts each point by Newton
+iterations of its own).
 """
 
 from __future__ import annotations
@@ -301,7 +301,7 @@ def _fill(out, valid, dims, bounds, n_workers, **fill):
 
     def one(i):
         k0, k1 = cuts[i], cuts[i + 1]
-        fill_over_time(out[k0:k1], valid[k0:k1], bounds, dims=dims, zeroed=True, **fill)
+        fill_over_time(out[k0:k1], valid[k0:k1], bounds, dims=dims, **fill)
 
     _map(one, range(len(cuts) - 1), n_workers)
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sklift.triangulation._orthogonal_blocks import product
+from sklift.triangulation import _kernels
 
 __all__ = [
     "JUMP_WINDOW",
@@ -35,14 +35,12 @@ __all__ = [
     "jump_outliers",
     "raw_coefficients",
     "side_disagreement",
-    "side_far",
     "side_offset",
 ]
 
 JUMP_RUN = 3  # longest run of wrong detections the speed test catches
 JUMP_SPAN = 2 * JUMP_RUN + 2  # frames between the detections that bracket a run, at most
 JUMP_WINDOW = JUMP_SPAN  # frames each block reads beyond its ends for the test
-_COMPACT = 0.5  # below this share of a block's points to test, a camera's are picked out
 _TRIM_SIGMAS = 3.0
 _TRIM_ROUNDS = 5
 N_SIDE_COEF = 11
@@ -131,8 +129,7 @@ def side_offset(model, x, y, v, u, *, gradient=False):
 def raw_coefficients(model):
     """``N`` and ``D`` of a side model on the raw basis ``1, x, y, v, v x, v y``: (2, 6).
 
-    Also the model's smallest gradient (px per mm), see :func:`side_far`, and the (4, 3)
-    coefficients of ``N`` and ``D`` as ``a + v b`` with ``a``, ``b`` on ``1, x, y``.
+    Also the model's smallest gradient (px per mm), see :func:`side_disagreement`.
     """
     mx, my, mv = model["mean"]
     sx, sy, sv = model["scale"]
@@ -148,57 +145,7 @@ def raw_coefficients(model):
         ]
     )
     num, den = T.T @ model["num"], T.T @ model["den"]
-    # N = (n0 + n1 x + n2 y) + v (n3 + n4 x + n5 y), D alike: four affine forms in x, y.
-    forms = np.array([num[:3], num[3:], den[:3], den[3:]])
-    return np.stack([num, den]), model["min_gradient"], forms
-
-
-def side_far(coef, basis, v, u, tolerance, where=None):
-    """Floor points further than ``tolerance`` mm from the lines of sight through ``u``.
-
-    ``|u - N / D| > tolerance |grad (N / D)|``, tested without dividing by the gradient:
-    ``(u D - N)^2 D^2 > tolerance^2 |N_xy D - N D_xy|^2``.  A point whose pixel miss
-    ``|u - N / D|`` is below ``tolerance`` times the model's smallest gradient is within,
-    without the gradient: only the others are tested exactly.
-
-    ``basis`` is ``(1, x, y)`` of the floor points, (3, n); ``v``, ``u`` (n,) their pixels;
-    ``where`` (bool, (n,)) limits the answer to those points (False elsewhere).  ``N`` and
-    ``D`` are ``a + v b`` with ``a`` and ``b`` affine in ``x, y``: the four affine forms are
-    one BLAS product of a (4, 3) matrix with the basis, not twelve array operations, worked
-    on in place.
-    """
-    (n, d), min_gradient, _ = coef
-    forms = product(coef[2], basis)  # a_N, b_N, a_D, b_D, then worked on in place
-    N = np.multiply(v, forms[1], out=forms[1])
-    N += forms[0]
-    D = np.multiply(v, forms[3], out=forms[3])
-    D += forms[2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        miss = np.divide(N, D, out=forms[0])  # the pixel the model puts the point at
-        miss -= u
-        np.abs(miss, out=miss)
-        far = np.greater(miss, tolerance * min_gradient)
-    if where is not None:
-        far &= where
-    sel = np.flatnonzero(far)
-    if sel.size:
-        v, N, D = v[sel], N[sel], D[sel]
-        miss = u[sel] * D - N
-        gx = (n[1] + n[4] * v) * D - N * (d[1] + d[4] * v)
-        gy = (n[2] + n[5] * v) * D - N * (d[2] + d[5] * v)
-        far[sel] = miss * miss * (D * D) > tolerance * tolerance * (gx * gx + gy * gy)
-    return far
-
-
-def _columns(a, at):
-    """``a[:, at]`` for a 2D ``a`` with a few rows, a ``take`` per row.
-
-    numpy's fancy index on the second axis takes a slower path.
-    """
-    out = np.empty((a.shape[0], at.size))
-    for r in range(a.shape[0]):  # rows, a few
-        np.take(a[r], at, out=out[r])
-    return out
+    return np.stack([num, den]), model["min_gradient"]
 
 
 def side_disagreement(coefs, basis, u, v, side_ok, ok, tolerance):
@@ -225,36 +172,22 @@ def side_disagreement(coefs, basis, u, v, side_ok, ok, tolerance):
 
     Notes
     -----
-    A point is rejected when ``against > 0`` and ``against >= within``.  Once the views left
-    cannot change that (``within - against`` above their number, or ``against`` at least
-    ``within`` plus their number), a point's other views are not looked at: the cameras after
-    the first few (the last of four) are evaluated on the undecided points only.  A camera
-    whose points to test are fewer than half of the block's is evaluated on those, picked
-    out; otherwise on every point, masked.  The answer is the same.
+    A point is rejected when ``against > 0`` and ``against >= within``: a view sees an error
+    only across its line of sight, so "within" is weak evidence and a tie rejects; one wrong
+    side view among several does not. The test of a view,
+    ``|u - N / D| > tolerance |grad (N / D)|``, is made without dividing by the gradient, and
+    only for the views whose pixel miss exceeds ``tolerance`` times the model's smallest
+    gradient; each point's views are counted in a compiled loop
+    (:func:`sklift.triangulation._kernels.side_disagreement`).
     """
-    against = np.zeros(ok.shape, dtype=np.int8)
-    looked = np.zeros(ok.shape, dtype=np.int8)  # views looked at: against, or within
-    cams = [s for s, coef in enumerate(coefs) if coef is not None]
-    for i, s in enumerate(cams):  # side cameras
-        left = len(cams) - i  # views still to come, this one included
-        todo = side_ok[s] & ok
-        if 2 * left < len(cams):
-            within = looked - against
-            margin = within - against
-            todo &= (margin <= left) & ((against == 0) | (against < within + left))
-        if np.count_nonzero(todo) < _COMPACT * todo.size:
-            at = np.flatnonzero(todo)
-            far = side_far(coefs[s], _columns(basis, at), v[s].take(at), u[s].take(at), tolerance)
-            against[at] += far.view(np.int8)
-            looked[at] += 1
-            continue
-        far = side_far(coefs[s], basis, v[s], u[s], tolerance, where=todo)
-        against += far.view(np.int8)
-        looked += todo.view(np.int8)
-    # A view sees an error only across its line of sight, so "within" is weak evidence: a tie
-    # rejects.  One wrong side view among several does not.
-    looked -= against  # within
-    return (against > 0) & (against >= looked)
+    nd = np.full((len(coefs), 2, 6), np.nan)
+    min_gradient = np.zeros(len(coefs))
+    for s, coef in enumerate(coefs):  # side cameras
+        if coef is not None:
+            nd[s], min_gradient[s] = coef[0], coef[1]
+    out = np.empty(ok.shape, dtype=bool)
+    _kernels.side_disagreement(nd, min_gradient, basis, u, v, side_ok, ok, float(tolerance), out)
+    return out
 
 
 def jump_outliers(fx, fy, ok, groups, max_speed):

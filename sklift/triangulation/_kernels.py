@@ -1,0 +1,235 @@
+"""Compiled loops of the triangulators, where numpy's one pass per operation is the cost.
+
+The closed-form solve of every point's 3x3 normal equations is about 60 arithmetic operations
+per point. As numpy operations over a block's points each of them is a pass over the block's
+arrays, and the passes set the time: 64 ns per point, against 6 ns for the loop below, which
+keeps each point in registers and which the compiler turns into vector instructions (one
+thread, 8190 points of a 6-camera rig; the DLT's ``transform`` solves each point twice).
+numba compiles each loop on its first call in a process and caches the machine code beside
+this file (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = []
+
+# No GIL, so that the triangulators' threads share the work; numpy's rules for float errors
+# (inf and NaN, no exception); machine code cached beside this file.
+_jit = numba.njit(nogil=True, cache=True, error_model="numpy")
+
+
+@_jit
+def solve_sym3(entries, out, singular, tol):
+    """Solve ``H x = -g`` for symmetric 3x3 ``H``, in closed form, point by point.
+
+    Parameters
+    ----------
+    entries : ndarray of float64, shape (9, n)
+        Rows ``H00, H01, H02, H11, H12, H22, g0, g1, g2``.
+    out : ndarray of float64, shape (3, n)
+        The solutions, written.
+    singular : ndarray of bool, shape (n,)
+        Written: True where ``det H`` is not above ``tol`` times ``(trace H / 3)^3``.
+    tol : float
+        Relative tolerance of the determinant.
+    """
+    n = entries.shape[1]
+    for j in range(n):
+        a = entries[0, j]
+        b = entries[1, j]
+        c = entries[2, j]
+        d = entries[3, j]
+        e = entries[4, j]
+        f = entries[5, j]
+        g0 = entries[6, j]
+        g1 = entries[7, j]
+        g2 = entries[8, j]
+        # Cofactors of [[a, b, c], [b, d, e], [c, e, f]].
+        caa = d * f - e * e
+        cab = c * e - b * f
+        cac = b * e - c * d
+        cbb = a * f - c * c
+        cbc = b * c - a * e
+        ccc = a * d - b * b
+        det = a * caa + b * cab + c * cac
+        t = (a + d + f) * (1.0 / 3.0)
+        singular[j] = not (det > tol * (t * t * t))
+        inv = -1.0 / det
+        out[0, j] = (caa * g0 + cab * g1 + cac * g2) * inv
+        out[1, j] = (cab * g0 + cbb * g1 + cbc * g2) * inv
+        out[2, j] = (cac * g0 + cbc * g1 + ccc * g2) * inv
+
+
+@_jit
+def fill_series(values, valid, starts, stops, d0, d1, ewma, beta, max_gap):
+    """Fill the entries of ``values`` that are not ``valid``, in place, series by series.
+
+    For each keypoint and each sequence ``[starts[s], stops[s])``, a run of missing frames
+    between the observations ``p`` and ``q`` gets the line from the forward EWMA at ``p``
+    (``ewma``; else the value at ``p``) to the backward EWMA at ``q``; a run at a sequence's
+    edge gets its one side's value; a run longer than ``max_gap`` (``max_gap < 0``: no limit)
+    or with no observation on either side gets NaN. The EWMA (pandas' ``adjust=True``,
+    ``ignore_na=False``) is ``sum_j beta**|t - j| x_j / sum_j beta**|t - j|`` over the
+    observations ``j`` on its side of ``t``: two first-order recursions, the first run forward
+    and the second backward over each series.
+
+    Parameters
+    ----------
+    values : ndarray of float64, shape (n_keypoints, n_dims, n_frames)
+        Read where ``valid``; the coordinates ``d0:d1`` are written everywhere else.
+    valid : ndarray of bool, shape (n_keypoints, n_frames)
+    starts, stops : ndarray of int64
+        The sequences.
+    d0, d1 : int
+        The coordinates to fill.
+    ewma : bool
+        EWMA levels, or the values next to each run (``method="linear"``).
+    beta : float
+        The EWMA's decay per frame, ``1 - 2 / (span + 1)``.
+    max_gap : int
+        Longest run filled, or -1.
+    """
+    n_kp = values.shape[0]
+    n_dims = d1 - d0
+    num = np.empty(n_dims)
+    left = np.empty(n_dims)
+    right = np.empty(n_dims)
+    for k in range(n_kp):
+        ok = valid[k]
+        x = values[k]
+        for s in range(starts.size):
+            lo = starts[s]
+            hi = stops[s]
+            # Forward: the level at the observation before each run goes into the run's
+            # first entry, where the backward sweep reads it.
+            num[:] = 0.0
+            den = 0.0
+            last = lo - 1
+            for t in range(lo, hi):
+                if ok[t]:
+                    for d in range(n_dims):
+                        num[d] = x[d0 + d, t] + beta * num[d]
+                    den = 1.0 + beta * den
+                    last = t
+                    continue
+                if last == t - 1 and last >= lo:
+                    for d in range(n_dims):
+                        x[d0 + d, t] = num[d] / den if ewma else x[d0 + d, last]
+                for d in range(n_dims):
+                    num[d] *= beta
+                den *= beta
+            # Backward: the level at the observation after each run, and the runs' lines.
+            num[:] = 0.0
+            den = 0.0
+            q = hi
+            t = hi - 1
+            while t >= lo:
+                if ok[t]:
+                    for d in range(n_dims):
+                        num[d] = x[d0 + d, t] + beta * num[d]
+                    den = 1.0 + beta * den
+                    q = t
+                    t -= 1
+                    continue
+                end = t
+                while t >= lo and not ok[t]:
+                    t -= 1
+                p = t  # the observation before the run, or lo - 1
+                has_prev = p >= lo
+                has_next = q < hi
+                fill = has_prev or has_next
+                if max_gap >= 0 and q - p - 1 > max_gap:
+                    fill = False
+                for d in range(n_dims):
+                    if has_prev:
+                        left[d] = x[d0 + d, p + 1]
+                    if has_next:
+                        right[d] = num[d] / den if ewma else x[d0 + d, q]
+                for u in range(end, p, -1):
+                    for d in range(n_dims):
+                        if not fill:
+                            x[d0 + d, u] = np.nan
+                        elif has_prev and has_next:
+                            slope = (right[d] - left[d]) / (q - p)
+                            x[d0 + d, u] = left[d] + slope * (u - p)
+                        elif has_prev:
+                            x[d0 + d, u] = left[d]
+                        else:
+                            x[d0 + d, u] = right[d]
+                        num[d] *= beta
+                    den *= beta
+
+
+@_jit
+def side_disagreement(nd, min_gradient, basis, u, v, side_ok, ok, tolerance, out):
+    """Bottom detections that more side views contradict than confirm, point by point.
+
+    A side view contradicts a floor point ``(x, y)`` when the point is further than
+    ``tolerance`` mm from the view's line of sight: ``|u - N / D| > tolerance |grad (N / D)|``
+    with ``N`` and ``D`` the side model's forms ``a + v b`` (``a``, ``b`` affine in ``x, y``),
+    tested as ``(u D - N)^2 D^2 > tolerance^2 |N_xy D - N D_xy|^2``, and only when the pixel
+    miss ``|u - N / D|`` exceeds ``tolerance`` times the model's smallest gradient. A point
+    is rejected when some views contradict it and at least as many do as confirm it; a view
+    whose test is undefined (NaN) confirms.
+
+    Parameters
+    ----------
+    nd : ndarray of float64, shape (n_side, 2, 6)
+        Each side camera's ``N`` and ``D`` on ``1, x, y, v, v x, v y``; a camera without a
+        model has NaN in ``nd[s, 0, 0]``.
+    min_gradient : ndarray of float64, shape (n_side,)
+        Each model's smallest gradient, px per mm.
+    basis : ndarray of float64, shape (3, n)
+        ``1, x, y`` of the floor points.
+    u, v : ndarray of float64, shape (n_side, n)
+        The side views' pixels.
+    side_ok : ndarray of bool, shape (n_side, n)
+        Reliable side views.
+    ok : ndarray of bool, shape (n,)
+        The points to test.
+    tolerance : float
+        mm.
+    out : ndarray of bool, shape (n,)
+        Written: the rejected points.
+    """
+    n_side = nd.shape[0]
+    n = ok.shape[0]
+    t2 = tolerance * tolerance
+    for j in range(n):
+        against = 0
+        within = 0
+        if ok[j]:
+            x = basis[1, j]
+            y = basis[2, j]
+            for s in range(n_side):
+                if not side_ok[s, j] or np.isnan(nd[s, 0, 0]):
+                    continue
+                c = nd[s]
+                row = v[s, j]
+                N = (
+                    c[0, 0]
+                    + c[0, 1] * x
+                    + c[0, 2] * y
+                    + row * (c[0, 3] + c[0, 4] * x + c[0, 5] * y)
+                )
+                D = (
+                    c[1, 0]
+                    + c[1, 1] * x
+                    + c[1, 2] * y
+                    + row * (c[1, 3] + c[1, 4] * x + c[1, 5] * y)
+                )
+                col = u[s, j]
+                if not (abs(N / D - col) > tolerance * min_gradient[s]):
+                    within += 1
+                    continue
+                miss = col * D - N
+                gx = (c[0, 1] + c[0, 4] * row) * D - N * (c[1, 1] + c[1, 4] * row)
+                gy = (c[0, 2] + c[0, 5] * row) * D - N * (c[1, 2] + c[1, 5] * row)
+                if miss * miss * (D * D) > t2 * (gx * gx + gy * gy):
+                    against += 1
+                else:
+                    within += 1
+        out[j] = against > 0 and against >= within
