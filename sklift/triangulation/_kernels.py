@@ -164,72 +164,42 @@ def fill_series(values, valid, starts, stops, d0, d1, ewma, beta, max_gap):
 
 
 @_jit
-def side_disagreement(nd, min_gradient, basis, u, v, side_ok, ok, tolerance, out):
-    """Bottom detections that more side views contradict than confirm, point by point.
+def side_votes(coefficients, pixel, t2, x, y, u, v, look, against, within):
+    """One side camera's votes on floor points: ``against`` or ``within``, added in place.
 
-    A side view contradicts a floor point ``(x, y)`` when the point is further than
-    ``tolerance`` mm from the view's line of sight: ``|u - N / D| > tolerance |grad (N / D)|``
-    with ``N`` and ``D`` the side model's forms ``a + v b`` (``a``, ``b`` affine in ``x, y``),
-    tested as ``(u D - N)^2 D^2 > tolerance^2 |N_xy D - N D_xy|^2``, and only when the pixel
-    miss ``|u - N / D|`` exceeds ``tolerance`` times the model's smallest gradient. A point
-    is rejected when some views contradict it and at least as many do as confirm it; a view
-    whose test is undefined (NaN) confirms.
+    The view contradicts a floor point ``(x, y)`` when the point is further than the tolerance
+    ``t`` from its line of sight: ``|u - N / D| > t |grad (N / D)|`` with ``N`` and ``D`` the
+    side model's forms ``a + v b`` (``a``, ``b`` affine in ``x, y``), tested without a division
+    as ``(u D - N)^2 D^2 > t^2 |N_xy D - N D_xy|^2`` and ``|u D - N| > pixel |D|`` (``pixel``
+    the tolerance times the model's smallest gradient). A view whose test is undefined (NaN)
+    confirms. A loop without branches, which the compiler turns into vector instructions.
 
     Parameters
     ----------
-    nd : ndarray of float64, shape (n_side, 2, 6)
-        Each side camera's ``N`` and ``D`` on ``1, x, y, v, v x, v y``; a camera without a
-        model has NaN in ``nd[s, 0, 0]``.
-    min_gradient : ndarray of float64, shape (n_side,)
-        Each model's smallest gradient, px per mm.
-    basis : ndarray of float64, shape (3, n)
-        ``1, x, y`` of the floor points.
-    u, v : ndarray of float64, shape (n_side, n)
-        The side views' pixels.
-    side_ok : ndarray of bool, shape (n_side, n)
-        Reliable side views.
-    ok : ndarray of bool, shape (n,)
-        The points to test.
-    tolerance : float
-        mm.
-    out : ndarray of bool, shape (n,)
-        Written: the rejected points.
+    coefficients : ndarray of float64, shape (2, 6)
+        ``N`` and ``D`` on ``1, x, y, v, v x, v y``.
+    pixel : float
+        ``t`` times the model's smallest gradient, px.
+    t2 : float
+        ``t^2``, mm^2.
+    x, y : ndarray of float64, shape (n,)
+        The floor points.
+    u, v : ndarray of float64, shape (n,)
+        The view's pixels.
+    look : ndarray of bool, shape (n,)
+        The views to count.
+    against, within : ndarray of int8, shape (n,)
+        The counts, added to.
     """
-    n_side = nd.shape[0]
-    n = ok.shape[0]
-    t2 = tolerance * tolerance
-    for j in range(n):
-        against = 0
-        within = 0
-        if ok[j]:
-            x = basis[1, j]
-            y = basis[2, j]
-            for s in range(n_side):
-                if not side_ok[s, j] or np.isnan(nd[s, 0, 0]):
-                    continue
-                c = nd[s]
-                row = v[s, j]
-                N = (
-                    c[0, 0]
-                    + c[0, 1] * x
-                    + c[0, 2] * y
-                    + row * (c[0, 3] + c[0, 4] * x + c[0, 5] * y)
-                )
-                D = (
-                    c[1, 0]
-                    + c[1, 1] * x
-                    + c[1, 2] * y
-                    + row * (c[1, 3] + c[1, 4] * x + c[1, 5] * y)
-                )
-                col = u[s, j]
-                if not (abs(N / D - col) > tolerance * min_gradient[s]):
-                    within += 1
-                    continue
-                miss = col * D - N
-                gx = (c[0, 1] + c[0, 4] * row) * D - N * (c[1, 1] + c[1, 4] * row)
-                gy = (c[0, 2] + c[0, 5] * row) * D - N * (c[1, 2] + c[1, 5] * row)
-                if miss * miss * (D * D) > t2 * (gx * gx + gy * gy):
-                    against += 1
-                else:
-                    within += 1
-        out[j] = against > 0 and against >= within
+    n0, n1, n2, n3, n4, n5 = coefficients[0]
+    d0, d1, d2, d3, d4, d5 = coefficients[1]
+    for j in range(x.shape[0]):
+        row = v[j]
+        N = n0 + n1 * x[j] + n2 * y[j] + row * (n3 + n4 * x[j] + n5 * y[j])
+        D = d0 + d1 * x[j] + d2 * y[j] + row * (d3 + d4 * x[j] + d5 * y[j])
+        miss = u[j] * D - N
+        gx = (n1 + n4 * row) * D - N * (d1 + d4 * row)
+        gy = (n2 + n5 * row) * D - N * (d2 + d5 * row)
+        far = (abs(miss) > pixel * abs(D)) & (miss * miss * (D * D) > t2 * (gx * gx + gy * gy))
+        against[j] += look[j] & far
+        within[j] += look[j] & (not far)

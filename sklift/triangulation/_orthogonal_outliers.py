@@ -175,19 +175,20 @@ def side_disagreement(coefs, basis, u, v, side_ok, ok, tolerance):
     A point is rejected when ``against > 0`` and ``against >= within``: a view sees an error
     only across its line of sight, so "within" is weak evidence and a tie rejects; one wrong
     side view among several does not. The test of a view,
-    ``|u - N / D| > tolerance |grad (N / D)|``, is made without dividing by the gradient, and
-    only for the views whose pixel miss exceeds ``tolerance`` times the model's smallest
-    gradient; each point's views are counted in a compiled loop
-    (:func:`sklift.triangulation._kernels.side_disagreement`).
+    ``|u - N / D| > tolerance |grad (N / D)|``, is made without a division, in a compiled
+    loop over each camera's points (:func:`sklift.triangulation._kernels.side_votes`).
     """
-    nd = np.full((len(coefs), 2, 6), np.nan)
-    min_gradient = np.zeros(len(coefs))
+    against = np.zeros(ok.shape, dtype=np.int8)
+    within = np.zeros(ok.shape, dtype=np.int8)
+    t2 = float(tolerance) ** 2
     for s, coef in enumerate(coefs):  # side cameras
-        if coef is not None:
-            nd[s], min_gradient[s] = coef[0], coef[1]
-    out = np.empty(ok.shape, dtype=bool)
-    _kernels.side_disagreement(nd, min_gradient, basis, u, v, side_ok, ok, float(tolerance), out)
-    return out
+        if coef is None:
+            continue
+        look = side_ok[s] & ok
+        # Each camera's rows whole and contiguous: the loop's vector form needs unit strides.
+        rows = (np.ascontiguousarray(a) for a in (basis[1], basis[2], u[s], v[s]))
+        _kernels.side_votes(coef[0], tolerance * coef[1], t2, *rows, look, against, within)
+    return (against > 0) & (against >= within)
 
 
 def jump_outliers(fx, fy, ok, groups, max_speed):
