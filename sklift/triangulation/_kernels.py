@@ -19,6 +19,7 @@ __all__ = []
 # No GIL, so that the triangulators' threads share the work; numpy's rules for float errors
 # (inf and NaN, no exception); machine code cached beside this file.
 _jit = numba.njit(nogil=True, cache=True, error_model="numpy")
+_inline = numba.njit(nogil=True, cache=True, error_model="numpy", inline="always")
 
 
 @_jit
@@ -92,75 +93,62 @@ def fill_series(values, valid, starts, stops, d0, d1, ewma, beta, max_gap):
     max_gap : int
         Longest run filled, or -1.
     """
-    n_kp = values.shape[0]
-    n_dims = d1 - d0
-    num = np.empty(n_dims)
-    left = np.empty(n_dims)
-    right = np.empty(n_dims)
-    for k in range(n_kp):
-        ok = valid[k]
-        x = values[k]
-        for s in range(starts.size):
-            lo = starts[s]
-            hi = stops[s]
-            # Forward: the level at the observation before each run goes into the run's
-            # first entry, where the backward sweep reads it.
-            num[:] = 0.0
-            den = 0.0
-            last = lo - 1
-            for t in range(lo, hi):
-                if ok[t]:
-                    for d in range(n_dims):
-                        num[d] = x[d0 + d, t] + beta * num[d]
-                    den = 1.0 + beta * den
-                    last = t
-                    continue
-                if last == t - 1 and last >= lo:
-                    for d in range(n_dims):
-                        x[d0 + d, t] = num[d] / den if ewma else x[d0 + d, last]
-                for d in range(n_dims):
-                    num[d] *= beta
-                den *= beta
-            # Backward: the level at the observation after each run, and the runs' lines.
-            num[:] = 0.0
-            den = 0.0
-            q = hi
-            t = hi - 1
-            while t >= lo:
-                if ok[t]:
-                    for d in range(n_dims):
-                        num[d] = x[d0 + d, t] + beta * num[d]
-                    den = 1.0 + beta * den
-                    q = t
-                    t -= 1
-                    continue
-                end = t
-                while t >= lo and not ok[t]:
-                    t -= 1
-                p = t  # the observation before the run, or lo - 1
-                has_prev = p >= lo
-                has_next = q < hi
-                fill = has_prev or has_next
-                if max_gap >= 0 and q - p - 1 > max_gap:
-                    fill = False
-                for d in range(n_dims):
-                    if has_prev:
-                        left[d] = x[d0 + d, p + 1]
-                    if has_next:
-                        right[d] = num[d] / den if ewma else x[d0 + d, q]
-                for u in range(end, p, -1):
-                    for d in range(n_dims):
-                        if not fill:
-                            x[d0 + d, u] = np.nan
-                        elif has_prev and has_next:
-                            slope = (right[d] - left[d]) / (q - p)
-                            x[d0 + d, u] = left[d] + slope * (u - p)
-                        elif has_prev:
-                            x[d0 + d, u] = left[d]
-                        else:
-                            x[d0 + d, u] = right[d]
-                        num[d] *= beta
-                    den *= beta
+    for k in range(values.shape[0]):
+        for d in range(d0, d1):
+            for s in range(starts.size):
+                _fill_run_series(values[k, d], valid[k], starts[s], stops[s], ewma, beta, max_gap)
+
+
+@_inline
+def _fill_run_series(x, ok, lo, hi, ewma, beta, max_gap):
+    """:func:`fill_series` on one coordinate's series ``x`` of one sequence ``[lo, hi)``."""
+    # Forward: the level at the observation before each run goes into the run's first
+    # entry, where the backward sweep reads it.
+    num = 0.0
+    den = 0.0
+    last = lo - 1
+    for t in range(lo, hi):
+        if ok[t]:
+            num = x[t] + beta * num
+            den = 1.0 + beta * den
+            last = t
+            continue
+        if last == t - 1 and last >= lo:
+            x[t] = num / den if ewma else x[last]
+        num *= beta
+        den *= beta
+    # Backward: the level at the observation after each run, and the runs' lines.
+    num = 0.0
+    den = 0.0
+    q = hi
+    t = hi - 1
+    while t >= lo:
+        if ok[t]:
+            num = x[t] + beta * num
+            den = 1.0 + beta * den
+            q = t
+            t -= 1
+            continue
+        end = t
+        while t >= lo and not ok[t]:
+            t -= 1
+        p = t  # the observation before the run, or lo - 1
+        has_prev = p >= lo
+        has_next = q < hi
+        fill = (has_prev or has_next) and not (max_gap >= 0 and q - p - 1 > max_gap)
+        left = x[p + 1] if has_prev else 0.0
+        right = (num / den if ewma else x[q]) if has_next else 0.0
+        for u in range(end, p, -1):
+            if not fill:
+                x[u] = np.nan
+            elif has_prev and has_next:
+                x[u] = left + (right - left) / (q - p) * (u - p)
+            elif has_prev:
+                x[u] = left
+            else:
+                x[u] = right
+            num *= beta
+            den *= beta
 
 
 @_jit
