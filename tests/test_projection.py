@@ -11,6 +11,7 @@ from sklift.cameras._projection import (
     CameraStack,
     Scratch,
     normalization_slots,
+    pixels,
     projection_slots,
     undistort_normalized,
 )
@@ -174,3 +175,30 @@ def test_reprojection_error_is_the_mean_px_distance_over_the_used_views(rng):
     assert_allclose(out[:3], 5.0 / 4, atol=1e-9)
     assert_allclose(out[3], 5.0 / 2, atol=1e-9)
     assert np.isnan(out[4])
+
+
+def test_undistort_normalized_takes_any_shape_and_inverts_the_polynomial(dannce_cameras, rng):
+    """Scalar coefficients on points of any shape (a scalar included), one set per row on
+    (n_cameras, n): each result distorts back to its input, and a NaN stays NaN."""
+    stack = CameraStack(dannce_cameras)
+    one = np.asarray(dannce_cameras[2].dist)
+    for shape in [(), (7,), (3, 4, 5)]:
+        xd, yd = rng.uniform(-0.3, 0.3, size=(2, *shape))
+        x, y = undistort_normalized(xd, yd, one)
+        assert np.shape(x) == shape
+        u, v = pixels(
+            np.reshape(x, (1, -1)),
+            np.reshape(y, (1, -1)),
+            one[None],
+            np.array([[1.0, 1.0, 0.0, 0.0, 0.0]]),
+        )
+        assert_allclose(u.reshape(shape), xd, atol=1e-12)
+        assert_allclose(v.reshape(shape), yd, atol=1e-12)
+    xd, yd = rng.uniform(-0.3, 0.3, size=(2, 6, 50))
+    xd[2, 7] = np.nan
+    x, y = undistort_normalized(xd, yd, stack.dist)
+    assert np.isnan(x[2, 7]) and np.isnan(y[2, 7])
+    u, v = pixels(x, y, stack.dist_rows, np.tile([1.0, 1.0, 0.0, 0.0, 0.0], (6, 1)))
+    ok = ~np.isnan(xd)
+    assert_allclose(u[ok], xd[ok], atol=1e-12)
+    assert_allclose(v[ok], yd[ok], atol=1e-12)

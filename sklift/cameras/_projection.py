@@ -74,8 +74,9 @@ def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, out=None):
     """Invert OpenCV's distortion on normalized image coordinates by Newton's method.
 
     Solves ``distort(x, y) = (xd, yd)`` for every point, each until its own step is below
-    ``tol``, in a compiled loop (:func:`sklift.cameras._kernels.undistort_rows`; as numpy
-    operations over whole arrays it took 6 to 8 times as long). The coefficients may be scalars
+    ``tol``, in a compiled loop (:func:`sklift.cameras._kernels.undistort_rows`; with numpy
+    operations over whole arrays ``Camera.normalize`` took 7 times as long,
+    ``benchmarks/results/projection.md``). The coefficients may be scalars
     or arrays that broadcast against the points, so that several cameras are solved together:
     ``xd`` of shape ``(n_cameras, n)`` with ``dist`` of shape ``(5, n_cameras, 1)``; they may
     not vary along the points' last axis.
@@ -108,7 +109,7 @@ def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, out=None):
     # One row of five coefficients per row of points: (5, *lead, 1) -> (n_rows, 5).
     dist = np.asarray(dist, dtype=np.float64)
     lead, extra = xd.shape[:-1], dist.shape[1:]
-    dist = dist.reshape((5,) + (1,) * (xd.ndim - len(extra)) + extra)
+    dist = dist.reshape((5,) + (1,) * (max(xd.ndim, 1) - len(extra)) + extra)
     if xd.ndim and dist.shape[-1] != 1:
         raise ValueError(
             f"Distortion coefficients of shape {extra} vary along the points' last axis "

@@ -1,12 +1,15 @@
 """Compiled loops of the triangulators, where numpy's one pass per operation is the cost.
 
-The closed-form solve of every point's 3x3 normal equations is about 60 arithmetic operations
-per point. As numpy operations over a block's points each of them is a pass over the block's
-arrays, and the passes set the time: 64 ns per point, against 6 ns for the loop below, which
-keeps each point in registers and which the compiler turns into vector instructions (one
-thread, 8190 points of a 6-camera rig; the DLT's ``transform`` solves each point twice).
-numba compiles each loop on its first call in a process and caches the machine code beside
-this file (``cache=True``).
+The closed-form solve of every point's 3x3 normal equations, the side cameras' test of a
+bottom detection and the fills' recursions over time are a few dozen arithmetic operations per
+point. As numpy operations over a block's points each of them is a pass over the block's
+arrays, and the passes, not the arithmetic, set the time. With these loops and the camera
+model's (:mod:`sklift.cameras._kernels`), ``DLTTriangulator.transform`` runs 2.0 times and
+``OrthogonalTriangulator.transform`` 1.3 times as fast as with the numpy code they replaced
+(one thread, ``python benchmarks/bench_projection.py --baseline``,
+``benchmarks/results/projection.md``; the orthogonal method's stages in
+``benchmarks/results/orthogonal.json``). numba compiles each loop on its first call in a
+process and caches the machine code beside this file (``cache=True``).
 """
 
 from __future__ import annotations
