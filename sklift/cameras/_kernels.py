@@ -26,6 +26,12 @@ _inline = numba.njit(nogil=True, cache=True, error_model="numpy", inline="always
 
 
 @_inline
+def _lens(row):
+    """``k1, k2, k3, p1, p2`` of a row of OpenCV's coefficients ``k1, k2, p1, p2, k3``."""
+    return row[0], row[1], row[4], row[2], row[3]
+
+
+@_inline
 def _distort_point(x, y, k1, k2, k3, p1, p2):
     """OpenCV's distortion of one undistorted normalized point: the model's one polynomial.
 
@@ -74,11 +80,7 @@ def pixels_rows(x, y, coefficients, intrinsics, u, v):
     """
     n_rows, n = x.shape
     for row in range(n_rows):
-        k1 = coefficients[row, 0]
-        k2 = coefficients[row, 1]
-        p1 = coefficients[row, 2]
-        p2 = coefficients[row, 3]
-        k3 = coefficients[row, 4]
+        k1, k2, k3, p1, p2 = _lens(coefficients[row])
         fx = intrinsics[row, 0]
         fy = intrinsics[row, 1]
         cx = intrinsics[row, 2]
@@ -120,11 +122,7 @@ def undistort_rows(xd, yd, coefficients, x, y, tol, max_iter):
     n_rows, n = xd.shape
     late = np.empty(n, dtype=np.bool_)
     for row in range(n_rows):
-        k1 = coefficients[row, 0]
-        k2 = coefficients[row, 1]
-        p1 = coefficients[row, 2]
-        p2 = coefficients[row, 3]
-        k3 = coefficients[row, 4]
+        k1, k2, k3, p1, p2 = _lens(coefficients[row])
         xdr, ydr, xr, yr = xd[row], yd[row], x[row], y[row]
         for i in range(n):
             u = xdr[i]
