@@ -202,3 +202,30 @@ def test_undistort_normalized_takes_any_shape_and_inverts_the_polynomial(dannce_
     ok = ~np.isnan(xd)
     assert_allclose(u[ok], xd[ok], atol=1e-12)
     assert_allclose(v[ok], yd[ok], atol=1e-12)
+
+
+def test_compiled_loops_fall_back_to_no_cache_where_none_can_be_written(monkeypatch):
+    """Where numba finds no folder for its cache (a read-only installation, no writable home),
+    a compiled loop is compiled in each process instead of failing on import."""
+    import numba
+
+    import sklift.utils._compiled as compiled_module
+
+    real = numba.njit
+    calls = []
+
+    def njit(**options):
+        calls.append(options)
+        if options.get("cache"):
+            raise RuntimeError("cannot cache function 'double': no locator available")
+        return real(**options)
+
+    monkeypatch.setattr(compiled_module.numba, "njit", njit)
+
+    def double(a):
+        return 2.0 * a
+
+    loop = compiled_module.compiled(double)
+    assert loop(np.arange(3.0)).tolist() == [0.0, 2.0, 4.0]
+    assert [c.get("cache", False) for c in calls] == [True, False]
+    assert all(c["nogil"] and c["error_model"] == "numpy" for c in calls)

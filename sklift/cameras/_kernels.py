@@ -14,15 +14,15 @@ later processes load it instead.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from sklift.utils._compiled import compiled
 
 __all__ = []
 
-# No GIL, so that the triangulators' threads share the work; numpy's rules for float errors
-# (inf and NaN, no exception); machine code cached beside this file.
-_jit = numba.njit(nogil=True, cache=True, error_model="numpy")
-_inline = numba.njit(nogil=True, cache=True, error_model="numpy", inline="always")
+# The package's options (no GIL, numpy's float errors, a cache): sklift.utils._compiled.
+_jit = compiled
+_inline = compiled(inline=True)
 
 
 @_inline

@@ -1,0 +1,42 @@
+"""The decorator of the package's compiled loops (numba): one set of options, written once.
+
+CONTRIBUTING.md ("Compiled loops") says when a loop is compiled rather than written as numpy
+operations.  Every such loop runs without the GIL, so that the triangulators' threads share the
+work, follows numpy's rules for float errors (inf and NaN, no exception), and keeps its machine
+code in numba's cache, beside its module or, where that folder cannot be written (a read-only
+installation), in the user's cache folder; where neither can be written it is compiled afresh in
+every process instead of failing on import.
+"""
+
+from __future__ import annotations
+
+import numba
+
+__all__ = ["compiled"]
+
+_OPTIONS = {"nogil": True, "error_model": "numpy"}
+
+
+def compiled(function=None, *, inline=False):
+    """``numba.njit`` with the package's options; ``inline=True`` for helpers of other loops.
+
+    Parameters
+    ----------
+    function : callable, default=None
+        The function, when used as ``@compiled``; without it, ``@compiled(inline=True)``.
+    inline : bool, default=False
+        Inline the function into the compiled loops that call it.
+
+    Returns
+    -------
+    dispatcher : numba dispatcher, or a decorator when ``function`` is None
+    """
+    options = {**_OPTIONS, **({"inline": "always"} if inline else {})}
+
+    def decorate(fn):
+        try:
+            return numba.njit(cache=True, **options)(fn)
+        except RuntimeError:  # numba found no folder it may write its cache to
+            return numba.njit(**options)(fn)
+
+    return decorate if function is None else decorate(function)
