@@ -48,6 +48,7 @@ bench: $(STAMP) $(BENCH_STAMP)
 	$(PY) benchmarks/bench_triangulation.py --aniposelib-python $(BENCH_VENV)/bin/python
 	$(PY) benchmarks/bench_orthogonal.py
 	$(PY) benchmarks/bench_memory.py
+	$(PY) benchmarks/bench_compile.py
 	$(PY) benchmarks/bench_lifters.py
 
 # The paper's table and window sweep on 2 CPU cores (about 15 minutes); --full is a GPU job.
