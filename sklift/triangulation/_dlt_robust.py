@@ -2,9 +2,7 @@
 
 Both work on the camera-major blocks of :mod:`sklift.triangulation._dlt_linear`: points are
 columns of a homogeneous ``(4, n)`` array in the normalized world frame, views are ``(C, n)``
-arrays; every step is a few numpy calls over all the block's points at once, except the
-iterations of the refinement, a compiled loop that keeps each point in registers
-(:func:`sklift.triangulation._kernels.irls`).
+arrays, and every step is a few numpy calls over all the block's points at once.
 
 The refinement minimises ``sum_c w_c rho(r_c^2 / f_scale^2)`` over each point, where ``r_c`` is
 camera ``c``'s reprojection error in px (measured in the undistorted image, where a px is a
@@ -21,12 +19,33 @@ from __future__ import annotations
 
 import numpy as np
 
-from sklift.triangulation import _kernels
-from sklift.triangulation._dlt_linear import _DEGENERATE_TOL, block_scratch
+from sklift.triangulation._dlt_linear import block_scratch, normal_entries, solve_sym3
 
 __all__ = []
 
 LOSSES = ("linear", "soft_l1", "huber", "cauchy")
+
+
+def loss_weight(z, loss):
+    """``rho'(z)`` of scipy.optimize.least_squares' losses, in place on ``z = (r / f_scale)^2``.
+
+    ``soft_l1``: ``rho = 2 (sqrt(1 + z) - 1)``; ``huber``: ``z`` up to 1, ``2 sqrt(z) - 1``
+    beyond; ``cauchy``: ``log(1 + z)``; ``linear``: ``z``.
+    """
+    if loss == "soft_l1":
+        z += 1.0
+        np.sqrt(z, out=z)
+        np.divide(1.0, z, out=z)
+    elif loss == "huber":
+        np.maximum(z, 1.0, out=z)
+        np.sqrt(z, out=z)
+        np.divide(1.0, z, out=z)
+    elif loss == "cauchy":
+        z += 1.0
+        np.divide(1.0, z, out=z)
+    else:
+        z.fill(1.0)
+    return z
 
 
 class RobustFit:
@@ -53,17 +72,14 @@ class RobustFit:
         self.f2 = f2
         self.P_rows32 = self.P_rows.astype(np.float32)
         self.f2_32 = f2.astype(np.float32)
-        # Per camera (n_cameras,): squared px per normalized unit over f_scale^2.
-        self.zscale_rows = np.ascontiguousarray(
-            np.broadcast_to(f2 / f_scale**2, (n_cams, 1)).ravel()
-        )
+        self.zscale = f2 / f_scale**2
         self.f_scale2 = float(f_scale) ** 2
         self.loss = loss
         self.max_iter = max_iter
         self.xtol2 = xtol**2
 
 
-def irls(fit, X, xyq, w2, active, scratch=None, loss=None, max_iter=None):
+def irls(fit, X, xyq, w2, active, scratch, loss=None, max_iter=None):
     """Iteratively reweighted DLT on the robust pixel reprojection error, in place on ``X``.
 
     Parameters
@@ -77,8 +93,7 @@ def irls(fit, X, xyq, w2, active, scratch=None, loss=None, max_iter=None):
         View weights times ``fit.f2``; zero for a view that is not used.
     active : ndarray of bool of shape (n,)
         The points to refine; the others are left alone.
-    scratch : Scratch, default=None
-        Unused: the iterations keep each point's state in registers.
+    scratch : Scratch
     loss, max_iter : default=None
         Override ``fit``'s (``"linear"`` with one iteration is the plain reweighted DLT).
 
@@ -86,25 +101,72 @@ def irls(fit, X, xyq, w2, active, scratch=None, loss=None, max_iter=None):
     -----
     Every point takes one step per iteration until its step is below ``fit.xtol``; a point
     that is done keeps its value, so a point's result does not depend on the others in its
-    block. A point that lies behind a camera that sees it, or whose system turns singular,
-    keeps its last value. The iterations are a compiled loop over the points
-    (:func:`sklift.triangulation._kernels.irls`).
+    block. Once a fifth of the points are done the rest are gathered into smaller arrays. A point
+    that lies behind a camera that sees it, or whose system turns singular, keeps its last
+    value.
     """
     loss = fit.loss if loss is None else loss
     max_iter = fit.max_iter if max_iter is None else max_iter
-    _kernels.irls(
-        fit.P_rows,
-        fit.basis,
-        fit.zscale_rows,
-        X,
-        xyq,
-        w2,
-        np.ascontiguousarray(active, dtype=bool),
-        _kernels.LOSS_CODES[loss],
-        int(max_iter),
-        fit.xtol2,
-        _DEGENERATE_TOL,
-    )
+    n_cams = w2.shape[0]
+    idx = np.flatnonzero(active)
+    if idx.size == 0:
+        return
+    gathered = idx.size < X.shape[1]
+    Xc, xyqc, w2c = (X[:, idx], xyq[:, idx], w2[:, idx]) if gathered else (X, xyq, w2)
+    live = np.ones(idx.size, dtype=bool)
+    get = scratch.get
+    for it in range(max_iter):
+        m = Xc.shape[1]
+        proj = np.matmul(fit.P_rows, Xc, out=get("proj", (3 * n_cams, m)))
+        ex, ey, iz = proj[:n_cams], proj[n_cams : 2 * n_cams], proj[2 * n_cams :]
+        if it == 0:
+            behind = np.less_equal(iz, 0.0, out=get("behind", (n_cams, m), bool))
+            behind &= w2c > 0
+            live &= ~np.logical_or.reduce(behind, axis=0)
+        coef = get("coef", (4 * n_cams, m))
+        W = coef[:n_cams]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            np.divide(1.0, iz, out=iz)
+            if loss == "linear":
+                np.copyto(W, w2c)
+            else:
+                # Residuals in the undistorted normalized image, then (r / f_scale)^2 in px.
+                ex *= iz
+                ex -= xyqc[:n_cams]
+                ey *= iz
+                ey -= xyqc[n_cams : 2 * n_cams]
+                np.multiply(ex, ex, out=W)
+                ey *= ey
+                W += ey
+                W *= fit.zscale
+                loss_weight(W, loss)
+                W *= w2c
+            iz *= iz
+            W *= iz
+            entries = normal_entries(xyqc, coef, fit.basis, get("entries", (9, m)))
+            Xnew, singular = solve_sym3(entries, get("Xnew", (3, m)), get("singular", (m,), bool))
+            step = np.subtract(Xnew, Xc[:3], out=get("step", (3, m)))
+            step *= step
+            step2 = np.add.reduce(step, axis=0, out=get("step2", (m,)))
+            ok = np.isfinite(step2)
+        ok &= ~singular
+        take = live & ok
+        np.copyto(Xc[:3], Xnew, where=take)
+        live &= ok
+        live &= step2 > fit.xtol2
+        n_live = np.count_nonzero(live)
+        if n_live == 0:
+            break
+        if 5 * n_live <= 4 * m and it + 1 < max_iter:
+            if gathered:
+                X[:, idx] = Xc
+            keep = np.flatnonzero(live)
+            idx = idx[keep]
+            Xc, xyqc, w2c = Xc[:, keep], xyqc[:, keep], w2c[:, keep]
+            live = np.ones(keep.size, dtype=bool)
+            gathered = True
+    if gathered:
+        X[:, idx] = Xc
 
 
 def view_worst(fit, X, xy32, used, scratch, t2=None):

@@ -25,30 +25,6 @@ _jit = compiled
 _inline = compiled(inline=True)
 
 
-@_inline
-def _solve3(a, b, c, d, e, f, g0, g1, g2, tol):
-    """``x = -H^-1 g`` for ``H = [[a, b, c], [b, d, e], [c, e, f]]``, by cofactors.
-
-    Also whether ``H`` is singular: ``det H`` not above ``tol (trace H / 3)^3``.
-    """
-    caa = d * f - e * e
-    cab = c * e - b * f
-    cac = b * e - c * d
-    cbb = a * f - c * c
-    cbc = b * c - a * e
-    ccc = a * d - b * b
-    det = a * caa + b * cab + c * cac
-    t = (a + d + f) * (1.0 / 3.0)
-    singular = not (det > tol * (t * t * t))
-    inv = -1.0 / det
-    return (
-        (caa * g0 + cab * g1 + cac * g2) * inv,
-        (cab * g0 + cbb * g1 + cbc * g2) * inv,
-        (cac * g0 + cbc * g1 + ccc * g2) * inv,
-        singular,
-    )
-
-
 @_jit
 def solve_sym3(entries, out, singular, tol):
     """Solve ``H x = -g`` for symmetric 3x3 ``H``, in closed form, point by point.
@@ -64,126 +40,31 @@ def solve_sym3(entries, out, singular, tol):
     tol : float
         Relative tolerance of the determinant.
     """
-    for j in range(entries.shape[1]):
-        x0, x1, x2, sing = _solve3(
-            entries[0, j],
-            entries[1, j],
-            entries[2, j],
-            entries[3, j],
-            entries[4, j],
-            entries[5, j],
-            entries[6, j],
-            entries[7, j],
-            entries[8, j],
-            tol,
-        )
-        out[0, j] = x0
-        out[1, j] = x1
-        out[2, j] = x2
-        singular[j] = sing
-
-
-@_inline
-def _row_dot(row, x0, x1, x2):
-    """``row @ (x0, x1, x2, 1)``: a projection row at a homogeneous point."""
-    return row[0] * x0 + row[1] * x1 + row[2] * x2 + row[3]
-
-
-# Codes of the losses of :func:`irls` (scipy.optimize.least_squares' names).
-LOSS_CODES = {"linear": 0, "soft_l1": 1, "huber": 2, "cauchy": 3}
-
-
-@_jit
-def irls(P_rows, basis, zscale, X, xyq, w2, active, loss, max_iter, xtol2, tol):
-    """Iteratively reweighted DLT on the robust pixel reprojection error, point by point.
-
-    Each point of ``active`` iterates on its own: at its current value ``X`` every used view
-    ``c`` (``w2 > 0``) gets the weight ``w2_c rho'(r_c^2 zscale_c) / z_c^2`` (``r_c`` its
-    residual in the undistorted normalized image, ``z_c`` its depth; ``rho'`` the loss's,
-    :data:`LOSS_CODES`), the weighted DLT normal equations (``basis``, term-major rows ``1, x,
-    y, x^2 + y^2`` of every camera) are solved in closed form, and the solution is taken. A
-    point stops once its squared step is at most ``xtol2``, after ``max_iter`` steps, or when
-    its system turns singular or not finite (it keeps its last value then). A point behind a
-    camera that sees it is left alone.
-
-    Parameters
-    ----------
-    P_rows : ndarray of float64, shape (3 n_cameras, 4)
-        Every camera's first projection row, then every second, then every third.
-    basis : ndarray of float64, shape (4 n_cameras, 9)
-    zscale : ndarray of float64, shape (n_cameras,)
-        Squared px per normalized image unit over ``f_scale^2``.
-    X : ndarray of float64, shape (4, n)
-        Homogeneous normalized world points (last row 1), updated in place.
-    xyq : ndarray of float64, shape (3 n_cameras, n)
-    w2 : ndarray of float64, shape (n_cameras, n)
-    active : ndarray of bool, shape (n,)
-    loss, max_iter : int
-    xtol2, tol : float
-        Squared step that ends a point; the singularity tolerance of :func:`solve_sym3`.
-    """
-    n_cams = w2.shape[0]
-    for j in range(X.shape[1]):
-        if not active[j]:
-            continue
-        X0 = X[0, j]
-        X1 = X[1, j]
-        X2 = X[2, j]
-        behind = False
-        for c in range(n_cams):
-            if w2[c, j] > 0.0:
-                behind |= _row_dot(P_rows[2 * n_cams + c], X0, X1, X2) <= 0.0
-        if behind:
-            continue
-        for _ in range(max_iter):
-            e0 = e1 = e2 = e3 = e4 = e5 = e6 = e7 = e8 = 0.0
-            for c in range(n_cams):
-                w = w2[c, j]
-                if not w > 0.0:
-                    continue
-                iz = 1.0 / _row_dot(P_rows[2 * n_cams + c], X0, X1, X2)
-                x = xyq[c, j]
-                y = xyq[n_cams + c, j]
-                if loss != 0:
-                    ex = _row_dot(P_rows[c], X0, X1, X2) * iz - x
-                    ey = _row_dot(P_rows[n_cams + c], X0, X1, X2) * iz - y
-                    u = (ex * ex + ey * ey) * zscale[c]
-                    if loss == 1:  # soft_l1
-                        w /= np.sqrt(1.0 + u)
-                    elif loss == 2:  # huber
-                        w /= np.sqrt(max(u, 1.0))
-                    else:  # cauchy
-                        w /= 1.0 + u
-                w *= iz * iz
-                q = xyq[2 * n_cams + c, j]
-                b0 = basis[c]
-                b1 = basis[n_cams + c]
-                b2 = basis[2 * n_cams + c]
-                b3 = basis[3 * n_cams + c]
-                wx = w * x
-                wy = w * y
-                wq = w * q
-                e0 += w * b0[0] + wx * b1[0] + wy * b2[0] + wq * b3[0]
-                e1 += w * b0[1] + wx * b1[1] + wy * b2[1] + wq * b3[1]
-                e2 += w * b0[2] + wx * b1[2] + wy * b2[2] + wq * b3[2]
-                e3 += w * b0[3] + wx * b1[3] + wy * b2[3] + wq * b3[3]
-                e4 += w * b0[4] + wx * b1[4] + wy * b2[4] + wq * b3[4]
-                e5 += w * b0[5] + wx * b1[5] + wy * b2[5] + wq * b3[5]
-                e6 += w * b0[6] + wx * b1[6] + wy * b2[6] + wq * b3[6]
-                e7 += w * b0[7] + wx * b1[7] + wy * b2[7] + wq * b3[7]
-                e8 += w * b0[8] + wx * b1[8] + wy * b2[8] + wq * b3[8]
-            n0, n1, n2, singular = _solve3(e0, e1, e2, e3, e4, e5, e6, e7, e8, tol)
-            step2 = (n0 - X0) ** 2 + (n1 - X1) ** 2 + (n2 - X2) ** 2
-            if singular or not np.isfinite(step2):
-                break
-            X0 = n0
-            X1 = n1
-            X2 = n2
-            if not step2 > xtol2:
-                break
-        X[0, j] = X0
-        X[1, j] = X1
-        X[2, j] = X2
+    n = entries.shape[1]
+    for j in range(n):
+        a = entries[0, j]
+        b = entries[1, j]
+        c = entries[2, j]
+        d = entries[3, j]
+        e = entries[4, j]
+        f = entries[5, j]
+        g0 = entries[6, j]
+        g1 = entries[7, j]
+        g2 = entries[8, j]
+        # Cofactors of [[a, b, c], [b, d, e], [c, e, f]].
+        caa = d * f - e * e
+        cab = c * e - b * f
+        cac = b * e - c * d
+        cbb = a * f - c * c
+        cbc = b * c - a * e
+        ccc = a * d - b * b
+        det = a * caa + b * cab + c * cac
+        t = (a + d + f) * (1.0 / 3.0)
+        singular[j] = not (det > tol * (t * t * t))
+        inv = -1.0 / det
+        out[0, j] = (caa * g0 + cab * g1 + cac * g2) * inv
+        out[1, j] = (cab * g0 + cbb * g1 + cbc * g2) * inv
+        out[2, j] = (cac * g0 + cbc * g1 + ccc * g2) * inv
 
 
 @_jit
