@@ -4,9 +4,9 @@ Undistortion is Newton's method on the distortion polynomial: about 40 arithmeti
 per point and iteration, and projection about 20 per point. Written as numpy operations over a
 block, each operation is a pass over the block's arrays, and the passes, not the arithmetic,
 set the time. The loops below keep each point in registers: with them ``Camera.normalize``
-runs 7.0 times as fast as with the numpy operations they replaced (42 times on pixels beyond
+runs 8.8 times as fast as with the numpy operations they replaced (44 times on pixels beyond
 the image, where Newton used to iterate every point of a block as long as its slowest one) and
-``Camera.project`` 3.4 times (``python benchmarks/bench_projection.py --baseline``, on the
+``Camera.project`` 3.0 times (``python benchmarks/bench_projection.py --baseline``, on the
 DANNCE rig's lenses; ``benchmarks/results/projection.md``). numba compiles each loop on its
 first call in a process and caches the machine code beside this file (``cache=True``), so that
 later processes load it instead.

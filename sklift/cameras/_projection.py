@@ -75,7 +75,7 @@ def undistort_normalized(xd, yd, dist, *, tol=1e-8, max_iter=20, out=None):
 
     Solves ``distort(x, y) = (xd, yd)`` for every point, each until its own step is below
     ``tol``, in a compiled loop (:func:`sklift.cameras._kernels.undistort_rows`; with numpy
-    operations over whole arrays ``Camera.normalize`` took 7 times as long,
+    operations over whole arrays ``Camera.normalize`` took 8.8 times as long,
     ``benchmarks/results/projection.md``). The coefficients may be scalars
     or arrays that broadcast against the points, so that several cameras are solved together:
     ``xd`` of shape ``(n_cameras, n)`` with ``dist`` of shape ``(5, n_cameras, 1)``; they may

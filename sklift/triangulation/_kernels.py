@@ -4,8 +4,8 @@ The closed-form solve of every point's 3x3 normal equations, the side cameras' t
 bottom detection and the fills' recursions over time are a few dozen arithmetic operations per
 point. As numpy operations over a block's points each of them is a pass over the block's
 arrays, and the passes, not the arithmetic, set the time. With these loops and the camera
-model's (:mod:`sklift.cameras._kernels`), ``DLTTriangulator.transform`` runs 2.0 times and
-``OrthogonalTriangulator.transform`` 1.3 times as fast as with the numpy code they replaced
+model's (:mod:`sklift.cameras._kernels`), ``DLTTriangulator.transform`` runs 1.7 times and
+``OrthogonalTriangulator.transform`` 1.2 times as fast as with the numpy code they replaced
 (one thread, ``python benchmarks/bench_projection.py --baseline``,
 ``benchmarks/results/projection.md``; the orthogonal method's stages in
 ``benchmarks/results/orthogonal.json``). numba compiles each loop on its first call in a

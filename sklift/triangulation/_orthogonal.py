@@ -156,13 +156,13 @@ class OrthogonalTriangulator(OrthogonalDictMixin, TransformerMixin, BaseEstimato
     block_size : int, default=None
         Frames read and processed at a time; None: about 32 000 points (4096 frames of 8
         keypoints), the fastest in the benchmark's sweep from 512 to 16384 frames (on 2e5
-        frames: 2.21 M points/s at 4096, 2.05 at 16384, 2.03 at 8192, 1.89 at 2048, 1.87 at
-        1024, 1.27 at 512).  It sets the memory and the speed only: any block size gives the
+        frames: 3.32 M points/s at 4096, 3.25 at 2048 and 16384, 3.20 at 8192, 2.67 at 1024,
+        2.12 at 512).  It sets the memory and the speed only: any block size gives the
         same result, to the bit.
     n_jobs : int, default=None
         Threads that process blocks (numpy and BLAS let go of the GIL); None is 1, -1 is
         every core.  It does not change the result.  At 1e6 frames x 8 keypoints x 5 cameras
-        on 2 shared cores, -1 takes ``transform`` from 2.32 to 3.83 M points/s
+        on 2 shared cores, -1 takes ``transform`` from 2.44 to 4.10 M points/s
         (``benchmarks/bench_orthogonal.py``).
 
     Attributes
@@ -206,10 +206,10 @@ class OrthogonalTriangulator(OrthogonalDictMixin, TransformerMixin, BaseEstimato
     whose ``x, y`` are filled over time then have their side views picked out of the input
     one by one (out of a DataFrame, their rows), for their heights.  Besides the input, the
     memory is the output, two masks and a few blocks: at 1e6 frames x 8 keypoints x 5 cameras
-    ``fit`` then ``transform`` add 202 to 213 MB to the peak for every input type, the 183 MB
+    ``fit`` then ``transform`` add 201 to 215 MB to the peak for every input type, the 183 MB
     output included (``benchmarks/bench_memory.py``).  There, with the defaults,
-    ``transform`` takes 3.45 s on one of 2 shared cores (2.32 M points/s; the paper's method
-    2.57 M; ``fit`` 0.8 s; ``benchmarks/bench_orthogonal.py``).  The result does not depend on
+    ``transform`` takes 3.3 s on one of 2 shared cores (2.44 M points/s; the paper's method
+    3.58 M; ``fit`` 0.5 s; ``benchmarks/bench_orthogonal.py``).  The result does not depend on
     ``block_size`` or ``n_jobs``, to the bit (with the BLAS of numpy's wheels, OpenBLAS,
     whose products give a column the same bits whatever the others; the tests check it):
     the speed test reads a few frames beyond each block and the gap filling runs over each
