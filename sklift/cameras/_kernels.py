@@ -8,7 +8,7 @@ runs 8.8 times as fast as with the numpy operations they replaced (44 times on p
 the image, where Newton used to iterate every point of a block as long as its slowest one) and
 ``Camera.project`` 3.0 times (``python benchmarks/bench_projection.py --baseline``, on the
 DANNCE rig's lenses; ``benchmarks/results/projection.md``). numba compiles each loop on its
-first call in a process and caches the machine code beside this file (``cache=True``), so that
+first call in a process and caches the machine code (``sklift.utils._compiled``), so that
 later processes load it instead.
 """
 
@@ -20,18 +20,14 @@ from sklift.utils._compiled import compiled
 
 __all__ = []
 
-# The package's options (no GIL, numpy's float errors, a cache): sklift.utils._compiled.
-_jit = compiled
-_inline = compiled(inline=True)
 
-
-@_inline
+@compiled(inline=True)
 def _lens(row):
     """``k1, k2, k3, p1, p2`` of a row of OpenCV's coefficients ``k1, k2, p1, p2, k3``."""
     return row[0], row[1], row[4], row[2], row[3]
 
 
-@_inline
+@compiled(inline=True)
 def _distort_point(x, y, k1, k2, k3, p1, p2):
     """OpenCV's distortion of one undistorted normalized point: the model's one polynomial.
 
@@ -44,7 +40,7 @@ def _distort_point(x, y, k1, k2, k3, p1, p2):
     return x * g + p2 * r2, y * g + p1 * r2, g, r2
 
 
-@_inline
+@compiled(inline=True)
 def _newton_step(x, y, xd, yd, k1, k2, k3, p1, p2):
     """The Newton step ``J^-1 (distort(x, y) - (xd, yd))`` of one point.
 
@@ -62,7 +58,7 @@ def _newton_step(x, y, xd, yd, k1, k2, k3, p1, p2):
     return (d * fx - b * fy) * inv, (a * fy - b * fx) * inv
 
 
-@_jit
+@compiled
 def pixels_rows(x, y, coefficients, intrinsics, u, v):
     """Pixels of undistorted normalized points, row by row: the distortion, then ``K``.
 
@@ -96,7 +92,7 @@ def pixels_rows(x, y, coefficients, intrinsics, u, v):
             vr[i] = fy * yd + cy
 
 
-@_jit
+@compiled
 def undistort_rows(xd, yd, coefficients, x, y, tol, max_iter):
     """Newton's inversion of the distortion, row by row, into ``x, y``.
 

@@ -9,7 +9,7 @@ model's (:mod:`sklift.cameras._kernels`), ``DLTTriangulator.transform`` runs 1.7
 (one thread, ``python benchmarks/bench_projection.py --baseline``,
 ``benchmarks/results/projection.md``; the orthogonal method's stages in
 ``benchmarks/results/orthogonal.json``). numba compiles each loop on its first call in a
-process and caches the machine code beside this file (``cache=True``).
+process and caches the machine code (``sklift.utils._compiled``).
 """
 
 from __future__ import annotations
@@ -20,12 +20,8 @@ from sklift.utils._compiled import compiled
 
 __all__ = []
 
-# The package's options (no GIL, numpy's float errors, a cache): sklift.utils._compiled.
-_jit = compiled
-_inline = compiled(inline=True)
 
-
-@_jit
+@compiled
 def solve_sym3(entries, out, singular, tol):
     """Solve ``H x = -g`` for symmetric 3x3 ``H``, in closed form, point by point.
 
@@ -67,7 +63,7 @@ def solve_sym3(entries, out, singular, tol):
         out[2, j] = (cac * g0 + cbc * g1 + ccc * g2) * inv
 
 
-@_jit
+@compiled
 def fill_series(values, valid, starts, stops, d0, d1, ewma, beta, max_gap):
     """Fill the entries of ``values`` that are not ``valid``, in place, series by series.
 
@@ -102,7 +98,7 @@ def fill_series(values, valid, starts, stops, d0, d1, ewma, beta, max_gap):
                 _fill_run_series(values[k, d], valid[k], starts[s], stops[s], ewma, beta, max_gap)
 
 
-@_inline
+@compiled(inline=True)
 def _fill_run_series(x, ok, lo, hi, ewma, beta, max_gap):
     """:func:`fill_series` on one coordinate's series ``x`` of one sequence ``[lo, hi)``."""
     # Forward: the level at the observation before each run goes into the run's first
@@ -154,7 +150,7 @@ def _fill_run_series(x, ok, lo, hi, ewma, beta, max_gap):
             den *= beta
 
 
-@_jit
+@compiled
 def side_votes(coefficients, pixel, t2, x, y, u, v, look, against, within):
     """One side camera's votes on floor points: ``against`` or ``within``, added in place.
 
