@@ -383,7 +383,7 @@ def test_triangulate_dlt_bad_arguments(synthetic):
 
 def test_dlt_triangulator_input_layouts_agree(synthetic, rng):
     """4D, flat (C or F order), DataFrame and float32 detections give the same poses: the
-    float32 ones those of their float64 cast, bit for bit."""
+    float32 ones those of their float64 cast, to rounding."""
     cams, points, det = synthetic
     det, _ = with_outliers(det, rng)
     names = [c.name for c in cams]
@@ -399,12 +399,15 @@ def test_dlt_triangulator_input_layouts_agree(synthetic, rng):
         out = tri.transform(X)
         if X is shuffled:
             out = out.reshape(len(out), -1, 3)[:, ::-1].reshape(len(out), -1)
-        assert_array_equal(out, reference)
+        # Another layout or order puts points elsewhere in the BLAS products: rounding differs.
+        assert_allclose(out, reference, rtol=1e-12, atol=1e-10)
     det32 = det.astype(np.float32)
     reference32 = DLTTriangulator(cams).fit(det32.astype(float)).transform(det32.astype(float))
     frame32 = multiview_to_frame(det32, names, kps).astype(np.float32)
     for X in (det32, det32.reshape(len(det32), -1), frame32):
-        assert_array_equal(DLTTriangulator(cams).fit(X).transform(X), reference32)
+        # Another layout: rounding may differ (compiled loops and BLAS vectorise by layout).
+        out = DLTTriangulator(cams).fit(X).transform(X)
+        assert_allclose(out, reference32, rtol=1e-12, atol=1e-10)
     assert mean_error(reference.reshape(points.shape), points) < 1.0
     tri = DLTTriangulator(cams, keypoints=kps).fit(flat)
     assert tri.get_feature_names_out()[:3].tolist() == ["k0_x", "k0_y", "k0_z"]
@@ -512,9 +515,10 @@ def test_triangulate_dlt_threads_give_same_points(synthetic, monkeypatch):
     monkeypatch.setattr(dlt, "_BLOCK_VIEWS", 64)  # several blocks for the threads to share
     one = triangulate_dlt(det, cams)
     two = triangulate_dlt(det, cams, n_jobs=2)
-    # Threads take larger blocks; every point's iterations are its own, so nothing changes.
-    assert_array_equal(two.points, one.points)
-    assert_array_equal(two.reprojection_error, one.reprojection_error)
+    # Threads take larger blocks, so a point sits elsewhere in the BLAS products: rounding.
+    assert_allclose(two.points, one.points, rtol=1e-12, atol=1e-10)
+    assert_allclose(two.reprojection_error, one.reprojection_error, rtol=1e-12, atol=1e-12)
+    assert_array_equal(two.views_used, one.views_used)
 
 
 def test_triangulate_dlt_rejects_inf_pixels(synthetic):

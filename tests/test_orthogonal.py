@@ -185,7 +185,8 @@ def test_orthogonal_missing_side_pixels_are_unreliable_views(calib, session):
     expected = tri.triangulate(unreliable)
     for X in (det, det.to_numpy()):
         result = tri.triangulate(X)
-        assert_array_equal(result.poses, expected.poses)
+        # Other inputs take other reading paths: equal to rounding, not to the bit.
+        assert_allclose(result.poses, expected.poses, rtol=1e-12, atol=1e-10)
         assert_array_equal(result.n_side_cameras, expected.n_side_cameras)
     # Heights came from the other views of those points, also where x, y were filled.
     late = ~expected.xy_measured & expected.z_measured
@@ -591,8 +592,8 @@ def test_orthogonal_speed_test_never_crosses_a_sequence(clean_calib, clean):
     ids=["default", "parallax", "linear"],
 )
 def test_orthogonal_blocked_equals_unblocked(calib, session, params):
-    """Blocks of any size (the speed test's neighbours and the fills cross them) and threads
-    give the unblocked result to the bit."""
+    """Blocks of any size (the speed test's neighbours and the fills cross them) give the
+    unblocked result to rounding; threads, the same blocks' result to the bit."""
     if params.get("parallax_correction"):
         params = {**params, "bottom_camera": calib.rig["bottom"].center}
     X = session.detections.iloc[:400]
@@ -602,8 +603,14 @@ def test_orthogonal_blocked_equals_unblocked(calib, session, params):
     for block_size, n_jobs in ((1, None), (7, None), (64, 2), (129, 3)):
         part = clone(tri).set_params(block_size=block_size, n_jobs=n_jobs).fit(X)
         blocked = part.triangulate(X, groups=groups)
-        for key in ("poses", "xy_measured", "z_measured", "filled", "n_side_cameras"):
+        # Other blocks put a point elsewhere in the BLAS products (the heights): rounding.
+        assert_allclose(blocked.poses, whole.poses, rtol=1e-12, atol=1e-10)
+        for key in ("xy_measured", "z_measured", "filled", "n_side_cameras"):
             assert_array_equal(blocked[key], whole[key], err_msg=f"{key}, {block_size}")
+        if n_jobs is not None:
+            # Threads share the same blocks, each computed by the same operations: exact.
+            alone = part.set_params(n_jobs=None).triangulate(X, groups=groups)
+            assert_array_equal(blocked.poses, alone.poses)
         assert_array_equal(blocked.bottom_rejected_side, whole.bottom_rejected_side)
         assert_array_equal(blocked.bottom_rejected_speed, whole.bottom_rejected_speed)
         pd.testing.assert_frame_equal(blocked.coverage, whole.coverage)
@@ -690,8 +697,10 @@ def test_orthogonal_input_types_give_one_result_and_stay_unchanged(calib, sessio
     values = flat.reshape(len(X), 5, 8, 3)
     inputs = {"flat": flat, "4D": values, "frame": X, "4D F-order": np.asfortranarray(values)}
     before = {name: a.copy() for name, a in inputs.items()}
+    # Another layout is read by another path: the same poses to rounding, not to the bit.
+    close = {"rtol": 1e-12, "atol": 1e-10}
     for name, a in inputs.items():
-        assert_array_equal(clone(tri).fit(a).transform(a), expected, err_msg=name)
+        assert_allclose(clone(tri).fit(a).transform(a), expected, **close, err_msg=name)
     # float32: what the detections are once rounded to float32, through every layout.
     rounded = flat.astype(np.float32)
     expected32 = clone(tri).fit(rounded.astype(np.float64)).transform(rounded.astype(np.float64))
@@ -699,7 +708,7 @@ def test_orthogonal_input_types_give_one_result_and_stay_unchanged(calib, sessio
     for name, a in {"flat": rounded, "4D": rounded.reshape(values.shape), "frame": frame32}.items():
         out = clone(tri).fit(a).transform(a)
         assert out.dtype == np.float64
-        assert_array_equal(out, expected32, err_msg=f"float32 {name}")
+        assert_allclose(out, expected32, **close, err_msg=f"float32 {name}")
     for name, a in inputs.items():
         if isinstance(a, pd.DataFrame):
             pd.testing.assert_frame_equal(a, before[name])
@@ -709,7 +718,8 @@ def test_orthogonal_input_types_give_one_result_and_stay_unchanged(calib, sessio
     xy = values[..., :2]
     no_lik = values.copy()
     no_lik[..., 2] = np.where(np.isfinite(xy).all(axis=-1), 1.0, 0.0)
-    assert_array_equal(clone(tri).fit(xy).transform(xy), clone(tri).fit(no_lik).transform(no_lik))
+    expected_xy = clone(tri).fit(no_lik).transform(no_lik)
+    assert_allclose(clone(tri).fit(xy).transform(xy), expected_xy, **close)
 
 
 def test_orthogonal_transform_output_is_a_view_of_the_poses(calib, session):

@@ -9,7 +9,9 @@ the image, where Newton used to iterate every point of a block as long as its sl
 ``Camera.project`` 3.0 times (``python benchmarks/bench_projection.py --baseline``, on the
 DANNCE rig's lenses; ``benchmarks/results/projection.md``). numba compiles each loop on its
 first call in a process and caches the machine code (``sklift.utils._compiled``), so that
-later processes load it instead.
+later processes load it instead. The loops are ``+ - * /`` only, compiled without fast-math:
+a point gets the same bits whatever the CPU the loop is compiled for and wherever the point
+sits in its arrays (``sklift.utils._compiled`` says what the package promises beyond).
 """
 
 from __future__ import annotations

@@ -131,7 +131,9 @@ def triangulate_dlt(
         Most refinement iterations per point.
     n_jobs : int, default=None
         Threads that share the blocks of points (numpy releases the GIL); None means 1 (unless
-        in a :func:`joblib.parallel_config` context), -1 all cores.
+        in a :func:`joblib.parallel_config` context), -1 all cores.  Threads take larger
+        blocks, so the points agree with one thread's to rounding (a relative 1e-12), as they
+        do for other input layouts and machines; the same call gives the same bits.
 
     Returns
     -------
@@ -240,7 +242,8 @@ class DLTTriangulator(TransformerMixin, BaseEstimator):
     solver : {"linear", "eigh", "svd"}, default="linear"
         Linear solver of the first solution, see :func:`triangulate_dlt`.
     n_jobs : int, default=None
-        Threads that share the blocks of points; None means 1, -1 all cores.
+        Threads that share the blocks of points; None means 1, -1 all cores.  The points agree
+        with one thread's to rounding (see :func:`triangulate_dlt`).
     keypoints : sequence of str, default=None
         Keypoint names for an array ``X`` (default ``kp0, kp1, ...``), or the keypoints to use
         from a DataFrame, in this order (default all, in its order; then a DataFrame given to

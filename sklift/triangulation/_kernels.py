@@ -9,7 +9,9 @@ model's (:mod:`sklift.cameras._kernels`), ``DLTTriangulator.transform`` runs 1.7
 (one thread, ``python benchmarks/bench_projection.py --baseline``,
 ``benchmarks/results/projection.md``; the orthogonal method's stages in
 ``benchmarks/results/orthogonal.json``). numba compiles each loop on its first call in a
-process and caches the machine code (``sklift.utils._compiled``).
+process and caches the machine code (``sklift.utils._compiled``, which says what is promised
+of the results: a point's bits out of these loops do not depend on the CPU or on its place in
+the arrays, those of the BLAS products around them may, by rounding).
 """
 
 from __future__ import annotations

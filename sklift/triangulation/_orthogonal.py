@@ -158,12 +158,14 @@ class OrthogonalTriangulator(OrthogonalDictMixin, TransformerMixin, BaseEstimato
         keypoints), the fastest in the benchmark's sweep from 512 to 16384 frames (on 2e5
         frames: 3.32 M points/s at 4096, 3.25 at 2048 and 16384, 3.20 at 8192, 2.67 at 1024,
         2.12 at 512).  It sets the memory and the speed only: any block size gives the
-        same result, to the bit.
+        same result to rounding (a relative 1e-12: a point sits elsewhere in the BLAS
+        products, whose rounding depends on it).
     n_jobs : int, default=None
         Threads that process blocks (numpy and BLAS let go of the GIL); None is 1, -1 is
-        every core.  It does not change the result.  At 1e6 frames x 8 keypoints x 5 cameras
-        on 2 shared cores, -1 takes ``transform`` from 2.44 to 4.10 M points/s
-        (``benchmarks/bench_orthogonal.py``).
+        every core.  It does not change the result, to the bit on one machine: the threads
+        share the same blocks, each computed by the same operations.  At 1e6 frames x 8
+        keypoints x 5 cameras on 2 shared cores, -1 takes ``transform`` from 2.44 to 4.10 M
+        points/s (``benchmarks/bench_orthogonal.py``).
 
     Attributes
     ----------
@@ -210,11 +212,12 @@ class OrthogonalTriangulator(OrthogonalDictMixin, TransformerMixin, BaseEstimato
     output included (``benchmarks/bench_memory.py``).  There, with the defaults,
     ``transform`` takes 3.3 s on one of 2 shared cores (2.44 M points/s; the paper's method
     3.58 M; ``fit`` 0.5 s; ``benchmarks/bench_orthogonal.py``).  The result does not depend on
-    ``block_size`` or ``n_jobs``, to the bit (with the BLAS of numpy's wheels, OpenBLAS,
-    whose products give a column the same bits whatever the others; the tests check it):
-    the speed test reads a few frames beyond each block and the gap filling runs over each
-    keypoint's whole series.  ``transform``'s output is column-major (time contiguous),
-    ``triangulate``'s ``poses`` a view of it.
+    ``n_jobs`` (to the bit on one machine) nor on ``block_size``, the input's layout or the
+    machine beyond rounding (a relative 1e-12: the BLAS products' rounding depends on the CPU
+    and on where a point sits in them; the tests check both): the speed test reads a few
+    frames beyond each block and the gap filling runs over each keypoint's whole series.
+    ``transform``'s output is column-major (time contiguous), ``triangulate``'s ``poses`` a
+    view of it.
 
     Examples
     --------

@@ -38,11 +38,11 @@ def block_starts(n_frames, block_size):
 
 
 def product(M, basis):
-    """``M @ basis`` for ``basis`` (k, n), a point's bits whatever the rest of its block.
+    """``M @ basis`` for ``basis`` (k, n), a point's value whatever the rest of its block.
 
-    One BLAS product.  OpenBLAS computes each entry of a product with at least two columns the same way
-    whatever the columns around it (numpy's path for a single column is another: it gets a
-    second, dummy one).
+    One BLAS product, to rounding: OpenBLAS may sum a column at a tile's edge in another order
+    (on some CPUs and for ``k`` of 8 or more), which moves its last bits with the block's size.
+    A single column gets a second, dummy one: numpy's path for one column is another (gemv).
     """
     if basis.shape[1] == 1:
         return (M @ np.repeat(basis, 2, axis=1))[:, :1]

@@ -19,9 +19,10 @@ and move ``x, y`` there, and step 5 moves the points with a filled ``z``.
 The output is held as ``(n_keypoints, 3, n_frames)``, time last, so that the fills run along
 contiguous memory; the poses are a view of it, ``(n_frames, n_keypoints, 3)``.  Besides the
 output, the memory is two masks ``(n_keypoints, n_frames)`` and one block.  Every step is per
-point or carries its state across blocks, so the result is the same for any block size or
-number of threads, to the bit (a floor map with a camera undistorts each point by Newton
-iterations of its own).
+point or carries its state across blocks, so the result is the same for any number of
+threads, to the bit on one machine (the threads share the same blocks), and for any block size
+to rounding (a floor map with a camera undistorts each point by Newton iterations of its own;
+the heights' BLAS products round a point by where it sits in them, a relative 1e-12 at most).
 """
 
 from __future__ import annotations

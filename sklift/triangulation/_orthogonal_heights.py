@@ -12,7 +12,7 @@ within 1e-5 mm); the point is then ``p + (p - c) z / depth`` on the ray, which t
 applies.  Any other regressor is called through ``predict``, and the correction iterates
 ``x, y <- ray(z), z <- heights(x, y)`` until ``x, y`` move by less than ``PARALLAX_TOL``.
 The sums over cameras and terms of the polynomial calibrators are one BLAS product whose
-entries for a point do not depend on the other points of its block
+entries for a point do not depend on the other points of its block beyond rounding
 (:func:`~sklift.triangulation._orthogonal_blocks.product`); the polynomials take points of
 any shape (a block's ``(n_keypoints, n_frames)``, whole), and a side view that is not used is
 masked, not gathered out.
@@ -102,8 +102,8 @@ class _CoefficientSums:
     otherwise; the scales ``v_scale**-i`` are in the coefficients),
     ``(n_xy, S (degree + 1)) @ (S (degree + 1), n)``.  The features are a few array
     operations per camera; summing the terms camera by camera would be a few per camera and
-    term.  (Products of the terms' groups with fewer features would skip the zeros, but
-    OpenBLAS's small-matrix kernels then give a point other bits for other block sizes.)
+    term.  (Products of the terms' groups with fewer features would skip the zeros; their
+    kernels round a point by where it sits as well.)
     """
 
     def __init__(self, forms):

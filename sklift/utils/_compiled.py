@@ -6,6 +6,16 @@ work, follows numpy's rules for float errors (inf and NaN, no exception), and ke
 code in numba's cache, beside its module or, where that folder cannot be written (a read-only
 installation), in the user's cache folder; where neither can be written it is compiled afresh in
 every process instead of failing on import.
+
+numba compiles for the CPU it runs on (``NUMBA_CPU_NAME`` picks another, e.g. ``generic`` or
+``haswell``) and vectorises the loops by layout, but without ``fastmath`` it neither reorders
+nor fuses (FMA) floating-point operations, so a loop of ``+ - * /`` and ``sqrt`` gives each
+point the same bits on any CPU and at any place in its arrays.  The results of the package as a
+whole are promised to the bit only for the same call on the same machine (the same layout, the
+same blocks), and to rounding (a relative 1e-12) across input layouts, block sizes, the DLT's
+threads and machines: the BLAS products around the loops (OpenBLAS picks its kernels by CPU and
+sums a column at a block's edge in another order, so a point's bits depend on where it sits),
+float32 steps and numpy's vector code differ there.
 """
 
 from __future__ import annotations
