@@ -75,7 +75,7 @@ def load_dannce_rig():
     True
     """
     with resources.files("sklift.datasets").joinpath(_FILE).open("rb") as f:
-        npz = np.load(f)
+        npz = np.load(f, allow_pickle=False)
         K, R, t, dist = (npz[k].astype(np.float64) for k in ("K", "R", "t", "dist"))
         labels3d = npz["labels3d"].astype(np.float64)
         labels2d = npz["labels2d"].astype(np.float64)

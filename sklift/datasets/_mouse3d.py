@@ -90,7 +90,7 @@ def load_mouse3d(*, frame="z_up", return_X=False, as_frame=False):
     if frame not in ("z_up", "original"):
         raise ValueError(f"frame must be 'z_up' or 'original', got {frame!r}.")
     with resources.files("sklift.datasets").joinpath("data/mouse3d_stac_mjx.npz").open("rb") as f:
-        npz = np.load(f)
+        npz = np.load(f, allow_pickle=False)
         poses = npz["poses"].astype(np.float64)
         keypoints = [str(k) for k in npz["keypoints"]]
         units = str(npz["units"])
