@@ -141,7 +141,9 @@ def read_detections(path, *, individual=None, track=None):
         If a file is empty, truncated, random bytes or of another kind (one line naming the
         file and what was expected), holds text in a number column, has DeepLabCut
         likelihoods outside [0, 1], if the animal is unknown, or if cameras differ in frame
-        count or keypoints.
+        count or keypoints.  A DeepLabCut ``.h5`` that holds pickled Python objects is
+        refused unread (loading a pickle runs code), naming the file, the key and what was
+        found.
 
     See Also
     --------

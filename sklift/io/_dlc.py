@@ -21,6 +21,7 @@ from sklearn.utils._param_validation import validate_params
 
 from sklift.io._files import hdf5_layout, one_line, sniff
 from sklift.io._multiview import combine_views
+from sklift.io._safe_hdf import read_pandas_hdf
 
 __all__ = ["read_dlc"]
 
@@ -71,14 +72,9 @@ def _read_hdf(path):
             f"{_quote(path)} is not a DeepLabCut .h5 file: expected a pandas table (key "
             f"{_DLC_KEY!r}, as DeepLabCut writes it), found HDF5 nodes {keys}."
         )
-    try:
-        return pd.read_hdf(path, key=_DLC_KEY if _DLC_KEY in keys else None)
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError(
-            "Reading DeepLabCut .h5 files needs the 'tables' package: pip install tables."
-        ) from exc
-    except (ValueError, KeyError, OSError, RuntimeError, TypeError, AttributeError) as exc:
-        raise ValueError(f"{_quote(path)} is not a DeepLabCut .h5 file: {one_line(exc)}") from exc
+    # Not pd.read_hdf: PyTables unpickles attributes when it opens a file, and pandas
+    # unpickles object columns; read_pandas_hdf reads the numbers and labels through h5py.
+    return read_pandas_hdf(path, key=_DLC_KEY if _DLC_KEY in keys else None)
 
 
 def _read_csv(path):
@@ -342,10 +338,10 @@ def read_dlc(path, *, individual=None):
     Parameters
     ----------
     path : str, path-like or dict of {camera: path}
-        A DeepLabCut ``.h5`` (needs ``tables``) or ``.csv`` file, single- or multi-animal,
-        or a labelled-data ``CollectedData_<scorer>.csv`` / ``.h5`` of hand labels
-        (DeepLabCut's or Lightning Pose's); or a mapping from camera name to such a file,
-        giving the multi-view detections of sklift.
+        A DeepLabCut ``.h5`` (read with ``h5py``; nothing in it is unpickled) or ``.csv``
+        file, single- or multi-animal, or a labelled-data ``CollectedData_<scorer>.csv`` /
+        ``.h5`` of hand labels (DeepLabCut's or Lightning Pose's); or a mapping from camera
+        name to such a file, giving the multi-view detections of sklift.
     individual : str, default=None
         For multi-animal files: the individual to keep.  Needed when a file holds several.
 
@@ -378,7 +374,10 @@ def read_dlc(path, *, individual=None):
         (the message says which), a text cell in a number column (naming the column), a
         ``prob`` or ``score`` coord in place of ``likelihood``, a likelihood outside [0, 1]
         (naming the range seen; percent-scaled values get a hint), or if cameras differ in
-        frame count, keypoints or labelled images.
+        frame count, keypoints or labelled images.  If an ``.h5`` file holds pickled
+        Python objects (an object column, labels of mixed types, metadata naming a class),
+        which are refused unread because loading a pickle runs code: the message names the
+        file, the key and what was found.
 
     See Also
     --------

@@ -3,8 +3,9 @@
 - :func:`sniff` tells a file's kind from its first bytes (HDF5, text, empty or other binary),
   so that a reader can say what a file is instead of passing it to a parser that fails deep
   inside HDF5 or a codec;
-- :func:`hdf5_layout` opens an HDF5 file once and tells which program wrote it (pandas, as
-  DeepLabCut does; SLEAP's analysis export; a SLEAP labels ``.slp`` file);
+- :func:`hdf5_layout` opens an HDF5 file once, with h5py (which never unpickles), and tells
+  which program wrote it (pandas, as DeepLabCut does; SLEAP's analysis export; a SLEAP labels
+  ``.slp`` file);
 - :func:`atomic_write` (from :mod:`sklift.utils._files`, the one atomic writer that every
   output of sklift goes through) gives a temporary path beside the output that replaces it
   only when the write succeeded.
@@ -16,7 +17,7 @@ from pathlib import Path
 
 from sklift.utils._files import atomic_write
 
-__all__ = ["atomic_write", "hdf5_layout", "one_line", "sniff"]
+__all__ = ["atomic_write", "hdf5_layout", "import_h5py", "one_line", "pandas_keys", "sniff"]
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 # The HDF5 superblock sits at byte 0, or after a user block of 512 * 2**k bytes.
@@ -80,16 +81,36 @@ def one_line(exc):
     return text[0].strip() if text else type(exc).__name__
 
 
-def _h5py():
+def import_h5py():
+    """h5py, or an ImportError that says how to install it."""
     try:
         import h5py
-    except ImportError:
-        return None
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "Reading .h5 files needs the 'h5py' package: pip install h5py (sklift reads HDF5 "
+            "through h5py, which never unpickles; PyTables unpickles attributes when it opens "
+            "a file)."
+        ) from exc
     return h5py
+
+
+def pandas_keys(f):
+    """The top-level groups that pandas wrote (attribute ``pandas_type``) of an open h5py file."""
+    h5py = import_h5py()
+    return sorted(
+        k
+        for k in f
+        if isinstance(f.get(k, getlink=True), h5py.HardLink)
+        and isinstance(f[k], h5py.Group)
+        and "pandas_type" in f[k].attrs
+    )
 
 
 def hdf5_layout(path):
     """Which program wrote an HDF5 file, from its top-level nodes.
+
+    The file is opened with h5py, never with PyTables: PyTables unpickles the attributes of
+    every node it opens, and a pickle runs any code it names.
 
     Parameters
     ----------
@@ -111,45 +132,20 @@ def hdf5_layout(path):
     ValueError
         If the file cannot be opened (truncated or corrupt): one line naming it.
     ImportError
-        If neither ``h5py`` nor ``tables`` is installed.
+        If ``h5py`` is not installed.
     """
     path = Path(path)
-    h5py = _h5py()
-    pandas_keys = []
-    if h5py is not None:
-        try:
-            with h5py.File(path, "r") as f:
-                keys = sorted(f.keys())
-                pandas_keys = [
-                    k
-                    for k in keys
-                    if isinstance(f.get(k, getlink=True), h5py.HardLink)
-                    and "pandas_type" in f[k].attrs
-                ]
-        except (OSError, RuntimeError, ValueError, KeyError) as exc:
-            raise ValueError(
-                f"{str(path)!r} is an HDF5 file that cannot be read (truncated or corrupt?): "
-                f"{one_line(exc)}."
-            ) from exc
-    else:
-        try:
-            import tables
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ImportError(
-                "Reading .h5 files needs 'tables' (DeepLabCut files) or 'h5py' (SLEAP files): "
-                "pip install tables h5py."
-            ) from exc
-        try:
-            with tables.open_file(str(path), "r") as f:
-                children = f.root._v_children
-                keys = sorted(children)
-                pandas_keys = [k for k in keys if "pandas_type" in children[k]._v_attrs]
-        except (OSError, RuntimeError, ValueError, KeyError, tables.HDF5ExtError) as exc:
-            raise ValueError(
-                f"{str(path)!r} is an HDF5 file that cannot be read (truncated or corrupt?): "
-                f"{one_line(exc)}."
-            ) from exc
-    if pandas_keys:
+    h5py = import_h5py()
+    try:
+        with h5py.File(path, "r") as f:
+            keys = sorted(f.keys())
+            frames = pandas_keys(f)
+    except (OSError, RuntimeError, ValueError, KeyError) as exc:
+        raise ValueError(
+            f"{str(path)!r} is an HDF5 file that cannot be read (truncated or corrupt?): "
+            f"{one_line(exc)}."
+        ) from exc
+    if frames:
         return "pandas", keys
     if "tracks" in keys:
         return "sleap_analysis", keys
