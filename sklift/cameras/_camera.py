@@ -2,12 +2,67 @@
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sklift.cameras._projection import CameraStack
+from sklift.utils._plain import short
 
 __all__ = ["Camera"]
+
+
+def check_image_size(size, where):
+    """An image size as ``(width, height)``: two finite positive integers, or None.
+
+    The one rule for a camera's ``size``, whether it comes from Python (:class:`Camera`) or
+    from a calibration file (:func:`sklift.io.read_anipose_calibration`): each value a
+    number (not a bool nor a string) that is finite, whole (``640.0`` counts, ``640.5``
+    does not) and at least 1.
+
+    Parameters
+    ----------
+    size : sequence of 2 numbers or None
+        The value to check.
+    where : str
+        What holds it (``"Camera 'side1' size"``, ``"calibration.toml [cam_0] size"``), the
+        start of the message.
+
+    Returns
+    -------
+    size : tuple of (int, int) or None
+
+    Raises
+    ------
+    ValueError
+        Saying what was expected and what came.
+    """
+    if size is None:
+        return None
+    expected = f"{where} must be the image size (width, height) in px, two positive integers"
+    if isinstance(size, (str, bytes, dict)) or not np.iterable(size):
+        raise ValueError(f"{expected}, got {type(size).__name__} {short(size)}.")
+    values = list(size)
+    if len(values) != 2:
+        hint = (
+            " (an image array's shape is (height, width, channels): its size is "
+            "(shape[1], shape[0]))"
+            if len(values) == 3
+            else ""
+        )
+        raise ValueError(f"{expected}, got {len(values)} value(s): {short(size)}{hint}.")
+    good = [
+        not isinstance(v, (bool, np.bool_))
+        and isinstance(v, numbers.Real)
+        and bool(np.isfinite(v))
+        and v >= 1
+        and float(v) == int(v)
+        for v in values
+    ]
+    if not all(good):
+        raise ValueError(f"{expected}, got {short(size)}.")
+    return int(values[0]), int(values[1])
 
 
 def _frozen(a, shape, name, dtype=float):
@@ -40,7 +95,9 @@ class Camera:
     t : array-like of shape (3,)
         World-to-camera translation in mm.
     size : tuple of int (width, height), default=None
-        Image size in px.
+        Image size in px: two positive integers (an integral float such as ``640.0`` is
+        taken as ``640``); a NaN, zero, negative or fractional value, or a shape such as
+        ``(480, 640, 3)``, is refused.
 
     Attributes
     ----------
@@ -98,7 +155,7 @@ class Camera:
         object.__setattr__(self, "dist", _frozen(dist, (5,), "dist"))
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "t", _frozen(np.ravel(t), (3,), "t"))
-        object.__setattr__(self, "size", None if size is None else tuple(int(s) for s in size))
+        object.__setattr__(self, "size", check_image_size(size, f"Camera {name!r} size"))
 
     def __setattr__(self, key, value):
         raise AttributeError("Camera is immutable; use Camera.replace(...) for a changed copy.")

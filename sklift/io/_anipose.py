@@ -15,13 +15,13 @@ import numbers
 import os
 import re
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
 from sklearn.utils._param_validation import validate_params
 
-from sklift.cameras._camera import Camera
+from sklift.cameras._camera import Camera, check_image_size
+from sklift.io._copies import warn_copied_cameras
 from sklift.io._files import atomic_write
 
 if sys.version_info >= (3, 11):  # pragma: no cover - depends on the interpreter
@@ -147,20 +147,12 @@ def read_anipose_calibration(path, *, return_metadata=False):
 
 def _warn_copies(cameras, path):
     """Warn about cameras with the same intrinsics and extrinsics (a copied entry)."""
-    if len(cameras) < 2:
-        return
-    params = np.stack([np.concatenate([c.K.ravel(), c.dist, c.R.ravel(), c.t]) for c in cameras])
-    tol = 1e-9 * np.maximum(1.0, np.abs(params))
-    same = (np.abs(params[:, None] - params[None]) <= tol[None]).all(axis=-1)
-    for i, j in zip(*np.nonzero(np.triu(same, k=1)), strict=True):
-        warnings.warn(
-            f"{path}: cameras {cameras[i].name!r} and {cameras[j].name!r} have the same "
-            "intrinsics and extrinsics (matrix, distortions, rotation, translation): one is "
-            "probably a copy of the other, and triangulating with both counts one view twice. "
-            "Leave one out (sklift triangulate --cameras ...) or calibrate again.",
-            UserWarning,
-            stacklevel=4,
-        )
+    warn_copied_cameras(
+        {c.name: np.concatenate([c.K.ravel(), c.dist, c.R.ravel(), c.t]) for c in cameras},
+        path,
+        "intrinsics and extrinsics (matrix, distortions, rotation, translation)",
+        stacklevel=4,  # past _warn_copies, read_anipose_calibration and validate_params
+    )
 
 
 def check_focal_lengths(K, where):
@@ -225,12 +217,8 @@ def _camera_from_table(table, where):
             f"{where} has {dist.size} distortion coefficients; expected OpenCV's 4 or 5 "
             "(k1, k2, p1, p2[, k3])."
         )
-    size = table.get("size")
-    if size is not None:
-        size = _numeric(size, (2,), "size", where)
-        if np.any(size <= 0) or np.any(size != np.round(size)):
-            raise ValueError(f"{where} size must be two positive integers, got {size.tolist()}.")
-        size = tuple(int(s) for s in size)
+    # Camera's rule, with the section in the message; a file without size is read (None).
+    size = check_image_size(table.get("size"), f"{where} size")
     try:
         return Camera(
             str(table["name"]),

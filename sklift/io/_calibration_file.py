@@ -47,9 +47,11 @@ from __future__ import annotations
 
 import json
 import os
+from collections import Counter
 from pathlib import Path
 
 from sklift.io._files import atomic_write
+from sklift.utils._plain import short
 
 __all__ = []
 
@@ -92,6 +94,24 @@ def write_calibration_file(calibration, path, *, sklift_version, metadata=None, 
     return str(path)
 
 
+class _RepeatedKey(Exception):
+    """A key that one JSON object holds more than once."""
+
+    def __init__(self, key, count, keys):
+        super().__init__(key)
+        self.key, self.count, self.keys = key, count, keys
+
+
+def _object_without_repeats(pairs):
+    """``json.loads``'s ``object_pairs_hook``: a dict, unless a key comes twice (then raise)."""
+    obj = dict(pairs)
+    if len(obj) < len(pairs):
+        keys = [k for k, _ in pairs]
+        key = next(k for k, n in Counter(keys).items() if n > 1)
+        raise _RepeatedKey(key, keys.count(key), keys)
+    return obj
+
+
 def read_calibration_file(path):
     """Read the JSON file: its calibration dict and its metadata, format and version checked.
 
@@ -112,8 +132,9 @@ def read_calibration_file(path):
     FileNotFoundError
         If there is no such file.
     ValueError
-        If it is empty, not text, not JSON, not an sklift orthogonal calibration, or of a newer
-        version; the message names the file.
+        If it is empty, not text, not JSON, has a key twice in one object (at any level:
+        ``"side1"`` twice in ``height_calibrators``), is not an sklift orthogonal calibration,
+        or is of a newer version; the message names the file (and the key).
     """
     path = Path(os.fspath(path))
     if not path.is_file():
@@ -127,12 +148,20 @@ def read_calibration_file(path):
     if not text.strip():
         raise ValueError(f"{str(path)!r} is not an sklift calibration file (JSON): it is empty.")
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=_object_without_repeats)
     except json.JSONDecodeError as exc:
         raise ValueError(
             f"{str(path)!r} is not an sklift calibration file (JSON): {exc}. A DLT calibration "
             "is an anipose TOML file instead."
         ) from exc
+    except _RepeatedKey as exc:
+        times = "twice" if exc.count == 2 else f"{exc.count} times"
+        raise ValueError(
+            f"{str(path)!r} has the key {exc.key!r} {times} in one JSON object (whose "
+            f"keys are {short(exc.keys, 160)}); JSON readers keep only the last, so the others would be "
+            f"dropped without a word (a camera read with another's calibration). Remove or "
+            "rename the repeated entries."
+        ) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise ValueError(

@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
 from sklearn.utils._param_validation import validate_params
 
 from sklift._version import __version__
+from sklift.cameras import Camera
 from sklift.io._calibration_file import read_calibration_file, write_calibration_file
+from sklift.io._copies import warn_copied_cameras
 from sklift.triangulation._orthogonal import OrthogonalTriangulator
 
 __all__ = ["read_orthogonal_calibration", "write_orthogonal_calibration"]
@@ -118,8 +121,16 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
         an integer >= 1, a polynomial ``scale`` not positive, NaN or inf in ``H``, ``mean``,
         ``scale`` or ``coef``, a camera's focal length not positive, an unknown or invalid
         ``triangulator`` setting (``side_tolerance``, ``max_speed`` not a positive number
-        nor null, a number given as ``true`` or ``"5"``).  The message names the file and
-        the key.
+        nor null, a number given as ``true`` or ``"5"``), or a key given twice in one object
+        (``"side1"`` twice).  The message names the file and the key.
+
+    Warns
+    -----
+    UserWarning
+        If two side cameras have the same height polynomial (or the same
+        ``camera_position``): one entry is then a copy of the other, and that camera's
+        heights come from the other's polynomial.  The warning names both cameras and the
+        file; leave one out (``sklift triangulate --cameras``) or calibrate again.
 
     See Also
     --------
@@ -141,6 +152,35 @@ def read_orthogonal_calibration(path, *, return_metadata=False, **params):
     """
     calibration, metadata = read_calibration_file(path)
     tri = OrthogonalTriangulator._from_dict(calibration, os.fspath(path), params)
+    _warn_copies(tri.height_calibrators, path)
     if return_metadata:
         return tri, metadata
     return tri
+
+
+def _warn_copies(calibrators, path):
+    """Warn about side cameras whose height polynomials (or positions) are the same."""
+    models = {name: getattr(cal, "estimator", cal) for name, cal in calibrators.items()}
+    polynomials = {
+        name: np.concatenate(
+            [
+                [m.degree, m.distance == "camera_distance"],
+                m.mean_,
+                m.scale_,
+                np.ravel(m.powers_),
+                m.coef_,
+            ]
+        )
+        for name, m in models.items()
+    }
+    what = "height polynomial (degree, distance, mean, scale, powers, coef)"
+    copies = {second for _, second in warn_copied_cameras(polynomials, path, what, stacklevel=4)}
+    # A whole entry copied warns once (above); a position copied alone warns here.
+    positions = {
+        name: m.camera_position.center[:2]
+        if isinstance(m.camera_position, Camera)
+        else np.ravel(m.camera_position)[:2]
+        for name, m in models.items()
+        if m.camera_position is not None and name not in copies
+    }
+    warn_copied_cameras(positions, path, "camera_position (x, y)", stacklevel=4)
