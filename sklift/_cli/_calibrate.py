@@ -228,6 +228,7 @@ def calibrate_cylinder(
 ):
     """Floor map + height calibrators -> (triangulator, floor rmse, report)."""
     from sklift.cameras import calibrate_heights, fit_floor_homography
+    from sklift.cameras._height import TooFewDetectionsError
     from sklift.triangulation import OrthogonalTriangulator
 
     present = list(dict.fromkeys(detections.columns.get_level_values(0)))
@@ -238,17 +239,20 @@ def calibrate_cylinder(
         )
     floor = fit_floor_homography(pixels, points)
     n_positions = len(detections)
-    result = calibrate_heights(
-        detections,
-        heights,
-        floor,
-        bottom=bottom,
-        base=base,
-        markers=markers,
-        degree=degree,
-        likelihood_threshold=likelihood_threshold,
-        cv=5 if n_positions >= 10 else None,
-    )
+    try:
+        result = calibrate_heights(
+            detections,
+            heights,
+            floor,
+            bottom=bottom,
+            base=base,
+            markers=markers,
+            degree=degree,
+            likelihood_threshold=likelihood_threshold,
+            cv=5 if n_positions >= 10 else None,
+        )
+    except TooFewDetectionsError as exc:  # the library's message, in the option's name
+        raise CommandError(exc.describe("--likelihood-threshold")) from exc
     center = None
     if bottom_center is not None:
         center = np.asarray(bottom_center, dtype=float)

@@ -75,6 +75,11 @@ def _varies(Z):
     return bool(np.any(spread > 1e-9 * (np.abs(Z).max(axis=0) + 1.0)))
 
 
+def _min_heights(degree):
+    """The fewest distinct heights that determine a height polynomial of ``degree``."""
+    return 2 if degree == 1 else 3
+
+
 def _design(Z, powers):
     """Polynomial terms ``prod_j Z[:, j] ** powers[t, j]`` of each row, shape (n, n_terms)."""
     degree = int(powers.max(initial=0))
@@ -221,7 +226,7 @@ class HeightCalibrator(HeightDictMixin, RegressorMixin, BaseEstimator):
             )
         Z = self._inputs(X)
         used = w > 0
-        min_heights = 2 if self.degree == 1 else 3
+        min_heights = _min_heights(self.degree)
         n_heights = np.unique(y[used]).size
         if n_heights < min_heights:
             raise ValueError(
@@ -415,6 +420,91 @@ def height_calibration_data(
     return X, y
 
 
+class TooFewDetectionsError(ValueError):
+    """Too few calibration detections of a side camera pass the likelihood threshold.
+
+    A ValueError that keeps its numbers, so that a caller (the command line) can say it in
+    its own terms with :meth:`describe`.  ``counts`` holds ``camera``, ``threshold``,
+    ``n_passed`` (marker detections used), ``n_heights`` (their distinct heights),
+    ``min_heights`` (the fewest the polynomial needs), ``n_finite`` (marker detections with
+    a finite row, whatever their likelihood), ``max_marker`` and ``max_base`` (the highest
+    likelihood of the side camera's markers and of the bottom camera's base), ``bottom`` and
+    ``base``.
+    """
+
+    def __init__(self, counts, option="likelihood_threshold"):
+        super().__init__(counts, option)
+        self.counts = dict(counts)
+        self.option = option
+
+    def __str__(self):
+        return self.describe(self.option)
+
+    def describe(self, option):
+        """The message, naming the threshold as ``option`` (``"--likelihood-threshold"``)."""
+        c = self.counts
+        return (
+            f"Height calibration of camera {c['camera']!r}: {c['n_passed']} of its "
+            f"{c['n_finite']} marker detections pass {option}={c['threshold']:g}, at "
+            f"{c['n_heights']} distinct height(s), and the polynomial needs markers at "
+            f"{c['min_heights']} or more heights (a detection counts if its likelihood is "
+            f"above the threshold and the bottom camera {c['bottom']!r} sees the base "
+            f"{c['base']!r} above it in the same frame). The likelihoods reach "
+            f"{c['max_marker']:.6g} for the markers and {c['max_base']:.6g} for the base: "
+            f"lower {option}."
+        )
+
+
+def _highest(likelihoods):
+    """The highest finite likelihood, NaN if there is none."""
+    finite = likelihoods[np.isfinite(likelihoods)]
+    return float(finite.max()) if finite.size else float("nan")
+
+
+def _check_enough(
+    values,
+    cameras,
+    keypoints,
+    camera,
+    heights,
+    bottom,
+    base,
+    markers,
+    threshold,
+    y,
+    degree,
+):
+    """Raise :class:`TooFewDetectionsError` if the threshold leaves too few heights of ``y``.
+
+    Only when the threshold is what left them out: with too few markers whatever their
+    likelihood, :class:`HeightCalibrator` says so itself.
+    """
+    need = _min_heights(degree)
+    n_heights = np.unique(y).size
+    if n_heights >= need:
+        return
+    markers = _calibration_keypoints(keypoints, base, markers, _check_heights(heights).size)
+    lik_b = values[:, cameras.index(bottom), keypoints.index(base), 2]
+    s = values[:, cameras.index(camera)][:, [keypoints.index(m) for m in markers]]
+    finite = np.isfinite(s[..., 1])
+    if np.unique(_check_heights(heights)[np.nonzero(finite)[1]]).size < need:
+        return  # the markers themselves are too few
+    raise TooFewDetectionsError(
+        {
+            "camera": camera,
+            "threshold": float(threshold),
+            "n_passed": int(y.size),
+            "n_heights": int(n_heights),
+            "min_heights": need,
+            "n_finite": int(finite.sum()),
+            "max_marker": _highest(s[..., 2]),
+            "max_base": _highest(lik_b),
+            "bottom": bottom,
+            "base": base,
+        }
+    )
+
+
 def _calibration_data(
     values, cameras, keypoints, camera, floor_map, heights, bottom, base, markers, threshold
 ):
@@ -501,6 +591,16 @@ def calibrate_heights(
           ``rmse_mm``, ``median_abs_mm``, ``p95_abs_mm``, ``max_abs_mm`` (training residuals)
           and ``cv_rmse_mm``, ``cv_p95_abs_mm`` (held-out positions; NaN without ``cv``).
 
+    Raises
+    ------
+    ValueError
+        If a camera, marker or the base is not in the detections, the heights do not match
+        the markers, or a side camera's data cannot determine its polynomial.  When
+        ``likelihood_threshold`` is what leaves a side camera too few detections (fewer
+        distinct heights than the polynomial needs; ``likelihood_threshold=1.0`` leaves
+        none), the message says how many of its detections passed, the highest likelihoods
+        seen, and to lower the threshold.
+
     See Also
     --------
     HeightCalibrator : The model.
@@ -559,6 +659,19 @@ def calibrate_heights(
             base,
             markers,
             likelihood_threshold,
+        )
+        _check_enough(
+            values,
+            names,
+            keypoints,
+            cam,
+            heights,
+            bottom,
+            base,
+            markers,
+            likelihood_threshold,
+            y,
+            degree,
         )
         position = None if camera_positions is None else camera_positions.get(cam)
         model = HeightCalibrator(degree=degree, distance=distance, camera_position=position)
