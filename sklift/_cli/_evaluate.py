@@ -17,19 +17,33 @@ from sklift._cli._common import (
 )
 
 SCENARIOS = ("xy", "xz", "xz45", "zy")
+PROTOCOLS = ("paper", "blocked", "forward")
+# What --protocol runs, in this order.
+PROTOCOL_SETS = {"both": ("paper", "blocked"), "all": PROTOCOLS}
+TITLES = {
+    "paper": "Paper protocol (shuffled chunks of the window)",
+    "blocked": "Blocked protocol (long held-out blocks, gap of the receptive field)",
+    "forward": "Forward protocol (train on the earlier frames, test on a later stretch, gap of "
+    "the receptive field)",
+}
 
 DESCRIPTION = """\
 Evaluate both lifters (sklift's ViewLifter, end to end) on your 3D poses. For each viewing
 scenario the view's 2D coordinates are lifted to 3D and the lifted poses are scored, on
-repeated 80/20 splits, under two protocols:
+repeated train/test splits, under three protocols:
 
   --protocol paper    the paper's (Sarkar et al. 2021, Table 1): shuffled chunks of the
                       temporal window (single frames for the linear model); every test
                       frame sits next to training frames, which flatters
   --protocol blocked  long contiguous held-out blocks (20 % of the frames), away from the
                       training frames by the receptive field: how a model does on a
-                      stretch of recording it did not train near. Judge models on it.
-  --protocol both     both tables (the default)
+                      stretch of recording it did not train near
+  --protocol forward  train on the earlier frames of each file, test on a later stretch
+                      (20 % of the frames) after a gap of the receptive field, as a lab
+                      lifts the recordings it makes after training; 3 splits (2 with
+                      --preset small) with expanding training sets. Judge models on it.
+  --protocol both     the paper and blocked tables (the default)
+  --protocol all      the three tables
 
 Prints the training loss (dropout on, as the paper's "train") and the test MPJPE (mean ±
 std over the splits) in z-units, the paper's unit, and in mm, with the error of the
@@ -39,7 +53,8 @@ Scenarios: xy (x,y)->z bottom view; xz (x,z)->y side view; xz45 (x,z)->y rotated
 degrees about x, a diagonal view from above; zy (z,y)->x view along the body.
 
 POSES3D are DeepLabCut-style 3D files (x, y, z per keypoint), one recording each; chunks and
-windows never cross from one file to the next. --preset quick takes minutes on a CPU;
+windows never cross from one file to the next, and the forward protocol splits each file in
+time. --preset quick takes minutes on a CPU;
 --preset paper is the paper's setting (a GPU job)."""
 
 EXAMPLE = """\
@@ -97,9 +112,10 @@ def add_parser(sub):
     p.add_argument("--tail", default=None, help="tail-base keypoint (default: found by name)")
     p.add_argument(
         "--protocol",
-        choices=("paper", "blocked", "both"),
+        choices=(*PROTOCOLS, "both", "all"),
         default="both",
-        help="the splits: the paper's shuffled chunks, long held-out blocks, or both",
+        help="the splits: the paper's shuffled chunks, long held-out blocks, training on the "
+        "past and testing on a later stretch (forward), paper and blocked (both), or all three",
     )
     p.add_argument("--paper", action="store_true", help="show the paper's numbers beside ours")
     p.add_argument("--random-state", type=int, default=0, help="seed of splits and networks")
@@ -133,6 +149,15 @@ def run(args):
         raise CommandError(f"--threads must be at least 1, got {args.threads}")
     if args.splits is not None and args.splits < 1:
         raise CommandError(f"--splits must be at least 1, got {args.splits}")
+    # The option's name in the message, not the lifter parameter's (max_epochs).
+    if args.epochs is not None and args.epochs < 1:
+        raise CommandError(f"--epochs must be at least 1, got {args.epochs}")
+    protocols = PROTOCOL_SETS.get(args.protocol, (args.protocol,))
+    if args.splits == 1 and "forward" in protocols:
+        raise CommandError(
+            "--protocol forward needs --splits of at least 2 (its training sets expand from "
+            "split to split), got 1"
+        )
     progress = Progress(2)
     with progress.step(f"reading {len(args.poses3d)} 3D file(s)"):
         poses, keypoints, groups = read_poses3d(args.poses3d)
@@ -148,15 +173,9 @@ def run(args):
     if n_filled:
         progress.write(f"      filled {n_filled} missing points over time")
     n_splits = args.splits
-    from sklift.model_selection import PAPER_TABLE, PRESETS
+    from sklift.model_selection import PAPER_TABLE
+    from sklift.model_selection._scenarios import _requirements
 
-    protocols = ("paper", "blocked") if args.protocol == "both" else (args.protocol,)
-    n_fits = (
-        len(protocols)
-        * len(args.scenarios)
-        * len(args.models)
-        * (n_splits or PRESETS[args.preset]["n_splits"])
-    )
     params = {}
     for model in args.models:
         params[model] = {}
@@ -164,6 +183,31 @@ def run(args):
             params[model]["max_epochs"] = args.epochs
         if args.threads is not None:
             params[model]["num_threads"] = args.threads
+    lengths = np.bincount(groups)
+    n_fits = 0
+    for protocol in protocols:
+        try:
+            repeats, needed, why = _requirements(
+                protocol,
+                args.models,
+                preset=args.preset,
+                lifter_params=params,
+                n_splits=n_splits,
+                test_size=0.2,
+                chunk_size=None,
+            )
+        except ValueError as exc:
+            raise CommandError(str(exc)) from exc
+        n_fits += repeats * len(args.scenarios) * len(args.models)
+        # One file is one sequence; the forward protocol splits each of several files.
+        short = lengths < needed if protocol == "forward" or len(lengths) == 1 else []
+        if np.any(short):
+            i = int(np.argmax(short))
+            raise CommandError(
+                f"{str(args.poses3d[i])!r} has {lengths[i]} frame(s); sklift evaluate "
+                f"--protocol {protocol} --preset {args.preset} needs at least {needed} frames "
+                f"per file ({why})"
+            )
     results = {}
     with progress.step(
         f"evaluating {len(args.models)} model(s) on {len(args.scenarios)} "
@@ -191,10 +235,7 @@ def run(args):
     reference = PAPER_TABLE if args.paper else None
     parts = []
     for protocol, result in results.items():
-        title = {
-            "paper": "Paper protocol (shuffled chunks of the window)",
-            "blocked": "Blocked protocol (long held-out blocks, gap of the receptive field)",
-        }[protocol]
+        title = TITLES[protocol]
         markdown = result.to_markdown(units=("z", "mm"), reference=reference)
         baseline = result.summary[("test_error_mean_pose", "mean")].groupby(level=0).mean()
         lines = ", ".join(f"{s} {v:.2f} mm" for s, v in baseline.items())

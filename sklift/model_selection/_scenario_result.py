@@ -105,7 +105,13 @@ class ScenarioResult:
 
     def __repr__(self):
         n = len(self.splits)
-        return f"ScenarioResult: {n} fit(s)\n{self.table().to_string()}"
+        text = f"ScenarioResult: {n} fit(s)\n{self.table().to_string()}"
+        if ("test_error_mean_pose", "mean") in self.summary:
+            baseline = self.summary[("test_error_mean_pose", "mean")].groupby(level=0).mean()
+            text += "\nMean-pose baseline (test, mm): " + ", ".join(
+                f"{_SCENARIO_LABELS.get(s, s)} {v:.2f}" for s, v in baseline.items()
+            )
+        return text
 
     def _columns_for(self, train, units):
         suffix = "_z" if units == "z" else ""
@@ -158,7 +164,9 @@ class ScenarioResult:
         index = pd.Index([_SCENARIO_LABELS.get(s, s) for s in scenarios], name="scenario")
         return pd.DataFrame(data, index=index)
 
-    def to_markdown(self, units=("z", "mm"), *, train="loss", reference=None, truth=True):
+    def to_markdown(
+        self, units=("z", "mm"), *, train="loss", reference=None, truth=True, baseline=True
+    ):
         """The table as Markdown: per model, train and test in each of ``units``.
 
         Parameters
@@ -173,6 +181,11 @@ class ScenarioResult:
             z-units).
         truth : bool, default=True
             Also show the test error against the ``truth`` poses, when measured.
+        baseline : bool, default=True
+            With ``"mm"`` among ``units``, also show the test error of the mean-pose
+            baseline (every test frame lifted to the training frames' mean depth) beside
+            each model's, as ``<Model> mean-pose test (mm)``: the same under a protocol
+            whose splits every model shares (blocked, forward), not under the paper's.
 
         Returns
         -------
@@ -211,6 +224,10 @@ class ScenarioResult:
                 truth_col = test_col.replace("test_error", "test_error_truth")
                 if truth and truth_col in self.summary:
                     table[f"{name} test vs truth ({unit})"] = cells(model, truth_col, digits)
+                if baseline and unit == "mm" and "test_error_mean_pose" in self.summary:
+                    table[f"{name} mean-pose test (mm)"] = cells(
+                        model, "test_error_mean_pose", digits
+                    )
             if reference is not None and any((sc, model) in reference.index for sc in scenarios):
                 ref = []
                 for scenario in scenarios:

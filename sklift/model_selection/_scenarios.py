@@ -9,6 +9,7 @@ linear one), reporting MPJPE in z-units.
 
 from __future__ import annotations
 
+import numbers
 import time
 import warnings
 
@@ -33,7 +34,7 @@ from sklift.lifting._views import make_view_lifter, view_coordinates
 from sklift.metrics._scorer import get_scorer
 from sklift.model_selection._evaluate import _run_ids, evaluate_lifter
 from sklift.model_selection._scenario_result import ScenarioResult
-from sklift.model_selection._split import BlockShuffleSplit, ChunkShuffleSplit
+from sklift.model_selection._split import BlockShuffleSplit, ChunkShuffleSplit, ForwardSplit
 from sklift.preprocessing._common import as_poses
 from sklift.preprocessing._egocentric import _apply, _compute_transform
 from sklift.utils import (
@@ -46,6 +47,90 @@ from sklift.utils import (
 )
 
 __all__ = ["evaluate_scenarios"]
+
+PROTOCOLS = ("paper", "blocked", "forward")
+
+# The forward protocol's splits are consecutive test stretches of ``test_size`` of the frames:
+# 3 of 20 % take 60 % of them, so it takes at most this many, whatever the preset's repeats.
+_FORWARD_MAX_SPLITS = 3
+
+
+def _default_n_splits(protocol, preset_n_splits):
+    """The repeats of ``protocol`` when ``n_splits`` is None: the preset's (forward: at most 3)."""
+    if protocol == "forward":
+        return min(int(preset_n_splits), _FORWARD_MAX_SPLITS)
+    return int(preset_n_splits)
+
+
+def _paper_chunks(models, windows, chunk_size):
+    """The paper protocol's chunk size per model: the window (temporal), 1 (linear), or given."""
+    chunks = {}
+    for model in models:
+        chunk = int(chunk_size) if chunk_size is not None else windows[model]
+        chunks[model] = 1 if model == "linear" and chunk_size is None else chunk
+    return chunks
+
+
+def _windows(models, preset, lifter_params):
+    """The receptive field (frames) of each model's lifter: its window, 1 for a linear one."""
+    windows = {}
+    for model in models:
+        est = make_view_lifter("xy", model, preset=preset, **lifter_params.get(model, {}))
+        windows[model] = _window_of(est) or 1
+    return windows
+
+
+def _requirements(protocol, models, *, preset, lifter_params, n_splits, test_size, chunk_size):
+    """``(n_splits, n, why)`` of ``protocol`` for the command line: repeats, frames needed.
+
+    ``lifter_params`` maps each model to its overrides.  See :func:`_frames_needed`.
+    """
+    if n_splits is None:
+        n_splits = _default_n_splits(protocol, _check_preset(preset)["n_splits"])
+    windows = _windows(models, preset, lifter_params)
+    needed, why = _frames_needed(
+        protocol, windows, n_splits=n_splits, test_size=test_size, chunk_size=chunk_size
+    )
+    return n_splits, needed, why
+
+
+def _frames_needed(protocol, windows, *, n_splits, test_size, chunk_size=None):
+    """``(n, why)``: the frames one sequence needs for ``protocol``'s splits, and what they hold.
+
+    ``windows`` maps each model to its receptive field.  From ``n`` frames on, every length
+    works (the forward protocol's stretches round down, so a few shorter lengths may too).
+    """
+    gap = max(windows.values())
+    if protocol == "forward":  # ForwardSplit checks n_splits, test_size and gap
+        cv = ForwardSplit(n_splits, test_size=test_size, gap=gap)
+        return cv.min_frames(), (
+            f"{n_splits} forward test stretches of test_size={test_size}, a gap of the "
+            f"receptive field ({gap} frames) and a training frame"
+        )
+    if protocol == "blocked":
+        test_size = BlockShuffleSplit(n_splits, test_size=test_size, gap=gap)._validate()[3]
+        # One block, as the protocol takes for so few frames: block >= 1, and a train frame
+        # beside the block and its two gaps (n - floor(test_size * n) never decreases).
+        bound = int(np.ceil((2 * gap + 1) / (1.0 - test_size) + 1.0 / test_size)) + 2
+        n = np.arange(1, bound + 1)
+        block = (test_size * n).astype(int)
+        fits = (block >= 1) & (n - block - 2 * gap >= 1)
+        return int(n[np.argmax(fits)]), (
+            f"a test block of test_size={test_size} of the frames with a gap of the receptive "
+            f"field ({gap} frames) on each side, and a training frame"
+        )
+    # paper: at least 2 chunks per model, one of them in the train set.
+    ChunkShuffleSplit(1, n_splits, test_size=test_size)._validate()
+    if isinstance(test_size, numbers.Integral):
+        n_chunks = max(2, int(test_size) + 1)
+    else:  # ceil(test_size * n_chunks) < n_chunks
+        n_chunks = max(2, int(np.ceil(1.0 / (1.0 - test_size) - 1e-9)))
+    chunks = _paper_chunks(list(windows), windows, chunk_size)
+    model = max(chunks, key=chunks.get)
+    return (n_chunks - 1) * chunks[model] + 1, (
+        f"{n_chunks} chunks of {chunks[model]} frame(s) for the {model} model, one of them "
+        "in the test set"
+    )
 
 
 class _OneSplit:
@@ -177,7 +262,7 @@ def evaluate_scenarios(
     body frame for a side view).  Each repeat's network starts from its own seed (drawn from
     ``random_state``), as the paper's runs start from new random weights.
 
-    Two protocols:
+    Three protocols:
 
     - ``"paper"``: Sarkar et al. (2021): shuffled 80/20 splits of :class:`ChunkShuffleSplit`,
       chunks of the temporal window for the temporal model (test frames never see train
@@ -188,7 +273,14 @@ def evaluate_scenarios(
       contiguous blocks (one if two would be shorter than 10 windows each), with a gap of the
       largest receptive field on each side, at new random positions in every repeat; with
       several sequences, whole sequences held out.  The same splits for every model.  This
-      is how a model does on a stretch of recording it did not train near: judge models on it.
+      is how a model does on a stretch of recording it did not train near.
+    - ``"forward"``: :class:`ForwardSplit`: the model trains on the earlier frames and is
+      tested on a later stretch (``test_size`` of the frames), after a gap of the largest
+      receptive field, as a lab lifts the recordings it makes after training; split ``i``
+      tests on the ``i``-th of the last ``n_splits`` stretches and trains on everything
+      before it but the gap (expanding training sets).  With several sequences, each is
+      split in time so.  The same splits for every model.  No test frame comes before a
+      training frame: judge models on it.
 
     Parameters
     ----------
@@ -200,17 +292,21 @@ def evaluate_scenarios(
         Keys of :data:`~sklift.preprocessing.SCENARIOS`.
     models : sequence of {"linear", "temporal"}, default=("linear", "temporal")
         The lifters.
-    protocol : {"paper", "blocked"}, default="paper"
-        The splits (see above).
+    protocol : {"paper", "blocked", "forward"}, default="paper"
+        The splits (see above).  To run several, call once per protocol (the command line's
+        ``sklift evaluate --protocol all`` does).
     preset : {"quick", "paper", "small"}, default="quick"
         Lifter settings (see :func:`~sklift.lifting.make_lifter`).
     n_splits : int, default=None
-        Repeats; None takes the preset's (paper 10, quick 3, small 2).
+        Repeats; None takes the preset's (paper 10, quick 3, small 2), at most 3 for
+        ``"forward"`` (its test stretches follow each other: ``n_splits * test_size`` of the
+        frames are tested on).
     chunk_size : int, default=None
         ``"paper"`` protocol: None for the paper's chunks (the window for the temporal model,
         1 for the linear one); an int: these chunks for every model.
     test_size : float, default=0.2
-        Fraction of the chunks (``"paper"``) or frames (``"blocked"``) in the test set.
+        Fraction of the chunks (``"paper"``) or frames (``"blocked"``) in the test set, or
+        of the frames in each split's test stretch (``"forward"``, an int: frames).
     random_state : int, default=0
         Seeds the splits and the networks; the same int gives the same table (on the same
         hardware and thread count).
@@ -243,18 +339,20 @@ def evaluate_scenarios(
     result : ScenarioResult
         ``result.splits``: one row per fit, columns ``scenario``, ``model``, ``split``,
         ``protocol``, ``chunk_size`` (``"paper"``) or ``block_size`` and ``gap``
-        (``"blocked"``), ``train_loss_z`` (the last epoch's training loss, dropout on: the
+        (``"blocked"``) or ``gap`` (``"forward"``), ``train_loss_z`` (the last epoch's training loss, dropout on: the
         paper's "train"), ``train_error_z``, ``test_error_z`` (MPJPE of the depth in z-units,
         the space of the loss; train rows in evaluation mode), ``train_error``,
         ``test_error`` (MPJPE of the 3D poses in mm), ``test_error_mean_pose`` (mm, the
-        baseline of predicting the train frames' mean depth), ``fit_time``, ``score_time``,
+        baseline of predicting the train frames' mean depth, under every protocol),
+        ``fit_time``, ``score_time``,
         ``n_train``, ``n_test``.  ``result.table()`` and ``result.to_markdown()`` give the
         paper-style table.
 
     Raises
     ------
     ValueError
-        For an unknown protocol, model or preset, or when the splits do not fit the data.
+        For an unknown protocol, model or preset, or when the splits do not fit the data
+        (the message says how many frames the protocol needs).
 
     See Also
     --------
@@ -281,8 +379,11 @@ def evaluate_scenarios(
     >>> result.splits[["scenario", "model", "chunk_size"]].drop_duplicates().values.tolist()
     [['xy', 'linear', 1], ['xy', 'temporal', 9]]
     """
-    if protocol not in ("paper", "blocked"):
-        raise ValueError(f"protocol must be 'paper' or 'blocked', got {protocol!r}.")
+    if protocol not in PROTOCOLS:
+        raise ValueError(
+            f"protocol must be 'paper', 'blocked' or 'forward', got {protocol!r}; to run "
+            "several, call evaluate_scenarios once per protocol."
+        )
     settings = _check_preset(preset)
     scenarios = [scenarios] if isinstance(scenarios, str) else list(scenarios)
     models = [models] if isinstance(models, str) else list(models)
@@ -290,7 +391,8 @@ def evaluate_scenarios(
         _check_model(model)
     if not scenarios or not models:
         raise ValueError("evaluate_scenarios needs at least one scenario and one model.")
-    n_splits = settings["n_splits"] if n_splits is None else n_splits
+    if n_splits is None:
+        n_splits = _default_n_splits(protocol, settings["n_splits"])
     lifter_params = dict(lifter_params or {})
     if lifter_params and not set(lifter_params) <= set(_MODELS):
         lifter_params = dict.fromkeys(_MODELS, lifter_params)
@@ -316,19 +418,32 @@ def evaluate_scenarios(
     split_seed = int(rng.randint(0, 2**31 - 1))
     seeds = rng.randint(0, 2**31 - 1, size=n_splits)
 
-    windows = {}
-    for model in models:
-        est = make_view_lifter("xy", model, preset=preset, **lifter_params.get(model, {}))
-        windows[model] = _window_of(est) or 1
+    windows = _windows(models, preset, lifter_params)
+    n_frames = P.shape[0]
+    if len(np.unique(sequence_ids(pd.Series(0, index=index), groups))) == 1:
+        # One sequence: say how many frames the protocol needs, not what a splitter lacks.
+        needed, why = _frames_needed(
+            protocol, windows, n_splits=n_splits, test_size=test_size, chunk_size=chunk_size
+        )
+        if n_frames < needed:
+            raise ValueError(
+                f"evaluate_scenarios with protocol={protocol!r} needs at least {needed} frames "
+                f"({why}); the poses have {n_frames}."
+            )
     cvs, meta_cv = {}, {}
     if protocol == "paper":
-        for model in models:
-            chunk = int(chunk_size) if chunk_size is not None else windows[model]
-            chunk = 1 if model == "linear" and chunk_size is None else chunk
+        for model, chunk in _paper_chunks(models, windows, chunk_size).items():
             cvs[model] = ChunkShuffleSplit(
                 chunk, n_splits=n_splits, test_size=test_size, random_state=split_seed
             )
             meta_cv[model] = {"chunk_size": chunk}
+    elif protocol == "forward":
+        # A gap of the largest receptive field: no training window reaches a test stretch.
+        gap = max(windows.values())
+        cv = ForwardSplit(n_splits, test_size=test_size, gap=gap)
+        for model in models:
+            cvs[model] = cv
+            meta_cv[model] = {"gap": gap}
     else:
         gap = max(windows.values())
         n_test = int(test_size * P.shape[0])
