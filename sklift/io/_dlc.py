@@ -375,8 +375,8 @@ def read_dlc(path, *, individual=None):
         ``prob`` or ``score`` coord in place of ``likelihood``, a likelihood outside [0, 1]
         (naming the range seen; percent-scaled values get a hint), or if cameras differ in
         frame count, keypoints or labelled images.  If an ``.h5`` file holds pickled
-        Python objects (an object column, labels of mixed types, metadata naming a class),
-        which are refused unread because loading a pickle runs code: the message names the
+        Python objects (an object column, labels of mixed types, metadata naming a class):
+        they are refused unread, since loading a pickle runs code, and the message names the
         file, the key and what was found.
 
     See Also
