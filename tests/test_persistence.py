@@ -103,7 +103,12 @@ def _models(mouse, rig):
 
 @pytest.fixture(scope="module")
 def saved(mouse, rig, tmp_path_factory):
-    """Every model saved, and its predictions made by a fresh Python process from the file."""
+    """Every model saved, and its predictions made by one fresh Python process from the files.
+
+    One process loads every model: its start (importing torch, loading the compiled loops
+    from numba's cache) is paid once.  It has no timeout: on a loaded machine it may take
+    minutes, and no test fails for want of wall-clock time.
+    """
     folder = tmp_path_factory.mktemp("models")
     models = _models(mouse, rig)
     for name, (model, _, X) in models.items():
@@ -121,8 +126,19 @@ def saved(mouse, rig, tmp_path_factory):
         """
     )
     env = {"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"}
-    subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=folder, timeout=120)
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=folder)
     return folder, models, dict(np.load(folder / "predictions.npz"))
+
+
+# What the fresh process may differ by.  sklift promises identical results on one machine in
+# one process, and results within rounding elsewhere: another process (or CPU) may take
+# another code path through numba's compiled loops (vectorised differently, summed in another
+# order; the DLT's refinement differed by 2e-13 mm) or through torch's kernels.  The tolerance
+# is that rounding, relative to the size of the output, for the precision the model computes
+# in: float64 for the triangulators, float32 (eps 1.2e-7) for the nets.  A wrong weight or a
+# lost setting changes the output by far more.
+_NETS = {"view_lifter_linear", "view_lifter_temporal", "view_lifter_camera", "linear_lifter"}
+_NETS |= {"pipeline", "make_lifter"}
 
 
 # ---------------------------------------------------------------------------- round trips
@@ -143,7 +159,10 @@ def test_predictions_identical_in_a_fresh_process(saved, name):
     folder, models, predictions = saved
     model, method, X = models[name]
     expected = np.asarray(getattr(model, method)(X))
-    assert_array_equal(predictions[name], expected)  # bit for bit, NaN where the model's are
+    tol = 1e-5 if name in _NETS else 1e-12
+    scale = np.nanmax(np.abs(expected))
+    # NaN where the model's are (assert_allclose compares NaN positions), the rest to rounding.
+    assert_allclose(predictions[name], expected, rtol=tol, atol=tol * scale)
     assert zipfile.is_zipfile(folder / f"{name}.skops")
 
 
@@ -222,7 +241,7 @@ def test_model_fitted_on_cuda_round_trips_and_loads_on_a_cpu_machine(mouse, tmp_
         "np.save('p.npy', m.predict(pd.read_pickle('X.pkl')))"
     )
     env = {"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin", "CUDA_VISIBLE_DEVICES": ""}
-    subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=tmp_path, timeout=120)
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, cwd=tmp_path)  # no timeout
     assert_allclose(np.load(tmp_path / "p.npy"), model.predict(X2d), rtol=1e-4, atol=1e-4)
 
 
@@ -518,4 +537,7 @@ def test_models_saved_before_the_floor_homography_moved_still_load(rig, tmp_path
         for name, data in entries.items():
             z.writestr(name, data)
     loaded = load_model(old)
-    assert_array_equal(loaded.transform(session.detections), tri.transform(session.detections))
+    expected = tri.transform(session.detections)
+    # The loaded arrays are new arrays: a compiled loop may round them in another order.
+    scale = np.nanmax(np.abs(expected))
+    assert_allclose(loaded.transform(session.detections), expected, rtol=1e-12, atol=1e-12 * scale)

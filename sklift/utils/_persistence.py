@@ -5,9 +5,14 @@ A model file is a `skops <https://skops.readthedocs.io>`_ file (a zip of a JSON 
 cannot hold torch objects, so each fitted sklift lifter's skorch net is written as its
 module's class name, constructor arguments and weights (numpy arrays) with the training
 history, and rebuilt on load from a short list of sklift module classes.  Loading constructs
-only the types of :data:`TRUSTED_TYPES`, those scikit-learn and skops trust by default, and
+only the types of :data:`TRUSTED_TYPES` (every public sklift estimator, found by
+:func:`~sklift.utils.all_estimators`, the objects their state holds, scikit-learn's composition
+classes), those scikit-learn and skops trust by default except a FunctionTransformer, and
 those the caller lists; any other type in a file is an error that names it, and nothing is
-constructed.
+constructed.  Once built, each estimator's attributes must be its class's parameters (plus
+fitted ``name_`` and private ``_name`` ones), and the fitted arrays of sklift's estimators and
+the weights of their nets must be finite.  Saving refuses, before it writes anything, what
+loading would refuse.
 
 A lifter says where its net is through a class attribute, ``__sklift_saved_net__``: the name
 of the fitted attribute that holds its skorch net (``"net_"`` on sklift's lifters).  This
@@ -18,10 +23,14 @@ the short list of sklift's modules it trusts).
 
 from __future__ import annotations
 
+import functools
 import importlib
+import io
+import json
 import os
 import warnings
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +39,7 @@ from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import validate_params
 
 from sklift._version import __version__
+from sklift.utils._discovery import all_estimators
 from sklift.utils._files import atomic_write
 from sklift.utils._sniff import model_file_format
 
@@ -38,26 +48,71 @@ __all__ = ["TRUSTED_TYPES", "load_model", "save_model"]
 FORMAT = "sklift-model"
 FORMAT_VERSION = 1
 
-# The sklift types a model file may hold, beyond those scikit-learn and skops trust by default
-# (scikit-learn's estimators, numpy arrays and dtypes, builtins).  Each is made from its saved
-# attributes (``cls.__new__``, then sklearn's ``__setstate__`` or the attribute dict), or, for
-# the immutable Camera and FloorHomography, by their own validating constructor from the
-# saved arrays: no code comes from the file.
-TRUSTED_TYPES = (
+# The sklift objects an estimator's state holds that are not estimators themselves.  Each is
+# made from its saved attributes (``cls.__new__``, then the attribute dict), or, for the
+# immutable Camera and FloorHomography, by their own validating constructor from the saved
+# arrays: no code comes from the file.
+_HELD_TYPES = (
     "sklift.cameras._camera.Camera",
     "sklift.cameras._floor.FloorHomography",
     # Models saved before the floor homography had its own module name it by this path.
     "sklift.cameras._height.FloorHomography",
-    "sklift.cameras._height.HeightCalibrator",
     "sklift.lifting._camera._BottomView",
-    "sklift.lifting._view_lifter.ViewLifter",
-    "sklift.nn._linear.LinearLifter",
-    "sklift.nn._temporal.TemporalConvLifter",
-    "sklift.preprocessing._scaling.PoseScaler",
-    "sklift.triangulation._dlt.DLTTriangulator",
-    "sklift.triangulation._orthogonal.OrthogonalTriangulator",
+    # A ViewLifter's fitted standard deviations of its depths (depth_std_).
+    "sklift.lifting._trust.DepthStd",
     "sklift.utils._persistence._SavedNet",
 )
+# scikit-learn's composition classes, which hold sklift's estimators in a model (skops trusts
+# them too; named here so that a narrower skops default cannot drop them).  They compute
+# nothing of their own: each step is checked as a type of its own.
+_COMPOSITION_TYPES = (
+    "sklearn.compose._column_transformer.ColumnTransformer",
+    "sklearn.compose._target.TransformedTargetRegressor",
+    "sklearn.pipeline.FeatureUnion",
+    "sklearn.pipeline.Pipeline",
+)
+# Types skops trusts by default that sklift does not, unless the caller names them, with why.
+# A FunctionTransformer computes whatever function, with whatever keyword arguments, the file
+# names: trusting the class would trust the file's choice of code.  skops checks the function's
+# own name (it trusts numpy's and scipy.special's ufuncs), but what the transformer computes is
+# not sklift's or scikit-learn's code, so a model with one needs ``trusted=[FunctionTransformer]``
+# on both save_model and load_model.
+_NOT_TRUSTED = {
+    "sklearn.preprocessing._function_transformer.FunctionTransformer": (
+        "it runs whatever function the file names (func, inverse_func, kw_args)"
+    ),
+}
+
+
+@functools.cache
+def _trusted_names():
+    """The trusted names: sklift's estimators (discovered), held types, composition classes."""
+    estimators = (_qualname(cls) for _, cls in all_estimators())
+    return tuple(sorted({*estimators, *_HELD_TYPES, *_COMPOSITION_TYPES}))
+
+
+class _TrustedTypes(Sequence):
+    """The names of the types sklift trusts, computed on first use.
+
+    sklift's public estimators come from :func:`sklift.utils.all_estimators`, which imports
+    every sklift package: that cannot happen while ``sklift.utils`` itself is imported.
+    """
+
+    def __getitem__(self, index):
+        return _trusted_names()[index]
+
+    def __len__(self):
+        return len(_trusted_names())
+
+    def __repr__(self):
+        return repr(_trusted_names())
+
+
+#: The types a model file may hold beyond those skops trusts by default (scikit-learn's
+#: estimators, numpy arrays and dtypes, builtins): every public sklift estimator, the sklift
+#: objects their state holds (cameras, a lifter's saved net) and scikit-learn's composition
+#: classes, as ``"module.Class"`` names.
+TRUSTED_TYPES = _TrustedTypes()
 
 # The torch modules a saved net is rebuilt from, by name: nothing else is ever instantiated.
 _MODULES = {
@@ -340,6 +395,155 @@ def _restore(obj, where, seen):
 
 
 # ----------------------------------------------------------------------------------------------
+# What save and load both refuse: a state that does not match its class, weights that are not
+# finite, types that are not trusted
+# ----------------------------------------------------------------------------------------------
+
+
+def _is_sklift(obj):
+    module = type(obj).__module__ or ""
+    return module == "sklift" or module.startswith("sklift.")
+
+
+def _check_state(estimator, where):
+    """Refuse an estimator whose attributes are not its class's constructor parameters.
+
+    An estimator holds each of its ``__init__`` parameters under the same name (``get_params``
+    and ``repr`` read them); beyond them, scikit-learn's and sklift's hold only fitted
+    (``name_``) and private (``_name``) attributes.
+    """
+    cls = type(estimator)
+    try:
+        params = set(cls._get_param_names())
+    except (AttributeError, RuntimeError):  # no BaseEstimator signature to compare with
+        return
+    attrs = vars(estimator)
+    missing = sorted(params - attrs.keys())
+    unknown = []
+    if _is_sklift(estimator) or cls.__module__.split(".")[0] == "sklearn":
+        unknown = sorted(
+            a for a in attrs if a not in params and not (a.endswith("_") or a.startswith("_"))
+        )
+    if missing or unknown:
+        problems = [f"missing parameters {missing}"] if missing else []
+        problems += [f"unknown attributes {unknown}"] if unknown else []
+        raise ValueError(
+            f"{where}: the saved {_qualname(cls)} does not match its class ("
+            + " and ".join(problems)
+            + f"; {cls.__name__} takes {sorted(params)}): it was saved by another version of "
+            "its package or the file was altered"
+        )
+
+
+def _check_finite(array, where):
+    if array.dtype.kind in "fc" and not np.isfinite(array).all():
+        bad = int(np.count_nonzero(~np.isfinite(array)))
+        raise ValueError(
+            f"{where} is not finite ({bad} of {array.size} values are NaN or inf): the model "
+            "would predict NaN; refit it (a diverging training: lower lr)"
+        )
+
+
+def _check_saved_net(saved, where):
+    for name in ("module_state", "criterion_state"):
+        state = vars(saved).get(name)
+        if not isinstance(state, dict):
+            continue  # malformed: rebuild says so
+        for key, value in state.items():
+            if isinstance(value, np.ndarray):
+                _check_finite(value, f"{where}: the net's parameter {key!r}")
+
+
+def _check_tree(obj, where, fitted, seen):
+    """Walk what a model holds: each estimator's state, and the fitted arrays sklift holds.
+
+    ``fitted`` says whether ``obj`` is fitted state of an sklift estimator, whose float arrays
+    must be finite.  scikit-learn's own estimators are not checked for finite values: there,
+    NaN is fitted data (a NaN category in ``OneHotEncoder.categories_``, the statistic of an
+    all-missing column in ``SimpleImputer.statistics_``).
+    """
+    if isinstance(obj, np.ndarray):
+        if fitted:
+            _check_finite(obj, where)
+        return
+    if id(obj) in seen:
+        return
+    seen.add(id(obj))
+    if isinstance(obj, _SavedNet):
+        _check_saved_net(obj, where)
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            _check_tree(v, f"{where}[{k!r}]", fitted, seen)
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            _check_tree(v, f"{where}[{i}]", fitted, seen)
+    elif _walkable(obj) and hasattr(obj, "__dict__"):
+        estimator = isinstance(obj, BaseEstimator)
+        if estimator:
+            _check_state(obj, where)
+        own = _is_sklift(obj) or fitted
+        for name, value in vars(obj).items():
+            inner = own and name.endswith("_") if estimator else fitted
+            _check_tree(value, f"{where}.{name}", inner, seen)
+
+
+def _check_model(model):
+    """Raise ValueError where what ``model`` (as saved, nets as _SavedNet) holds is not sound."""
+    _check_tree(model, type(model).__name__, False, set())
+
+
+def _extra_trusted(trusted):
+    extra = []
+    for t in trusted or ():
+        if isinstance(t, type):
+            extra.append(_qualname(t))
+        elif isinstance(t, str):
+            extra.append(t)
+        else:
+            raise TypeError(
+                f"trusted must hold type names ('module.Class') or types, got {type(t).__name__}"
+            )
+    return extra
+
+
+def _schema_types(schema):
+    """Every type a skops schema names, read from its JSON: nothing is constructed."""
+    found, stack = set(), [schema]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, dict):
+            if isinstance(node.get("__module__"), str) and isinstance(node.get("__class__"), str):
+                found.add(f"{node['__module__']}.{node['__class__']}")
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return found
+
+
+def _untrusted(source, extra):
+    """The types of a skops file (a path or bytes) that loading it with ``extra`` refuses."""
+    import skops.io as sio
+
+    if isinstance(source, bytes):
+        untrusted = sio.get_untrusted_types(data=source)
+        with zipfile.ZipFile(io.BytesIO(source)) as z:
+            schema = json.loads(z.read("schema.json"))
+    else:
+        untrusted = sio.get_untrusted_types(file=source)
+        with zipfile.ZipFile(source) as z:
+            schema = json.loads(z.read("schema.json"))
+    trust = {*TRUSTED_TYPES, *extra}
+    refused = {t for t in untrusted if t not in trust}
+    refused |= {t for t in _schema_types(schema) if t in _NOT_TRUSTED and t not in extra}
+    return sorted(refused)
+
+
+def _why_not(types):
+    """What the refused types are, with the reason for those sklift refuses on purpose."""
+    return ", ".join(f"{t} ({_NOT_TRUSTED[t]})" if t in _NOT_TRUSTED else t for t in types)
+
+
+# ----------------------------------------------------------------------------------------------
 # Files
 # ----------------------------------------------------------------------------------------------
 
@@ -359,10 +563,10 @@ def _write_atomic(path, data):
 
 
 @validate_params(
-    {"model": [BaseEstimator], "path": [str, os.PathLike]},
+    {"model": [BaseEstimator], "path": [str, os.PathLike], "trusted": [list, tuple, None]},
     prefer_skip_nested_validation=True,
 )
-def save_model(model, path):
+def save_model(model, path, *, trusted=None):
     """Save an estimator to a file that loading cannot run code from.
 
     The file is a `skops <https://skops.readthedocs.io>`_ zip: a JSON description of the
@@ -380,6 +584,9 @@ def save_model(model, path):
         :class:`~sklearn.pipeline.Pipeline` ending in one, a triangulator, ...
     path : str or path-like
         The file to write (``.skops`` by convention); an existing file is replaced.
+    trusted : list of str or type, default=None
+        More types the model may hold, as for :func:`load_model`, which must then be given
+        them too: a model that :func:`load_model` would refuse is not saved.
 
     Returns
     -------
@@ -390,7 +597,12 @@ def save_model(model, path):
     ------
     TypeError
         If ``model`` holds something the format cannot store: a torch object outside an
-        sklift lifter's net, or a type skops cannot persist (named in the message).
+        sklift lifter's net, a type skops cannot persist, or a type :func:`load_model` does
+        not trust (named in the message).  Nothing is written.
+    ValueError
+        If ``model`` holds what :func:`load_model` refuses: an estimator whose attributes
+        are not its class's parameters, or fitted weights of sklift's estimators (a lifter's
+        network included) that are NaN or inf.  Nothing is written.
 
     See Also
     --------
@@ -420,7 +632,12 @@ def save_model(model, path):
     import skops
     import skops.io as sio
 
+    extra = _extra_trusted(trusted)
     estimator = _strip(model, type(model).__name__, {})
+    try:
+        _check_model(estimator)
+    except ValueError as exc:
+        raise ValueError(f"cannot save the {type(model).__name__}: {exc}") from None
     header = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -439,6 +656,13 @@ def save_model(model, path):
             f"cannot save the {type(model).__name__}: it holds an object that sklift's model "
             f"format cannot store ({type(exc).__name__}: {exc})"
         ) from exc
+    refused = _untrusted(data, extra)
+    if refused:
+        raise TypeError(
+            f"cannot save the {type(model).__name__}: load_model would refuse the file, as it "
+            f"holds types it does not trust: {_why_not(refused)}.  If you trust them, pass "
+            "trusted=[...] with these names to save_model and load_model."
+        )
     _write_atomic(path, data)
     return str(path)
 
@@ -459,10 +683,12 @@ def load_model(path, *, trusted=None):
 
     The file is read as skops reads it: its types are checked against the trusted ones
     before anything is constructed, and no pickle is ever loaded.  Trusted are
-    scikit-learn's estimators and the types skops trusts by default, sklift's estimators,
-    cameras and lifters (:data:`sklift.utils.TRUSTED_TYPES`), and the names in ``trusted``.
-    A lifter's network is rebuilt from one of sklift's own torch modules with the saved
-    weights, on the saved device (on the CPU, with a warning, where torch sees no CUDA).
+    scikit-learn's estimators and the types skops trusts by default, except
+    :class:`~sklearn.preprocessing.FunctionTransformer` (it runs whatever function the file
+    names), every public sklift estimator with the cameras and nets their state holds
+    (:data:`sklift.utils.TRUSTED_TYPES`), and the names in ``trusted``.  A lifter's network
+    is rebuilt from one of sklift's own torch modules with the saved weights, on the saved
+    device (on the CPU, with a warning, where torch sees no CUDA).
 
     Parameters
     ----------
@@ -485,7 +711,10 @@ def load_model(path, *, trusted=None):
     ValueError
         If the file is a pickle or joblib file (it is not loaded: loading a pickle runs code
         from it), is not a model file of sklift, was written by a newer sklift, holds types
-        that are not trusted (listed in the message; none is constructed), or is damaged.
+        that are not trusted (listed in the message; none is constructed), holds an
+        estimator whose attributes are not its class's parameters (missing or unknown ones,
+        named with the class), holds fitted arrays of sklift's estimators or network weights
+        that are NaN or inf (the array or the parameter named), or is damaged.
 
     See Also
     --------
@@ -517,28 +746,19 @@ def load_model(path, *, trusted=None):
         )
     if kind is None:
         raise ValueError(f"{name!r} is not an sklift model file (written by save_model)")
-    extra = []
-    for t in trusted or ():
-        if isinstance(t, type):
-            extra.append(_qualname(t))
-        elif isinstance(t, str):
-            extra.append(t)
-        else:
-            raise TypeError(
-                f"trusted must hold type names ('module.Class') or types, got {type(t).__name__}"
-            )
+    extra = _extra_trusted(trusted)
     trust = [*TRUSTED_TYPES, *extra]
     try:
-        untrusted = sio.get_untrusted_types(file=path)
+        untrusted = _untrusted(path, extra)
     except Exception as exc:  # a damaged zip or schema fails in many ways
         raise ValueError(
             f"{name!r} is not a readable sklift model file: {type(exc).__name__}: {exc}"
         ) from exc
-    untrusted = [t for t in untrusted if t not in trust]
     if untrusted:
         raise ValueError(
-            f"{name!r} holds types that are not trusted, so nothing was loaded: {untrusted}. "
-            "If you trust them, pass trusted=[...] with these names."
+            f"{name!r} holds types that are not trusted, so nothing was loaded: {untrusted}"
+            + "".join(f"; {t}: {_NOT_TRUSTED[t]}" for t in untrusted if t in _NOT_TRUSTED)
+            + ". If you trust them, pass trusted=[...] with these names."
         )
     try:
         header = sio.load(path, trusted=trust)
@@ -574,7 +794,10 @@ def load_model(path, *, trusted=None):
         )
     model = header["estimator"]
     try:
+        _check_model(model)
         _restore(model, type(model).__name__, set())
+    except ValueError as exc:
+        raise ValueError(f"{name!r}: {exc}") from None
     except RecursionError as exc:
         raise ValueError(f"{name!r}: the saved estimator is nested too deeply") from exc
     return model
