@@ -256,6 +256,14 @@ def test_calibrate_heights_names_the_threshold_that_left_nothing(calib, floor):
         calibrate_heights(calib.detections, calib.heights, floor, likelihood_threshold=1.0)
 
 
+def test_from_calibration_names_its_own_threshold_parameter(calib):
+    from sklift.triangulation import OrthogonalTriangulator
+
+    with pytest.raises(ValueError, match=r"pass calibration_threshold=1,") as info:
+        OrthogonalTriangulator.from_calibration(calib, calibration_threshold=1.0)
+    assert "likelihood_threshold" not in str(info.value)
+
+
 def test_calibrate_heights_counts_the_detections_that_passed(calib, floor):
     # side2's top two markers are unsure: one height is left, the polynomial needs three.
     detections = calib.detections.copy()

@@ -18,7 +18,7 @@ from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
 
 from sklift.cameras._camera import Camera
 from sklift.cameras._floor import FloorHomography, fit_floor_homography
-from sklift.cameras._height import HeightCalibrator, calibrate_heights
+from sklift.cameras._height import HeightCalibrator, TooFewDetectionsError, calibrate_heights
 from sklift.triangulation._orthogonal_checks import (
     check_calibrators,
     check_center,
@@ -416,20 +416,23 @@ default=None
             raise ValueError(f"from_calibration needs {', '.join(missing)}.")
         camera = bottom_camera if isinstance(bottom_camera, Camera) else None
         floor_map = fit_floor_homography(floor_pixels, floor_points, camera=camera)
-        result = calibrate_heights(
-            calibration_detections,
-            heights,
-            floor_map,
-            cameras=side_cameras,
-            bottom=bottom,
-            base=base,
-            markers=markers,
-            degree=degree,
-            distance=distance,
-            camera_positions=camera_positions,
-            likelihood_threshold=calibration_threshold,
-            cv=None,
-        )
+        try:
+            result = calibrate_heights(
+                calibration_detections,
+                heights,
+                floor_map,
+                cameras=side_cameras,
+                bottom=bottom,
+                base=base,
+                markers=markers,
+                degree=degree,
+                distance=distance,
+                camera_positions=camera_positions,
+                likelihood_threshold=calibration_threshold,
+                cv=None,
+            )
+        except TooFewDetectionsError as exc:  # say it with this method's parameter name
+            raise ValueError(exc.describe("calibration_threshold")) from None
         return cls(
             floor_map,
             result.calibrators,
