@@ -15,12 +15,14 @@ from _lifters_common import _sequences, _small_linear, _small_temporal
 from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
 from sklearn.compose import TransformedTargetRegressor
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import GridSearchCV, GroupKFold, KFold, cross_validate
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import StandardScaler
 from skorch.callbacks import Callback
 from skorch.exceptions import DeviceWarning
 
+import sklift.nn._base
 from sklift.datasets import load_mouse3d
 from sklift.nn import LinearLifter, TemporalConvLifter
 from sklift.nn._temporal import _widths_for_window
@@ -328,7 +330,8 @@ def test_lifter_early_stopping_holds_out_validation_frames():
     assert sum(batch_sizes) == (240 - 48) // 32 * 32
 
 
-def test_lifter_verbose_shows_an_epoch_bar_and_verbose_2_the_table(capsys):
+def test_lifter_verbose_shows_an_epoch_bar_and_verbose_2_the_table(capsys, monkeypatch):
+    monkeypatch.setattr(sklift.nn._base, "_PROGRESS_DELAY", 0)  # tests/test_fit_progress.py
     X, y = _sequences()
     model = _small_linear(verbose=1).fit(X, y)
     captured = capsys.readouterr()
@@ -465,6 +468,7 @@ def test_lifter_does_not_warn_on_read_only_input():
     y.setflags(write=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        warnings.simplefilter("ignore", ConvergenceWarning)  # 2 epochs: not converged
         _small_temporal().fit(X, y).predict(X)
 
 

@@ -137,7 +137,7 @@ def test_temporal_documented_defaults():
         "num_threads": None,
         "callbacks": None,
         "random_state": None,
-        "verbose": 0,
+        "verbose": 1,
     }
 
 

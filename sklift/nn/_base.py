@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import copy
+import warnings
 from contextlib import contextmanager
 from numbers import Integral, Real
 
 import numpy as np
 import torch
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import (
@@ -30,6 +32,57 @@ from sklift.utils._guards import check_numeric_cells
 __all__ = []
 
 _FLOAT = (np.float64, np.float32)
+
+
+# Seconds a fit runs before its progress bar (verbose=1) appears.
+_PROGRESS_DELAY = 5.0
+
+# The ConvergenceWarning's rule: over the last _TAIL_FRACTION of the epochs (at least one), the
+# training loss fell by more than _MAX_DECREASE_PER_EPOCH of its value per epoch on average.
+_TAIL_FRACTION = 0.2
+_MAX_DECREASE_PER_EPOCH = 0.02
+
+
+def _tail_decrease(losses):
+    """``(k, before, last, rate)``: the training loss's fall over the last 20 % of epochs.
+
+    ``k = max(1, round(0.2 * n))`` epochs of the ``n``; ``rate = (before - last) / before / k``
+    compares the last epoch's loss with the loss ``k`` epochs earlier.  None with fewer than 2
+    epochs, a loss that is not finite, or a loss of 0 ``k`` epochs before the end.
+    """
+    n = len(losses)
+    if n < 2:
+        return None
+    k = max(1, round(_TAIL_FRACTION * n))
+    before, last = float(losses[-1 - k]), float(losses[-1])
+    if not (np.isfinite(before) and np.isfinite(last)) or before <= 0:
+        return None
+    return k, before, last, (before - last) / before / k
+
+
+def _warn_if_not_converged(lifter, history):
+    """Warn (ConvergenceWarning) when all ``max_epochs`` ran and the loss still fell fast.
+
+    A fit that stopped before ``max_epochs`` (early stopping, an interrupt) is not judged.
+    """
+    if len(history) != lifter.max_epochs:
+        return
+    losses = [row.get("train_loss", np.nan) for row in history]
+    found = _tail_decrease(losses)
+    if found is None or found[3] <= _MAX_DECREASE_PER_EPOCH:
+        return
+    k, before, last, rate = found
+    n = len(history)
+    warnings.warn(
+        f"{type(lifter).__name__} has not converged in max_epochs={n} epochs: its training "
+        f"loss still fell {rate:.1%} per epoch over its last {k} epoch{'s' * (k > 1)} "
+        f"({before:.4g} -> {last:.4g}). "
+        f"Raise max_epochs (e.g. max_epochs={2 * n}) to train it further, or pass "
+        "early_stopping=True with a larger max_epochs to stop once the validation loss no "
+        "longer improves.",
+        ConvergenceWarning,
+        stacklevel=4,  # the caller of fit, past sklearn's _fit_context
+    )
 
 
 def _silent(*args, **kwargs):
@@ -198,21 +251,22 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             ("bn_momentum", BatchNormMomentumDecay(*momentum)),
             ("stop_check", StopCheck()),  # the sklift command's Ctrl+C / SIGTERM
         ]
+        if self.verbose == 1:
+            # One bar over the epochs with the ETA of the whole fit, shown once the fit has run
+            # _PROGRESS_DELAY seconds; before early stopping, so that it counts the last epoch.
+            bar = EpochProgressBar(type(self).__name__, delay=_PROGRESS_DELAY)
+            callbacks.append(("epoch_progress", bar))
         if self.early_stopping:
             stopper = EarlyStopping(
                 monitor="valid_loss",
                 patience=self.n_iter_no_change,
                 load_best=True,
-                sink=print if self.verbose else _silent,
+                sink=print if self.verbose >= 2 else _silent,
             )
             callbacks.append(("early_stopping", stopper))
-        if self.verbose:
-            # One bar over the epochs, with the ETA of the whole fit; skorch's per-batch bar
-            # and its epoch table come at verbose >= 2.
-            name = type(self).__name__
-            callbacks.append(("epoch_progress", EpochProgressBar(name)))
-            if self.verbose >= 2:
-                callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=batches_per_epoch)))
+        if self.verbose >= 2:
+            # skorch's table of the losses per epoch, with its bar over each epoch's batches.
+            callbacks.append(("progress_bar", ProgressBar(batches_per_epoch=batches_per_epoch)))
         return callbacks + copy.deepcopy(list(self.callbacks or []))
 
     @_fit_context(prefer_skip_nested_validation=True)
@@ -328,9 +382,15 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
             device=device,
             verbose=int(self.verbose >= 2),
         )
-        with _torch_threads(self.num_threads), _torch_seed(seed, device):
-            net.fit(dataset, None)
+        try:
+            with _torch_threads(self.num_threads), _torch_seed(seed, device):
+                net.fit(dataset, None)
+        finally:  # a fit that raised skips skorch's on_train_end: close the bar here
+            for _, callback in getattr(net, "callbacks_", []):
+                if isinstance(callback, EpochProgressBar):
+                    callback.close()
         self.net_ = net
+        _warn_if_not_converged(self, net.history)
         self.n_params_ = sum(p.numel() for p in net.module_.parameters())
         return self
 

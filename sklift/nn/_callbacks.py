@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import multiprocessing
+
 from skorch.callbacks import Callback
 from tqdm.auto import tqdm
 
@@ -84,25 +86,37 @@ class BatchNormMomentumDecay(Callback):
 
 
 class EpochProgressBar(Callback):
-    """A tqdm progress bar over the epochs of a fit, with the ETA and the training loss.
+    """A tqdm progress bar over the epochs of a fit: epochs done, ETA and the losses.
 
-    The lifters add it when ``verbose >= 1``.  It holds no stream between fits and pickles
-    as a plain callback, so a saved model does not carry a terminal handle.
+    The lifters add it when ``verbose=1`` (their default).  The bar counts epochs out of
+    ``max_epochs``, with the time left at the pace so far and the last epoch's ``train_loss``
+    (and ``valid_loss`` with early stopping) after it.  It appears only once the fit has run
+    ``delay`` seconds, so a quick fit prints nothing, and is off in a worker process (joblib's
+    ``n_jobs``, where the parallel loop reports progress and several bars would overwrite one
+    another).  tqdm's ``auto`` flavour draws it as a widget in a notebook.  A fit that stops
+    before ``max_epochs`` (early stopping, an interrupt) closes it with ``stopped`` in its
+    postfix.  It holds no stream between fits and pickles as a plain callback, so a saved
+    model does not carry a terminal handle.
 
     Parameters
     ----------
     desc : str, default="fit"
         The bar's label.
+    delay : float, default=5.0
+        Seconds a fit runs before the bar appears (tqdm's ``delay``); it appears at the first
+        epoch that ends after them.  0 shows it at once.
 
     Examples
     --------
     >>> from sklift.nn._callbacks import EpochProgressBar
-    >>> EpochProgressBar("temporal lifter").desc
-    'temporal lifter'
+    >>> bar = EpochProgressBar("temporal lifter", delay=0)
+    >>> bar.desc, bar.delay
+    ('temporal lifter', 0)
     """
 
-    def __init__(self, desc="fit"):
+    def __init__(self, desc="fit", delay=5.0):
         self.desc = desc
+        self.delay = delay
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -110,23 +124,43 @@ class EpochProgressBar(Callback):
         return state
 
     def on_train_begin(self, net, **kwargs):
-        """Open the bar."""
-        self.bar_ = tqdm(total=net.max_epochs, desc=self.desc, unit="epoch", mininterval=1.0)
+        """Open the bar (hidden for ``delay`` seconds)."""
+        self.close()  # a bar left open by a fit that raised
+        self.bar_ = tqdm(
+            total=net.max_epochs,
+            desc=self.desc,
+            unit="epoch",
+            delay=self.delay,
+            mininterval=1.0,
+            disable=multiprocessing.parent_process() is not None,
+        )
 
     def on_epoch_end(self, net, **kwargs):
-        """Advance the bar and show the epoch's training loss."""
+        """Advance the bar and show the epoch's losses."""
         bar = getattr(self, "bar_", None)
         if bar is not None:
-            loss = net.history[-1].get("train_loss")
-            if loss is not None:
-                bar.set_postfix(train_loss=f"{loss:.4f}", refresh=False)
+            bar.set_postfix_str(self._losses(net.history[-1]), refresh=False)
             bar.update(1)
 
     def on_train_end(self, net, **kwargs):
-        """Close the bar."""
+        """Close the bar, saying so when the fit stopped before ``max_epochs``."""
+        bar = getattr(self, "bar_", None)
+        if bar is not None and bar.n < bar.total:
+            last = self._losses(net.history[-1]) if len(net.history) else ""
+            bar.set_postfix_str(f"{last}, stopped" if last else "stopped", refresh=False)
+        self.close()
+
+    def close(self):
+        """Close the bar if one is open (a fit that raised leaves one)."""
         bar = self.__dict__.pop("bar_", None)
         if bar is not None:
             bar.close()
+
+    @staticmethod
+    def _losses(row):
+        return ", ".join(
+            f"{key}={row[key]:.4g}" for key in ("train_loss", "valid_loss") if key in row
+        )
 
 
 class StopCheck(Callback):

@@ -87,9 +87,13 @@ class LinearLifter(_BaseLifter):
         Seeds weight initialisation, shuffling and dropout; torch's global random state is
         restored after :meth:`fit`.  An int gives identical predictions at every fit (on the
         same hardware and thread count).
-    verbose : int, default=0
-        0: silent; 1: a progress bar over the epochs with the ETA and the training loss
-        (tqdm, on stderr); 2: also skorch's per-batch bar and its table of the losses.
+    verbose : int, default=1
+        1: a progress bar over the epochs (tqdm, on stderr; a widget in a notebook) with the
+        time left and the last epoch's losses, once the fit has run 5 seconds (none in a
+        worker process of joblib's ``n_jobs``); 0: silent; 2 or more: skorch's table of the
+        losses per epoch (on stdout) with its bar over each epoch's batches, and the early
+        stopping message.  At every level, :meth:`fit` warns when the training loss still fell
+        fast at ``max_epochs`` (see Notes).
 
     Attributes
     ----------
@@ -118,6 +122,14 @@ class LinearLifter(_BaseLifter):
     Frames are independent: ``groups`` is accepted by :meth:`fit`, :meth:`predict` and
     :meth:`score` so that both lifters share one interface, and ignored.  Torch computes in
     float32; predictions are float64.  ``X`` must not hold NaN or inf.
+
+    A fit that runs all ``max_epochs`` epochs while its training loss still falls fast
+    issues a :class:`~sklearn.exceptions.ConvergenceWarning` that says to raise
+    ``max_epochs``.  The rule: over the last ``k = max(1, round(max_epochs / 5))`` epochs the
+    loss fell by more than 2 % of its value per epoch on average,
+    ``(loss[-1 - k] - loss[-1]) / loss[-1 - k] > 0.02 * k``.  A fit that early stopping ends
+    is not judged.  On the bundled mouse (2880 frames), the ``"quick"`` preset's 20 epochs end
+    falling about 1 to 1.5 % per epoch (no warning); 5 epochs end falling 6 to 8 % (a warning).
 
     References
     ----------
@@ -171,7 +183,7 @@ class LinearLifter(_BaseLifter):
         num_threads=None,
         callbacks=None,
         random_state=None,
-        verbose=0,
+        verbose=1,
     ):
         self.hidden_size = hidden_size
         self.n_blocks = n_blocks
