@@ -16,22 +16,55 @@ __all__ = ["find_keypoint", "make_lifting_data"]
 # are rounding noise of the alignment, made exactly zero.
 _ZERO_RTOL = 1e-9
 
+# The names that the heading keypoints go by, in order of preference.  They are compared with
+# the keypoints once case and everything but letters and digits are dropped, so that
+# "Tail(base)" (DANNCE), "TailBase", "tail-base" and "tail_base" all read as "tailbase".
 _NOSE_NAMES = ("nose", "snout", "nosetip", "nose_tip")
 _TAIL_NAMES = ("tailbase", "tail_base", "tail_0", "tail0", "tailroot", "tail_root", "tail")
 
 
+def _normalized(name):
+    """``name`` in lower case with everything but letters and digits dropped."""
+    return "".join(ch for ch in str(name).casefold() if ch.isalnum())
+
+
 def find_keypoint(value, keypoints, candidates, param, who="make_lifting_data"):
-    """The keypoint given, or the first of ``candidates`` among ``keypoints`` (any case)."""
+    """The keypoint given, or the first of ``candidates`` among ``keypoints``.
+
+    A candidate matches a keypoint spelled exactly as one of its spellings, else the one
+    keypoint that reads the same once case and punctuation are dropped (``"Tail(base)"``
+    for ``"tailbase"``); two keypoints that read the same are refused, never guessed.
+    """
     if value is not None:
         return value
-    lookup = {k.lower(): k for k in keypoints}
+    keypoints = [str(k) for k in keypoints]
+    by_form = {}
+    for k in keypoints:
+        by_form.setdefault(_normalized(k), []).append(k)
+    done = set()
     for name in candidates:
-        if name in lookup:
-            return lookup[name]
+        form = _normalized(name)
+        if form in done:
+            continue
+        done.add(form)
+        found = by_form.get(form, [])
+        spellings = {c for c in candidates if _normalized(c) == form}
+        exact = [k for k in found if k in spellings]
+        if len(exact) == 1:
+            return exact[0]
+        if len(found) == 1:
+            return found[0]
+        if found:
+            raise ValueError(
+                f"{who} cannot tell which keypoint is the {param}: {found} all read as "
+                f"{form!r} once case and punctuation are dropped. Pass {param}='<name>' (one "
+                "of them)."
+            )
     shown = keypoints if len(keypoints) <= 12 else [*keypoints[:12], "..."]
     raise ValueError(
-        f"{who} could not find the {param} keypoint: none of {list(candidates)} "
-        f"(any case) is among the keypoints {shown}. Pass {param}='<name>'."
+        f"{who} could not find the {param} keypoint: none of {list(candidates)} (any case, "
+        f"punctuation ignored: 'Tail(base)' reads as 'tailbase') is among the keypoints "
+        f"{shown}. Pass {param}='<name>'."
     )
 
 
@@ -65,8 +98,10 @@ def make_lifting_data(
         ``"zy"``) or an ordered pair of axes.
     nose, tail : str or int, default=None
         The keypoints that give the heading.  None looks for a nose named ``nose``, ``snout``
-        or ``nose_tip``, and a tail base named ``tailbase``, ``tail_base``, ``Tail_0``,
-        ``tail_root`` or ``tail`` (any case), and raises a ValueError when none is found.
+        or ``nose_tip``, and a tail base named ``tailbase``, ``Tail_0``, ``tail_root`` or
+        ``tail``, in any case and punctuation (``Snout``, ``NoseTip``, ``Tail(base)``,
+        ``tail-base`` and ``TailBase`` are found), and raises a ValueError when none is
+        found or when two keypoints read the same (``TailBase`` and ``Tail-Base``).
     center : "midpoint", str, int or list, default="midpoint"
         The body centre moved to the origin (see :func:`~sklift.preprocessing.align_egocentric`).
     select : list of str, default=None
