@@ -15,6 +15,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from sklift.cameras import Camera
 from sklift.datasets import look_at
 from sklift.lifting._camera_features import CameraGeometry, decode, encode_inputs, encode_targets
+from sklift.lifting._columns import keypoint_names, match_columns
 from sklift.lifting._output import PoseOutputMixin
 from sklift.metrics._pose import mpjpe
 from sklift.metrics._scorer import _has_explicit_param
@@ -53,6 +54,28 @@ def _check_camera(camera, what):
     return camera
 
 
+def _camera_list(camera):
+    """``camera`` (one Camera, or a list or tuple of them) as a list, or a clear TypeError."""
+    if isinstance(camera, Camera):
+        return [camera]
+    if isinstance(camera, (list, tuple)):
+        return list(camera)
+    expected = (
+        "camera must be a sklift.cameras.Camera, or a list of Cameras with camera_index (the "
+        "camera of each frame, as make_virtual_views returns)"
+    )
+    if isinstance(camera, dict):
+        kinds = sorted({type(v).__name__ for v in camera.values()})
+        keys = list(camera)[:6]
+        raise TypeError(
+            f"{expected}; got a dict of {len(camera)} entries (keys {keys}, values of type "
+            f"{kinds}). For a dict of cameras by name pass one of them, e.g. "
+            f"camera=cameras[{keys[0] if keys else 'name'!r}]; for a camera's parameters make "
+            "the camera first: Camera.from_dict(...)."
+        )
+    raise TypeError(f"{expected}; got {type(camera).__name__}.")
+
+
 class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     """Lift the pixels of any calibrated camera to 3D poses in the arena frame.
 
@@ -83,9 +106,17 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     camera : :class:`~sklift.cameras.Camera`, default=None
         The camera of ``X`` when :meth:`fit` or :meth:`predict` is not given one (a model for
         one camera: ``CameraLifter(camera=cam).fit(X, y)``).
-    keypoints : list of str, default=None
+    keypoints : list of str or dict, default=None
         Keypoint names for array input; default the names of a DataFrame's columns
-        (``nose_x, nose_y, ...``), else ``kp0, kp1, ...``.
+        (``nose_x, nose_y, ...``), else ``kp0, kp1, ...``.  A dict maps your keypoint
+        names to the model's (``{"snout": "Nose"}``): DataFrame columns are renamed with it
+        in :meth:`fit` and :meth:`predict` (``set_params(keypoints=...)`` on a fitted model
+        lifts files that name the keypoints your way).
+
+        A DataFrame given to :meth:`predict` or :meth:`score` is matched to the columns of
+        :meth:`fit` (``feature_names_in_``, or the ``keypoints`` given for an array) by
+        name, then in any case: in any order, other columns left out with a warning, a
+        missing one a ValueError naming it.  An array is taken by position.
     keypoint_dropout : float, default=0.0
         In :meth:`fit`, hide each keypoint of each frame with this probability (drawn from
         ``random_state``), so that the model learns to lift frames with occluded keypoints.
@@ -144,7 +175,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     _parameter_constraints: dict = {
         "lifter": [HasMethods(["fit", "predict"]), None],
         "camera": [Camera, None],
-        "keypoints": [list, tuple, None],
+        "keypoints": [list, tuple, dict, None],
         "keypoint_dropout": [Interval(numbers.Real, 0, 1, closed="left")],
         "random_state": ["random_state"],
     }
@@ -188,7 +219,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
                 "Cameras with camera_index, as make_virtual_views returns) to fit/predict, or "
                 "set CameraLifter(camera=...)."
             )
-        cams = [camera] if isinstance(camera, Camera) else list(camera)
+        cams = _camera_list(camera)
         for i, c in enumerate(cams):
             _check_camera(c, f"camera[{i}]" if len(cams) > 1 else "camera")
         if camera_index is None:
@@ -234,8 +265,9 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         return to_pose_array(values, 2)
 
     def _keypoint_names(self, X, n_keypoints):
-        if self.keypoints is not None:
-            names = [str(k) for k in self.keypoints]
+        keypoints = keypoint_names(self.keypoints)
+        if keypoints is not None:
+            names = [str(k) for k in keypoints]
             if len(names) != n_keypoints:
                 raise ValueError(
                     f"keypoints names {len(names)} keypoints, but X has {n_keypoints} "
@@ -314,6 +346,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         """
         if y is None:
             self._check_y(y, 0)
+        X = match_columns(self, X, coords=("x", "y"), reset=True, who="CameraLifter.fit")
         seq = sequence_ids(X, groups)
         pixels = self._check_X(X, reset=True)
         poses = self._check_y(y, len(pixels))
@@ -338,6 +371,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
 
     def _lift(self, X, camera, groups):
         check_is_fitted(self, "lifter_")
+        X = match_columns(self, X, coords=("x", "y"))
         seq = sequence_ids(X, groups)
         pixels = self._check_X(X, reset=False)
         geometries, index = self._cameras(camera, None, len(pixels))
