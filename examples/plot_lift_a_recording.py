@@ -113,7 +113,7 @@ n_test = n_frames // 5
 train = slice(0, n_frames - n_test - window)
 test = slice(n_frames - n_test, n_frames)
 model.fit(X2d.iloc[train], Y3d.iloc[train])
-lifted = model.predict(X2d.iloc[test]).reshape(-1, len(keypoints), 3)  # mm, arena frame
+lifted = model.predict(X2d.iloc[test]).to_numpy().reshape(-1, len(keypoints), 3)  # mm, arena
 true_test = truth[test]
 
 # A baseline that knows no pose: every keypoint at its mean training height.

@@ -73,9 +73,12 @@ def fitted(bottom):
 def test_view_lifter_predict_shape_and_feature_names(fitted):
     model, X2d, _ = fitted
     pred = model.predict(X2d)
-    assert isinstance(pred, np.ndarray)
+    # Fitted on a DataFrame Y3d: a DataFrame of its columns, with X2d's index.
+    assert isinstance(pred, pd.DataFrame)
     assert pred.shape == (100, 12)
-    assert pred.dtype == np.float64
+    assert (pred.dtypes == np.float64).all()
+    assert list(pred.columns) == NAMES_3D
+    pd.testing.assert_index_equal(pred.index, X2d.index)
     assert list(model.get_feature_names_out()) == NAMES_3D
     assert model.keypoints_ == KEYPOINTS
     assert (model.nose_index_, model.tail_index_) == (0, 3)
@@ -108,7 +111,7 @@ def test_view_lifter_set_output_pandas_keeps_index_and_names(bottom):
 # ------------------------------------------------------------------- bottom view, no camera
 def test_view_lifter_bottom_view_keeps_input_xy_and_scores_z(fitted):
     model, X2d, Y3d = fitted
-    pred = model.predict(X2d).reshape(len(X2d), 4, 3)
+    pred = model.predict(X2d).to_numpy().reshape(len(X2d), 4, 3)
     assert_allclose(pred[..., :2], X2d.to_numpy().reshape(-1, 4, 2), rtol=0, atol=1e-9)
     z_error = np.abs(pred[..., 2] - Y3d.to_numpy().reshape(-1, 4, 3)[..., 2]).mean()
     assert_allclose(-model.score(X2d, Y3d), z_error, rtol=1e-12)
@@ -137,7 +140,7 @@ def test_view_lifter_shifted_heights_shift_predicted_heights(bottom):
     Y_up[[f"{k}_z" for k in KEYPOINTS]] += c
     a = ViewLifter("xy", _linear()).fit(X2d.iloc[:300], Y3d.iloc[:300]).predict(X2d.iloc[300:])
     b = ViewLifter("xy", _linear()).fit(X2d.iloc[:300], Y_up.iloc[:300]).predict(X2d.iloc[300:])
-    a, b = a.reshape(-1, 4, 3), b.reshape(-1, 4, 3)
+    a, b = a.to_numpy().reshape(-1, 4, 3), b.to_numpy().reshape(-1, 4, 3)
     assert_array_equal(a[..., :2], b[..., :2])
     assert_allclose(b[..., 2], a[..., 2] + c, rtol=0, atol=1e-6)
 
@@ -147,7 +150,7 @@ def test_view_lifter_row_subset_of_two_chunks_predicts_each_on_its_own(bottom):
     # The required test: X.iloc[rows] of a frame-indexed DataFrame keeps its frame
     # numbers, so the jump from frame 99 to frame 300 starts a new sequence.
     X2d, Y3d = bottom
-    model = ViewLifter("xy", _temporal()).fit(X2d, Y3d)
+    model = ViewLifter("xy", _temporal()).fit(X2d, Y3d).set_output(transform="default")
     both = model.predict(X2d.iloc[np.r_[0:100, 300:400]])
     first, second = model.predict(X2d.iloc[0:100]), model.predict(X2d.iloc[300:400])
     assert_allclose(both, np.vstack([first, second]), rtol=1e-6, atol=1e-6)
@@ -222,7 +225,7 @@ def test_view_lifter_fills_missing_2d_keypoints(bottom):
     X_nan = X2d.mask(rng.random(X2d.shape) < 0.1)
     assert X_nan.isna().to_numpy().mean() > 0.05
     model = ViewLifter("xy", _temporal()).fit(X_nan.iloc[:300], Y3d.iloc[:300])
-    pred = model.predict(X_nan.iloc[300:])
+    pred = model.predict(X_nan.iloc[300:]).to_numpy()
     assert pred.shape == (100, 12) and np.isfinite(pred).all()
     seen = ~X_nan.iloc[300:].isna().to_numpy().reshape(-1, 4, 2)
     xy = pred.reshape(-1, 4, 3)[..., :2]
@@ -233,6 +236,7 @@ def test_view_lifter_fills_missing_2d_keypoints(bottom):
 def test_view_lifter_gap_filling_does_not_cross_a_frame_jump(bottom):
     X2d, Y3d = bottom
     model = ViewLifter("xy", _linear()).fit(X2d.iloc[:300], Y3d.iloc[:300])
+    model.set_output(transform="default")
     X = X2d.iloc[np.r_[0:100, 300:400]].copy()
     X.iloc[100:103] = np.nan  # the first frames of the second chunk: filled from that chunk
     both = model.predict(X)
@@ -325,13 +329,15 @@ def test_view_lifter_matches_y_columns_by_name(bottom):
     assert list(shuffled.columns) != NAMES_3D
     a = ViewLifter("xy", _linear()).fit(X2d.iloc[:300], Y3d.iloc[:300])
     b = ViewLifter("xy", _linear()).fit(X2d.iloc[:300], shuffled.iloc[:300])
-    assert_array_equal(a.predict(X2d.iloc[300:]), b.predict(X2d.iloc[300:]))
+    # predict gives Y3d's columns back, in Y3d's order
+    assert list(b.predict(X2d.iloc[300:]).columns) == list(shuffled.columns)
+    pd.testing.assert_frame_equal(a.predict(X2d.iloc[300:]), b.predict(X2d.iloc[300:])[NAMES_3D])
     assert a.score(X2d.iloc[300:], Y3d.iloc[300:]) == b.score(X2d.iloc[300:], shuffled.iloc[300:])
     # Extra columns (here every keypoint of the recording) are ignored.
     full = load_mouse3d(return_X=True, as_frame=True).X.iloc[:300]
     assert full.shape[1] > 12
     c = ViewLifter("xy", _linear()).fit(X2d.iloc[:300], full)
-    assert_array_equal(a.predict(X2d.iloc[300:]), c.predict(X2d.iloc[300:]))
+    pd.testing.assert_frame_equal(a.predict(X2d.iloc[300:]), c.predict(X2d.iloc[300:])[NAMES_3D])
 
 
 def test_view_lifter_named_y_that_does_not_match_x_is_not_used_by_position(bottom):
@@ -342,7 +348,10 @@ def test_view_lifter_named_y_that_does_not_match_x_is_not_used_by_position(botto
     reference = ViewLifter("xy", _linear()).fit(X2d.iloc[:300], Y3d.iloc[:300])
     # Names in another case are matched; names of other keypoints are a clear error.
     model = ViewLifter("xy", _linear()).fit(X2d.iloc[:300], renamed.iloc[:300])
-    assert_array_equal(model.predict(X2d.iloc[300:]), reference.predict(X2d.iloc[300:]))
+    pred = model.predict(X2d.iloc[300:])
+    assert list(pred.columns) == list(renamed.columns)  # Y3d's own names and order
+    lower = [c.lower() for c in NAMES_3D]
+    assert_array_equal(pred[lower].to_numpy(), reference.predict(X2d.iloc[300:]).to_numpy())
     other = renamed.rename(columns=lambda c: c.replace("nose", "snout"))
     with pytest.raises(ValueError, match=r"Y3d's columns name other keypoints.*Nose"):
         ViewLifter("xy", _linear()).fit(X2d.iloc[:300], other.iloc[:300])
@@ -453,7 +462,7 @@ def test_view_lifter_seeded_fits_repeat_and_fit_is_idempotent(bottom):
     d = ViewLifter("xy", _temporal(random_state=1)).fit(train, Y3d.iloc[:300]).predict(test)
     assert_array_equal(a, b)
     assert_array_equal(a, c)
-    assert not np.allclose(a[:, 2::3], d[:, 2::3])
+    assert not np.allclose(a.iloc[:, 2::3], d.iloc[:, 2::3])
 
 
 def test_view_lifter_default_lifter_is_the_seeded_quick_preset():
@@ -620,7 +629,7 @@ def test_view_lifter_mask_lifts_frames_with_a_quarter_of_the_keypoints_missing(m
     model = ViewLifter(view, _temporal(), missing="mask", keypoint_dropout=0.2, random_state=0)
     model.fit(X2d.iloc[:300], mouse.iloc[:300])
     assert model.lifter_.n_dims_target == 3  # whole keypoints
-    poses = model.predict(X2d.iloc[300:])
+    poses = model.predict(X2d.iloc[300:]).to_numpy()
     assert poses.shape == (100, 12) and np.isfinite(poses).all()
     again = ViewLifter(view, _temporal(), missing="mask", keypoint_dropout=0.2, random_state=0)
     assert_array_equal(again.fit(X2d.iloc[:300], mouse.iloc[:300]).predict(X2d.iloc[300:]), poses)
@@ -636,7 +645,7 @@ def test_view_lifter_mask_trains_on_partly_labelled_3d(bottom):
     Yn = Y3d.copy()
     Yn.iloc[::4, 3:6] = np.nan  # Ear_L unlabelled in a quarter of the frames
     model = ViewLifter("xy", _linear(), missing="mask").fit(X2d.iloc[:300], Yn.iloc[:300])
-    assert np.isfinite(model.predict(X2d.iloc[300:])).all()
+    assert np.isfinite(model.predict(X2d.iloc[300:]).to_numpy()).all()
     assert np.isfinite(model.score(X2d.iloc[300:], Yn.iloc[300:]))
 
 
@@ -645,7 +654,7 @@ def test_view_lifter_missing_error_rejects_nan(bottom):
     with pytest.raises(ValueError, match="missing='error'"):
         ViewLifter("xy", _linear(), missing="error").fit(_hide(X2d, 0.1), Y3d)
     model = ViewLifter("xy", _linear(), missing="error").fit(X2d.iloc[:300], Y3d.iloc[:300])
-    assert np.isfinite(model.predict(X2d.iloc[300:])).all()
+    assert np.isfinite(model.predict(X2d.iloc[300:]).to_numpy()).all()
 
 
 # ------------------------------------------------------------------- corrupt values

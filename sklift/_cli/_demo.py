@@ -453,7 +453,7 @@ def _final_model(result, session, s, folder):
     model.lifter_.set_params(verbose=0)
     save_model(folder / "bottom_lifter.skops", model)
 
-    lifted = model.predict(X.iloc[test]).reshape(len(test), -1, 3)
+    lifted = model._keypoint_major(model.predict(X.iloc[test]))
     truth = session.poses[test]
     tri = poses[test]
     mean_pose = tri.copy()

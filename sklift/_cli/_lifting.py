@@ -544,7 +544,7 @@ def run_lift(args):
     with progress.step(f"lifting with the {name} (view {model.view})"):
         for X, Y in inputs:
             try:
-                lifted = model.predict(X).reshape(len(X), -1, 3)
+                lifted = model._keypoint_major(model.predict(X))
                 err = None if Y is None else -model.score(X, Y)
             except ValueError as exc:
                 raise CommandError(str(exc)) from exc

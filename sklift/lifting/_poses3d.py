@@ -45,12 +45,11 @@ def check_poses3d(y, n_frames, keypoints):
             f"nose_z, ...), one row per row of X2d; got shape {values.shape}."
         )
     if names is not None:
-        wanted = list(make_feature_names(keypoints, COORDS_3D))
         have = [str(c) for c in names]
-        for key in (str, str.lower):  # by name, then by name in any case
-            lookup = {key(c): i for i, c in enumerate(have)}
-            if len(lookup) == len(have) and all(key(c) in lookup for c in wanted):
-                return to_pose_array(values[:, [lookup[key(c)] for c in wanted]], 3)
+        wanted = list(make_feature_names(keypoints, COORDS_3D))
+        columns = _matched_columns(have, wanted)
+        if columns is not None:
+            return to_pose_array(values[:, columns], 3)
         try:
             parse_feature_names(have, n_dims=3)
         except ValueError:
@@ -71,3 +70,35 @@ def check_poses3d(y, n_frames, keypoints):
             f"{values.shape[1]}."
         )
     return to_pose_array(values, 3)
+
+
+def _matched_columns(have, wanted):
+    """Positions in ``have`` of the names ``wanted`` (by name, then in any case), or None."""
+    for key in (str, str.lower):
+        lookup = {key(c): i for i, c in enumerate(have)}
+        if len(lookup) == len(have) and all(key(c) in lookup for c in wanted):
+            return [lookup[key(c)] for c in wanted]
+    return None
+
+
+def poses3d_layout(y, keypoints):
+    """The order and names of Y3d's pose columns, which :meth:`predict` gives back.
+
+    Returns ``(order, names)``: ``order`` (ndarray of int of shape (n_keypoints * 3,)) takes
+    the keypoint-major columns (``nose_x, nose_y, nose_z, ...``) to Y3d's order of them;
+    ``names`` (ndarray of object, or None when Y3d is no DataFrame) are Y3d's own names of
+    those columns, in that order.  A DataFrame whose columns are taken in order (no pose
+    names) keeps the keypoint-major order and names.  Columns of Y3d that are not poses of
+    ``keypoints`` (the other keypoints of a recording) are not in it.
+    """
+    wanted = list(make_feature_names(keypoints, COORDS_3D))
+    order = np.arange(len(wanted))
+    names = getattr(y, "columns", None)
+    if names is None:
+        return order, None
+    have = [str(c) for c in names]
+    columns = _matched_columns(have, wanted)
+    if columns is None:
+        return order, np.asarray(wanted, dtype=object)
+    order = np.argsort(columns, kind="stable")
+    return order, np.asarray([have[columns[i]] for i in order], dtype=object)
