@@ -237,3 +237,28 @@ def pose_feature_names_out(estimator, input_features, coords):
     if names is not None:
         return np.asarray(names, dtype=object)
     return make_feature_names(estimator.keypoints_, coords)
+
+
+def frame_output(estimator, X, out):
+    """What ``transform`` returns for input ``X``: a DataFrame with ``X``'s index for a DataFrame.
+
+    A DataFrame's integer index (or ``(sequence, frame)`` MultiIndex) says where sequences
+    start (:func:`sklift.utils.sequence_ids`), so a step that dropped it would hand the next
+    temporal step of a Pipeline one sequence, lifted or filled across the boundaries of the
+    chunks that a splitter selected, with no warning.  So, unless ``set_output`` says
+    otherwise, a DataFrame in gives a DataFrame out (``X``'s index, the columns of
+    ``get_feature_names_out``), as the function twins and the lifters do, and an array in
+    gives the array.  ``set_output(transform="pandas")`` (or ``"polars"``, or the global
+    ``transform_output``) is scikit-learn's wrapping, which also keeps the index;
+    ``set_output(transform="default")`` asks for scikit-learn's array.
+    """
+    from sklearn import get_config
+
+    asked = getattr(estimator, "_sklearn_output_config", {}).get("transform")
+    if (
+        isinstance(X, pd.DataFrame)
+        and asked is None
+        and get_config()["transform_output"] == ("default")
+    ):
+        return pd.DataFrame(out, index=X.index, columns=estimator.get_feature_names_out())
+    return out

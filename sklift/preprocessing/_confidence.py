@@ -10,7 +10,7 @@ from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils._param_validation import Interval
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted, validate_data
 
-from sklift.preprocessing._common import check_pose_columns, default_keypoints
+from sklift.preprocessing._common import check_pose_columns, default_keypoints, frame_output
 from sklift.utils import DETECTION_COORDS, check_multiview, make_feature_names, parse_feature_names
 from sklift.utils._guards import check_numeric_cells
 
@@ -176,8 +176,8 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
       columns are flattened to the strings of :meth:`get_feature_names_out`
       (``"{camera}_{keypoint}_{coord}"``), as scikit-learn's output wrapping requires;
     - flat detections of one camera, ``[k_x, k_y, k_likelihood, ...]`` (an array or a
-      DataFrame with such names).  The output is an array (or a DataFrame with
-      ``set_output``).
+      DataFrame with such names).  The output is an array for an array, a DataFrame with the
+      same index for a DataFrame (and for an array too with ``set_output``).
 
     Parameters
     ----------
@@ -276,7 +276,8 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
         Returns
         -------
         X_filtered : DataFrame or ndarray of shape (n_frames, n_features)
-            A DataFrame with the same columns and index for multi-view input.
+            A DataFrame with the same columns and index for multi-view input; for a flat
+            DataFrame one with its index and the columns of :meth:`get_feature_names_out`.
         """
         check_is_fitted(self)
         values = self._values(X, reset=False)
@@ -289,7 +290,7 @@ class ConfidenceFilter(TransformerMixin, BaseEstimator):
         )
         if self.layout_ == "multiview":
             return pd.DataFrame(out, index=X.index, columns=X.columns)
-        return out
+        return frame_output(self, X, out)
 
     def get_feature_names_out(self, input_features=None):
         """Output feature names: the input's (``"{camera}_{keypoint}_{coord}"`` for multi-view).

@@ -13,6 +13,7 @@ from sklearn.utils.validation import check_is_fitted
 from sklift.preprocessing._common import (
     as_poses,
     check_inverse_input,
+    frame_output,
     pose_feature_names_out,
     pose_keypoints,
 )
@@ -192,7 +193,8 @@ def align_egocentric(
         a sequence without any gets heading 0, offset 0 and a warning); ``"nan"`` makes those
         frames NaN rows (heading and offset NaN).
     groups : array-like of shape (n_frames,), default=None
-        Sequence id per frame; ``"carry"`` never carries across a sequence boundary.
+        Sequence id per frame; ``"carry"`` never carries across a sequence boundary.  A
+        DataFrame's frame index also starts sequences (:func:`sklift.utils.sequence_ids`).
     return_transform : bool, default=True
         Also return the per-frame ``heading`` and ``offset``.
 
@@ -226,6 +228,7 @@ def align_egocentric(
     """
     if missing not in ("carry", "nan"):
         raise ValueError(f"missing must be 'carry' or 'nan', got {missing!r}.")
+    groups = sequence_ids(poses, groups, who="align_egocentric")
     P, kps, _, restore, _ = as_poses(poses, n_dims, keypoints, who="align_egocentric")
     if P.shape[2] not in (2, 3):
         raise ValueError(f"align_egocentric works on 2D or 3D poses, got n_dims={P.shape[2]}.")
@@ -466,7 +469,7 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
         offset : ndarray of shape (n_frames, 2)
             The body centre's x and y.
         """
-        groups = sequence_ids(X, groups)
+        groups = sequence_ids(X, groups, who="EgocentricAligner")
         P = self._validate(X)
         return _compute_transform(
             P, self.nose_index_, self.tail_index_, self.center_indices_, self.missing, groups
@@ -484,15 +487,17 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        X_aligned : ndarray of shape (n_frames, n_keypoints * n_dims)
-            Aligned poses.
+        X_aligned : ndarray or DataFrame of shape (n_frames, n_keypoints * n_dims)
+            Aligned poses; a DataFrame with ``X``'s index and the columns of
+            :meth:`get_feature_names_out` for a DataFrame ``X``, so that the frame index
+            reaches the next step of a Pipeline.
         """
-        groups = sequence_ids(X, groups)
+        groups = sequence_ids(X, groups, who="EgocentricAligner")
         P = self._validate(X)
         heading, offset = _compute_transform(
             P, self.nose_index_, self.tail_index_, self.center_indices_, self.missing, groups
         )
-        return to_flat(_apply(P, heading, offset))
+        return frame_output(self, X, to_flat(_apply(P, heading, offset)))
 
     def fit_transform(self, X, y=None, groups=None):
         """Fit, then align every frame.
@@ -508,8 +513,8 @@ class EgocentricAligner(TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        X_aligned : ndarray of shape (n_frames, n_keypoints * n_dims)
-            The aligned poses.
+        X_aligned : ndarray or DataFrame of shape (n_frames, n_keypoints * n_dims)
+            The aligned poses (a DataFrame for a DataFrame ``X``, see :meth:`transform`).
         """
         return self.fit(X).transform(X, groups=groups)
 

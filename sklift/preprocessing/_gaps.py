@@ -10,6 +10,7 @@ from sklearn.base import BaseEstimator, OneToOneFeatureMixin, TransformerMixin, 
 from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 from sklearn.utils.validation import check_array, check_is_fitted
 
+from sklift.preprocessing._common import default_keypoints, frame_output
 from sklift.utils import check_coordinate_bound, check_groups, sequence_bounds, sequence_ids
 from sklift.utils._guards import check_numeric_cells, validate_poses
 
@@ -61,6 +62,74 @@ def _fill(X, groups, method, span, max_gap):
     return out
 
 
+def check_fillable(values, groups, *, what, keypoints=None):
+    """Refuse values whose gaps cannot all be filled: a keypoint never seen in a sequence.
+
+    A fill over time takes a missing value from the frames around it, so a column that is NaN
+    in every frame of a sequence has nothing to be filled from.  The error says which: no
+    finite value at all (an empty recording, or a likelihood threshold above every
+    detection), a keypoint never seen in any frame, or a keypoint missing from one whole
+    sequence, and what to do about it.
+
+    Parameters
+    ----------
+    values : ndarray of shape (n_frames, n_keypoints, n_dims) or (n_frames, n_features)
+        The values before the fill, NaN where missing.
+    groups : array-like of shape (n_frames,) or None
+        Sequence id per row (:func:`sklift.utils.sequence_ids`).
+    what : str
+        The input's name in the message (``"X2d"``).
+    keypoints : list of str, default=None
+        Keypoint names of 3D ``values``; column indices name the columns otherwise.
+
+    Raises
+    ------
+    ValueError
+        If some column has no finite value in a whole sequence.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    n = values.shape[0]
+    finite = np.isfinite(values).reshape(n, values.shape[1], -1)  # (frame, keypoint, coord)
+    if n == 0:
+        return
+    starts, stops = sequence_bounds(check_groups(groups, n), n)
+    # A keypoint is lost in a sequence where one of its columns has no value at all.
+    lost = (np.add.reduceat(finite.astype(np.int64), starts, axis=0) == 0).any(axis=2)
+    if not lost.any():
+        return
+    if values.ndim == 3:
+        names = list(keypoints) if keypoints is not None else default_keypoints(values.shape[1])
+        unit = "keypoint(s)"
+    else:
+        names = list(range(values.shape[1]))
+        unit = "column(s)"
+    if not finite.any():
+        raise ValueError(
+            f"{what} holds no finite value: all {n} frame(s) are NaN, so there is nothing to "
+            "fill the gaps from or to learn from.  Check the input (an empty or unreadable "
+            "detection file, the wrong columns, or a likelihood threshold that no detection "
+            "reaches: lower ConfidenceFilter's threshold or --likelihood-threshold)."
+        )
+    never = np.flatnonzero(~finite.any(axis=0).all(axis=1))
+    if never.size:
+        raise ValueError(
+            f"{what}: {unit} {[names[i] for i in never[:6]]} never seen ({never.size} in all): "
+            f"NaN in all {n} frame(s), so there is nothing to fill their gaps from.  Leave "
+            "them out of the "
+            "input (and of keypoints=); if one is the nose or the tail base that gives the "
+            "heading, pick keypoints that are seen (nose=, tail=)."
+        )
+    seq, kp = np.nonzero(lost)
+    first = kp[seq == seq[0]]
+    raise ValueError(
+        f"{what} has {unit} {[names[i] for i in first[:6]]} without any value in a whole "
+        f"sequence, rows {int(starts[seq[0]])} to {int(stops[seq[0]]) - 1} "
+        f"({np.unique(seq).size} of {len(starts)} sequences lose a keypoint), so there is "
+        "nothing to fill their gaps from there.  Drop the rows of that sequence, or leave "
+        "those keypoints out of the input."
+    )
+
+
 class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     """Fill missing values (NaN) over time, per sequence, never across a sequence boundary.
 
@@ -81,7 +150,10 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     Rows are frames in time order; ``groups`` (a sequence id per row, contiguous rows with one
     id form one sequence) is passed to :meth:`transform` and :meth:`fit_transform`.  With
     metadata routing enabled, ``transform`` requests ``groups`` by default, so a Pipeline
-    passes it on (``set_transform_request(groups=False)`` turns that off).
+    passes it on (``set_transform_request(groups=False)`` turns that off).  A DataFrame's
+    frame index also says where sequences start (:func:`sklift.utils.sequence_ids`), and a
+    DataFrame in gives a DataFrame out with that index, so the next step of a Pipeline (a
+    :class:`~sklift.lifting.ViewLifter`) still sees the sequences.
 
     Parameters
     ----------
@@ -159,15 +231,17 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        X_filled : ndarray of shape (n_frames, n_features)
-            The input with its gaps filled; observed values unchanged.
+        X_filled : ndarray or DataFrame of shape (n_frames, n_features)
+            The input with its gaps filled; observed values unchanged.  A DataFrame with
+            ``X``'s index and the columns of :meth:`get_feature_names_out` for a DataFrame
+            ``X``.
         """
         check_is_fitted(self)
-        groups = sequence_ids(X, groups)
-        X = validate_poses(self, X, reset=False)
+        groups = sequence_ids(X, groups, who="GapFiller")
+        values = validate_poses(self, X, reset=False)
         # One corrupt value next to a gap would be spread into it.
-        check_coordinate_bound(X, what="X", columns=getattr(self, "feature_names_in_", None))
-        return _fill(X, groups, self.method, self.span, self.max_gap)
+        check_coordinate_bound(values, what="X", columns=getattr(self, "feature_names_in_", None))
+        return frame_output(self, X, _fill(values, groups, self.method, self.span, self.max_gap))
 
     def fit_transform(self, X, y=None, groups=None):
         """Fit, then fill the gaps of every sequence.
@@ -183,8 +257,9 @@ class GapFiller(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        X_filled : ndarray of shape (n_frames, n_features)
-            The input with its gaps filled; observed values unchanged.
+        X_filled : ndarray or DataFrame of shape (n_frames, n_features)
+            The input with its gaps filled; observed values unchanged (a DataFrame for a
+            DataFrame ``X``, see :meth:`transform`).
         """
         return self.fit(X).transform(X, groups=groups)
 
@@ -231,7 +306,7 @@ def fill_gaps(X, *, method="ewma", span=5, max_gap=None, groups=None):
     >>> fill_gaps(np.array([[1.0], [np.nan], [5.0]]), method="linear").ravel()
     array([1., 3., 5.])
     """
-    groups = sequence_ids(X, groups)
+    groups = sequence_ids(X, groups, who="fill_gaps")
     values = check_array(
         check_numeric_cells(X, what="fill_gaps: X"),
         dtype=np.float64,

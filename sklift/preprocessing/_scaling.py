@@ -10,7 +10,7 @@ from sklearn.utils import check_array
 from sklearn.utils._param_validation import Interval, StrOptions, validate_params
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from sklift.preprocessing._common import check_inverse_input, check_pose_columns
+from sklift.preprocessing._common import check_inverse_input, check_pose_columns, frame_output
 from sklift.utils import check_coordinate_bound, parse_feature_names
 from sklift.utils._guards import check_numeric_cells
 
@@ -222,14 +222,18 @@ class PoseScaler(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        X_scaled : ndarray of shape (n_frames, n_features)
-            The z-scored poses; NaN stays NaN.
+        X_scaled : ndarray or DataFrame of shape (n_frames, n_features)
+            The z-scored poses; NaN stays NaN.  A DataFrame with ``X``'s index and the
+            columns of :meth:`get_feature_names_out` for a DataFrame ``X``, so that a frame
+            index reaches the next step of a Pipeline (a temporal lifter).
         """
         check_is_fitted(self)
-        X = check_numeric_cells(X, what="PoseScaler: X")
-        X = validate_data(self, X, dtype=np.float64, ensure_all_finite="allow-nan", reset=False)
-        check_coordinate_bound(X, what="X", columns=getattr(self, "feature_names_in_", None))
-        return (X - self.mean_) / self.scale_
+        values = check_numeric_cells(X, what="PoseScaler: X")
+        values = validate_data(
+            self, values, dtype=np.float64, ensure_all_finite="allow-nan", reset=False
+        )
+        check_coordinate_bound(values, what="X", columns=getattr(self, "feature_names_in_", None))
+        return frame_output(self, X, (values - self.mean_) / self.scale_)
 
     def inverse_transform(self, X):
         """Undo the z-scoring.

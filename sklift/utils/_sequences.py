@@ -54,23 +54,120 @@ def check_groups(groups, n_samples):
     return groups
 
 
-def _time_index_breaks(index):
+# What to do about a frame index out of time order, and about one that repeats rows.
+_SORT_FIX = (
+    "If the rows were shuffled, put them back in time order: X.sort_index(), or a splitter "
+    "that keeps rows in order (sklift.model_selection.ChunkShuffleSplit or BlockShuffleSplit, "
+    "KFold, train_test_split(..., shuffle=False)).  If the index is not the frame number of "
+    "each row, drop it (X.reset_index(drop=True)) and pass groups= with a sequence id per row."
+)
+_REPEAT_FIX = (
+    "If rows share a frame (several animals, copied rows), drop the index "
+    "(X.reset_index(drop=True)) and pass groups= with a sequence id per row; "
+    "X.index.duplicated() finds the repeats."
+)
+
+
+def _prefix(who):
+    return f"{who}: " if who else ""
+
+
+def _label(value):
+    """An index label as the user wrote it (``('a', 3)``, not numpy scalars' reprs)."""
+    if isinstance(value, tuple):
+        return tuple(v.item() if isinstance(v, np.generic) else v for v in value)
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _check_flat_frames(frame, diff, who):
+    """Refuse an integer frame index that repeats a frame or is out of time order.
+
+    A step back starts a new recording (``pd.concat`` of recordings, each numbered from 0), so
+    each recording is a strictly increasing run.  A run of one row between two steps back
+    (``..., 17, 9, 2, ...``) is rows out of order, which a shuffle gives at nearly every other
+    row and a concatenation of recordings never does.
+    """
+    repeat = np.flatnonzero(diff == 0)
+    if repeat.size:
+        i = int(repeat[0])
+        raise ValueError(
+            f"{_prefix(who)}X's integer index is read as the frame number of each row, and it "
+            f"repeats frame {int(frame[i])} at rows {i} and {i + 1} ({repeat.size} row(s) "
+            "repeat the frame of the row before them).  " + _REPEAT_FIX
+        )
+    back = diff < 0
+    lone = np.flatnonzero(back[:-1] & back[1:])
+    if lone.size:
+        i = int(lone[0])
+        raise ValueError(
+            f"{_prefix(who)}X's integer index is read as the frame number of each row, and it "
+            f"is out of time order: frames {int(frame[i])}, {int(frame[i + 1])}, "
+            f"{int(frame[i + 2])} at rows {i} to {i + 2} ({int(back.sum())} of its "
+            f"{diff.size} steps go back).  A step back may only start a new recording, as "
+            "pd.concat of recordings that each count from 0 gives, and each recording's "
+            "frames increase (pd.concat(parts, keys=names) gives a (sequence, frame) "
+            "MultiIndex instead).  " + _SORT_FIX
+        )
+
+
+def _check_sequence_frames(index, frame, diff, codes, same, who):
+    """Refuse a ``(sequence, ..., frame)`` index out of order or with a repeated row.
+
+    The rows of each sequence must be one contiguous run, in increasing frame order.
+    """
+    key = index.droplevel(-1)
+    bad = np.flatnonzero(same & (diff == 0))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(
+            f"{_prefix(who)}X's (sequence, frame) index repeats {_label(index[i])!r} at rows "
+            f"{i} and {i + 1} ({bad.size} row(s) repeat the row before them).  " + _REPEAT_FIX
+        )
+    run_start = np.concatenate([[0], np.flatnonzero(~same) + 1])
+    again = np.flatnonzero(pd.Series(codes[run_start]).duplicated().to_numpy())
+    if again.size:
+        second = int(run_start[again[0]])
+        first = int(np.flatnonzero(codes == codes[second])[0])
+        raise ValueError(
+            f"{_prefix(who)}X's (sequence, frame) index is out of order: sequence "
+            f"{_label(key[second])!r} starts at row {first} and again at row {second}, after "
+            f"rows of another sequence ({len(run_start)} runs of rows for "
+            f"{int(codes.max()) + 1} sequences); the rows of a sequence must be contiguous, "
+            "in frame order.  " + _SORT_FIX
+        )
+    bad = np.flatnonzero(same & (diff < 0))
+    if bad.size:
+        i = int(bad[0])
+        raise ValueError(
+            f"{_prefix(who)}X's (sequence, frame) index is out of order: sequence "
+            f"{_label(key[i])!r} goes back from frame {int(frame[i])} to frame "
+            f"{int(frame[i + 1])} at rows {i} and {i + 1} ({bad.size} step(s) back within a "
+            "sequence); the rows of a sequence must be in frame order.  " + _SORT_FIX
+        )
+
+
+def _time_index_breaks(index, who=None):
     """Where a pandas index that carries time starts a new sequence, or None if it carries none.
 
-    An integer index is a frame number: a row whose frame is not the previous row's plus one
-    starts a sequence.  A MultiIndex ``(sequence, ..., frame)`` with an integer last level also
-    starts one where any other level changes.
+    An integer index is a frame number: a row whose frame is not the previous row's plus the
+    usual step starts a sequence; a step back starts a new recording, but a repeated frame or
+    rows out of order (a run of one row between two steps back) are an error.  A MultiIndex
+    ``(sequence, ..., frame)`` with an integer last level also starts one where any other level
+    changes; a sequence whose rows are not one contiguous run in increasing frame order, each
+    frame once, is an error.
     """
     if isinstance(index, pd.MultiIndex):
         if index.nlevels < 2 or not pd.api.types.is_integer_dtype(index.levels[-1].dtype):
             return None
-        breaks = _frame_jumps(np.asarray(index.get_level_values(-1), dtype=np.int64))
-        for level in range(index.nlevels - 1):
-            values = np.asarray(index.get_level_values(level))
-            breaks |= values[1:] != values[:-1]
-        return breaks
+        frame = np.asarray(index.get_level_values(-1), dtype=np.int64)
+        codes = pd.factorize(index.droplevel(-1))[0]
+        same = codes[1:] == codes[:-1]
+        _check_sequence_frames(index, frame, np.diff(frame), codes, same, who)
+        return _frame_jumps(frame) | ~same
     if isinstance(index, pd.Index) and pd.api.types.is_integer_dtype(index.dtype):
-        return _frame_jumps(np.asarray(index, dtype=np.int64))
+        frame = np.asarray(index, dtype=np.int64)
+        _check_flat_frames(frame, np.diff(frame), who)
+        return _frame_jumps(frame)
     return None
 
 
@@ -88,7 +185,7 @@ def _frame_jumps(frame):
     return diff != steps[np.argmax(counts)]
 
 
-def sequence_ids(X, groups=None):
+def sequence_ids(X, groups=None, *, who=None):
     """Sequence id of each row, from ``groups`` and from a pandas index that carries time.
 
     Rows are frames in time order.  A new sequence starts where ``groups`` changes and, for a
@@ -103,18 +200,42 @@ def sequence_ids(X, groups=None):
     :class:`~sklearn.model_selection.GridSearchCV` needs no routing.  Any other index (strings,
     dates) carries no time and is ignored.
 
+    An index that carries time must be in time order:
+
+    - an integer index may step back only to start a new recording (``pd.concat`` of
+      recordings that each count from 0: ``[0, 1, 2, 0, 1]`` is two sequences), and each
+      recording increases.  A repeated frame (``[0, 0, 1, 1]``) is an error, and so are rows
+      out of order, which a run of one row between two steps back (``[9, 4, 2]``) shows: a
+      shuffle (``train_test_split``, ``ShuffleSplit``, ``X.sample(frac=1)``) leaves such runs
+      at nearly every other row, a concatenation of recordings never does;
+    - with a ``(sequence, frame)`` MultiIndex, the rows of each sequence must be one
+      contiguous run (not ``a, b, a, b``), in increasing frame order, each frame once.
+
+    The splitters of scikit-learn and sklift that keep rows in order (``KFold``,
+    :class:`~sklift.model_selection.ChunkShuffleSplit`,
+    :class:`~sklift.model_selection.BlockShuffleSplit`) give sorted rows, which pass.
+
     Parameters
     ----------
     X : DataFrame, Series or array-like of shape (n_samples, ...)
         The rows.
     groups : array-like of shape (n_samples,), default=None
         Sequence id per row; contiguous rows with one id form a sequence.
+    who : str, default=None
+        Name of the caller, for the error messages.
 
     Returns
     -------
     ids : ndarray of shape (n_samples,)
         ``groups`` itself (zeros for None) when the index carries no time, else integer ids
         ``0, 1, ...`` that change wherever either source starts a sequence.
+
+    Raises
+    ------
+    ValueError
+        If ``groups`` is not one id per row, or the index that carries time repeats a frame or
+        is out of time order; the message says how to fix it (``X.sort_index()``, or
+        ``X.reset_index(drop=True)`` and ``groups=``).
 
     See Also
     --------
@@ -130,6 +251,8 @@ def sequence_ids(X, groups=None):
     array([0, 0, 0, 1, 1, 1])
     >>> sequence_ids(X, groups=[0, 0, 1, 1, 1, 1])
     array([0, 0, 1, 2, 2, 2])
+    >>> sequence_ids(pd.DataFrame({"nose_x": range(5)}, index=[0, 1, 2, 0, 1]))
+    array([0, 0, 0, 1, 1])
     """
     from sklearn.utils.validation import _num_samples
 
@@ -138,7 +261,7 @@ def sequence_ids(X, groups=None):
     index = getattr(X, "index", None)
     if not isinstance(X, (pd.DataFrame, pd.Series)) or n_samples < 2:
         return ids
-    breaks = _time_index_breaks(index)
+    breaks = _time_index_breaks(index, who)
     if breaks is None:
         return ids
     if groups is not None:
