@@ -94,7 +94,7 @@ def test_view_lifter_fits_with_augmentation_and_repeats(data, missing, augment):
     a = ViewLifter("xy", lifter, **kw).fit(X[:400], Y[:400]).predict(X[400:])
     b = ViewLifter("xy", lifter, **kw).fit(X[:400], Y[:400]).predict(X[400:])
     np.testing.assert_array_equal(a, b)
-    assert a.shape == (200, 18) and np.isfinite(a).all()
+    assert a.shape == (200, 18) and np.isfinite(np.asarray(a)).all()
 
 
 def test_view_lifter_mirror_of_a_side_view_and_bad_views(data):

@@ -316,7 +316,7 @@ def _python_lifted(files):
         "xy", "temporal", preset="small", random_state=0, max_epochs=2, num_threads=1
     )
     est.fit(X, Y)
-    return est.predict(X).reshape(poses.shape), est
+    return est.predict(X).to_numpy().reshape(poses.shape), est
 
 
 def test_fit_then_lift_gives_the_python_api_numbers(files, model, tmp_path, capsys):

@@ -14,7 +14,7 @@ import pytest
 import sklearn
 from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
-from sklearn.exceptions import NotFittedError
+from sklearn.exceptions import ConvergenceWarning, NotFittedError
 from sklearn.model_selection import GridSearchCV, cross_validate
 from sklearn.pipeline import Pipeline
 
@@ -122,7 +122,9 @@ def test_view_lifter_bottom_view_keeps_input_xy_and_scores_z(fitted):
 def test_view_lifter_matches_make_lifter_on_make_lifting_data(mouse, view):
     train, test = slice(0, 300), slice(300, 400)
     X2d = view_coordinates(mouse, view)
+    # The paper's pipeline: no mirror copies, no held-out stretch for return_std.
     model = make_view_lifter(view, "linear", preset="small", random_state=0)
+    model.set_params(augment=(), calibration_fraction=0.0)
     score = model.fit(X2d.iloc[train], mouse.iloc[train]).score(X2d.iloc[test], mouse.iloc[test])
 
     X, y = make_lifting_data(mouse, scenario=view)
@@ -500,6 +502,8 @@ def test_view_lifter_read_only_and_float32_inputs(mouse, view, tmp_path):
     Y_ro.setflags(write=False)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # The tiny lifter's ConvergenceWarning is not what this test is about.
+        warnings.simplefilter("ignore", ConvergenceWarning)
         pred = ViewLifter(view, _linear(), nose=0, tail=3).fit(X_mm, Y_ro).predict(X_mm)
     assert_array_equal(pred, expected)
     pred32 = ViewLifter(view, _linear(), nose=0, tail=3)

@@ -339,19 +339,23 @@ def poses3d_frame(poses, keypoints):
 
 
 def alignment_keypoints(keypoints, nose=None, tail=None):
-    """The nose and tail-base names for the alignment: as given, or found by name (any case)."""
-    from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES
+    """The nose and tail-base names for the alignment: as given, or found by name.
 
-    lookup = {k.lower(): k for k in keypoints}
+    The library's rule (:func:`sklift.lifting._data.find_keypoint`): any case, punctuation
+    ignored, so ``Tail(base)`` and ``TailBase`` are the tail base.
+    """
+    from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, find_keypoint
+
     out = []
     for value, candidates, what in ((nose, _NOSE_NAMES, "nose"), (tail, _TAIL_NAMES, "tail")):
         if value is None:
-            value = next((lookup[c] for c in candidates if c in lookup), None)
-            if value is None:
+            try:
+                value = find_keypoint(None, keypoints, candidates, what, who="sklift")
+            except ValueError as exc:
                 raise CommandError(
                     f"cannot find the {what} keypoint for the egocentric alignment among "
-                    f"{keypoints} (looked for {', '.join(candidates)}); pass --{what} NAME"
-                )
+                    f"{keypoints} ({exc}); pass --{what} NAME"
+                ) from exc
         elif value not in keypoints:
             raise CommandError(f"--{what} {value!r} is not a keypoint; they are {keypoints}")
         out.append(value)

@@ -18,10 +18,22 @@ from sklift.lifting._augment import (
     stack_sequences,
 )
 from sklift.lifting._camera import _BottomView
+from sklift.lifting._columns import keypoint_names, match_columns
 from sklift.lifting._gaps import _fill_missing, _hide_runs, _view_coords
 from sklift.lifting._output import PoseOutputMixin
 from sklift.lifting._poses3d import check_poses3d, require_poses3d
 from sklift.lifting._presets import _lifter_params
+from sklift.lifting._trust import (
+    MIN_CALIBRATION_FRAMES,
+    calibration_rows,
+    check_inputs,
+    depth_std,
+    fit_depth_std,
+    input_profile,
+    novelty,
+    receptive_field,
+    reference_rows,
+)
 from sklift.lifting._view_frame import (
     body_frame,
     heading_indices,
@@ -41,6 +53,12 @@ from sklift.utils import check_coordinate_bound, sequence_ids, to_flat, to_pose_
 from sklift.utils._guards import validate_poses
 
 __all__ = ["ViewLifter"]
+
+
+_PIXELS_HINT = (
+    "For a bottom camera's pixels, fit and predict with camera= (its Camera, FloorHomography "
+    "or OrthogonalTriangulator), or give `sklift fit` and `sklift lift` --calibration."
+)
 
 
 def _default_lifter(random_state=None):
@@ -106,14 +124,24 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         Pass one (or use :func:`make_view_lifter`) to grid-search ``lifter__window``.
     nose : str or int, default=None
         The nose keypoint, by name or index, which gives the heading with ``tail``.  None
-        looks for a keypoint named ``nose``, ``snout`` or ``nose_tip`` (any case).
+        looks for a keypoint named ``nose``, ``snout`` or ``nose_tip`` (any case and
+        punctuation: ``Snout``, ``NoseTip``).
     tail : str or int, default=None
-        The tail-base keypoint.  None looks for ``tailbase``, ``tail_base``, ``Tail_0``,
-        ``tail_root`` or ``tail`` (any case).
-    keypoints : list of str, default=None
+        The tail-base keypoint.  None looks for ``tailbase``, ``Tail_0``, ``tail_root`` or
+        ``tail`` (any case and punctuation: ``Tail(base)``, ``TailBase``, ``tail-base``).
+    keypoints : list of str or dict, default=None
         Keypoint names for array input; default the names of a DataFrame's columns
         (``nose_x, nose_y, ...``), else ``kp0, kp1, ...`` (then give ``nose`` and ``tail``
-        as indices).
+        as indices).  A dict maps your keypoint names to the model's (``{"snout": "Nose",
+        "tailbase": "Tail_0"}``): DataFrame columns are renamed with it in :meth:`fit` and
+        :meth:`predict` (``set_params(keypoints=...)`` on a fitted model lifts files that
+        name the keypoints your way).
+
+        A DataFrame given to :meth:`predict` or :meth:`score` is matched to the columns of
+        :meth:`fit` (``feature_names_in_``, or the ``keypoints`` given for an array) by
+        name, then in any case: in any order, other columns (keypoints the model does not
+        use, likelihoods) left out with a warning, a missing one a ValueError naming it.
+        An array is taken by position.
     camera : Camera, FloorHomography or OrthogonalTriangulator, default=None
         Bottom view only: ``X2d`` are this camera's pixels.  A
         :class:`~sklift.cameras.Camera` (calibrated, world frame z up, floor at z = 0), a
@@ -172,6 +200,11 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         The z-scoring of the depths.
     keypoints_ : list of str
         The keypoints, in column order.
+    target_order_ : ndarray of int of shape (n_keypoints * 3,)
+        The order of :meth:`predict`'s columns: column ``j`` is column ``target_order_[j]``
+        of the keypoint-major poses (``nose_x, nose_y, nose_z, ...``), as in ``Y3d``.
+    target_names_ : ndarray of str of shape (n_keypoints * 3,) or None
+        ``Y3d``'s names of those columns when it was a DataFrame, else None.
     nose_index_, tail_index_ : int
         Columns of the nose and tail base among the keypoints.
     zero_columns_ : ndarray of bool of shape (n_keypoints * 2,)
@@ -220,13 +253,14 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         "lifter": [HasMethods(["fit", "predict"]), None],
         "nose": [str, Interval(numbers.Integral, 0, None, closed="left"), None],
         "tail": [str, Interval(numbers.Integral, 0, None, closed="left"), None],
-        "keypoints": [list, tuple, None],
+        "keypoints": [list, tuple, dict, None],
         "camera": "no_validation",
         "missing": [StrOptions({"fill", "mask", "error"})],
         "keypoint_dropout": [Interval(numbers.Real, 0, 1, closed="left")],
         "occlusion_length": [Interval(numbers.Integral, 1, None, closed="left")],
         "augment": [tuple, list, str],
         "mirror_pairs": [list, tuple, None],
+        "calibration_fraction": [Interval(numbers.Real, 0, 0.5, closed="left")],
         "random_state": ["random_state"],
     }
 
@@ -248,8 +282,9 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         missing="fill",
         keypoint_dropout=0.0,
         occlusion_length=25,
-        augment=(),
+        augment="auto",
         mirror_pairs=None,
+        calibration_fraction=0.1,
         random_state=None,
     ):
         self.view = view
@@ -263,6 +298,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         self.occlusion_length = occlusion_length
         self.augment = augment
         self.mirror_pairs = mirror_pairs
+        self.calibration_fraction = calibration_fraction
         self.random_state = random_state
 
     @classmethod
@@ -370,9 +406,8 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         V[~seen] = np.nan
         return to_flat(V), seen
 
-    def _augmented(self, inputs, targets, seen, seq, Z, T):
+    def _augmented(self, inputs, targets, seen, seq, Z, T, augment):
         """Z and T with the copies of ``augment`` appended, and the copies' sequence ids."""
-        augment = check_augment(self.augment)
         rotation, axes, target = _parse_view(self.view)
         order = mirror_permutation(self.keypoints_, self.mirror_pairs)
         mirror = (
@@ -414,6 +449,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         """
         self._check_view()
         require_poses3d(y)  # the clear error, before any shape of X is checked
+        X = match_columns(self, X, coords=self._input_coords(), reset=True, who="ViewLifter.fit")
         seq = sequence_ids(X, groups)
         X = validate_poses(self, X, ensure_min_samples=2)
         check_coordinate_bound(X, what="X2d", columns=getattr(self, "feature_names_in_", None))
@@ -422,7 +458,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             X.shape[1],
             2,
             feature_names=getattr(self, "feature_names_in_", None),
-            keypoints=self.keypoints,
+            keypoints=keypoint_names(self.keypoints),
             coords=coords if self.camera is None else ["x", "y"],
             who="ViewLifter",
         )
@@ -432,12 +468,14 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         self._bottom = _view_coords(self.view)[0] == ["x", "y"]
         self._camera_ = None if self.camera is None else _BottomView(self.camera)
         Y = self._check_y(y, X.shape[0])
+        self._fit_output(y)  # predict gives y's columns back, in y's order
         lifter = self._make_lifter()
 
         self.zero_columns_ = None
         V = self._view_points(X, seq)
         frame = self._frame(V, seq)
         inputs = self._align(V, frame)
+        self.input_size_, self.input_radius_range_, self.input_center_range_ = input_profile(V)
         targets = self._target_columns(self._targets(Y, seq, frame))
         targets[:, zero_mask(targets)] = 0.0
         self.input_scaler_ = PoseScaler().fit(inputs)
@@ -445,43 +483,122 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         seen = self._seen(X) if self.missing == "mask" else None
         Z = self._lifter_inputs(inputs, seen)
         T = self.target_scaler_.transform(targets)
-        parts = [seq]
-        if self.augment:
-            Z, T, parts = self._augmented(inputs, targets, seen, seq, Z, T)
+        # The last calibration_fraction of each sequence, after a gap of the receptive field,
+        # is held out: the lifter never sees it, and its errors there calibrate return_std.
+        train, held = calibration_rows(seq, self.calibration_fraction, receptive_field(lifter))
+        self.n_calibration_frames_ = int(held.sum())
+        rows = train if self.n_calibration_frames_ else slice(None)
+        fit_seq = seq[rows]
+        Zf, Tf = Z[rows], T[rows]
+        parts = [fit_seq]
+        self.augment_ = self._resolve_augment()
+        if self.augment_:
+            seen_f = None if seen is None else seen[rows]
+            Zf, Tf, parts = self._augmented(
+                inputs[rows], targets[rows], seen_f, fit_seq, Zf, Tf, self.augment_
+            )
         if self.missing == "mask" and self.keypoint_dropout > 0:
             # One more copy of the training frames with random occlusions, filled and aligned
             # as real ones are, each of its sequences a sequence of its own.
-            Xo, seen_o = self._occluded_copy(X, seq)
-            Vo = self._view_points(Xo, seq)
-            frame_o = self._frame(Vo, seq)
-            To = self._target_columns(self._targets(Y, seq, frame_o))
+            Xo, seen_o = self._occluded_copy(X[rows], fit_seq)
+            Vo = self._view_points(Xo, fit_seq)
+            frame_o = self._frame(Vo, fit_seq)
+            To = self._target_columns(self._targets(Y[rows], fit_seq, frame_o))
             To[:, zero_mask(targets)] = 0.0
-            Z = np.concatenate([Z, self._lifter_inputs(self._align(Vo, frame_o), seen_o)])
-            T = np.concatenate([T, self.target_scaler_.transform(To)])
-            parts.append(seq)
-        seq = stack_sequences(parts)
+            Zf = np.concatenate([Zf, self._lifter_inputs(self._align(Vo, frame_o), seen_o)])
+            Tf = np.concatenate([Tf, self.target_scaler_.transform(To)])
+            parts.append(fit_seq)
         self.lifter_ = lifter
-        self._call("fit", Z, T, groups=seq)
+        self._call("fit", Zf, Tf, groups=stack_sequences(parts))
+        self._fit_std(Z, targets, seq, train, held)
         return self
 
+    def _resolve_augment(self):
+        """``augment`` as a tuple; ``"auto"``: the mirror when left/right twins are found."""
+        if isinstance(self.augment, str) and self.augment == "auto":
+            twins = mirror_permutation(self.keypoints_, self.mirror_pairs)
+            rotation = _parse_view(self.view)[0]
+            if rotation is None and (twins != np.arange(len(twins))).any():
+                return ("mirror",)
+            return ()
+        return check_augment(self.augment)
+
+    def _fit_std(self, Z, targets, seq, train, held):
+        """The standard deviation of the lifted depth, from the errors on the held-out frames."""
+        self.std_log_scale_ = self.std_power_ = self.std_reference_ = None
+        if self.n_calibration_frames_ < MIN_CALIBRATION_FRAMES:
+            return
+        n_keypoints = len(self.keypoints_)
+        z = np.asarray(self._call("predict", Z[held], groups=seq[held]), dtype=float)
+        out = self.target_scaler_.inverse_transform(z.reshape(int(held.sum()), -1))
+        truth = targets[held]
+        if self.missing == "mask":  # the depth columns of the whole keypoints
+            target = _parse_view(self.view)[2]
+            out, truth = out[:, target::3], truth[:, target::3]
+        rng = check_random_state(self.random_state)
+        self.std_reference_ = reference_rows(Z[train][:, : 2 * n_keypoints], rng)
+        signal = novelty(self.std_reference_, Z[held][:, : 2 * n_keypoints])
+        self.std_log_scale_, self.std_power_ = fit_depth_std(out - truth, signal)
+
     def _lift(self, X, groups):
-        """``(poses (n, K, 3), lifter output z-scored, sequence ids, body frame)`` of 2D input."""
+        """``(poses (n, K, 3), lifter output z-scored, sequence ids, body frame, extras)``.
+
+        ``extras`` holds what :meth:`predict` needs for ``return_std``: the lifter's z-scored
+        inputs and the view's points.
+        """
         check_is_fitted(self)
+        X = match_columns(self, X, coords=self._input_coords())
         seq = sequence_ids(X, groups)
         X = validate_poses(self, X, reset=False)
         check_coordinate_bound(X, what="X2d", columns=getattr(self, "feature_names_in_", None))
         V = self._view_points(X, seq)
         frame = self._frame(V, seq)
         inputs = self._align(V, frame)
+        if hasattr(self, "input_size_"):
+            check_inputs(
+                V,
+                (self.input_size_, self.input_radius_range_, self.input_center_range_),
+                who="ViewLifter",
+                pixels_hint=_PIXELS_HINT,
+                stacklevel=4,
+            )
         seen = self._seen(X) if self.missing == "mask" else None
-        z = np.asarray(
-            self._call("predict", self._lifter_inputs(inputs, seen), groups=seq), dtype=float
-        ).reshape(len(X), -1)
+        Z = self._lifter_inputs(inputs, seen)
+        z = np.asarray(self._call("predict", Z, groups=seq), dtype=float).reshape(len(X), -1)
         out = self.target_scaler_.inverse_transform(z)
         P = lifted_poses(out, inputs, V, seen, frame, self.view, self.missing, self._camera_)
-        return P, z, seq, frame
+        return P, z, seq, frame, (Z, V, seen)
 
-    def predict(self, X, groups=None):
+    def _pose_std(self, Z, V, seen):
+        """Standard deviation (n, K, 3) of each lifted coordinate, in mm."""
+        if getattr(self, "std_log_scale_", None) is None:
+            n_held = getattr(self, "n_calibration_frames_", 0)
+            raise ValueError(
+                f"return_std=True needs the errors of frames held out after the training "
+                f"frames, and this ViewLifter held out {n_held} (at least "
+                f"{MIN_CALIBRATION_FRAMES} are needed): fit it with calibration_fraction > 0 "
+                "(default 0.1) on sequences long enough for the held-out stretch and a gap of "
+                "the lifter's receptive field."
+            )
+        n_keypoints = len(self.keypoints_)
+        signal = novelty(self.std_reference_, Z[:, : 2 * n_keypoints])
+        depth = depth_std(self.std_log_scale_, self.std_power_, signal)
+        rotation, _, target = _parse_view(self.view)
+        # The lifted depth moves the output along the view's depth axis (in the body frame
+        # for a side view; z in the arena for the bottom view, which turns about z only).
+        axis = np.eye(3)[target] if rotation is None else np.abs(rotation[target])
+        std = depth[..., None] * axis
+        if self._camera_ is not None and self._camera_.center is not None:
+            # On the line of sight, x and y move with the lifted height: d(x, y) / dz.
+            center = self._camera_.center
+            slope = np.abs(np.nan_to_num(V) - center[:2]) / (-center[2])
+            moved = std[..., 2:3] * slope
+            if seen is not None:
+                moved = np.where(seen[..., None], moved, 0.0)
+            std[..., :2] = moved
+        return std
+
+    def predict(self, X, groups=None, return_std=False):
         """Lift 2D keypoints of the view to 3D poses.
 
         Parameters
@@ -490,17 +607,33 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             The view's 2D keypoints, as in :meth:`fit`; NaN for missing (filled over time).
         groups : array-like of shape (n_frames,), default=None
             Sequence id of each row.
+        return_std : bool, default=False
+            Also return the standard deviation of each lifted coordinate (the scikit-learn
+            convention of ``GaussianProcessRegressor`` and ``BayesianRidge``).  It comes from
+            the errors on the frames that :meth:`fit` held out after the training frames of
+            each sequence (``calibration_fraction``), scaled per frame by how far its 2D pose
+            is from the training poses, and calibrated so that 90 % of those errors lie
+            within ``1.645 * std``.  Only the lifted depth is uncertain: the view's own two
+            coordinates have std 0 (without ``camera``; with one, they move with the height
+            along the line of sight).
 
         Returns
         -------
         poses : ndarray or DataFrame of shape (n_frames, n_keypoints * 3)
-            3D poses in mm, ``nose_x, nose_y, nose_z, ...`` (:meth:`get_feature_names_out`):
-            the arena frame for the bottom view, the body frame for a side view.  A DataFrame
-            with ``X``'s index after ``set_output(transform="pandas")``.
+            3D poses in mm, the columns of ``Y3d`` in its order (``nose_x, nose_y, nose_z,
+            ...``, :meth:`get_feature_names_out`): the arena frame for the bottom view, the
+            body frame for a side view.  A DataFrame with ``X``'s index when ``Y3d`` was one
+            or after ``set_output(transform="pandas")``; an array after
+            ``set_output(transform="default")``.
+        std : ndarray or DataFrame of shape (n_frames, n_keypoints * 3)
+            Only with ``return_std=True``: the standard deviation of each coordinate of
+            ``poses``, in mm, in the same container and columns.
         """
-        P = self._lift(X, groups)[0]
-        out = to_flat(P)
-        return self._as_output(X, out)
+        P, _, _, _, extras = self._lift(X, groups)
+        out = self._as_output(X, to_flat(P))
+        if not return_std:
+            return out
+        return out, self._as_output(X, to_flat(self._pose_std(*extras)))
 
     def _true_poses(self, y, groups, n_frames):
         """Y3d in the frame predictions come in (the body frame for a side view)."""
@@ -530,13 +663,13 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         score : float
             ``-mpjpe(y, self.predict(X))``, in mm.
         """
-        P, _, seq, _ = self._lift(X, groups)
+        P, _, seq, _, _ = self._lift(X, groups)
         Y = self._true_poses(y, seq, P.shape[0])
         return -float(mpjpe(Y, P, sample_weight=sample_weight))
 
     def _score_z(self, X, y, groups=None):
         """Negative MPJPE of the depth in z-units (the space of the lifter's loss)."""
-        P, z, seq, frame = self._lift(X, groups)
+        P, z, seq, frame, _ = self._lift(X, groups)
         truth = self._targets(self._check_y(y, P.shape[0]), seq, frame)
         truth = self.target_scaler_.transform(self._target_columns(truth))
         if self.missing == "mask":  # the depth columns of the whole keypoints

@@ -58,8 +58,6 @@ _HELD_TYPES = (
     # Models saved before the floor homography had its own module name it by this path.
     "sklift.cameras._height.FloorHomography",
     "sklift.lifting._camera._BottomView",
-    # A ViewLifter's fitted standard deviations of its depths (depth_std_).
-    "sklift.lifting._trust.DepthStd",
     "sklift.utils._persistence._SavedNet",
 )
 # scikit-learn's composition classes, which hold sklift's estimators in a model (skops trusts
