@@ -25,6 +25,8 @@ from sklift.preprocessing import (
     EgocentricAligner,
     GapFiller,
     PoseScaler,
+    ViewRotator,
+    ViewSelector,
     align_egocentric,
     fill_gaps,
 )
@@ -271,3 +273,22 @@ def test_check_fillable_says_what_is_missing():
     split[:10, 2, 1] = np.nan
     split[10:, 2, 0] = np.nan
     check_fillable(split, None, what="X2d")
+
+
+@pytest.mark.parametrize("step", [ViewSelector("xz"), ViewRotator(angle=30)], ids=repr)
+def test_view_steps_keep_the_frame_index_of_3d_poses(mouse, step):
+    Y3d = mouse[1].iloc[np.r_[0:40, 90:130]]
+    out = step.fit_transform(Y3d)
+    assert isinstance(out, pd.DataFrame)
+    pd.testing.assert_index_equal(out.index, Y3d.index)
+    assert isinstance(clone(step).fit_transform(Y3d.to_numpy()), np.ndarray)
+
+
+def test_view_lifter_names_a_nose_that_is_never_seen(mouse):
+    X2d, Y3d = mouse
+    X2d = X2d.copy()
+    X2d[["Nose_x", "Nose_y"]] = np.nan
+    model = ViewLifter("xy", LinearLifter(hidden_size=8, n_blocks=1, **SMALL))
+    with pytest.raises(ValueError, match="Nose") as info:
+        model.fit(X2d, Y3d)
+    assert "pass groups" not in str(info.value)

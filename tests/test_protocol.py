@@ -294,7 +294,7 @@ def test_make_lifting_data_alignment_zeros_are_exact(mouse):
     # the nose and tail base lie on the x axis: their lateral y is zero, not rounding noise
     assert (y["Nose_y"] == 0).all() and (y["Tail_0_y"] == 0).all()
     assert (y["Ear_L_y"] != 0).all()
-    z = PoseScaler().fit_transform(y)
+    z = PoseScaler().fit_transform(y).to_numpy()
     assert_allclose(z[:, [0, 3]], 0.0)
     assert_allclose(z[:, 1:3].std(axis=0), 1.0)
     X, _ = make_lifting_data(poses, keypoints, scenario="xy", select=KEYPOINTS)

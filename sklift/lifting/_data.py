@@ -7,7 +7,7 @@ import numpy as np
 from sklift.preprocessing import align_egocentric, split_view
 from sklift.preprocessing._common import as_poses
 from sklift.preprocessing._egocentric import _apply as _apply_alignment
-from sklift.utils import check_keypoint_indices
+from sklift.utils import check_keypoint_indices, sequence_ids
 from sklift.utils._guards import check_numeric_cells
 
 __all__ = ["find_keypoint", "make_lifting_data"]
@@ -157,6 +157,9 @@ def make_lifting_data(
 def _lifting_data(poses, keypoints, scenario, nose, tail, center, select, groups, truth=None):
     """:func:`make_lifting_data`, and ``truth`` aligned with the heading and centre of ``poses``."""
     poses = check_numeric_cells(poses, what="make_lifting_data: poses")
+    # A DataFrame's frame index starts sequences (and a shuffled one is refused), as in the
+    # estimators: the alignment carries the heading over gaps only within a sequence.
+    groups = sequence_ids(poses, groups, who="make_lifting_data")
     P, kps, _, _, index = as_poses(poses, 3, keypoints, who="make_lifting_data")
     nose = find_keypoint(nose, kps, _NOSE_NAMES, "nose")
     tail = find_keypoint(tail, kps, _TAIL_NAMES, "tail")

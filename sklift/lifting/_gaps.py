@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sklift.preprocessing._gaps import _fill
+from sklift.preprocessing._gaps import _fill, check_fillable
 from sklift.preprocessing._views import _parse_view
 from sklift.utils import COORDS_3D, to_flat, to_pose_array
 
@@ -20,19 +20,21 @@ def _view_coords(view):
     return [COORDS_3D[i] for i in inputs], COORDS_3D[target]
 
 
-def _fill_missing(values, groups, *, what):
-    """Fill NaN over time per sequence (EWMA); a keypoint never seen in a sequence is an error."""
+def _fill_missing(values, groups, *, what, keypoints=None):
+    """Fill NaN over time per sequence (EWMA); a keypoint never seen in a sequence is an error.
+
+    The error (:func:`~sklift.preprocessing.check_fillable`) says which keypoint is never
+    seen, in which sequence, and what to do.
+    """
     flat = to_flat(values)
     if np.isnan(flat).any():
+        check_fillable(values, groups, what=what, keypoints=keypoints)
         flat = _fill(flat, groups, _FILL["method"], _FILL["span"], _FILL["max_gap"])
-        if np.isnan(flat).any():
+        if np.isnan(flat).any():  # not expected once check_fillable passed
             columns = np.flatnonzero(np.isnan(flat).any(axis=0))
-            rows = np.flatnonzero(np.isnan(flat).any(axis=1))
             raise ValueError(
-                f"{what} has column(s) {columns[:6].tolist()} without any value in a whole "
-                f"sequence (first at row {int(rows[0])}), so there is nothing to fill the gaps "
-                "from. Drop those keypoints or frames, or pass groups so that each sequence has "
-                "values."
+                f"{what} has column(s) {columns[:6].tolist()} that the fill over time could not "
+                "fill; fill them first (GapFiller) or drop those frames."
             )
     return to_pose_array(flat, values.shape[-1])
 

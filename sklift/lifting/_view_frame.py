@@ -41,7 +41,7 @@ def heading_indices(keypoints, nose, tail, n_columns):
     return nose_index, tail_index
 
 
-def view_points(X, bottom_view, missing, groups):
+def view_points(X, bottom_view, missing, groups, keypoints=None):
     """The view's coordinates (n_frames, n_keypoints, 2), floor mm for a camera.
 
     ``bottom_view`` (a ``_BottomView``, or None for coordinates in mm) maps pixels to the
@@ -52,7 +52,7 @@ def view_points(X, bottom_view, missing, groups):
     if bottom_view is not None:
         V = bottom_view.to_floor(V)
     if missing == "fill":
-        return _fill_missing(V, groups, what="X2d")
+        return _fill_missing(V, groups, what="X2d", keypoints=keypoints)
     if missing == "mask":
         return _fill_keep(V, groups)
     if missing == "error" and np.isnan(V).any():

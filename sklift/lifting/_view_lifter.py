@@ -338,7 +338,8 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     # ----------------------------------------------------------------- the steps
     def _view_points(self, X, groups):
         """The view's coordinates (n_frames, n_keypoints, 2), floor mm for a camera."""
-        return view_points(X, None if self.camera is None else self._camera_, self.missing, groups)
+        camera = None if self.camera is None else self._camera_
+        return view_points(X, camera, self.missing, groups, keypoints=self.keypoints_)
 
     def _frame(self, V, groups):
         """Heading and offset of the body frame from the view's points (bottom view), or None."""
@@ -363,7 +364,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         in which its lifter predicts whole keypoints; otherwise Y3d's own heading.
         """
         if self.missing != "mask":
-            Y = _fill_missing(Y, groups, what="Y3d")
+            Y = _fill_missing(Y, groups, what="Y3d", keypoints=self.keypoints_)
         if frame is None or self.missing != "mask":
             frame = body_frame(Y, self.nose_index_, self.tail_index_, groups)
         return to_view_frame(Y, frame, self.view)

@@ -13,6 +13,7 @@ from sklearn.utils.validation import check_is_fitted
 from sklift.preprocessing._common import (
     as_poses,
     check_inverse_input,
+    frame_output,
     pose_feature_names_out,
     pose_keypoints,
 )
@@ -195,12 +196,13 @@ class ViewRotator(TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        X_rotated : ndarray of shape (n_frames, n_keypoints * 3)
-            The poses, each keypoint rotated.
+        X_rotated : ndarray or DataFrame of shape (n_frames, n_keypoints * 3)
+            The poses, each keypoint rotated; a DataFrame with ``X``'s index for a DataFrame
+            ``X`` (see ``set_output``), so a Pipeline keeps the sequences.
         """
         check_is_fitted(self)
-        X = validate_poses(self, X, reset=False)
-        return to_flat(to_pose_array(X, 3) @ self.rotation_.T)
+        values = validate_poses(self, X, reset=False)
+        return frame_output(self, X, to_flat(to_pose_array(values, 3) @ self.rotation_.T))
 
     def inverse_transform(self, X):
         """Rotate back.

@@ -7,7 +7,7 @@ import pandas as pd
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
 from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
 
-from sklift.preprocessing._common import as_poses, pose_keypoints
+from sklift.preprocessing._common import as_poses, frame_output, pose_keypoints
 from sklift.preprocessing._rotation import rotation_matrix
 from sklift.utils import COORDS_3D, make_feature_names, to_flat, to_pose_array
 from sklift.utils._guards import validate_poses
@@ -271,14 +271,15 @@ class ViewSelector(TransformerMixin, BaseEstimator):
 
         Returns
         -------
-        X2d : ndarray of shape (n_frames, n_keypoints * 2)
-            The view's two coordinates per keypoint.
+        X2d : ndarray or DataFrame of shape (n_frames, n_keypoints * 2)
+            The view's two coordinates per keypoint; a DataFrame with ``X``'s index for a
+            DataFrame ``X`` (see ``set_output``), so a Pipeline keeps the sequences.
         """
         check_is_fitted(self)
-        X = validate_poses(self, X, reset=False)
+        values = validate_poses(self, X, reset=False)
         if self.rotation_ is not None:
-            X = to_flat(to_pose_array(X, 3) @ self.rotation_.T)
-        return X[:, self.columns_]
+            values = to_flat(to_pose_array(values, 3) @ self.rotation_.T)
+        return frame_output(self, X, values[:, self.columns_])
 
     def get_feature_names_out(self, input_features=None):
         """Names of the kept columns: the input names at those positions, or ``{keypoint}_{coord}``.
