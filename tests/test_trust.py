@@ -225,3 +225,17 @@ def test_the_guard_does_not_modify_the_input(fitted, mouse):
     before = X[1000:].copy()
     fitted.predict(X[1000:], return_std=True)
     pd.testing.assert_frame_equal(X[1000:], before)
+
+
+def test_the_kept_lifter_saw_every_frame(mouse):
+    """The held-out stretch calibrates the std only: the model kept is fitted on all frames."""
+    X, Y = mouse
+    kw = dict(nose=0, tail=3, augment=(), random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = ViewLifter("xy", _small_linear(max_epochs=1), calibration_fraction=0.1, **kw)
+        b = ViewLifter("xy", _small_linear(max_epochs=1), calibration_fraction=0.0, **kw)
+        a.fit(X[:600].to_numpy(), Y[:600].to_numpy())
+        b.fit(X[:600].to_numpy(), Y[:600].to_numpy())
+    assert a.n_calibration_frames_ == 60 and b.n_calibration_frames_ == 0
+    assert_allclose(a.predict(X[600:].to_numpy()), b.predict(X[600:].to_numpy()), rtol=1e-6)

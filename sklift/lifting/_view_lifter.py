@@ -484,15 +484,26 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         seen = self._seen(X) if self.missing == "mask" else None
         Z = self._lifter_inputs(inputs, seen)
         T = self.target_scaler_.transform(targets)
-        # The last calibration_fraction of each sequence, after a gap of the receptive field,
-        # is held out: the lifter never sees it, and its errors there calibrate return_std.
+        self.augment_ = self._resolve_augment()
+        # The last calibration_fraction of the frames, after a gap of the receptive field, is
+        # held out of a first fit; its errors there calibrate return_std.  The lifter kept is
+        # then fitted on every frame, so the std is that of a model that saw fewer frames:
+        # on the safe side, and no frame is lost to accuracy.
         train, held = calibration_rows(seq, self.calibration_fraction, receptive_field(lifter))
         self.n_calibration_frames_ = int(held.sum())
-        rows = train if self.n_calibration_frames_ else slice(None)
+        data = (X, Y, Z, T, inputs, targets, seen, seq)
+        self.std_log_scale_ = self.std_power_ = self.std_reference_ = None
+        if self.n_calibration_frames_ >= MIN_CALIBRATION_FRAMES:
+            self.lifter_ = self._train(clone(lifter), train, *data)
+            self._fit_std(Z, targets, seq, train, held)
+        self.lifter_ = self._train(lifter, slice(None), *data)
+        return self
+
+    def _train(self, lifter, rows, X, Y, Z, T, inputs, targets, seen, seq):
+        """Fit ``lifter`` on ``rows`` with the copies of ``augment`` and the occlusions."""
         fit_seq = seq[rows]
         Zf, Tf = Z[rows], T[rows]
         parts = [fit_seq]
-        self.augment_ = self._resolve_augment()
         if self.augment_:
             seen_f = None if seen is None else seen[rows]
             Zf, Tf, parts = self._augmented(
@@ -511,8 +522,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             parts.append(fit_seq)
         self.lifter_ = lifter
         self._call("fit", Zf, Tf, groups=stack_sequences(parts))
-        self._fit_std(Z, targets, seq, train, held)
-        return self
+        return lifter
 
     def _resolve_augment(self):
         """``augment`` as a tuple; ``"auto"``: the mirror when left/right twins are found."""
@@ -526,9 +536,6 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
 
     def _fit_std(self, Z, targets, seq, train, held):
         """The standard deviation of the lifted depth, from the errors on the held-out frames."""
-        self.std_log_scale_ = self.std_power_ = self.std_reference_ = None
-        if self.n_calibration_frames_ < MIN_CALIBRATION_FRAMES:
-            return
         n_keypoints = len(self.keypoints_)
         z = np.asarray(self._call("predict", Z[held], groups=seq[held]), dtype=float)
         out = self.target_scaler_.inverse_transform(z.reshape(int(held.sum()), -1))
