@@ -271,3 +271,25 @@ def test_clear_errors(call, match, mouse):
     model = CameraLifter(LinearLifter(hidden_size=8, max_epochs=1))
     with pytest.raises((ValueError, TypeError), match=match):
         call(model, X, y)
+
+
+# ------------------------------------------------------------------ return_std
+def test_return_std_from_the_later_frames_of_each_camera(fitted, mouse):
+    model = fitted
+    assert model.n_calibration_frames_ == 6 * 120  # the last tenth of each camera's frames
+    cam = _side_camera()
+    pixels = cam.project(mouse[1200:1400]).reshape(200, -1)
+    poses, std = model.predict(pixels, camera=cam, return_std=True)
+    assert std.shape == poses.shape
+    assert np.isfinite(std).all() and (std > 0).all()
+    np.testing.assert_allclose(poses, model.predict(pixels, camera=cam))
+
+
+def test_return_std_needs_a_held_out_stretch(mouse):
+    views = make_virtual_views(mouse[:300], n_views=2, random_state=0)
+    lifter = LinearLifter(hidden_size=8, n_blocks=1, max_epochs=1, num_threads=1)
+    model = CameraLifter(lifter, keypoints=KEYPOINTS, calibration_fraction=0.0)
+    model.fit(views.X, views.y, camera=views.cameras, camera_index=views.camera_index)
+    cam = _side_camera()
+    with pytest.raises(ValueError, match="calibration_fraction"):
+        model.predict(cam.project(mouse[:10]).reshape(10, -1), camera=cam, return_std=True)

@@ -17,6 +17,15 @@ from sklift.datasets import look_at
 from sklift.lifting._camera_features import CameraGeometry, decode, encode_inputs, encode_targets
 from sklift.lifting._columns import keypoint_names, match_columns
 from sklift.lifting._output import PoseOutputMixin
+from sklift.lifting._trust import (
+    MIN_CALIBRATION_FRAMES,
+    calibration_rows_per_camera,
+    depth_std,
+    fit_depth_std,
+    novelty,
+    receptive_field,
+    reference_rows,
+)
 from sklift.metrics._pose import mpjpe
 from sklift.metrics._scorer import _has_explicit_param
 from sklift.nn import LinearLifter
@@ -120,6 +129,12 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     keypoint_dropout : float, default=0.0
         In :meth:`fit`, hide each keypoint of each frame with this probability (drawn from
         ``random_state``), so that the model learns to lift frames with occluded keypoints.
+    calibration_fraction : float, default=0.1
+        For ``predict(X, return_std=True)``: the last fraction of each camera's rows (its
+        later frames), after a gap of the lifter's receptive field, is held out of a first
+        fit, and the errors there calibrate the standard deviations (see
+        :meth:`ViewLifter.predict <sklift.lifting.ViewLifter.predict>`); the lifter kept is
+        then fitted on every row, so ``fit`` trains twice.  0: one fit, no std.
     random_state : int, RandomState instance or None, default=None
         Seeds the default lifter and ``keypoint_dropout``.
 
@@ -135,6 +150,8 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         ``n_keypoints * 2``.
     feature_names_in_ : ndarray of str
         Column names of a DataFrame ``X``.
+    n_calibration_frames_ : int
+        Rows held out to calibrate ``return_std`` (0: the model has no std).
 
     See Also
     --------
@@ -177,6 +194,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         "camera": [Camera, None],
         "keypoints": [list, tuple, dict, None],
         "keypoint_dropout": [Interval(numbers.Real, 0, 1, closed="left")],
+        "calibration_fraction": [Interval(numbers.Real, 0, 0.5, closed="left")],
         "random_state": ["random_state"],
     }
 
@@ -185,12 +203,20 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     __metadata_request__score = {"groups": True, "camera": True}
 
     def __init__(
-        self, lifter=None, *, camera=None, keypoints=None, keypoint_dropout=0.0, random_state=None
+        self,
+        lifter=None,
+        *,
+        camera=None,
+        keypoints=None,
+        keypoint_dropout=0.0,
+        calibration_fraction=0.1,
+        random_state=None,
     ):
         self.lifter = lifter
         self.camera = camera
         self.keypoints = keypoints
         self.keypoint_dropout = keypoint_dropout
+        self.calibration_fraction = calibration_fraction
         self.random_state = random_state
 
     @classmethod
@@ -355,7 +381,9 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         if self.keypoint_dropout > 0:
             rng = check_random_state(self.random_state)
             seen &= rng.random_sample(seen.shape) >= self.keypoint_dropout
-        features, _, _, spread, targets = self._encode(pixels, geometries, index, seen, poses)
+        features, rays, center, spread, targets = self._encode(
+            pixels, geometries, index, seen, poses
+        )
         ok = np.isfinite(spread)
         if not ok.any():
             raise ValueError("No frame of X has two or more keypoints seen: nothing to learn from.")
@@ -365,7 +393,35 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         Z = self.input_scaler_.transform(features[ok])
         T = self.target_scaler_.transform(targets[ok])
         lifter = _default_lifter(self.random_state) if self.lifter is None else clone(self.lifter)
-        params = {"groups": np.asarray(seq)[ok]} if _takes_groups(lifter, "fit") else {}
+        seq_ok = np.asarray(seq)[ok]
+        self.std_log_scale_ = self.std_power_ = self.std_reference_ = None
+        train, held = calibration_rows_per_camera(
+            index[ok], self.calibration_fraction, receptive_field(lifter)
+        )
+        self.n_calibration_frames_ = int(held.sum())
+        if self.n_calibration_frames_ >= MIN_CALIBRATION_FRAMES:
+            # A first fit without the later frames of each camera; its errors there give
+            # the std.  The lifter kept then sees every row.
+            first = clone(lifter)
+            fit_params = {"groups": seq_ok[train]} if _takes_groups(first, "fit") else {}
+            first.fit(Z[train], T[train], **fit_params)
+            self.lifter_ = first
+            rows = np.flatnonzero(ok)[held]
+            params = {"groups": seq_ok[held]} if _takes_groups(first, "predict") else {}
+            T_held = self.target_scaler_.inverse_transform(first.predict(Z[held], **params))
+            lifted = np.empty((rows.size, len(self.keypoints_), 3))
+            for c, geometry in enumerate(geometries):  # each camera's rows at once
+                mine = index[rows] == c
+                if mine.any():
+                    r = rows[mine]
+                    lifted[mine] = decode(T_held[mine], geometry, rays[r], center[r], spread[r])
+            errors = to_flat(lifted - poses[rows])
+            rng = check_random_state(self.random_state)
+            self.std_reference_ = reference_rows(Z[train], rng)
+            self.std_log_scale_, self.std_power_ = fit_depth_std(
+                errors, novelty(self.std_reference_, Z[held])
+            )
+        params = {"groups": seq_ok} if _takes_groups(lifter, "fit") else {}
         self.lifter_ = lifter.fit(Z, T, **params)
         return self
 
@@ -389,9 +445,21 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
                 UserWarning,
                 stacklevel=3,
             )
-        return poses
+        return poses, Z
 
-    def predict(self, X, *, camera=None, groups=None):
+    def _pose_std(self, Z, shape):
+        """Standard deviation (n, K, 3) of each lifted arena-frame coordinate, in mm."""
+        if getattr(self, "std_log_scale_", None) is None:
+            raise ValueError(
+                f"return_std=True needs the errors of later frames held out of a first fit, "
+                f"and this CameraLifter held out {getattr(self, 'n_calibration_frames_', 0)} "
+                f"rows (at least {MIN_CALIBRATION_FRAMES} are needed): fit it with "
+                "calibration_fraction > 0 (default 0.1) on enough frames per camera."
+            )
+        std = depth_std(self.std_log_scale_, self.std_power_, novelty(self.std_reference_, Z))
+        return std.reshape(shape)
+
+    def predict(self, X, *, camera=None, groups=None, return_std=False):
         """Lift a camera's pixels to 3D poses in the arena frame.
 
         Parameters
@@ -404,15 +472,27 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             parameter.
         groups : array-like of shape (n_frames,), default=None
             Sequence id of each row (for a temporal lifter).
+        return_std : bool, default=False
+            Also return the standard deviation of each lifted coordinate (mm, arena frame):
+            per keypoint and coordinate, from the errors on the later frames of each camera
+            that :meth:`fit` held out (``calibration_fraction``), scaled per frame by how far
+            its features are from the training frames', calibrated so that 90 % of those
+            errors lie within ``1.645 * std``.
 
         Returns
         -------
         poses : ndarray or DataFrame of shape (n_frames, n_keypoints * 3)
             3D poses in mm, ``nose_x, nose_y, nose_z, ...``; a DataFrame with ``X``'s index
             after ``set_output(transform="pandas")``.
+        std : ndarray or DataFrame of shape (n_frames, n_keypoints * 3)
+            Only with ``return_std=True``: the standard deviation of each coordinate of
+            ``poses``, in the same container and columns.
         """
-        out = to_flat(self._lift(X, camera, groups))
-        return self._as_output(X, out)
+        P, Z = self._lift(X, camera, groups)
+        out = self._as_output(X, to_flat(P))
+        if not return_std:
+            return out
+        return out, self._as_output(X, to_flat(self._pose_std(Z, P.shape)))
 
     def score(self, X, y, sample_weight=None, *, camera=None, groups=None):
         """Negative MPJPE (mm) of the lifted 3D poses: greater is better, 0 is perfect.
@@ -435,7 +515,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         score : float
             ``-mpjpe(y, self.predict(X, camera=camera))``, in mm.
         """
-        P = self._lift(X, camera, groups)
+        P, _ = self._lift(X, camera, groups)
         Y = self._check_y(y, len(P))
         return -float(mpjpe(Y, P, sample_weight=sample_weight))
 

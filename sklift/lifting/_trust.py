@@ -185,6 +185,28 @@ def calibration_rows(groups, fraction, gap):
     return train, held
 
 
+def calibration_rows_per_camera(index, fraction, gap):
+    """:func:`calibration_rows` within each camera's rows: the later frames of every camera.
+
+    The rows of one camera (``index``, the camera of each row) are frames in time order, as
+    :func:`~sklift.datasets.make_virtual_views` stacks them; holding out the last rows of the
+    whole array would hold out whole cameras instead of later frames.
+    """
+    index = np.asarray(index)
+    n = len(index)
+    counts = np.bincount(index) if n else np.zeros(0, dtype=int)
+    order = np.argsort(index, kind="stable")
+    position = np.empty(n, dtype=np.int64)
+    position[order] = np.arange(n) - np.repeat(np.cumsum(counts) - counts, counts)
+    n_rows = counts[index]
+    n_held = np.floor(fraction * n_rows).astype(np.int64)
+    first = n_rows - n_held
+    usable = (n_held >= 2) & (first - gap >= 2)
+    held = usable & (position >= first)
+    train = ~usable | (position < first - gap)
+    return train, held
+
+
 def reference_rows(Z, rng):
     """At most :data:`MAX_REFERENCE` rows of the z-scored training inputs (a seeded draw)."""
     Z = np.nan_to_num(np.asarray(Z, dtype=float))
