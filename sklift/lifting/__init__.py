@@ -9,12 +9,14 @@ lifter alone), kept for research use.
 from sklift.lifting._camera_lifter import CameraLifter
 from sklift.lifting._data import make_lifting_data
 from sklift.lifting._presets import PRESETS, make_lifter
+from sklift.lifting._trust import InputRangeWarning
 from sklift.lifting._view_lifter import ViewLifter
 from sklift.lifting._views import make_view_lifter, view_coordinates
 
 __all__ = [
     "PRESETS",
     "CameraLifter",
+    "InputRangeWarning",
     "ViewLifter",
     "make_lifter",
     "make_lifting_data",

@@ -170,21 +170,26 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         is not better than the fill: 1.45 against 1.25 mm with 25 % of the keypoints
         missing at random, 2.34 against 2.08 mm in runs of 25 frames, 1.43 against 1.19 mm
         with none missing.
-    augment : tuple of {"mirror", "scale"}, default=()
+    augment : "auto" or tuple of {"mirror", "scale"}, default="auto"
         More copies of the training frames: ``"mirror"``, the mirror image (each left
         keypoint swapped with its right twin, the body frame's lateral axis negated; views
         along the body frame's axes); ``"scale"``, the animal 0.9 to 1.1 times as large (one
-        factor per 250 frames, drawn from ``random_state``).
+        factor per 250 frames, drawn from ``random_state``).  ``"auto"``: the mirror when
+        left/right twins are found among the keypoint names (or given as ``mirror_pairs``)
+        and the view is along the body frame's axes, else none; ``augment_`` says which.
+        ``()`` is the paper's pipeline.
 
-        On the bundled mouse (``benchmarks/bench_augment.py``, bottom view, blocked
-        protocol, the "quick" temporal lifter) ``"mirror"`` lowers the test error from 1.19
-        to 1.10 mm (better on both splits), ``"scale"`` raises it to 1.24 mm, both give 1.13
-        mm.  The default stays none: it is the paper's pipeline, whose published figures
-        it reproduces, and the mirror needs left/right keypoint names; pass
-        ``augment=("mirror",)`` for new models.
+        Chosen on the forward protocol (``benchmarks/bench_forward.py``, the quick temporal
+        lifter, 3 seeds x 3 forward splits): see the README's results for the figures.
     mirror_pairs : list of (str, str), default=None
         The (left, right) keypoint pairs of ``"mirror"``; None finds them from the names
         (``Ear_L``/``Ear_R``, ``left_ear``/``right_ear``, ``EarL``/``EarR``, ...).
+    calibration_fraction : float in [0, 0.5), default=0.1
+        For ``predict(X, return_std=True)``: the last fraction of the frames (rows in time
+        order), after a gap of the lifter's receptive field, is held out of a first fit, and
+        the lifted depths' errors there calibrate the standard deviations.  The lifter kept
+        is then fitted on every frame (the same model as with 0), so ``fit`` trains twice.
+        0: one fit, and no ``return_std``.
     random_state : int, RandomState instance or None, default=None
         Seeds the default lifter, the occlusions of ``keypoint_dropout`` and the sizes of
         ``augment``; a given
@@ -210,6 +215,22 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     zero_columns_ : ndarray of bool of shape (n_keypoints * 2,)
         Input columns that the alignment makes zero (the nose's and tail base's ``y``): set
         exactly to zero, so z-scoring does not blow rounding noise up to unit variance.
+    augment_ : tuple of str
+        The copies of the training frames that ``fit`` made (``augment`` resolved).
+    n_calibration_frames_ : int
+        Frames held out to calibrate ``return_std`` (0: the model has no std).
+    std_log_scale_, std_power_ : ndarray of shape (n_keypoints,), float
+        The std model of the lifted depth: ``exp(std_log_scale_) * novelty ** std_power_``,
+        where a frame's novelty is the mean distance of its z-scored inputs to their 5
+        nearest neighbours among ``std_reference_`` (at most 4000 training frames).  None
+        without a held-out stretch.
+    input_size_ : float
+        The median spread of the training frames' 2D keypoints about their centroid (the
+        view's units): ``predict`` refuses inputs 2.5 times larger or smaller (other units).
+    input_radius_range_, input_center_range_ : ndarray
+        The range of that spread over the frames and of the body's centre: ``predict``
+        warns (:class:`~sklift.lifting.InputRangeWarning`) with the fraction of frames
+        outside them by more than 10 % of the range.
     n_features_in_ : int
         ``n_keypoints * 2``.
     feature_names_in_ : ndarray of str

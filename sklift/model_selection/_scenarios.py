@@ -470,6 +470,9 @@ def evaluate_scenarios(
             est = make_view_lifter(
                 scenario, model, preset=preset, nose=nose, tail=tail, **lifter_params.get(model, {})
             )
+            # The scores need no return_std: one fit per split instead of two (the model kept
+            # is the same either way, see ViewLifter's calibration_fraction).
+            est.set_params(calibration_fraction=0.0)
             cv = cvs[model]
             for i, (train, test) in enumerate(cv.split(X, groups=groups)):
                 meta = {
