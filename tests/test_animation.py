@@ -40,12 +40,14 @@ class _RecordingPillowWriter(manimation.PillowWriter):
     """A Pillow writer that keeps the figure's title at each frame."""
 
     def setup(self, fig, outfile, dpi=None):
-        self.titles, self.n_bone_points = [], []
+        self.titles, self.n_bone_points, self.limits = [], [], []
         super().setup(fig, outfile, dpi)
 
     def grab_frame(self, **savefig_kwargs):
         self.titles.append(self.fig._suptitle.get_text())
         self.n_bone_points.append(len(self.fig.axes[0].lines[0].get_data_3d()[0]))
+        ax = self.fig.axes[0]
+        self.limits.append([ax.get_xlim(), ax.get_ylim(), ax.get_zlim()])
         super().grab_frame(**savefig_kwargs)
 
 
@@ -61,9 +63,81 @@ def test_animate_poses_writes_gif_with_every_frame(tmp_path, poses):
     assert out.suffix == ".gif"
     with PIL_Image.open(out) as image:
         assert image.n_frames == 6
-        assert image.size == (10 * DPI, 5 * DPI)  # 10 x 5 inches
+        assert image.size == (7 * DPI, 6 * DPI)  # 7 x 6 inches: one panel
     assert sorted(os.listdir(tmp_path)) == ["poses.gif"]
     assert plt.get_fignums() == []
+
+
+def test_animate_poses_overlays_truth_and_lifted_with_a_legend(tmp_path, poses):
+    truth, lifted = poses
+    writer = _RecordingPillowWriter(fps=10)
+    titles = ("truth", "lifted from the bottom view")
+    animate_poses(
+        truth,
+        lifted,
+        tmp_path / "a.gif",
+        keypoints=KEYPOINTS,
+        titles=titles,
+        writer=writer,
+        dpi=DPI,
+    )
+    (ax,) = writer.fig.axes  # one panel
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == list(titles)
+    bones = [line for line in ax.lines if line.get_linestyle() != "None"]
+    assert len({line.get_color() for line in bones}) == 2  # two colours
+
+
+def test_animate_poses_side_by_side(tmp_path, poses):
+    truth, lifted = poses
+    writer = _RecordingPillowWriter(fps=10)
+    out = animate_poses(truth, lifted, tmp_path / "a.gif", overlay=False, writer=writer, dpi=DPI)
+    assert [ax.get_title() for ax in writer.fig.axes] == ["truth", "lifted"]
+    with PIL_Image.open(out) as image:
+        assert image.size == (10 * DPI, 5 * DPI)  # 10 x 5 inches
+
+
+def _walking(n_frames=5, step=200.0):
+    """A 20 mm animal walking 200 mm along x per frame: a path far larger than the body."""
+    rng = np.random.default_rng(0)
+    body = rng.uniform(-10.0, 10.0, (5, 3))
+    truth = body + np.arange(n_frames)[:, None, None] * [step, 0.0, 0.0]
+    return truth, truth + rng.normal(0.0, 1.0, truth.shape)
+
+
+def test_animate_poses_axes_follow_the_animal(tmp_path):
+    truth, lifted = _walking()
+    writer = _RecordingPillowWriter(fps=10)
+    animate_poses(truth, lifted, tmp_path / "a.gif", writer=writer, dpi=DPI)
+    limits = np.array(writer.limits)  # (n_frames, 3 axes, 2)
+    widths = limits[..., 1] - limits[..., 0]
+    assert_allclose(widths, widths[:1].repeat(len(widths), axis=0))  # one size in every frame
+    assert_allclose(widths[:, 0], widths[:, 1])  # x and y alike: the animal turns
+    aspect = np.asarray(writer.fig.axes[0].get_box_aspect())
+    assert_allclose(aspect / aspect[0], widths[0] / widths[0, 0])  # equal scales
+    assert 20.0 < widths[0, 0] < 60.0  # fitted to the 20 mm animal, not its 800 mm path
+    both = np.concatenate([truth, lifted], axis=1)  # (n_frames, n_points, 3)
+    middle = (both.min(axis=1) + both.max(axis=1)) / 2
+    assert_allclose(limits.mean(axis=-1), middle, atol=1e-6)  # centred on the animal
+    inside = (both >= limits[:, None, :, 0]) & (both <= limits[:, None, :, 1])
+    assert inside.all()  # the whole animal is inside
+
+
+def test_animate_poses_fixed_axes_show_the_whole_path(tmp_path):
+    truth, lifted = _walking()
+    writer = _RecordingPillowWriter(fps=10)
+    animate_poses(truth, lifted, tmp_path / "a.gif", follow=False, writer=writer, dpi=DPI)
+    limits = np.array(writer.limits)
+    assert_allclose(limits, limits[:1].repeat(len(limits), axis=0))  # the same in every frame
+    assert limits[0, 0, 1] - limits[0, 0, 0] > 800.0
+
+
+def test_animate_poses_follow_a_frame_without_keypoints(tmp_path):
+    truth, lifted = _walking(3)
+    truth[1] = np.nan
+    lifted[1] = np.nan
+    writer = _RecordingPillowWriter(fps=10)
+    animate_poses(truth, lifted, tmp_path / "a.gif", writer=writer, dpi=DPI)
+    assert np.isfinite(np.array(writer.limits)).all()
 
 
 def test_animate_poses_accepts_str_path_and_frames(tmp_path, poses):
@@ -224,6 +298,8 @@ def test_check_frames():
         ({"fps": 0}, "fps must be a positive number"),
         ({"dpi": -1}, "dpi must be a positive number"),
         ({"titles": ("only one",)}, "titles must be two strings"),
+        ({"overlay": "yes"}, "overlay must be True or False"),
+        ({"follow": 1}, "follow must be True or False"),
         ({"writer": 3}, "writer must be None, a writer name"),
         ({"skeleton": [("nose", "tailbase")]}, "needs keypoints"),
     ],

@@ -1,9 +1,10 @@
-"""Animations of a true and a lifted 3D pose sequence, side by side."""
+"""Animations of a true and a lifted 3D pose sequence, overlaid, on axes that follow the animal."""
 
 from __future__ import annotations
 
 import numbers
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,30 @@ def _bone_paths(poses, bones):
     segments = poses[:, bones]  # (n_frames, n_bones, 2, 3)
     gaps = np.full((n_frames, len(bones), 1, 3), np.nan)
     return np.concatenate([segments, gaps], axis=2).reshape(n_frames, -1, 3)
+
+
+def _follow_limits(true, pred, margin=0.1):
+    """Axis limits that follow the animal, ``(n_frames, 3, 2)``, and the box aspect, ``(3,)``.
+
+    Each frame's box is centred on the middle of the animal's extent (the keypoints present in
+    either pose); its size is the same in every frame: the animal's largest extent over the
+    frames, plus ``margin`` of it on each side, one size for x and y (the animal turns) and its
+    own for z (at least a quarter of x, y's: a walking animal is flat).  The box aspect keeps
+    equal scales on the three axes.  A frame without any keypoint is centred on the mean of
+    the other frames' centres.
+    """
+    both = np.concatenate([true, pred], axis=1)  # (n_frames, 2 * n_keypoints, 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # frames without any keypoint
+        lo, hi = np.nanmin(both, axis=1), np.nanmax(both, axis=1)  # (n_frames, 3)
+        center = (lo + hi) / 2
+        fallback = np.nanmean(center, axis=0)
+        half = np.nanmax((hi - lo) / 2, axis=0)  # (3,)
+    center = np.where(np.isfinite(center), center, np.nan_to_num(fallback))
+    half = np.nan_to_num(half, nan=1.0)
+    flat = max(float(half[:2].max()), 1e-6)
+    half = np.array([flat, flat, max(float(half[2]), flat / 4)]) * (1 + margin)
+    return np.stack([center - half, center + half], axis=-1), half
 
 
 def _check_frames(frames, n_frames, caller):
@@ -131,14 +156,19 @@ def animate_poses(
     titles=("truth", "lifted"),
     dpi=80,
     writer=None,
+    overlay=True,
+    follow=True,
 ):
-    """Write an animation of a true and a lifted 3D pose sequence, side by side.
+    """Write an animation of a true and a lifted 3D pose sequence, overlaid or side by side.
 
-    The left panel shows the true skeleton, the right one the lifted skeleton, both with the
-    same fixed axis limits (equal scales on x, y and z) computed once over all the frames shown.
-    The figure's title gives each frame's error, the mean distance between the true and lifted
-    keypoints (MPJPE, keypoints missing in either pose left out), e.g. ``"frame 120: error 3.2
-    mm"``.
+    By default both skeletons are drawn on one panel, the truth in blue (solid), the lifted
+    poses in orange (dashed), with a legend; ``overlay=False`` draws them side by side.  The
+    axes follow the animal (``follow=True``): each frame is centred on the animal, with one
+    box size for all frames, fitted to the animal's extent (equal scales on x, y and z), so
+    the animal fills the frame wherever it walks in the arena; ``follow=False`` fixes the
+    limits over all the frames shown (the whole path).  The figure's title gives each
+    frame's error, the mean distance between the true and lifted keypoints (MPJPE, keypoints
+    missing in either pose left out), e.g. ``"frame 120: error 3.2 mm"``.
 
     The file is written atomically: to a temporary file in the target's folder first, which then
     replaces ``path``; on an error no file is left behind.
@@ -168,13 +198,19 @@ def animate_poses(
     units : str, default="mm"
         Unit of the coordinates, for the axis labels and the error in the title.
     titles : tuple of (str, str), default=("truth", "lifted")
-        Titles of the left and right panels.
+        The legend's labels of the truth and the lifted poses (with ``overlay=False``, the
+        titles of the left and right panels).
     dpi : float, default=80
-        Resolution of the frames (the figure is 10 x 5 inches).
+        Resolution of the frames (the figure is 7 x 6 inches overlaid, 10 x 5 side by side).
     writer : str or matplotlib.animation.AbstractMovieWriter, default=None
         Override the writer the suffix chooses: a writer name (``"pillow"``, ``"ffmpeg"``) or a
         writer instance (which keeps its own ``fps``).  With a writer, ``path`` may have any
         suffix the writer understands.
+    overlay : bool, default=True
+        Both skeletons on one panel, in two colours with a legend; False: side by side.
+    follow : bool, default=True
+        Axes centred on the animal in each frame, sized to its largest extent over the frames
+        shown; False: fixed limits over all the frames shown.
 
     Returns
     -------
@@ -228,6 +264,9 @@ def animate_poses(
         keypoints, named = pred_keypoints, True
     if isinstance(titles, str) or len(titles) != 2 or not all(isinstance(t, str) for t in titles):
         raise ValueError(f"{caller}: titles must be two strings, got {titles!r}.")
+    for name, value in (("overlay", overlay), ("follow", follow)):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"{caller}: {name} must be True or False, got {value!r}.")
     fps = _check_positive(fps, "fps", caller)
     dpi = _check_positive(dpi, "dpi", caller)
     index = _check_frames(frames, true.shape[0], caller)
@@ -251,30 +290,48 @@ def animate_poses(
     poses = (true, pred)
     paths = tuple(_bone_paths(p, bones) for p in poses)
 
-    fig = plt.figure(figsize=(10, 5))
+    limits, aspect = _follow_limits(true, pred) if follow else (None, (1, 1, 1))
+
+    fig = plt.figure(figsize=(7, 6) if overlay else (10, 5))
     # FuncAnimation.save renders each frame twice: in canvas.draw_idle after the update, and
     # when the writer grabs the frame.  This figure is never shown; skip the first render.
     fig.canvas.draw_idle = lambda *args, **kwargs: None
     try:
-        artists = []
+        artists, axes = [], []
         styles = (("C0", "-", "o"), ("C1", "--", "^"))
         for k, (title, (color, linestyle, marker)) in enumerate(zip(titles, styles, strict=True)):
-            ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-            set_equal_3d(ax, np.concatenate([true, pred]))
-            (bone_line,) = ax.plot([], [], [], color=color, linestyle=linestyle, linewidth=2)
+            if overlay and k:
+                ax = axes[0]
+            else:
+                ax = fig.add_subplot(1, 1 if overlay else 2, k + 1, projection="3d")
+                if not follow:
+                    set_equal_3d(ax, np.concatenate([true, pred]))
+                ax.set_box_aspect(aspect)  # equal scales on x, y and z
+                ax.locator_params(nbins=4)  # fewer tick labels: a lighter, faster figure
+                ax.set_xlabel(f"x ({units})")
+                ax.set_ylabel(f"y ({units})")
+                ax.set_zlabel(f"z ({units})")
+                axes.append(ax)
+                if not overlay:
+                    ax.set_title(title)
+            (bone_line,) = ax.plot(
+                [], [], [], color=color, linestyle=linestyle, linewidth=2, label=title
+            )
             (kp_line,) = ax.plot([], [], [], color=color, linestyle="none", marker=marker, ms=4)
-            ax.locator_params(nbins=4)  # fewer tick labels: a lighter, faster figure
-            ax.set_title(title)
-            ax.set_xlabel(f"x ({units})")
-            ax.set_ylabel(f"y ({units})")
-            ax.set_zlabel(f"z ({units})")
             artists.append((bone_line, kp_line))
+        if overlay:
+            axes[0].legend(handles=[bone for bone, _ in artists], loc="upper left")
         suptitle = fig.suptitle("")
 
         def update(step):
             for (bone_line, kp_line), pose, bone_path in zip(artists, poses, paths, strict=True):
                 bone_line.set_data_3d(*bone_path[step].T)
                 kp_line.set_data_3d(*pose[step].T)
+            if limits is not None:
+                for ax in axes:
+                    ax.set_xlim(*limits[step, 0])
+                    ax.set_ylim(*limits[step, 1])
+                    ax.set_zlim(*limits[step, 2])
             suptitle.set_text(labels[step])
             return [a for pair in artists for a in pair] + [suptitle]
 
