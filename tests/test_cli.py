@@ -302,6 +302,11 @@ def test_triangulate_bad_input(files, calibration, tmp_path, capsys, case, messa
 # ----------------------------------------------------------------------------------------------
 
 
+def _xyz(df):
+    """The x, y, z of a file of `sklift lift`, without the std coords, ``(n_frames, K * 3)``."""
+    return df.drop(columns=["x_std", "y_std", "z_std"], level=1).to_numpy()
+
+
 def _python_lifted(files):
     """The same model trained and applied with the Python API."""
     from sklift.lifting import make_view_lifter, view_coordinates
@@ -338,7 +343,16 @@ def test_fit_then_lift_gives_the_python_api_numbers(files, model, tmp_path, caps
         out = tmp_path / f"lifted_{name}.h5"
         assert main(["lift", str(model), str(files["root"] / name), "--out", str(out)]) == 0
         df = read_dlc(out)
-        lifted = df.to_numpy().reshape(session.poses.shape)
+        # x, y, z and their standard deviations x_std, y_std, z_std per keypoint
+        assert df.columns.get_level_values(1)[:6].tolist() == [
+            "x",
+            "y",
+            "z",
+            "x_std",
+            "y_std",
+            "z_std",
+        ]
+        lifted = _xyz(df).reshape(session.poses.shape)
         assert_allclose(lifted, expected, atol=1e-6)
         assert_allclose(lifted[..., :2], session.poses[..., :2], atol=1e-9)
     assert "3D error against the file's own poses" in capsys.readouterr().out
@@ -350,9 +364,11 @@ def test_fit_with_calibration_lifts_bottom_pixels(files, calibration, tmp_path):
     assert main([*args, "--out", str(model), *TINY]) == 0
     out = tmp_path / "lifted.csv"
     assert main(["lift", str(model), str(files["root"] / "det_bottom.h5"), "--out", str(out)]) == 0
-    lifted = read_dlc(out).to_numpy().reshape(files["session"].poses.shape)
+    df = read_dlc(out)
+    lifted = _xyz(df).reshape(files["session"].poses.shape)
     err_xy = np.linalg.norm(lifted[..., :2] - files["session"].poses[..., :2], axis=-1)
     assert np.median(err_xy) < 5.0  # floor map + fills, no side camera at all
+    assert (df.xs("z_std", level=1, axis=1).to_numpy() > 0).all()  # the lifted height's std
 
 
 def test_fit_calibration_needs_the_bottom_view(files, calibration, tmp_path, capsys):
@@ -446,7 +462,7 @@ def test_lift_refuses_2d_input_for_a_side_view_model(files, tmp_path, capsys):
     assert main(["lift", str(model), str(files["root"] / "truth_xy.csv"), "--out", str(out)]) == 1
     assert "pass a 3D file" in _error_line(capsys, "lift")
     assert main(["lift", str(model), str(files["root"] / "truth3d.h5"), "--out", str(out)]) == 0
-    lifted = read_dlc(out).to_numpy().reshape(files["session"].poses.shape)
+    lifted = _xyz(read_dlc(out)).reshape(files["session"].poses.shape)
     assert np.isfinite(lifted).all()
 
 
@@ -517,6 +533,10 @@ def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
     assert "Orthogonal triangulation" in text and "real mouse, blocked" in text
     assert "blocked / paper" in text
     assert "github.com/talmolab/stac-mjx" in text
+    # Each keypoint's held-out error beside the mean-pose baseline; the bottom view hardly
+    # sees the back (Head, Neck, Trunk, Spine: filled in most frames), and says so.
+    assert "mean pose (mm)" in text and "filled %" in text and "hardly seen" in text
+    assert "the view hardly sees" in text and "Spine" in text.split("the view hardly sees")[1]
     for name in (
         "bottom_lifter.skops",
         "poses3d_real_mouse.h5",
@@ -531,6 +551,9 @@ def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):
     assert (out / "figures" / "lifted.gif").stat().st_size > 10_000
     results = (out / "results.md").read_text()
     assert "real mouse, paper" in results and "real mouse, blocked" in results
+    assert "Per keypoint, beside the mean-pose baseline" in results
+    summary = json.loads((out / "summary.json").read_text())
+    assert "(mean)" in summary["final_model"]["per_keypoint"]
     poses = read_dlc(out / "poses3d_real_mouse.h5")
     assert poses.shape == (600, 34 * 5)
     # The saved model is an sklift model: `sklift lift` applies it to the 3D file.

@@ -291,8 +291,12 @@ def markdown_table(df, *, digits=2, index=True):
 # ----------------------------------------------------------------------------------------------
 
 
-def read_poses3d(paths, *, keypoints=None):
+def read_poses3d(paths, *, keypoints=None, return_filled=False):
     """Read DeepLabCut-style 3D files (coords x, y, z and maybe more): one sequence per file.
+
+    Coords other than ``x, y, z`` (``filled`` and ``n_side_cameras`` of ``sklift
+    triangulate``, ``x_std, y_std, z_std`` of ``sklift lift``) are not keypoints: they are
+    left out (``filled`` gives ``return_filled``'s mask).
 
     Returns
     -------
@@ -301,10 +305,13 @@ def read_poses3d(paths, *, keypoints=None):
     keypoints : list of str
     groups : ndarray of shape (n_frames,) of int
         The file index of each frame.
+    filled : ndarray of shape (n_frames, n_keypoints) of bool
+        Only with ``return_filled``: the points missing in the file (a NaN coordinate) or
+        marked as filled over time by its ``filled`` coord, when it has one.
     """
     from sklift.io import read_dlc
 
-    arrays, names = [], None
+    arrays, names, masks = [], None, []
     for path in paths:
         p = check_input(path, "3D pose file")
         try:
@@ -334,8 +341,23 @@ def read_poses3d(paths, *, keypoints=None):
         if values.shape[0] == 0:
             raise CommandError(f"{str(p)!r} has no frames")
         arrays.append(values)
+        if return_filled:
+            mask = np.isnan(values).any(axis=-1)
+            flags = [(k, "filled") for k in names]
+            if all(c in df.columns for c in flags):
+                try:
+                    flag = df.loc[:, flags].to_numpy(dtype=float)
+                except (TypeError, ValueError):
+                    raise CommandError(
+                        f"{str(p)!r}: its 'filled' coord holds values that are not numbers "
+                        "(sklift triangulate writes 1 where a point was filled, else 0)"
+                    ) from None
+                mask |= np.nan_to_num(flag) > 0
+            masks.append(mask)
     poses = np.concatenate(arrays, axis=0)
     groups = np.repeat(np.arange(len(arrays)), [a.shape[0] for a in arrays])
+    if return_filled:
+        return poses, names, groups, np.concatenate(masks, axis=0)
     return poses, names, groups
 
 

@@ -17,6 +17,13 @@ from sklift._cli._common import (
     format_table,
     markdown_table,
 )
+from sklift._cli._report import (
+    baseline_sentence,
+    holdout_errors,
+    input_range_notes,
+    keypoint_sentences,
+    keypoint_table,
+)
 
 DEFAULT_OUT = "sklift-demo-output"
 ORIGIN = (
@@ -39,7 +46,9 @@ with no download, and write the results and figures into a folder:
      shuffled chunks (a table like its Table 1) and long held-out blocks (the honest one),
      beside the mean-pose baseline;
   6. train the temporal lifter on the first 80 % of the real mouse, lift the last 20 %,
-     save the model, and animate the held-out frames;
+     show each keypoint's error beside the mean-pose baseline (flagging the keypoints that
+     the bottom view hardly sees, and saying so when the model is not clearly better than
+     the baseline), save the model, and animate the held-out frames;
   7. write the 3D poses, the detections, the calibration and figures.
 
 {ORIGIN}.
@@ -305,8 +314,11 @@ def _run(folder, s, progress, *, figures, quick):
     summary["lifting_verdicts"] = verdicts
 
     # 6. The final model ---------------------------------------------------------------------------
-    with progress.step(
-        "training the temporal lifter on the first 80% of the real mouse, lifting the last 20%"
+    with (
+        progress.step(
+            "training the temporal lifter on the first 80% of the real mouse, lifting the last 20%"
+        ),
+        input_range_notes(progress.write, "sklift demo: note: the held-out frames: "),
     ):
         final = _final_model(triangulated["real mouse"], sessions["real mouse"], s, folder)
     print(
@@ -314,7 +326,19 @@ def _run(folder, s, progress, *, figures, quick):
         "model (3D error, mm):"
     )
     print(format_table(pd.DataFrame(final["errors"]).T, digits=2))
+    keypoints_table = final.pop("keypoint_table")
+    print(
+        "\nPer keypoint, the same held-out frames: the temporal lifter against its target (the "
+        "triangulated poses) beside the mean-pose baseline (each keypoint at its mean training "
+        "height); filled %: frames whose bottom-view x, y the triangulation filled"
+    )
+    print(format_table(keypoints_table, digits=2))
+    keypoint_lines = keypoint_sentences(keypoints_table, "held-out frames")
+    for line in keypoint_lines:
+        print(line)
     summary["final_model"] = {k: v for k, v in final.items() if k not in ("figure_data",)}
+    summary["final_model"]["per_keypoint"] = keypoints_table.round(4).to_dict(orient="index")
+    summary["final_model"]["verdicts"] = keypoint_lines
 
     # 7. Figures ---------------------------------------------------------------------------------
     if figures:
@@ -345,7 +369,13 @@ def _run(folder, s, progress, *, figures, quick):
         f.write("\n\n" + "\n".join(f"- {line}" for line in verdicts) + "\n")
         f.write(f"\n## The saved model on the held-out last {final['n_test']} frames (mm)\n\n")
         f.write(markdown_table(pd.DataFrame(final["errors"]).T.round(3)))
-        f.write("\n")
+        f.write(
+            "\n\n### Per keypoint, beside the mean-pose baseline (mm)\n\n"
+            "filled %: frames whose bottom-view x, y the triangulation filled (the lifter's "
+            "2D input there is a guess over time).\n\n"
+        )
+        f.write(markdown_table(keypoints_table))
+        f.write("\n\n" + "\n".join(f"- {line}" for line in keypoint_lines) + "\n")
     summary["final_model"].pop("errors_table", None)
     return summary
 
@@ -356,8 +386,12 @@ def _evaluate(triangulated, sessions, s, progress):
     protocols = ("paper", "blocked")
     n_fits = 2 * s["n_splits"] * len(triangulated) * len(protocols)
     results = {}
-    with progress.step(
-        f"evaluating both lifters on the bottom view, paper and blocked protocols: {n_fits} fits"
+    with (
+        progress.step(
+            f"evaluating both lifters on the bottom view, paper and blocked protocols: {n_fits} "
+            "fits"
+        ),
+        input_range_notes(progress.write, "sklift demo: note: a test set: ", limit=1),
     ):
         for name, result in triangulated.items():
             params = {model: dict(s[model]) for model in ("linear", "temporal")}
@@ -408,7 +442,7 @@ def _lifting_table(results):
 
 
 def _verdicts(results):
-    """Which model wins under each protocol, and the ratio blocked / paper, in words."""
+    """Which model wins, the ratio blocked / paper, each model beside the baseline, in words."""
     lines = []
     names = list(dict.fromkeys(name for name, _ in results))
     for name in names:
@@ -431,6 +465,11 @@ def _verdicts(results):
             f"{m} {errors['blocked'][m] / errors['paper'][m]:.1f}x" for m in ("linear", "temporal")
         )
         lines.append(f"{name}: " + "; ".join(parts) + f"; blocked / paper: {ratio}")
+        for protocol in ("paper", "blocked"):
+            summ = results[(name, protocol)].summary
+            baseline = float(summ[("test_error_mean_pose", "mean")].mean())
+            for model, error in errors[protocol].items():
+                lines.append(baseline_sentence(f"{name}, {protocol}, {model}", error, baseline))
     return lines
 
 
@@ -466,6 +505,11 @@ def _final_model(result, session, s, folder):
     }
     per_kp = {name: np.linalg.norm(a - b, axis=-1).mean(0) for name, (a, b) in pairs.items()}
     errors = {name: _errors(a, b) for name, (a, b) in pairs.items()}
+    test_errors, baseline = holdout_errors(model, X, Y, train, test)
+    # The lifter's 2D input is the triangulated x, y: filled over time where the bottom camera
+    # gave no reliable detection.
+    filled = 1 - result.xy_measured[test].mean(axis=0)
+    table = keypoint_table(model.keypoints_, {"temporal": test_errors}, baseline, filled)
     # the held-out frame with the highest nose: a rearing, the hardest height to lift
     head = keypoints.index(model.keypoints_[model.nose_index_])
     frame = int(np.argmax(truth[:, head, 2]))
@@ -475,6 +519,7 @@ def _final_model(result, session, s, folder):
         "window": window,
         "epochs": params["max_epochs"],
         "errors": errors,
+        "keypoint_table": table,
         "figure_data": {
             "keypoints": keypoints,
             "per_keypoint": per_kp,

@@ -13,11 +13,20 @@ from sklift._cli._common import (
     atomic_path,
     check_output,
     comma_list,
+    format_table,
     read_poses3d,
+)
+from sklift._cli._report import (
+    baseline_sentence,
+    holdout_errors,
+    input_range_notes,
+    keypoint_sentences,
+    keypoint_table,
 )
 
 SCENARIOS = ("xy", "xz", "xz45", "zy")
 PROTOCOLS = ("paper", "blocked", "forward")
+SCENARIO_NAMES = {"xy": "(x,y)->z", "xz": "(x,z)->y", "xz45": "(x,z)->y 45deg", "zy": "(z,y)->x"}
 # What --protocol runs, in this order.
 PROTOCOL_SETS = {"both": ("paper", "blocked"), "all": PROTOCOLS}
 TITLES = {
@@ -47,7 +56,15 @@ repeated train/test splits, under three protocols:
 
 Prints the training loss (dropout on, as the paper's "train") and the test MPJPE (mean ±
 std over the splits) in z-units, the paper's unit, and in mm, with the error of the
-mean-pose baseline (every frame lifted to the training frames' mean depth).
+mean-pose baseline (every frame lifted to the training frames' mean depth), and says in a
+sentence when a model is not clearly better than it (an error above 0.8 x the baseline's).
+
+Per keypoint: one more fit per scenario and model, trained on the earlier frames of each
+file and tested on its last 20 % after a gap of the window (as --protocol forward), gives
+each keypoint's test error beside the mean-pose baseline's, flags the keypoints not
+clearly better than it, and the keypoints the view hardly sees: missing or filled (the
+`filled` coord of `sklift triangulate`) in more than 50 % of their frames. --no-per-keypoint
+skips it.
 
 Scenarios: xy (x,y)->z bottom view; xz (x,z)->y side view; xz45 (x,z)->y rotated 45
 degrees about x, a diagonal view from above; zy (z,y)->x view along the body.
@@ -118,6 +135,11 @@ def add_parser(sub):
         "past and testing on a later stretch (forward), paper and blocked (both), or all three",
     )
     p.add_argument("--paper", action="store_true", help="show the paper's numbers beside ours")
+    p.add_argument(
+        "--no-per-keypoint",
+        action="store_true",
+        help="skip the per-keypoint table (one more fit per scenario and model)",
+    )
     p.add_argument("--random-state", type=int, default=0, help="seed of splits and networks")
     p.add_argument(
         "--out",
@@ -158,9 +180,10 @@ def run(args):
             "--protocol forward needs --splits of at least 2 (its training sets expand from "
             "split to split), got 1"
         )
-    progress = Progress(2)
+    per_keypoint = not args.no_per_keypoint
+    progress = Progress(3 if per_keypoint else 2)
     with progress.step(f"reading {len(args.poses3d)} 3D file(s)"):
-        poses, keypoints, groups = read_poses3d(args.poses3d)
+        poses, keypoints, groups, filled = read_poses3d(args.poses3d, return_filled=True)
         poses, n_filled = fill_missing(poses, groups)
         if np.isnan(poses).any():
             raise CommandError(
@@ -209,9 +232,12 @@ def run(args):
                 f"per file ({why})"
             )
     results = {}
-    with progress.step(
-        f"evaluating {len(args.models)} model(s) on {len(args.scenarios)} "
-        f"scenario(s), {len(poses)} frames: {n_fits} fits"
+    with (
+        progress.step(
+            f"evaluating {len(args.models)} model(s) on {len(args.scenarios)} "
+            f"scenario(s), {len(poses)} frames: {n_fits} fits"
+        ),
+        input_range_notes(progress.write, "sklift evaluate: note: a test set: ", limit=1),
     ):
         for protocol in protocols:
             try:
@@ -232,14 +258,43 @@ def run(args):
                 )
             except ValueError as exc:
                 raise CommandError(str(exc)) from exc
+    tables = {}
+    if per_keypoint:
+        n_extra = len(args.scenarios) * len(args.models)
+        with progress.step(
+            f"per keypoint: {n_extra} more fit(s), on the earlier frames of each file, "
+            "tested on its last 20 %"
+        ):
+            tables = _keypoint_tables(
+                args, poses, keypoints, groups, filled, nose=nose, tail=tail, params=params
+            )
     reference = PAPER_TABLE if args.paper else None
     parts = []
     for protocol, result in results.items():
         title = TITLES[protocol]
         markdown = result.to_markdown(units=("z", "mm"), reference=reference)
-        baseline = result.summary[("test_error_mean_pose", "mean")].groupby(level=0).mean()
+        summ = result.summary
+        baseline = summ[("test_error_mean_pose", "mean")].groupby(level=0).mean()
         lines = ", ".join(f"{s} {v:.2f} mm" for s, v in baseline.items())
-        parts.append(f"{title}\n\n{markdown}\n\nMean-pose baseline (test): {lines}")
+        verdicts = [
+            baseline_sentence(
+                f"{scenario} {model}",
+                float(summ.loc[(scenario, model), ("test_error", "mean")]),
+                float(summ.loc[(scenario, model), ("test_error_mean_pose", "mean")]),
+            )
+            for scenario, model in summ.index
+        ]
+        parts.append(
+            f"{title}\n\n{markdown}\n\nMean-pose baseline (test): {lines}\n" + "\n".join(verdicts)
+        )
+    for scenario, table in tables.items():
+        parts.append(
+            f"Per keypoint, {SCENARIO_NAMES.get(scenario, scenario)}: test error on the last "
+            "20 % of each file (trained on the earlier frames, a gap of the window between), "
+            "beside the mean-pose baseline (each keypoint at its mean training depth); "
+            "filled %: frames where the file's point is missing or filled\n\n"
+            f"{format_table(table)}\n\n" + "\n".join(keypoint_sentences(table, scenario))
+        )
     text = "\n\n".join(parts)
     print(text)
     if out is not None:
@@ -252,6 +307,60 @@ def run(args):
                 pd.concat([r.splits for r in results.values()]).to_csv(tmp, index=False)
             else:
                 payload = {p: r.to_dict() for p, r in results.items()}
+                if tables:
+                    payload["per_keypoint"] = {
+                        scenario: table.to_dict(orient="index")
+                        for scenario, table in tables.items()
+                    }
                 tmp.write_text(json.dumps(payload, indent=1, default=str) + "\n")
         print(f"Wrote {out}")
     return 0
+
+
+def _keypoint_tables(args, poses, keypoints, groups, filled, *, nose, tail, params):
+    """Per scenario, :func:`~sklift._cli._report.keypoint_table` of one forward split.
+
+    Each model trains on the earlier frames of each file and is tested on its last 20 %,
+    after a gap of the largest window (:class:`~sklift.model_selection.ForwardSplit`).
+    """
+    from sklift._cli._lifting import poses3d_frame
+    from sklift.lifting import make_view_lifter, view_coordinates
+    from sklift.model_selection import ForwardSplit
+
+    if args.keypoints:
+        index = [keypoints.index(k) for k in args.keypoints]
+        poses, filled, keypoints = poses[:, index], filled[:, index], list(args.keypoints)
+    Y = poses3d_frame(poses, keypoints)
+    tables = {}
+    for scenario in args.scenarios:
+        X = view_coordinates(Y, scenario, nose=nose, tail=tail)
+        models = {
+            m: make_view_lifter(
+                scenario,
+                m,
+                preset=args.preset,
+                nose=nose,
+                tail=tail,
+                random_state=args.random_state,
+                verbose=0,
+                **params[m],
+            )
+            for m in args.models
+        }
+        gap = max(int(e.get_params().get("lifter__window", 1)) for e in models.values())
+        try:
+            cv = ForwardSplit(n_splits=2, test_size=0.2, gap=gap)  # the last split: the last 20 %
+            *_, (train, test) = cv.split(X, None, groups)
+        except ValueError as exc:
+            raise CommandError(
+                f"per keypoint: {str(exc).rstrip('.')}; pass --no-per-keypoint to skip it"
+            ) from exc
+        errors, baseline = {}, None
+        for name, model in models.items():
+            try:
+                model.fit(X.iloc[train], Y.iloc[train], groups=groups[train])
+            except ValueError as exc:
+                raise CommandError(str(exc)) from exc
+            errors[name], baseline = holdout_errors(model, X, Y, train, test, groups)
+        tables[scenario] = keypoint_table(keypoints, errors, baseline, filled[test].mean(axis=0))
+    return tables

@@ -27,11 +27,16 @@ from sklift._cli._common import (
     poses_frame,
     read_poses3d,
 )
+from sklift._cli._report import input_range_notes
 
 DEFAULT_LIFT_THRESHOLD = 0.6  # DeepLabCut likelihoods; SLEAP scores get 0 (lift_threshold)
 MODEL_SUFFIXES = (".skops",)
 PICKLE_SUFFIXES = (".joblib", ".pkl", ".pickle")
 VIEWS = ("xy", "xz", "xz45", "zy")
+# The coords of a lifted keypoint's standard deviations in the output, after x, y, z: another
+# coord of the same keypoint (as sklift triangulate's `filled`), never a keypoint of its own.
+STD_COORDS = ("x_std", "y_std", "z_std")
+STD_Z90 = 1.645  # the normal's 95th percentile: |error| <= 1.645 std for 90 % of the errors
 
 FIT_DESCRIPTION = """\
 Train a lifter for one camera view on 3D poses and save it (a sklift ViewLifter, .skops).
@@ -87,7 +92,15 @@ A side-view model (xz, xz45, zy) needs the view's coordinates in the body frame,
 single side camera does not give: use a 3D file. A side-view model's output is in the
 body frame.
 
-The output is a DeepLabCut-style 3D file (coords x, y, z per keypoint).
+The output is a DeepLabCut-style 3D file: coords x, y, z per keypoint (mm), then x_std,
+y_std, z_std, the standard deviation of each lifted coordinate (mm; 90 % of the errors on
+frames after the training ones fall within 1.645 std). Only the lifted depth is uncertain:
+the view's own coordinates have std 0 (unless a pixel model's calibration has the camera's
+centre: its x, y then move with the height along the line of sight). A model without standard deviations (an older sklift, or fitted on too few
+frames to hold out a later stretch) writes x, y, z only, and says so. sklift's readers
+(`sklift fit`, `evaluate`, `lift`) read the x, y, z of such a file and leave the std coords
+out. Inputs in other units than the model's (pixels for a model of floor mm) are an error;
+frames outside the training range (another body size or place) are a note on stderr.
 
 MODEL is a .skops file from `sklift fit`: loading it constructs only sklift's and
 scikit-learn's classes and runs no code from the file. A joblib/pickle model file (as
@@ -545,23 +558,45 @@ def run_lift(args):
         ]
     results = []
     name = type(model.lifter_).__name__
+    has_std = getattr(model, "std_log_scale_", None) is not None
     with progress.step(f"lifting with the {name} (view {model.view})"):
-        for X, Y in inputs:
-            try:
-                lifted = model._keypoint_major(model.predict(X))
-                err = None if Y is None else -model.score(X, Y)
-            except ValueError as exc:
-                raise CommandError(str(exc)) from exc
-            results.append((lifted, err))
+        for path, (X, Y) in zip(args.detections, inputs, strict=True):
+            hint = f"the {', '.join(STD_COORDS)} columns say"
+            with input_range_notes(progress.write, f"sklift lift: note: {path}: ", std_hint=hint):
+                try:
+                    if has_std:
+                        lifted, std = model.predict(X, return_std=True)
+                        std = model._keypoint_major(std)
+                    else:
+                        lifted, std = model.predict(X), None
+                    lifted = model._keypoint_major(lifted)
+                    err = None if Y is None else -model.score(X, Y)
+                except ValueError as exc:
+                    raise CommandError(str(exc)) from exc
+            results.append((lifted, std, err))
     with progress.step(f"writing {len(outs)} file(s)"):
-        for (lifted, _), out in zip(results, outs, strict=True):
+        for (lifted, std, _), out in zip(results, outs, strict=True):
+            extra = None
+            if std is not None:
+                extra = {c: std[..., i] for i, c in enumerate(STD_COORDS)}
             with atomic_path(out) as tmp:
-                write_dlc(poses_frame(lifted, model.keypoints_), tmp)
-    for (lifted, err), path, out in zip(results, args.detections, outs, strict=True):
+                write_dlc(poses_frame(lifted, model.keypoints_, extra), tmp)
+    for (lifted, _, err), path, out in zip(results, args.detections, outs, strict=True):
         msg = f"{path}: {len(lifted)} frames lifted -> {out}"
         if err is not None:
             msg += f"; 3D error against the file's own poses (MPJPE): {err:.2f} mm"
         print(msg)
+    if has_std:
+        print(
+            f"Standard deviations in {', '.join(STD_COORDS)} (mm): 90 % of the errors on "
+            f"later frames fall within {STD_Z90:.3f} std"
+        )
+    else:
+        print(
+            "The model has no standard deviations (an older sklift, or too few frames to hold "
+            "out a later stretch when it was fitted): the output has x, y, z only; refit it "
+            f"with `sklift fit` on more frames for {', '.join(STD_COORDS)}"
+        )
     return 0
 
 
