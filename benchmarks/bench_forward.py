@@ -60,6 +60,8 @@ CONFIGS = {
     # Each change alone, to tell which one moves the error.
     "mirror_only": {"calibration_fraction": 0.0},
     "holdout_only": {"augment": ()},
+    # A larger held-out stretch for the std (the model kept is the same).
+    "calibration_20": {"calibration_fraction": 0.2},
 }
 Z90 = 1.6448536269514722
 
