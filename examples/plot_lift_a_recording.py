@@ -146,9 +146,9 @@ for i, f in enumerate(shown):
 # %%
 # An animation of the lifted frames
 # ---------------------------------
-# :func:`~sklift.plotting.animate_poses` writes the truth beside the lifted poses as a GIF
-# (Pillow; ``.mp4`` needs ffmpeg), every second frame of the first 40 held-out frames, with
-# each frame's error in the title.  Open the file it prints in a web browser or an image
+# :func:`~sklift.plotting.animate_poses` writes the truth and the lifted poses overlaid, on
+# axes that follow the animal, as a GIF (Pillow; ``.mp4`` needs ffmpeg): every second frame of
+# the first 40 held-out frames, with each frame's error in the title.  Open the file it prints in a web browser or an image
 # viewer.
 gif = animate_poses(
     true_test,

@@ -57,7 +57,8 @@ __all__ = ["ViewLifter"]
 
 _PIXELS_HINT = (
     "For a bottom camera's pixels, fit and predict with camera= (its Camera, FloorHomography "
-    "or OrthogonalTriangulator), or give `sklift fit` and `sklift lift` --calibration."
+    "or OrthogonalTriangulator), or give `sklift fit` --calibration (the model it saves then "
+    "takes the pixels that `sklift lift` reads)."
 )
 
 
