@@ -24,6 +24,7 @@ keypoints in mm (origin: github.com/talmolab/stac-mjx,
 # the floor position ``x, y`` (mm) of every keypoint.
 import matplotlib.pyplot as plt
 import numpy as np
+import pandas as pd
 
 from sklift.datasets import load_mouse3d
 from sklift.lifting import make_view_lifter, view_coordinates
@@ -73,6 +74,29 @@ mean_pose[z_columns] = Y3d.iloc[train][z_columns].mean().to_numpy()
 print(f"test MPJPE, lifted:         {mpjpe(Y_test, lifted):.2f} mm")
 print(f"test MPJPE, mean pose:      {mpjpe(Y_test, mean_pose):.2f} mm")
 print(f"score (negative MPJPE, mm): {model.score(X2d.iloc[test], Y_test):.2f}")
+
+# %%
+# Each keypoint beside the baseline, and how sure the model is
+# -------------------------------------------------------------
+# ``predict(X2d, return_std=True)`` also gives the standard deviation of every lifted
+# coordinate (mm): ``fit`` held out the last tenth of its frames, measured the errors there,
+# and calibrated the std so that 90 % of them fall within 1.645 std; frames whose 2D pose is
+# unlike the training poses get a larger std.  On frames recorded later, the fraction within
+# the interval says whether that holds.
+lifted, std = model.predict(X2d.iloc[test], return_std=True)
+error = (lifted[z_columns] - Y_test[z_columns]).abs()
+table = pd.DataFrame(
+    {
+        "lifted (mm)": error.mean().to_numpy(),
+        "mean pose (mm)": (mean_pose[z_columns] - Y_test[z_columns]).abs().mean().to_numpy(),
+        "within 90 % interval": (error <= 1.645 * std[z_columns]).mean().to_numpy(),
+    },
+    index=keypoints,
+)
+table["better than the baseline"] = table["lifted (mm)"] < 0.8 * table["mean pose (mm)"]
+print(table.round(2).to_markdown())
+worse = table.index[~table["better than the baseline"]].tolist()
+print(f"not clearly better than the mean pose (above 0.8 x its error): {worse or 'none'}")
 
 # %%
 # The bottom view gives ``x, y`` exactly here, so the 3D error is the error of the lifted
