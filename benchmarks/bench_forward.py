@@ -148,12 +148,17 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", choices=("mouse3d", "simulated", "both"), default="both")
     parser.add_argument(
-        "--protocols", nargs="+", default=["paper", "blocked", "forward"],
+        "--protocols",
+        nargs="+",
+        default=["paper", "blocked", "forward"],
         choices=("paper", "blocked", "forward"),
     )
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument(
-        "--configs", nargs="+", default=["old", "new"], choices=tuple(CONFIGS),
+        "--configs",
+        nargs="+",
+        default=["old", "new"],
+        choices=tuple(CONFIGS),
         help="which settings to fit (all but new only on the forward protocol, unless "
         "--old-everywhere)",
     )
