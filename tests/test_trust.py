@@ -239,3 +239,15 @@ def test_the_kept_lifter_saw_every_frame(mouse):
         b.fit(X[:600].to_numpy(), Y[:600].to_numpy())
     assert a.n_calibration_frames_ == 60 and b.n_calibration_frames_ == 0
     assert_allclose(a.predict(X[600:].to_numpy()), b.predict(X[600:].to_numpy()), rtol=1e-6)
+
+
+def test_one_convergence_warning_for_the_two_fits(mouse):
+    from sklearn.exceptions import ConvergenceWarning
+
+    X, Y = mouse
+    model = ViewLifter("xy", _small_linear(max_epochs=2), nose=0, tail=3, augment=())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model.fit(X[:600].to_numpy(), Y[:600].to_numpy())
+    assert model.n_calibration_frames_ == 60
+    assert sum(issubclass(w.category, ConvergenceWarning) for w in caught) == 1

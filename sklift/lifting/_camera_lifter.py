@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.preprocessing import StandardScaler
 from sklearn.utils import check_array, check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval
@@ -404,7 +405,10 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
             # the std.  The lifter kept then sees every row.
             first = clone(lifter)
             fit_params = {"groups": seq_ok[train]} if _takes_groups(first, "fit") else {}
-            first.fit(Z[train], T[train], **fit_params)
+            with warnings.catch_warnings():
+                # The fit that follows, with the same settings, says it if they fall short.
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                first.fit(Z[train], T[train], **fit_params)
             self.lifter_ = first
             rows = np.flatnonzero(ok)[held]
             params = {"groups": seq_ok[held]} if _takes_groups(first, "predict") else {}

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numbers
+import warnings
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
@@ -516,7 +518,10 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         data = (X, Y, Z, T, inputs, targets, seen, seq)
         self.std_log_scale_ = self.std_power_ = self.std_reference_ = None
         if self.n_calibration_frames_ >= MIN_CALIBRATION_FRAMES:
-            self.lifter_ = self._train(clone(lifter), train, *data)
+            with warnings.catch_warnings():
+                # The fit that follows, with the same settings, says it if they fall short.
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                self.lifter_ = self._train(clone(lifter), train, *data)
             self._fit_std(Z, targets, seq, train, held)
         self.lifter_ = self._train(lifter, slice(None), *data)
         return self
