@@ -79,7 +79,7 @@ print(f"score (negative MPJPE, mm): {model.score(X2d.iloc[test], Y_test):.2f}")
 # Each keypoint beside the baseline, and how sure the model is
 # -------------------------------------------------------------
 # ``predict(X2d, return_std=True)`` also gives the standard deviation of every lifted
-# coordinate (mm): ``fit`` held out the last tenth of its frames, measured the errors there,
+# coordinate (mm): ``fit`` held out the last fifth of its frames, measured the errors there,
 # and calibrated the std so that 90 % of them fall within 1.645 std; frames whose 2D pose is
 # unlike the training poses get a larger std.  On frames recorded later, the fraction within
 # the interval says whether that holds.

@@ -276,7 +276,7 @@ def test_clear_errors(call, match, mouse):
 # ------------------------------------------------------------------ return_std
 def test_return_std_from_the_later_frames_of_each_camera(fitted, mouse):
     model = fitted
-    assert model.n_calibration_frames_ == 6 * 120  # the last tenth of each camera's frames
+    assert model.n_calibration_frames_ == 6 * 240  # the last fifth of each camera's frames
     cam = _side_camera()
     pixels = cam.project(mouse[1200:1400]).reshape(200, -1)
     poses, std = model.predict(pixels, camera=cam, return_std=True)

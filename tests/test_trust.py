@@ -77,7 +77,7 @@ def test_fit_holds_out_the_end_of_each_sequence(mouse):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         model.fit(X[:1000].to_numpy(), Y[:1000].to_numpy(), groups=groups)
-    assert model.n_calibration_frames_ == 100  # the last tenth: the second sequence's end
+    assert model.n_calibration_frames_ == 200  # the last fifth: the second sequence's end
     # A lifter that never saw the held-out frames: fit on the training rows alone agrees.
     assert model.std_log_scale_.shape == (len(KEYPOINTS),)
     assert 0.0 <= model.std_power_ <= 3.0
@@ -233,11 +233,11 @@ def test_the_kept_lifter_saw_every_frame(mouse):
     kw = dict(nose=0, tail=3, augment=(), random_state=0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        a = ViewLifter("xy", _small_linear(max_epochs=1), calibration_fraction=0.1, **kw)
+        a = ViewLifter("xy", _small_linear(max_epochs=1), calibration_fraction=0.2, **kw)
         b = ViewLifter("xy", _small_linear(max_epochs=1), calibration_fraction=0.0, **kw)
         a.fit(X[:600].to_numpy(), Y[:600].to_numpy())
         b.fit(X[:600].to_numpy(), Y[:600].to_numpy())
-    assert a.n_calibration_frames_ == 60 and b.n_calibration_frames_ == 0
+    assert a.n_calibration_frames_ == 120 and b.n_calibration_frames_ == 0
     assert_allclose(a.predict(X[600:].to_numpy()), b.predict(X[600:].to_numpy()), rtol=1e-6)
 
 
@@ -249,5 +249,5 @@ def test_one_convergence_warning_for_the_two_fits(mouse):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         model.fit(X[:600].to_numpy(), Y[:600].to_numpy())
-    assert model.n_calibration_frames_ == 60
+    assert model.n_calibration_frames_ == 120
     assert sum(issubclass(w.category, ConvergenceWarning) for w in caught) == 1

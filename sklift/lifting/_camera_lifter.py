@@ -130,7 +130,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     keypoint_dropout : float, default=0.0
         In :meth:`fit`, hide each keypoint of each frame with this probability (drawn from
         ``random_state``), so that the model learns to lift frames with occluded keypoints.
-    calibration_fraction : float, default=0.1
+    calibration_fraction : float, default=0.2
         For ``predict(X, return_std=True)``: the last fraction of each camera's rows (its
         later frames), after a gap of the lifter's receptive field, is held out of a first
         fit, and the errors there calibrate the standard deviations (see
@@ -210,7 +210,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         camera=None,
         keypoints=None,
         keypoint_dropout=0.0,
-        calibration_fraction=0.1,
+        calibration_fraction=0.2,
         random_state=None,
     ):
         self.lifter = lifter
@@ -458,7 +458,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
                 f"return_std=True needs the errors of later frames held out of a first fit, "
                 f"and this CameraLifter held out {getattr(self, 'n_calibration_frames_', 0)} "
                 f"rows (at least {MIN_CALIBRATION_FRAMES} are needed): fit it with "
-                "calibration_fraction > 0 (default 0.1) on enough frames per camera."
+                "calibration_fraction > 0 (default 0.2) on enough frames per camera."
             )
         std = depth_std(self.std_log_scale_, self.std_power_, novelty(self.std_reference_, Z))
         return std.reshape(shape)

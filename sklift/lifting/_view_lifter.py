@@ -183,16 +183,22 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         ``()`` is the paper's pipeline.
 
         Chosen on the forward protocol (``benchmarks/bench_forward.py``, the quick temporal
-        lifter, 3 seeds x 3 forward splits): see the README's results for the figures.
+        lifter, 3 seeds x 3 forward splits): on the simulated session the mirror lowers the
+        error from 1.80 +- 0.21 to 1.57 +- 0.12 mm; on the bundled mouse it changes little
+        (2.01 +- 0.15 against 2.05 +- 0.25 mm).
     mirror_pairs : list of (str, str), default=None
         The (left, right) keypoint pairs of ``"mirror"``; None finds them from the names
         (``Ear_L``/``Ear_R``, ``left_ear``/``right_ear``, ``EarL``/``EarR``, ...).
-    calibration_fraction : float in [0, 0.5), default=0.1
+    calibration_fraction : float in [0, 0.5), default=0.2
         For ``predict(X, return_std=True)``: the last fraction of the frames (rows in time
         order), after a gap of the lifter's receptive field, is held out of a first fit, and
         the lifted depths' errors there calibrate the standard deviations.  The lifter kept
         is then fitted on every frame (the same model as with 0), so ``fit`` trains twice.
         0: one fit, and no ``return_std``.
+
+        On later frames (``benchmarks/bench_forward.py``, forward protocol) the nominal 90 %
+        intervals held 85 % of the lifted heights on the bundled mouse and 87 % on the
+        simulated session with 0.2 (84 % and 85 % with 0.1).
     random_state : int, RandomState instance or None, default=None
         Seeds the default lifter, the occlusions of ``keypoint_dropout`` and the sizes of
         ``augment``; a given
@@ -308,7 +314,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         occlusion_length=25,
         augment="auto",
         mirror_pairs=None,
-        calibration_fraction=0.1,
+        calibration_fraction=0.2,
         random_state=None,
     ):
         self.view = view
@@ -612,7 +618,7 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
                 f"return_std=True needs the errors of frames held out after the training "
                 f"frames, and this ViewLifter held out {n_held} (at least "
                 f"{MIN_CALIBRATION_FRAMES} are needed): fit it with calibration_fraction > 0 "
-                "(default 0.1) on sequences long enough for the held-out stretch and a gap of "
+                "(default 0.2) on sequences long enough for the held-out stretch and a gap of "
                 "the lifter's receptive field."
             )
         n_keypoints = len(self.keypoints_)
