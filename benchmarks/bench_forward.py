@@ -15,10 +15,12 @@ mean-pose baseline (every keypoint at its mean training height).  For each split
 - ``old``: the defaults before this benchmark (``augment=()``, ``calibration_fraction=0``: no
   mirror, no held-out stretch);
 - ``new``: today's defaults (``augment="auto"``: the mirror image when left/right twins are
-  found; ``calibration_fraction=0.1``: the last tenth of the training frames held out to
-  calibrate ``predict(X, return_std=True)``),
+  found; ``calibration_fraction=0.2``: the last fifth of the training frames held out of a
+  first fit to calibrate ``predict(X, return_std=True)``, the model kept fitted on all),
+- ``--configs`` also takes ``mirror_only``, ``holdout_only`` and ``calibration_20`` (each
+  change alone; ``calibration_20`` is ``new`` since the default became 0.2),
 
-and, for ``new``, the coverage of the nominal 90 % intervals (``|error| <= 1.645 std``) of the
+and, wherever the model has a std, the coverage of the nominal 90 % intervals (``|error| <= 1.645 std``) of the
 lifted heights and the rank correlation (Spearman) of the predicted std with the error, per
 coordinate and per frame (mean over keypoints).
 
@@ -60,7 +62,7 @@ CONFIGS = {
     # Each change alone, to tell which one moves the error.
     "mirror_only": {"calibration_fraction": 0.0},
     "holdout_only": {"augment": ()},
-    # A larger held-out stretch for the std (the model kept is the same).
+    # A 0.2 held-out stretch for the std (the model kept is the same); today's default.
     "calibration_20": {"calibration_fraction": 0.2},
 }
 Z90 = 1.6448536269514722
