@@ -62,7 +62,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     for name, augment in SETTINGS.items():
         model = make_view_lifter("xy", "temporal", preset="quick", random_state=0, **params)
-        model.set_params(augment=augment, random_state=0)
+        model.set_params(augment=augment, calibration_fraction=0.0, random_state=0)
         t = time.perf_counter()
         result = evaluate_lifter(model, X, Y, cv=cv, scoring="mpjpe", n_jobs=args.n_jobs)
         test = result.splits["test_error"]

@@ -88,7 +88,10 @@ def main(argv=None):
         train, n_views=args.views, cameras=rig.cameras, noise=NOISE_PX, random_state=0
     )
     t = time.perf_counter()
-    invariant = CameraLifter(lifter(args.epochs, args.hidden), keypoints=KEYPOINTS)
+    # calibration_fraction=0: the model kept is the same, fitted once (no return_std needed).
+    invariant = CameraLifter(
+        lifter(args.epochs, args.hidden), keypoints=KEYPOINTS, calibration_fraction=0.0
+    )
     invariant.fit(views.X, views.y, camera=views.cameras, camera_index=views.camera_index)
     fit_time = time.perf_counter() - t
     print(f"view-invariant model: {len(views.X)} rows, {fit_time:.0f} s", flush=True)
@@ -107,7 +110,9 @@ def main(argv=None):
             invariant.predict(X_test, camera=cam).reshape(test.shape), test
         )
         t = time.perf_counter()
-        per = CameraLifter(lifter(args.per_camera_epochs, args.hidden), camera=cam)
+        per = CameraLifter(
+            lifter(args.per_camera_epochs, args.hidden), camera=cam, calibration_fraction=0.0
+        )
         per.fit(X_train, y_train)
         row["per_camera_fit_s"] = round(time.perf_counter() - t, 1)
         row["error_per_camera"], row["pose_error_per_camera"] = errors(
@@ -116,7 +121,8 @@ def main(argv=None):
         # Its error on its own training frames: a model that fits them well but not the
         # held-out stretch did not generalise to where the animal went next.
         row["train_error_per_camera"] = errors(per.predict(X_train).reshape(train.shape), train)[0]
-        mean = CameraLifter(DummyRegressor(), camera=cam).fit(X_train, y_train)
+        mean = CameraLifter(DummyRegressor(), camera=cam, calibration_fraction=0.0)
+        mean = mean.fit(X_train, y_train)
         row["error_mean"], row["pose_error_mean"] = errors(
             mean.predict(X_test).reshape(test.shape), test
         )

@@ -89,6 +89,8 @@ def main(argv=None):
         Xo, hidden = (X, 0.0) if fraction == 0 else occlude(X, fraction, pattern, rng)
         for name, setting in SETTINGS.items():
             model = make_view_lifter("xy", "temporal", preset="quick", random_state=0, **params)
+            # The settings its figures were measured with: no mirror copies, one fit.
+            model.set_params(augment=(), calibration_fraction=0.0)
             model.set_params(**setting, random_state=0)
             t = time.perf_counter()
             result = evaluate_lifter(model, Xo, Y, cv=cv, scoring="mpjpe", n_jobs=args.n_jobs)
