@@ -260,7 +260,7 @@ def test_one_camera_model_and_a_pipeline(mouse):
             lambda m, X, y: m.fit(X, y, camera=[_side_camera()], camera_index=np.ones(20, int)),
             r"camera_index must lie in \[0, 0\]",
         ),
-        (lambda m, X, y: m.fit(X, y[:, :-3], camera=_side_camera()), "y must be 3D poses"),
+        (lambda m, X, y: m.fit(X, y[:, :-3], camera=_side_camera()), "y must have 3 columns"),
         (lambda m, X, y: m.fit(X, None, camera=_side_camera()), "requires y"),
         (lambda m, X, y: m.fit(X[:, :-1], y, camera=_side_camera()), "2 columns"),
     ],
@@ -293,3 +293,23 @@ def test_return_std_needs_a_held_out_stretch(mouse):
     cam = _side_camera()
     with pytest.raises(ValueError, match="calibration_fraction"):
         model.predict(cam.project(mouse[:10]).reshape(10, -1), camera=cam, return_std=True)
+
+
+def test_y_columns_by_name_and_predict_in_their_order(mouse):
+    views = make_virtual_views(mouse[:300], n_views=2, random_state=0)
+    lifter = LinearLifter(hidden_size=8, n_blocks=1, max_epochs=1, num_threads=1, random_state=0)
+    names = [f"{k}_{c}" for k in KEYPOINTS for c in "xyz"]
+    y = pd.DataFrame(views.y, columns=names)
+    shuffled = y[names[::-1]]
+    kw = dict(camera=views.cameras, camera_index=views.camera_index)
+    plain = CameraLifter(lifter, keypoints=KEYPOINTS, calibration_fraction=0.0).fit(
+        views.X, y, **kw
+    )
+    model = CameraLifter(lifter, keypoints=KEYPOINTS, calibration_fraction=0.0).fit(
+        views.X, shuffled, **kw
+    )
+    cam = _side_camera()
+    X = cam.project(mouse[:20]).reshape(20, -1)
+    got = model.predict(X, camera=cam)
+    assert list(got.columns) == names[::-1]
+    pd.testing.assert_frame_equal(got[names], plain.predict(X, camera=cam), rtol=1e-6)

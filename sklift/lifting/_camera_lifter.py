@@ -9,7 +9,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.preprocessing import StandardScaler
-from sklearn.utils import check_array, check_random_state
+from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval
 from sklearn.utils.validation import check_is_fitted, validate_data
 
@@ -18,6 +18,7 @@ from sklift.datasets import look_at
 from sklift.lifting._camera_features import CameraGeometry, decode, encode_inputs, encode_targets
 from sklift.lifting._columns import keypoint_names, match_columns
 from sklift.lifting._output import PoseOutputMixin
+from sklift.lifting._poses3d import check_poses3d
 from sklift.lifting._trust import (
     MIN_CALIBRATION_FRAMES,
     calibration_rows_per_camera,
@@ -309,25 +310,16 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         return [f"kp{i}" for i in range(n_keypoints)]
 
     def _check_y(self, y, n_frames):
+        """Y as (n_frames, n_keypoints, 3): a DataFrame's columns matched by name, as X's."""
         if y is None:
             raise ValueError(
                 "CameraLifter requires y to be passed, but the target y is None: pass the 3D "
                 "poses of the frames of X (arena frame, mm)."
             )
-        values = check_array(
-            y, dtype=np.float64, ensure_all_finite="allow-nan", ensure_2d=False, input_name="y"
-        )
-        check_coordinate_bound(values, what="y", columns=getattr(y, "columns", None))
-        n_keypoints = len(self.keypoints_)
-        if values.ndim != 2 or values.shape != (n_frames, 3 * n_keypoints):
-            raise ValueError(
-                f"y must be 3D poses of shape (n_frames, n_keypoints * 3) = ({n_frames}, "
-                f"{3 * n_keypoints}): x, y, z per keypoint of X, one row per row of X; got "
-                f"shape {values.shape}."
-            )
-        if np.isinf(values).any():
+        poses = check_poses3d(y, n_frames, self.keypoints_, names=("y", "X"))
+        if np.isinf(poses).any():
             raise ValueError("y holds inf: 3D poses must be finite, or NaN for a missing one.")
-        return to_pose_array(values, 3)
+        return poses
 
     # ------------------------------------------------------------------ the steps
     def _encode(self, pixels, geometries, index, seen, poses=None):
@@ -377,6 +369,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         seq = sequence_ids(X, groups)
         pixels = self._check_X(X, reset=True)
         poses = self._check_y(y, len(pixels))
+        self._fit_output(y)  # predict gives y's columns back, in y's order
         geometries, index = self._cameras(camera, camera_index, len(pixels))
         seen = np.isfinite(pixels).all(axis=2)
         if self.keypoint_dropout > 0:

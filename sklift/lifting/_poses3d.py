@@ -25,24 +25,26 @@ def require_poses3d(y):
         )
 
 
-def check_poses3d(y, n_frames, keypoints):
+def check_poses3d(y, n_frames, keypoints, *, names=("Y3d", "X2d")):
     """Y3d as (n_frames, n_keypoints, 3), its columns matched to ``keypoints`` by name.
 
     A DataFrame's columns ``{keypoint}_x, {keypoint}_y, {keypoint}_z`` are matched by name
     (then by name in any case), never by position; columns that are not pose names
-    (``0, 1, 2, ...``) and arrays are taken in order.
+    (``0, 1, 2, ...``) and arrays are taken in order.  ``names`` are what the messages call
+    the poses and the 2D input (``("y", "X")`` for a CameraLifter).
     """
+    Y3d, X2d = names
     require_poses3d(y)
     names = getattr(y, "columns", None)
     values = check_array(
-        y, dtype=np.float64, ensure_all_finite="allow-nan", ensure_2d=False, input_name="Y3d"
+        y, dtype=np.float64, ensure_all_finite="allow-nan", ensure_2d=False, input_name=Y3d
     )
-    check_coordinate_bound(values, what="Y3d", columns=None if names is None else list(names))
+    check_coordinate_bound(values, what=Y3d, columns=None if names is None else list(names))
     if values.ndim != 2 or values.shape[0] != n_frames:
         raise ValueError(
-            f"Y3d must be 3D poses of shape (n_frames, n_keypoints * 3) = ({n_frames}, "
+            f"{Y3d} must be 3D poses of shape (n_frames, n_keypoints * 3) = ({n_frames}, "
             f"{3 * len(keypoints)}) with keypoint-major columns (nose_x, nose_y, "
-            f"nose_z, ...), one row per row of X2d; got shape {values.shape}."
+            f"nose_z, ...), one row per row of {X2d}; got shape {values.shape}."
         )
     if names is not None:
         have = [str(c) for c in names]
@@ -58,14 +60,14 @@ def check_poses3d(y, n_frames, keypoints):
             lower = {c.lower() for c in have}
             absent = [c for c in wanted if c.lower() not in lower]
             raise ValueError(
-                f"Y3d's columns name other keypoints than X2d's: {absent[:6]} are missing "
-                f"(X2d has the keypoints {keypoints[:6]}). Give Y3d the columns "
-                "{keypoint}_x, {keypoint}_y, {keypoint}_z of X2d's keypoints; a DataFrame "
-                "is matched by name, never by position."
+                f"{Y3d}'s columns name other keypoints than {X2d}'s: {absent[:6]} are missing "
+                f"({X2d} has the keypoints {keypoints[:6]}). Give {Y3d} the columns "
+                f"{{keypoint}}_x, {{keypoint}}_y, {{keypoint}}_z of {X2d}'s keypoints; a "
+                "DataFrame is matched by name, never by position."
             )
     if values.shape[1] != 3 * len(keypoints):
         raise ValueError(
-            f"Y3d must have 3 columns (x, y, z) per keypoint of X2d: {len(keypoints)} "
+            f"{Y3d} must have 3 columns (x, y, z) per keypoint of {X2d}: {len(keypoints)} "
             f"keypoint(s) {keypoints[:6]} need {3 * len(keypoints)} columns, got "
             f"{values.shape[1]}."
         )
