@@ -251,3 +251,25 @@ def test_one_convergence_warning_for_the_two_fits(mouse):
         model.fit(X[:600].to_numpy(), Y[:600].to_numpy())
     assert model.n_calibration_frames_ == 120
     assert sum(issubclass(w.category, ConvergenceWarning) for w in caught) == 1
+
+
+def test_return_std_with_a_bottom_camera_moves_xy_along_the_line_of_sight():
+    from sklift.datasets import simulate_session
+
+    sim = simulate_session(n_frames=400, random_state=0)
+    poses, camera = sim.poses[:, [0, 1, 2, 7]], sim.rig["bottom"]
+    keypoints = [sim.keypoints[i] for i in (0, 1, 2, 7)]
+    pixels = view_coordinates(poses, "xy", camera=camera, keypoints=keypoints).to_numpy()
+    Y = poses.reshape(len(poses), -1)
+    model = ViewLifter("xy", _small_linear(max_epochs=1), camera=camera, nose=0, tail=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model.fit(pixels[:300], Y[:300])
+        _, std = model.predict(pixels[300:], return_std=True)
+    S = std.reshape(100, -1, 3)
+    assert (S[..., 2] > 0).all()
+    # x, y move with the height on the line of sight from the camera's centre:
+    # d(x, y) / dz = (floor - centre) / -centre_z, so the std of x, y is that of z times it.
+    floor = model._camera_.to_floor(pixels[300:].reshape(100, -1, 2))
+    slope = np.abs(floor - camera.center[:2]) / -camera.center[2]
+    assert_allclose(S[..., :2], S[..., 2:3] * slope, rtol=1e-9)
