@@ -473,6 +473,8 @@ def evaluate_scenarios(
             # The scores need no return_std: one fit per split instead of two (the model kept
             # is the same either way, see ViewLifter's calibration_fraction).
             est.set_params(calibration_fraction=0.0)
+            if "verbose" not in lifter_params.get(model, {}):
+                est.set_params(lifter__verbose=0)  # one bar, evaluate_scenarios' own, not one a fit
             cv = cvs[model]
             for i, (train, test) in enumerate(cv.split(X, groups=groups)):
                 meta = {
