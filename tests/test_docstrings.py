@@ -26,6 +26,7 @@ SUBPACKAGES = [
     "sklift.cameras",
     "sklift.triangulation",
     "sklift.preprocessing",
+    "sklift.lifting",
     "sklift.nn",
     "sklift.metrics",
     "sklift.model_selection",

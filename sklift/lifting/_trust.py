@@ -42,7 +42,32 @@ MIN_CALIBRATION_FRAMES = 20
 
 
 class InputRangeWarning(UserWarning):
-    """Inputs to a fitted lifter fall outside the range of its training inputs."""
+    """Inputs to a fitted lifter fall outside the range of its training inputs.
+
+    :meth:`ViewLifter.predict <sklift.lifting.ViewLifter.predict>` warns with it, once per
+    call, with the fraction of frames whose body size (the spread of the 2D keypoints) or
+    position lies outside that of the training frames by more than 10 % of their range: a
+    larger animal, another arena.  Their lifted 3D is an extrapolation.
+
+    Parameters
+    ----------
+    message : str
+        What is outside the training range, and for which fraction of the frames.
+
+    Examples
+    --------
+    Turn it into an error in a pipeline that must never extrapolate:
+
+    >>> import warnings
+    >>> from sklift.lifting import InputRangeWarning
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("error", InputRangeWarning)
+    ...     issubclass(InputRangeWarning, UserWarning)
+    True
+    """
+
+    def __init__(self, message):
+        super().__init__(message)
 
 
 def body_radius(V):
