@@ -180,7 +180,9 @@ def test_it_beats_the_mean_pose_on_a_camera_it_never_saw(fitted, mouse):
         views.X, views.y, camera=views.cameras, camera_index=views.camera_index
     )
     ours, baseline = -fitted.score(X, y, camera=cam), -mean.score(X, y, camera=cam)
-    assert ours < 0.8 * baseline, (ours, baseline)
+    # The mean pose is placed along the lines of sight by the same height prior, a strong
+    # baseline; a 4-epoch model still beats it.
+    assert ours < 0.95 * baseline, (ours, baseline)
 
 
 def test_a_missing_keypoint_is_lifted_from_the_others(mouse):
@@ -313,3 +315,31 @@ def test_y_columns_by_name_and_predict_in_their_order(mouse):
     got = model.predict(X, camera=cam)
     assert list(got.columns) == names[::-1]
     pd.testing.assert_frame_equal(got[names], plain.predict(X, camera=cam), rtol=1e-6)
+
+
+def test_height_prior_keeps_every_pixel_and_moves_along_the_lines_of_sight(fitted, mouse):
+    cam = _side_camera()
+    X = _flat(cam.project(mouse[2500:2600]))
+    with_prior = fitted.predict(X, camera=cam).reshape(100, -1, 3)
+    without = clone(fitted).set_params(height_prior=False)
+    without.__dict__.update({k: v for k, v in fitted.__dict__.items() if k.endswith("_")})
+    plain = without.predict(X, camera=cam).reshape(100, -1, 3)
+    # The same pixels: only the distance along each line of sight changed.
+    np.testing.assert_allclose(cam.project(with_prior), cam.project(plain), atol=1e-6)
+    assert not np.allclose(with_prior, plain)
+    assert np.isfinite(fitted.distance_prior_) and fitted.distance_prior_ > 0
+
+
+def test_distance_scale_recovers_a_known_shift_along_the_rays():
+    from sklift.lifting._trust import distance_scale, height_profile, on_the_floor
+
+    rng = np.random.default_rng(0)
+    truth = rng.normal(size=(50, 6, 3)) * [20.0, 20.0, 0.3] + [0.0, 0.0, 5.0]  # flat, z ~ 5
+    center = np.array([300.0, -200.0, 150.0])
+    median, weight = height_profile(truth)
+    far = center + 1.1 * (truth - center)  # 10 % too far along every line of sight
+    assert_allclose = np.testing.assert_allclose
+    assert_allclose(distance_scale(far, center, median, weight, 0.0), 1 / 1.1, rtol=5e-3)
+    assert_allclose(
+        on_the_floor(far, center, median, weight, 0.0), truth, atol=1.5
+    )  # 0.2 % of 400 mm

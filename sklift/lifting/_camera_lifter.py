@@ -20,11 +20,15 @@ from sklift.lifting._columns import keypoint_names, match_columns
 from sklift.lifting._output import PoseOutputMixin
 from sklift.lifting._poses3d import check_poses3d
 from sklift.lifting._trust import (
+    DISTANCE_SPREAD,
     MIN_CALIBRATION_FRAMES,
     calibration_rows_per_camera,
     depth_std,
+    distance_prior,
     fit_depth_std,
+    height_profile,
     novelty,
+    on_the_floor,
     receptive_field,
     reference_rows,
 )
@@ -131,6 +135,16 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
     keypoint_dropout : float, default=0.0
         In :meth:`fit`, hide each keypoint of each frame with this probability (drawn from
         ``random_state``), so that the model learns to lift frames with occluded keypoints.
+    height_prior : bool, default=True
+        Use what a calibrated arena gives that one image does not: each keypoint's typical
+        height.  One image cannot tell how far the animal is along the lines of sight; so
+        each lifted pose is moved along them (scaled about the camera's centre, which keeps
+        every pixel) to where its keypoints' heights best match their median training
+        heights, each weighted by how little its height varies (the paws and the tail base,
+        which touch the floor, most; the nose, which rears, little), against the lifted
+        distance weighted by how well the lifter places poses (measured on the held-out
+        frames of ``calibration_fraction``, else taken as 3 %).  A closed-form least-squares
+        step per frame.  False: the lifter's distance.
     calibration_fraction : float, default=0.2
         For ``predict(X, return_std=True)``: the last fraction of each camera's rows (its
         later frames), after a gap of the lifter's receptive field, is held out of a first
@@ -154,6 +168,11 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         Column names of a DataFrame ``X``.
     n_calibration_frames_ : int
         Rows held out to calibrate ``return_std`` (0: the model has no std).
+    height_median_, height_weight_ : ndarray of shape (n_keypoints,)
+        The keypoints' median training heights (mm) and their weights in ``height_prior``.
+    distance_prior_ : float
+        The weight of the lifted distance in ``height_prior``: one over the squared relative
+        error of the lifter's distance along the lines of sight.
 
     See Also
     --------
@@ -196,6 +215,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         "camera": [Camera, None],
         "keypoints": [list, tuple, dict, None],
         "keypoint_dropout": [Interval(numbers.Real, 0, 1, closed="left")],
+        "height_prior": ["boolean"],
         "calibration_fraction": [Interval(numbers.Real, 0, 0.5, closed="left")],
         "random_state": ["random_state"],
     }
@@ -211,6 +231,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         camera=None,
         keypoints=None,
         keypoint_dropout=0.0,
+        height_prior=True,
         calibration_fraction=0.2,
         random_state=None,
     ):
@@ -218,6 +239,7 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         self.camera = camera
         self.keypoints = keypoints
         self.keypoint_dropout = keypoint_dropout
+        self.height_prior = height_prior
         self.calibration_fraction = calibration_fraction
         self.random_state = random_state
 
@@ -370,6 +392,8 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         pixels = self._check_X(X, reset=True)
         poses = self._check_y(y, len(pixels))
         self._fit_output(y)  # predict gives y's columns back, in y's order
+        self.height_median_, self.height_weight_ = height_profile(poses)
+        self.distance_prior_ = 1.0 / DISTANCE_SPREAD**2
         geometries, index = self._cameras(camera, camera_index, len(pixels))
         seen = np.isfinite(pixels).all(axis=2)
         if self.keypoint_dropout > 0:
@@ -412,6 +436,12 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
                 if mine.any():
                     r = rows[mine]
                     lifted[mine] = decode(T_held[mine], geometry, rays[r], center[r], spread[r])
+            if self.height_prior:
+                centers = np.stack([g.camera.center for g in geometries])[index[rows]]
+                self.distance_prior_ = distance_prior(lifted, poses[rows], centers)
+                lifted = on_the_floor(
+                    lifted, centers, self.height_median_, self.height_weight_, self.distance_prior_
+                )
             errors = to_flat(lifted - poses[rows])
             rng = check_random_state(self.random_state)
             self.std_reference_ = reference_rows(Z[train], rng)
@@ -435,6 +465,14 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         params = {"groups": seq} if _takes_groups(self.lifter_, "predict") else {}
         T = self.target_scaler_.inverse_transform(self.lifter_.predict(Z, **params))
         poses = decode(T, geometries[0], rays, center, spread)
+        if self.height_prior and hasattr(self, "height_median_"):
+            poses = on_the_floor(
+                poses,
+                geometries[0].camera.center,
+                self.height_median_,
+                self.height_weight_,
+                self.distance_prior_,
+            )
         if not ok.all():
             warnings.warn(
                 f"{int((~ok).sum())} of {len(ok)} frames have fewer than two keypoints seen: "

@@ -307,3 +307,64 @@ def fit_depth_std(errors, novelty):
 def depth_std(log_scale, power, novelty):
     """Standard deviation ``(n, K)`` of the lifted depths, from :func:`fit_depth_std`."""
     return np.exp(np.asarray(log_scale)[None, :] + power * np.log(novelty)[:, None])
+
+
+# The lifted distance along the lines of sight is right to about this fraction (the prior of
+# the height correction when no held-out frames measured it).
+DISTANCE_SPREAD = 0.03
+
+
+def height_profile(poses):
+    """``(median height (K,), weight (K,))`` of each keypoint over the training poses.
+
+    The weight is one over the squared robust spread of the keypoint's height (1.4826 times
+    its median absolute deviation, at least 0.5 mm): the paws and the tail base, which stay
+    on the floor, weigh most; the nose, which rears, little.
+    """
+    z = np.asarray(poses, dtype=float)[..., 2]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a keypoint never seen: NaN
+        median = np.nanmedian(z, axis=0)
+        spread = 1.4826 * np.nanmedian(np.abs(z - median), axis=0)
+    weight = np.where(np.isfinite(spread), 1.0 / np.maximum(spread, 0.5) ** 2, 0.0)
+    return np.nan_to_num(median), weight
+
+
+def distance_scale(poses, center, median, weight, prior):
+    """Per frame, the scale ``s`` about the camera centre that best fits the typical heights.
+
+    Every point ``C + s (P - C)`` projects to the same pixel as ``P``, so ``s`` moves the whole
+    pose along the lines of sight; it minimises ``sum_k w_k (z_k(s) - h_k) ** 2 + prior *
+    (s - 1) ** 2`` in closed form (``prior`` is one over the squared relative error of the
+    lifted distance).  ``poses`` (n, K, 3), ``center`` (n, 3) or (3,); returns ``(n,)``.
+    """
+    center = np.broadcast_to(np.asarray(center, dtype=float), (len(poses), 3))
+    a = poses[..., 2] - center[:, 2:3]
+    b = median[None, :] - center[:, 2:3]
+    w = np.where(np.isfinite(a), weight[None, :], 0.0)
+    a = np.nan_to_num(a)
+    return ((w * a * b).sum(axis=1) + prior) / ((w * a * a).sum(axis=1) + prior)
+
+
+def on_the_floor(poses, center, median, weight, prior):
+    """``poses`` moved along their lines of sight to :func:`distance_scale`'s distance."""
+    center = np.broadcast_to(np.asarray(center, dtype=float), (len(poses), 3))
+    s = distance_scale(poses, center, median, weight, prior)
+    return center[:, None, :] + s[:, None, None] * (poses - center[:, None, :])
+
+
+def distance_prior(lifted, truth, center):
+    """``1 / var(s_true - 1)``: how well the lifter alone placed poses along the lines of sight.
+
+    ``s_true`` is the scale about the camera centre that takes each lifted pose closest to
+    the truth (least squares over its keypoints).
+    """
+    d = lifted - center[:, None, :]
+    e = truth - center[:, None, :]
+    ok = np.isfinite(d).all(axis=-1) & np.isfinite(e).all(axis=-1)
+    num = np.where(ok[..., None], d * e, 0.0).sum(axis=(1, 2))
+    den = np.where(ok[..., None], d * d, 0.0).sum(axis=(1, 2))
+    s = num[den > 0] / den[den > 0]
+    if s.size < 2:
+        return 1.0 / DISTANCE_SPREAD**2
+    return 1.0 / max(float(np.mean((s - 1.0) ** 2)), 1e-6)
