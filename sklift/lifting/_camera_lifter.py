@@ -186,10 +186,10 @@ class CameraLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
 
     On the bundled mouse put in the arena of DANNCE's real six-camera rig, trained on 24
     virtual cameras and the first 80 % of the recording, tested on the last 20 % through each
-    real camera (``benchmarks/bench_cameras.py``), one model lifts every camera with 0.94 to
-    1.15 times the error of the same network trained for that camera (11.2 to 19.0 mm in
-    the arena frame), and with a smaller pose error on every camera (4.9 to 7.8 mm against
-    7.8 to 16.0 mm, relative to the centroid).
+    real camera (``benchmarks/bench_cameras.py``), one model lifts every camera to 4.8 to 9.9
+    mm in the arena frame (11.2 to 19.0 mm without ``height_prior``), 0.30 to 0.81 times the
+    error of the same network trained for that camera, and with a smaller pose error on every
+    camera (3.5 to 6.7 mm against 8.0 to 13.8 mm, relative to the centroid).
 
     Examples
     --------
