@@ -58,7 +58,9 @@ model.fit(views.X, views.y, camera=views.cameras, camera_index=views.camera_inde
 # Each real camera sees the test frames (with its lens distortion, plus 1 px of noise); the
 # one model lifts each camera's pixels with that camera's calibration.  The error is the mean
 # distance of the lifted keypoints to the truth, in mm, in the arena frame (the depth along
-# a line of sight is the hard part), beside the error of the pose relative to its centroid.
+# a line of sight is the hard part: ``height_prior``, on by default, moves each lifted pose
+# along its lines of sight to where the paws and the tail base sit at their usual heights),
+# beside the error of the pose relative to its centroid.
 rng = np.random.default_rng(0)
 rows = []
 lifted = {}
