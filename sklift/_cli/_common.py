@@ -14,6 +14,7 @@ import numpy as np
 
 __all__ = [
     "CommandError",
+    "alignment_keypoints",
     "Progress",
     "atomic_folder",
     "atomic_path",
@@ -384,3 +385,29 @@ def poses_frame(poses, keypoints, extra=None):
     values = np.stack(parts, axis=-1).reshape(poses.shape[0], -1)
     columns = pd.MultiIndex.from_product([list(keypoints), coords], names=["keypoint", "coord"])
     return pd.DataFrame(values, columns=columns)
+
+
+def alignment_keypoints(keypoints, nose=None, tail=None):
+    """The nose and tail-base names for the alignment: as given, or found by name.
+
+    The library's rule (:func:`sklift.lifting._data.find_keypoint`): any case, punctuation
+    ignored, so ``Tail(base)`` and ``TailBase`` are the tail base.
+    """
+    from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, find_keypoint
+
+    out = []
+    for value, candidates, what in ((nose, _NOSE_NAMES, "nose"), (tail, _TAIL_NAMES, "tail")):
+        if value is None:
+            try:
+                value = find_keypoint(None, keypoints, candidates, what, who="sklift")
+            except ValueError as exc:
+                raise CommandError(
+                    f"cannot find the {what} keypoint for the egocentric alignment among "
+                    f"{keypoints} ({exc}); pass --{what} NAME"
+                ) from exc
+        elif value not in keypoints:
+            raise CommandError(f"--{what} {value!r} is not a keypoint; they are {keypoints}")
+        out.append(value)
+    if out[0] == out[1]:
+        raise CommandError(f"the nose and the tail base are the same keypoint {out[0]!r}")
+    return tuple(out)

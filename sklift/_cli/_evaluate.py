@@ -10,6 +10,7 @@ from sklift._cli._common import (
     CommandError,
     HelpFormatter,
     Progress,
+    alignment_keypoints,
     atomic_path,
     check_output,
     comma_list,
@@ -153,7 +154,7 @@ def add_parser(sub):
 
 
 def run(args):
-    from sklift._cli._lifting import alignment_keypoints, fill_missing
+    from sklift._cli._lifting import fill_missing
     from sklift.model_selection import evaluate_scenarios
 
     out = None

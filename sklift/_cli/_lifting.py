@@ -19,6 +19,7 @@ from sklift._cli._common import (
     CommandError,
     HelpFormatter,
     Progress,
+    alignment_keypoints,
     atomic_path,
     check_input,
     check_output,
@@ -349,32 +350,6 @@ def poses3d_frame(poses, keypoints):
     return pd.DataFrame(
         to_flat(poses), index=index, columns=make_feature_names(keypoints, COORDS_3D)
     )
-
-
-def alignment_keypoints(keypoints, nose=None, tail=None):
-    """The nose and tail-base names for the alignment: as given, or found by name.
-
-    The library's rule (:func:`sklift.lifting._data.find_keypoint`): any case, punctuation
-    ignored, so ``Tail(base)`` and ``TailBase`` are the tail base.
-    """
-    from sklift.lifting._data import _NOSE_NAMES, _TAIL_NAMES, find_keypoint
-
-    out = []
-    for value, candidates, what in ((nose, _NOSE_NAMES, "nose"), (tail, _TAIL_NAMES, "tail")):
-        if value is None:
-            try:
-                value = find_keypoint(None, keypoints, candidates, what, who="sklift")
-            except ValueError as exc:
-                raise CommandError(
-                    f"cannot find the {what} keypoint for the egocentric alignment among "
-                    f"{keypoints} ({exc}); pass --{what} NAME"
-                ) from exc
-        elif value not in keypoints:
-            raise CommandError(f"--{what} {value!r} is not a keypoint; they are {keypoints}")
-        out.append(value)
-    if out[0] == out[1]:
-        raise CommandError(f"the nose and the tail base are the same keypoint {out[0]!r}")
-    return tuple(out)
 
 
 def _read_camera(path, view):

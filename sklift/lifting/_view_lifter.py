@@ -8,33 +8,20 @@ import warnings
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
 from sklearn.exceptions import ConvergenceWarning
-from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
-from sklift.lifting._augment import (
-    augmented_copies,
-    check_augment,
-    mirror_axes,
-    mirror_permutation,
-    stack_sequences,
-)
 from sklift.lifting._camera import _BottomView
 from sklift.lifting._columns import keypoint_names, match_columns
-from sklift.lifting._gaps import _fill_missing, _hide_runs, _view_coords
+from sklift.lifting._gaps import _fill_missing, _view_coords
 from sklift.lifting._output import PoseOutputMixin
 from sklift.lifting._poses3d import check_poses3d, require_poses3d
 from sklift.lifting._presets import _lifter_params
 from sklift.lifting._trust import (
     MIN_CALIBRATION_FRAMES,
     calibration_rows,
-    check_inputs,
-    depth_std,
-    fit_depth_std,
     input_profile,
-    novelty,
     receptive_field,
-    reference_rows,
 )
 from sklift.lifting._view_frame import (
     body_frame,
@@ -44,6 +31,8 @@ from sklift.lifting._view_frame import (
     view_points,
     zero_mask,
 )
+from sklift.lifting._view_training import _ViewTraining
+from sklift.lifting._view_trust import _ViewTrust
 from sklift.metrics._pose import mpjpe
 from sklift.metrics._scorer import _has_explicit_param
 from sklift.nn import LinearLifter, TemporalConvLifter
@@ -51,17 +40,10 @@ from sklift.preprocessing import PoseScaler
 from sklift.preprocessing._common import pose_keypoints
 from sklift.preprocessing._egocentric import _apply
 from sklift.preprocessing._views import SCENARIOS, _parse_view
-from sklift.utils import check_coordinate_bound, sequence_ids, to_flat, to_pose_array
+from sklift.utils import check_coordinate_bound, sequence_ids, to_flat
 from sklift.utils._guards import validate_poses
 
 __all__ = ["ViewLifter"]
-
-
-_PIXELS_HINT = (
-    "For a bottom camera's pixels, fit and predict with camera= (its Camera, FloorHomography "
-    "or OrthogonalTriangulator), or give `sklift fit` --calibration (the model it saves then "
-    "takes the pixels that `sklift lift` reads)."
-)
 
 
 def _default_lifter(random_state=None):
@@ -69,7 +51,7 @@ def _default_lifter(random_state=None):
     return TemporalConvLifter(random_state=random_state, **_lifter_params("temporal", "quick"))
 
 
-class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
+class ViewLifter(_ViewTraining, _ViewTrust, PoseOutputMixin, RegressorMixin, BaseEstimator):
     """Lift one camera view's 2D keypoints to 3D poses: the whole method in one estimator.
 
     ``fit(X2d, Y3d)`` learns from a view's 2D keypoints and the 3D poses of the same frames
@@ -425,35 +407,6 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         # What no fill could reach is the mean (0); the channel says it was not seen.
         return np.concatenate([np.nan_to_num(Z, nan=0.0), seen.astype(np.float64)], axis=1)
 
-    def _seen(self, X):
-        V = to_pose_array(X, 2)
-        return np.isfinite(V).all(axis=-1)
-
-    def _occluded_copy(self, X, seq):
-        """Training frames with random runs of keypoints hidden, for ``keypoint_dropout``."""
-        rng = check_random_state(self.random_state)
-        seen = _hide_runs(self._seen(X), self.keypoint_dropout, self.occlusion_length, rng)
-        V = to_pose_array(X, 2).copy()
-        V[~seen] = np.nan
-        return to_flat(V), seen
-
-    def _augmented(self, inputs, targets, seen, seq, Z, T, augment):
-        """Z and T with the copies of ``augment`` appended, and the copies' sequence ids."""
-        rotation, axes, target = _parse_view(self.view)
-        order = mirror_permutation(self.keypoints_, self.mirror_pairs)
-        mirror = (
-            mirror_axes(rotation, axes, target, self.missing == "mask")
-            if "mirror" in augment
-            else None
-        )
-        rng = check_random_state(self.random_state)
-        copies = augmented_copies(
-            inputs, targets, seen, seq, augment=augment, order=order, axes=mirror, rng=rng
-        )
-        Z = np.concatenate([Z] + [self._lifter_inputs(c[0], c[2]) for c in copies])
-        T = np.concatenate([T] + [self.target_scaler_.transform(c[1]) for c in copies])
-        return Z, T, [seq] + [c[3] for c in copies]
-
     # ----------------------------------------------------------------------- API
     @_fit_context(prefer_skip_nested_validation=False)
     def fit(self, X, y, groups=None):
@@ -532,55 +485,6 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         self.lifter_ = self._train(lifter, slice(None), *data)
         return self
 
-    def _train(self, lifter, rows, X, Y, Z, T, inputs, targets, seen, seq):
-        """Fit ``lifter`` on ``rows`` with the copies of ``augment`` and the occlusions."""
-        fit_seq = seq[rows]
-        Zf, Tf = Z[rows], T[rows]
-        parts = [fit_seq]
-        if self.augment_:
-            seen_f = None if seen is None else seen[rows]
-            Zf, Tf, parts = self._augmented(
-                inputs[rows], targets[rows], seen_f, fit_seq, Zf, Tf, self.augment_
-            )
-        if self.missing == "mask" and self.keypoint_dropout > 0:
-            # One more copy of the training frames with random occlusions, filled and aligned
-            # as real ones are, each of its sequences a sequence of its own.
-            Xo, seen_o = self._occluded_copy(X[rows], fit_seq)
-            Vo = self._view_points(Xo, fit_seq)
-            frame_o = self._frame(Vo, fit_seq)
-            To = self._target_columns(self._targets(Y[rows], fit_seq, frame_o))
-            To[:, zero_mask(targets)] = 0.0
-            Zf = np.concatenate([Zf, self._lifter_inputs(self._align(Vo, frame_o), seen_o)])
-            Tf = np.concatenate([Tf, self.target_scaler_.transform(To)])
-            parts.append(fit_seq)
-        self.lifter_ = lifter
-        self._call("fit", Zf, Tf, groups=stack_sequences(parts))
-        return lifter
-
-    def _resolve_augment(self):
-        """``augment`` as a tuple; ``"auto"``: the mirror when left/right twins are found."""
-        if isinstance(self.augment, str) and self.augment == "auto":
-            twins = mirror_permutation(self.keypoints_, self.mirror_pairs)
-            rotation = _parse_view(self.view)[0]
-            if rotation is None and (twins != np.arange(len(twins))).any():
-                return ("mirror",)
-            return ()
-        return check_augment(self.augment)
-
-    def _fit_std(self, Z, targets, seq, train, held):
-        """The standard deviation of the lifted depth, from the errors on the held-out frames."""
-        n_keypoints = len(self.keypoints_)
-        z = np.asarray(self._call("predict", Z[held], groups=seq[held]), dtype=float)
-        out = self.target_scaler_.inverse_transform(z.reshape(int(held.sum()), -1))
-        truth = targets[held]
-        if self.missing == "mask":  # the depth columns of the whole keypoints
-            target = _parse_view(self.view)[2]
-            out, truth = out[:, target::3], truth[:, target::3]
-        rng = check_random_state(self.random_state)
-        self.std_reference_ = reference_rows(Z[train][:, : 2 * n_keypoints], rng)
-        signal = novelty(self.std_reference_, Z[held][:, : 2 * n_keypoints])
-        self.std_log_scale_, self.std_power_ = fit_depth_std(out - truth, signal)
-
     def _lift(self, X, groups):
         """``(poses (n, K, 3), lifter output z-scored, sequence ids, body frame, extras)``.
 
@@ -595,49 +499,13 @@ class ViewLifter(PoseOutputMixin, RegressorMixin, BaseEstimator):
         V = self._view_points(X, seq)
         frame = self._frame(V, seq)
         inputs = self._align(V, frame)
-        if hasattr(self, "input_size_"):
-            check_inputs(
-                V,
-                (self.input_size_, self.input_radius_range_, self.input_center_range_),
-                who="ViewLifter",
-                pixels_hint=_PIXELS_HINT,
-                stacklevel=4,
-            )
+        self._check_against_training(V)
         seen = self._seen(X) if self.missing == "mask" else None
         Z = self._lifter_inputs(inputs, seen)
         z = np.asarray(self._call("predict", Z, groups=seq), dtype=float).reshape(len(X), -1)
         out = self.target_scaler_.inverse_transform(z)
         P = lifted_poses(out, inputs, V, seen, frame, self.view, self.missing, self._camera_)
         return P, z, seq, frame, (Z, V, seen)
-
-    def _pose_std(self, Z, V, seen):
-        """Standard deviation (n, K, 3) of each lifted coordinate, in mm."""
-        if getattr(self, "std_log_scale_", None) is None:
-            n_held = getattr(self, "n_calibration_frames_", 0)
-            raise ValueError(
-                f"return_std=True needs the errors of frames held out after the training "
-                f"frames, and this ViewLifter held out {n_held} (at least "
-                f"{MIN_CALIBRATION_FRAMES} are needed): fit it with calibration_fraction > 0 "
-                "(default 0.2) on sequences long enough for the held-out stretch and a gap of "
-                "the lifter's receptive field."
-            )
-        n_keypoints = len(self.keypoints_)
-        signal = novelty(self.std_reference_, Z[:, : 2 * n_keypoints])
-        depth = depth_std(self.std_log_scale_, self.std_power_, signal)
-        rotation, _, target = _parse_view(self.view)
-        # The lifted depth moves the output along the view's depth axis (in the body frame
-        # for a side view; z in the arena for the bottom view, which turns about z only).
-        axis = np.eye(3)[target] if rotation is None else np.abs(rotation[target])
-        std = depth[..., None] * axis
-        if self._camera_ is not None and self._camera_.center is not None:
-            # On the line of sight, x and y move with the lifted height: d(x, y) / dz.
-            center = self._camera_.center
-            slope = np.abs(np.nan_to_num(V) - center[:2]) / (-center[2])
-            moved = std[..., 2:3] * slope
-            if seen is not None:
-                moved = np.where(seen[..., None], moved, 0.0)
-            std[..., :2] = moved
-        return std
 
     def predict(self, X, groups=None, return_std=False):
         """Lift 2D keypoints of the view to 3D poses.

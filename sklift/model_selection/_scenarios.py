@@ -33,8 +33,9 @@ from sklift.lifting._presets import (
 from sklift.lifting._views import make_view_lifter, view_coordinates
 from sklift.metrics._scorer import get_scorer
 from sklift.model_selection._evaluate import _run_ids, evaluate_lifter
+from sklift.model_selection._forward import ForwardSplit
 from sklift.model_selection._scenario_result import ScenarioResult
-from sklift.model_selection._split import BlockShuffleSplit, ChunkShuffleSplit, ForwardSplit
+from sklift.model_selection._split import BlockShuffleSplit, ChunkShuffleSplit
 from sklift.preprocessing._common import as_poses
 from sklift.preprocessing._egocentric import _apply, _compute_transform
 from sklift.utils import (
