@@ -228,7 +228,7 @@ def calibrate_cylinder(
 ):
     """Floor map + height calibrators -> (triangulator, floor rmse, report)."""
     from sklift.cameras import calibrate_heights, fit_floor_homography
-    from sklift.cameras._height import TooFewDetectionsError
+    from sklift.cameras._height_data import TooFewDetectionsError
     from sklift.triangulation import OrthogonalTriangulator
 
     present = list(dict.fromkeys(detections.columns.get_level_values(0)))

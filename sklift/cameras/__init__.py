@@ -4,7 +4,8 @@ from sklift.cameras._board import CharucoBoard, Checkerboard
 from sklift.cameras._calibration import calibrate_cameras, cameras_from_projection_matrices
 from sklift.cameras._camera import Camera
 from sklift.cameras._floor import FloorHomography, fit_floor_homography
-from sklift.cameras._height import HeightCalibrator, calibrate_heights, height_calibration_data
+from sklift.cameras._height import HeightCalibrator, calibrate_heights
+from sklift.cameras._height_data import height_calibration_data
 
 __all__ = [
     "Camera",

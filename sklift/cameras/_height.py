@@ -38,6 +38,11 @@ from sklearn.utils.validation import _check_sample_weight, check_is_fitted, vali
 
 from sklift.cameras._camera import Camera
 from sklift.cameras._floor import FloorHomography, fit_floor_homography
+from sklift.cameras._height_data import (
+    _calibration_data,
+    _check_enough,
+    _min_heights,
+)
 from sklift.cameras._height_dict import HeightDictMixin
 from sklift.utils import check_multiview
 
@@ -48,7 +53,6 @@ __all__ = [
     "HeightCalibrator",
     "calibrate_heights",
     "fit_floor_homography",
-    "height_calibration_data",
 ]
 
 
@@ -73,11 +77,6 @@ def _varies(Z):
     """Whether any column of ``Z`` takes more than one value (up to rounding)."""
     spread = np.ptp(Z, axis=0)
     return bool(np.any(spread > 1e-9 * (np.abs(Z).max(axis=0) + 1.0)))
-
-
-def _min_heights(degree):
-    """The fewest distinct heights that determine a height polynomial of ``degree``."""
-    return 2 if degree == 1 else 3
 
 
 def _design(Z, powers):
@@ -294,245 +293,6 @@ class HeightCalibrator(HeightDictMixin, RegressorMixin, BaseEstimator):
 # --------------------------------------------------------------------------------------------
 # Training data and one calibrator per camera
 # --------------------------------------------------------------------------------------------
-
-
-def _check_heights(heights, n_markers=None):
-    h = np.atleast_1d(np.asarray(heights, dtype=float))
-    if h.ndim != 1 or h.size < 1 or not np.isfinite(h).all():
-        raise ValueError(f"heights must be a 1D sequence of marker heights in mm, got {heights!r}.")
-    if n_markers is not None and h.size != n_markers:
-        raise ValueError(f"Got {h.size} heights for {n_markers} marker keypoints.")
-    return h
-
-
-def _calibration_keypoints(keypoints, base, markers, n_heights):
-    if base not in keypoints:
-        raise ValueError(
-            f"The calibration detections have no keypoint {base!r} (the cylinder's base, seen "
-            f"by the bottom camera); keypoints are {keypoints}. Pass base=..."
-        )
-    if markers is None:
-        markers = [k for k in keypoints if k != base]
-    else:
-        markers = [markers] if isinstance(markers, str) else [str(m) for m in markers]
-        unknown = [m for m in markers if m not in keypoints]
-        if unknown:
-            raise ValueError(f"Unknown marker keypoint(s) {unknown}; keypoints are {keypoints}.")
-    if len(markers) != n_heights:
-        raise ValueError(
-            f"Got {n_heights} heights for the {len(markers)} marker keypoints {markers}; give "
-            "one height per marker, in the same order."
-        )
-    return markers
-
-
-def _floor_xy(floor_map, pixels):
-    if not hasattr(floor_map, "transform"):
-        raise ValueError(
-            "floor_map must map bottom-camera pixels to floor mm with a transform method (a "
-            f"FloorHomography from fit_floor_homography), got {type(floor_map).__name__}."
-        )
-    return np.asarray(floor_map.transform(pixels), dtype=float)
-
-
-def height_calibration_data(
-    detections,
-    camera,
-    floor_map,
-    heights,
-    *,
-    bottom="bottom",
-    base="base",
-    markers=None,
-    likelihood_threshold=0.95,
-    return_groups=False,
-):
-    """Training data for one side camera's :class:`HeightCalibrator`.
-
-    Each frame of a calibration recording shows the cylinder at one place; the bottom camera
-    sees its base, which ``floor_map`` places on the floor, and the side camera sees its
-    markers at the known ``heights``.  Every marker detection with a likelihood above
-    ``likelihood_threshold`` in a frame whose base the bottom camera detects above the same
-    threshold gives one row ``[v, x, y]`` and its height.
-
-    Parameters
-    ----------
-    detections : DataFrame or array-like of shape (n_frames, n_cameras, n_keypoints, 3)
-        Multi-view detections of the calibration recording (column MultiIndex ``(camera,
-        keypoint, coord)``), such as ``simulate_calibration_session().detections``.
-    camera : str
-        The side camera.
-    floor_map : FloorHomography
-        Bottom-camera pixels to floor mm (:func:`fit_floor_homography`).
-    heights : array-like of shape (n_markers,)
-        Marker heights in mm, in the order of ``markers``.
-    bottom : str, default="bottom"
-        The bottom camera.
-    base : str, default="base"
-        The keypoint of the cylinder's base.
-    markers : sequence of str, default=None
-        The marker keypoints, in the order of ``heights``; default every keypoint but ``base``,
-        in the detections' order.
-    likelihood_threshold : float, default=0.95
-        Detections at or below it are left out.
-    return_groups : bool, default=False
-        Also return the frame (cylinder position) of each row, for grouped cross-validation.
-
-    Returns
-    -------
-    X : ndarray of shape (n_samples, 3)
-        ``[v, x, y]``: the marker's pixel row in ``camera`` and the cylinder's floor position.
-    y : ndarray of shape (n_samples,)
-        The marker's height in mm.
-    groups : ndarray of shape (n_samples,) of int
-        Only with ``return_groups``: the frame index.
-
-    See Also
-    --------
-    HeightCalibrator : The model.
-    calibrate_heights : Data and fit for every side camera.
-
-    Examples
-    --------
-    >>> from sklift.cameras import fit_floor_homography, height_calibration_data
-    >>> from sklift.datasets import simulate_calibration_session
-    >>> calib = simulate_calibration_session(n_positions=10, random_state=0)
-    >>> floor = fit_floor_homography(calib.floor_pixels, calib.floor_points)
-    >>> X, y = height_calibration_data(calib.detections, "side2", floor, calib.heights)
-    >>> sorted(set(y.tolist()))
-    [10.0, 40.0, 70.0]
-    """
-    values, cameras, keypoints = check_multiview(detections)
-    X, y, groups = _calibration_data(
-        values,
-        cameras,
-        keypoints,
-        camera,
-        floor_map,
-        heights,
-        bottom,
-        base,
-        markers,
-        likelihood_threshold,
-    )
-    if return_groups:
-        return X, y, groups
-    return X, y
-
-
-class TooFewDetectionsError(ValueError):
-    """Too few calibration detections of a side camera pass the likelihood threshold.
-
-    A ValueError that keeps its numbers, so that a caller (the command line) can say it in
-    its own terms with :meth:`describe`.  ``counts`` holds ``camera``, ``threshold``,
-    ``n_passed`` (marker detections used), ``n_heights`` (their distinct heights),
-    ``min_heights`` (the fewest the polynomial needs), ``n_finite`` (marker detections with
-    a finite row, whatever their likelihood), ``max_marker`` and ``max_base`` (the highest
-    likelihood of the side camera's markers and of the bottom camera's base), ``bottom`` and
-    ``base``.
-    """
-
-    def __init__(self, counts, option="likelihood_threshold"):
-        super().__init__(counts, option)
-        self.counts = dict(counts)
-        self.option = option
-
-    def __str__(self):
-        return self.describe(self.option)
-
-    def describe(self, option):
-        """The message, naming the threshold as ``option`` (``"--likelihood-threshold"``)."""
-        c = self.counts
-        return (
-            f"Height calibration of camera {c['camera']!r}: {c['n_passed']} of its "
-            f"{c['n_finite']} marker detections pass {option}={c['threshold']:g}, at "
-            f"{c['n_heights']} distinct height(s), and the polynomial needs markers at "
-            f"{c['min_heights']} or more heights (a detection counts if its likelihood is "
-            f"above the threshold and the bottom camera {c['bottom']!r} sees the base "
-            f"{c['base']!r} above it in the same frame). The likelihoods reach "
-            f"{c['max_marker']:.6g} for the markers and {c['max_base']:.6g} for the base: "
-            f"lower {option}."
-        )
-
-
-def _highest(likelihoods):
-    """The highest finite likelihood, NaN if there is none."""
-    finite = likelihoods[np.isfinite(likelihoods)]
-    return float(finite.max()) if finite.size else float("nan")
-
-
-def _check_enough(
-    values,
-    cameras,
-    keypoints,
-    camera,
-    heights,
-    bottom,
-    base,
-    markers,
-    threshold,
-    y,
-    degree,
-):
-    """Raise :class:`TooFewDetectionsError` if the threshold leaves too few heights of ``y``.
-
-    Only when the threshold is what left them out: with too few markers whatever their
-    likelihood, :class:`HeightCalibrator` says so itself.
-    """
-    need = _min_heights(degree)
-    n_heights = np.unique(y).size
-    if n_heights >= need:
-        return
-    markers = _calibration_keypoints(keypoints, base, markers, _check_heights(heights).size)
-    lik_b = values[:, cameras.index(bottom), keypoints.index(base), 2]
-    s = values[:, cameras.index(camera)][:, [keypoints.index(m) for m in markers]]
-    finite = np.isfinite(s[..., 1])
-    if np.unique(_check_heights(heights)[np.nonzero(finite)[1]]).size < need:
-        return  # the markers themselves are too few
-    raise TooFewDetectionsError(
-        {
-            "camera": camera,
-            "threshold": float(threshold),
-            "n_passed": int(y.size),
-            "n_heights": int(n_heights),
-            "min_heights": need,
-            "n_finite": int(finite.sum()),
-            "max_marker": _highest(s[..., 2]),
-            "max_base": _highest(lik_b),
-            "bottom": bottom,
-            "base": base,
-        }
-    )
-
-
-def _calibration_data(
-    values, cameras, keypoints, camera, floor_map, heights, bottom, base, markers, threshold
-):
-    """:func:`height_calibration_data` on validated detections; returns ``X, y, groups``."""
-    for name, what in ((camera, "side camera"), (bottom, "bottom camera")):
-        if name not in cameras:
-            raise ValueError(
-                f"The {what} {name!r} is not in the calibration detections, which have cameras "
-                f"{cameras}."
-            )
-    if camera == bottom:
-        raise ValueError(f"camera must be a side camera, not the bottom camera {bottom!r}.")
-    h = _check_heights(heights)
-    markers = _calibration_keypoints(keypoints, base, markers, h.size)
-    if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real):
-        raise ValueError(f"likelihood_threshold must be a number, got {threshold!r}.")
-    b = values[:, cameras.index(bottom), keypoints.index(base)]  # (n_frames, 3)
-    s = values[:, cameras.index(camera)][:, [keypoints.index(m) for m in markers]]  # (F, M, 3)
-    xy = _floor_xy(floor_map, b[:, :2])
-    ok = (
-        (b[:, 2] > threshold)[:, None]
-        & np.isfinite(xy).all(axis=1)[:, None]
-        & (s[..., 2] > threshold)
-        & np.isfinite(s[..., 1])
-    )
-    frames, marker = np.nonzero(ok)
-    X = np.column_stack([s[frames, marker, 1], xy[frames]])
-    return X, h[marker], frames
 
 
 def calibrate_heights(

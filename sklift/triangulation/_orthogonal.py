@@ -18,7 +18,8 @@ from sklearn.utils.validation import _check_feature_names_in, check_is_fitted
 
 from sklift.cameras._camera import Camera
 from sklift.cameras._floor import FloorHomography, fit_floor_homography
-from sklift.cameras._height import HeightCalibrator, TooFewDetectionsError, calibrate_heights
+from sklift.cameras._height import HeightCalibrator, calibrate_heights
+from sklift.cameras._height_data import TooFewDetectionsError
 from sklift.triangulation._orthogonal_checks import (
     check_calibrators,
     check_center,
