@@ -445,7 +445,7 @@ def test_fit_writes_the_safe_format_and_lift_reads_it(cli_files, tmp_path):
         "sklift.lifting._view_lifter.ViewLifter",
         "sklift.nn._linear.LinearLifter",
         "sklift.preprocessing._scaling.PoseScaler",
-        "sklift.utils._persistence._SavedNet",
+        "sklift.utils._saved_net._SavedNet",
     ]
     out = tmp_path / "lifted.h5"
     assert main(["lift", str(model), str(root / "poses3d.h5"), "--out", str(out)]) == 0
@@ -541,3 +541,22 @@ def test_models_saved_before_the_floor_homography_moved_still_load(rig, tmp_path
     # The loaded arrays are new arrays: a compiled loop may round them in another order.
     scale = np.nanmax(np.abs(expected))
     assert_allclose(loaded.transform(session.detections), expected, rtol=1e-12, atol=1e-12 * scale)
+
+
+def test_models_saved_before_the_saved_net_moved_still_load(cli_files, tmp_path):
+    """Files name a lifter's saved net by its old module path (sklift.utils._persistence)."""
+    root, model = cli_files
+    with zipfile.ZipFile(model) as z:
+        entries = {name: z.read(name) for name in z.namelist()}
+    schema = entries["schema.json"].decode()
+    assert '"sklift.utils._saved_net"' in schema
+    entries["schema.json"] = schema.replace(
+        '"sklift.utils._saved_net"', '"sklift.utils._persistence"'
+    )
+    old = tmp_path / "old.skops"
+    with zipfile.ZipFile(old, "w") as z:
+        for name, data in entries.items():
+            z.writestr(name, data)
+    new_lifter, old_lifter = load_model(model).lifter_, load_model(old).lifter_
+    Z = np.random.default_rng(0).normal(size=(20, new_lifter.n_features_in_))
+    assert_allclose(old_lifter.predict(Z), new_lifter.predict(Z), rtol=1e-6)

@@ -203,7 +203,7 @@ class _BaseLifter(RegressorMixin, BaseEstimator):
     __metadata_request__score = {"groups": True}
 
     # sklift.utils.save_model's protocol: the fitted attribute holding the skorch net, which a
-    # model file keeps as plain values and weights (sklift.utils._persistence._SavedNet).
+    # model file keeps as plain values and weights (sklift.utils._saved_net._SavedNet).
     __sklift_saved_net__ = "net_"
 
     # Subclasses define _module_class, _module_params(n_inputs, n_outputs),

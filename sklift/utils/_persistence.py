@@ -23,14 +23,9 @@ the short list of sklift's modules it trusts).
 
 from __future__ import annotations
 
-import functools
-import importlib
-import io
-import json
 import os
 import warnings
 import zipfile
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -39,243 +34,22 @@ from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import validate_params
 
 from sklift._version import __version__
-from sklift.utils._discovery import all_estimators
 from sklift.utils._files import atomic_write
+from sklift.utils._model_trust import (
+    _NOT_TRUSTED,
+    TRUSTED_TYPES,
+    _extra_trusted,
+    _qualname,
+    _untrusted,
+    _why_not,
+)
+from sklift.utils._saved_net import _SavedNet
 from sklift.utils._sniff import model_file_format
 
 __all__ = ["TRUSTED_TYPES", "load_model", "save_model"]
 
 FORMAT = "sklift-model"
 FORMAT_VERSION = 1
-
-# The sklift objects an estimator's state holds that are not estimators themselves.  Each is
-# made from its saved attributes (``cls.__new__``, then the attribute dict), or, for the
-# immutable Camera and FloorHomography, by their own validating constructor from the saved
-# arrays: no code comes from the file.
-_HELD_TYPES = (
-    "sklift.cameras._camera.Camera",
-    "sklift.cameras._floor.FloorHomography",
-    # Models saved before the floor homography had its own module name it by this path.
-    "sklift.cameras._height.FloorHomography",
-    "sklift.lifting._camera._BottomView",
-    "sklift.utils._persistence._SavedNet",
-)
-# scikit-learn's composition classes, which hold sklift's estimators in a model (skops trusts
-# them too; named here so that a narrower skops default cannot drop them).  They compute
-# nothing of their own: each step is checked as a type of its own.
-_COMPOSITION_TYPES = (
-    "sklearn.compose._column_transformer.ColumnTransformer",
-    "sklearn.compose._target.TransformedTargetRegressor",
-    "sklearn.pipeline.FeatureUnion",
-    "sklearn.pipeline.Pipeline",
-)
-# Types skops trusts by default that sklift does not, unless the caller names them, with why.
-# A FunctionTransformer computes whatever function, with whatever keyword arguments, the file
-# names: trusting the class would trust the file's choice of code.  skops checks the function's
-# own name (it trusts numpy's and scipy.special's ufuncs), but what the transformer computes is
-# not sklift's or scikit-learn's code, so a model with one needs ``trusted=[FunctionTransformer]``
-# on both save_model and load_model.
-_NOT_TRUSTED = {
-    "sklearn.preprocessing._function_transformer.FunctionTransformer": (
-        "it runs whatever function the file names (func, inverse_func, kw_args)"
-    ),
-}
-
-
-@functools.cache
-def _trusted_names():
-    """The trusted names: sklift's estimators (discovered), held types, composition classes."""
-    estimators = (_qualname(cls) for _, cls in all_estimators())
-    return tuple(sorted({*estimators, *_HELD_TYPES, *_COMPOSITION_TYPES}))
-
-
-class _TrustedTypes(Sequence):
-    """The names of the types sklift trusts, computed on first use.
-
-    sklift's public estimators come from :func:`sklift.utils.all_estimators`, which imports
-    every sklift package: that cannot happen while ``sklift.utils`` itself is imported.
-    """
-
-    def __getitem__(self, index):
-        return _trusted_names()[index]
-
-    def __len__(self):
-        return len(_trusted_names())
-
-    def __repr__(self):
-        return repr(_trusted_names())
-
-
-#: The types a model file may hold beyond those skops trusts by default (scikit-learn's
-#: estimators, numpy arrays and dtypes, builtins): every public sklift estimator, the sklift
-#: objects their state holds (cameras, a lifter's saved net) and scikit-learn's composition
-#: classes, as ``"module.Class"`` names.
-TRUSTED_TYPES = _TrustedTypes()
-
-# The torch modules a saved net is rebuilt from, by name: nothing else is ever instantiated.
-_MODULES = {
-    "sklift.nn._modules.ResidualMLP": ("sklift.nn._modules", "ResidualMLP"),
-    "sklift.nn._modules.TemporalConvNet": ("sklift.nn._modules", "TemporalConvNet"),
-}
-_CRITERIA = {"sklift.nn._modules.MPJPELoss": ("sklift.nn._modules", "MPJPELoss")}
-_NETS = {"skorch.regressor.NeuralNetRegressor": ("skorch.regressor", "NeuralNetRegressor")}
-
-_JSON_SCALARS = (bool, int, float, str, type(None))
-# The skorch settings a rebuilt net gets back (plain values only): sizes, learning rate, flags.
-# Callbacks, classes and functions are never read from a file.
-_NET_PARAMS = frozenset({"lr", "max_epochs", "batch_size", "warm_start", "verbose"})
-_NET_PARAM_PREFIXES = (
-    "module__",
-    "criterion__",
-    "optimizer__",
-    "iterator_train__",
-    "iterator_valid__",
-)
-
-
-def _qualname(obj_or_type):
-    cls = obj_or_type if isinstance(obj_or_type, type) else type(obj_or_type)
-    return f"{cls.__module__}.{cls.__qualname__}"
-
-
-# ----------------------------------------------------------------------------------------------
-# The nets: skorch + torch -> plain values and arrays, and back
-# ----------------------------------------------------------------------------------------------
-
-
-def _is_json_value(value):
-    if isinstance(value, _JSON_SCALARS):
-        return True
-    if isinstance(value, (list, tuple)):
-        return all(_is_json_value(v) for v in value)
-    if isinstance(value, dict):
-        return all(isinstance(k, str) and _is_json_value(v) for k, v in value.items())
-    return False
-
-
-def _state_arrays(module, where):
-    """A torch module's state_dict as numpy arrays (exact copies, on the CPU)."""
-    out = {}
-    for name, tensor in module.state_dict().items():
-        try:
-            out[name] = tensor.detach().cpu().numpy().copy()
-        except TypeError as exc:  # e.g. bfloat16, which numpy has no dtype for
-            raise TypeError(
-                f"cannot save {where}: its tensor {name!r} has dtype {tensor.dtype}, which "
-                "sklift's model format does not hold (float16/32/64 and integer tensors)"
-            ) from exc
-    return out
-
-
-def _history(history):
-    """A skorch History as lists and dicts of plain values (numpy scalars made Python's)."""
-
-    def plain(value):
-        if isinstance(value, dict):
-            return {str(k): plain(v) for k, v in value.items()}
-        if isinstance(value, (list, tuple)):
-            return [plain(v) for v in value]
-        if isinstance(value, np.generic):
-            return value.item()
-        return value if isinstance(value, _JSON_SCALARS) else repr(value)
-
-    return plain(list(history))
-
-
-def _restorable(name, value):
-    """Whether a net parameter is kept: a plain value of a setting that names no code."""
-    return (name in _NET_PARAMS or name.startswith(_NET_PARAM_PREFIXES)) and _is_json_value(value)
-
-
-class _SavedNet:
-    """A fitted skorch net as plain values: what the model file holds in a lifter's ``net_``."""
-
-    @classmethod
-    def from_net(cls, net, where):
-        from skorch import NeuralNetRegressor
-
-        if type(net) is not NeuralNetRegressor:
-            raise TypeError(
-                f"cannot save {where}: it is a {_qualname(net)}; sklift's model format holds "
-                "the skorch NeuralNetRegressor that sklift's lifters build"
-            )
-        module, criterion = _qualname(net.module_), _qualname(net.criterion_)
-        if module not in _MODULES or criterion not in _CRITERIA:
-            raise TypeError(
-                f"cannot save {where}: its module {module} or loss {criterion} is not one of "
-                f"sklift's ({sorted(_MODULES)}, {sorted(_CRITERIA)})"
-            )
-        params = net.get_params(deep=False)
-        saved = cls()
-        saved.net = _qualname(net)
-        saved.module = module
-        saved.criterion = criterion
-        saved.params = {k: v for k, v in params.items() if _restorable(k, v)}
-        saved.module_state = _state_arrays(net.module_, where)
-        saved.criterion_state = _state_arrays(net.criterion_, where)
-        saved.training = bool(net.module_.training)
-        saved.device = str(net.device)
-        saved.history = _history(net.history)
-        return saved
-
-    def rebuild(self, where):
-        """The skorch net with the saved weights, on the saved device (the CPU without CUDA)."""
-        import torch
-        from skorch.history import History
-
-        attrs = vars(self)
-        expected = {"net", "module", "criterion", "params", "module_state", "criterion_state"}
-        expected |= {"training", "device", "history"}
-        if set(attrs) != expected:
-            raise ValueError(f"{where}: the saved net is malformed (fields {sorted(attrs)})")
-        for key, table in (("net", _NETS), ("module", _MODULES), ("criterion", _CRITERIA)):
-            if attrs[key] not in table:
-                raise ValueError(
-                    f"{where}: the saved net names {key} {attrs[key]!r}, which is not one of "
-                    f"sklift's {sorted(table)}"
-                )
-        params = attrs["params"]
-        if not isinstance(params, dict) or not all(_restorable(k, v) for k, v in params.items()):
-            raise ValueError(f"{where}: the saved net's parameters are not plain settings")
-        for name in ("module_state", "criterion_state"):
-            state = attrs[name]
-            if not isinstance(state, dict) or not all(
-                isinstance(k, str) and isinstance(v, np.ndarray) and v.dtype.kind in "biuf"
-                for k, v in state.items()
-            ):
-                raise ValueError(f"{where}: the saved net's {name} is not a dict of arrays")
-
-        def load(table, key):
-            module_name, class_name = table[attrs[key]]
-            return getattr(importlib.import_module(module_name), class_name)
-
-        device = str(attrs["device"])
-        if torch.device(device).type == "cuda" and not torch.cuda.is_available():
-            warnings.warn(
-                f"{where} was trained on {device!r}, but this torch sees no CUDA device; it "
-                "is loaded on the CPU",
-                UserWarning,
-                stacklevel=4,
-            )
-            device = "cpu"
-        params = {**params, "device": device}
-        net = load(_NETS, "net")(
-            module=load(_MODULES, "module"), criterion=load(_CRITERIA, "criterion")
-        )
-        try:
-            net.set_params(**params)
-            # Building the module draws its initial weights: keep the caller's torch seed.
-            with torch.random.fork_rng(devices=[]):
-                net.initialize()
-            for attr, name in (("module_", "module_state"), ("criterion_", "criterion_state")):
-                state = {k: torch.from_numpy(np.array(v)) for k, v in attrs[name].items()}
-                getattr(net, attr).load_state_dict(state, strict=True)
-        except (TypeError, ValueError, RuntimeError) as exc:
-            raise ValueError(f"{where}: the saved net does not rebuild: {exc}") from exc
-        net.module_.train(bool(attrs["training"]))
-        net.history = History(attrs["history"])
-        return net
-
 
 # ----------------------------------------------------------------------------------------------
 # Walking the estimator: lifters' nets out (on copies) and back in
@@ -488,57 +262,6 @@ def _check_tree(obj, where, fitted, seen):
 def _check_model(model):
     """Raise ValueError where what ``model`` (as saved, nets as _SavedNet) holds is not sound."""
     _check_tree(model, type(model).__name__, False, set())
-
-
-def _extra_trusted(trusted):
-    extra = []
-    for t in trusted or ():
-        if isinstance(t, type):
-            extra.append(_qualname(t))
-        elif isinstance(t, str):
-            extra.append(t)
-        else:
-            raise TypeError(
-                f"trusted must hold type names ('module.Class') or types, got {type(t).__name__}"
-            )
-    return extra
-
-
-def _schema_types(schema):
-    """Every type a skops schema names, read from its JSON: nothing is constructed."""
-    found, stack = set(), [schema]
-    while stack:
-        node = stack.pop()
-        if isinstance(node, dict):
-            if isinstance(node.get("__module__"), str) and isinstance(node.get("__class__"), str):
-                found.add(f"{node['__module__']}.{node['__class__']}")
-            stack.extend(node.values())
-        elif isinstance(node, list):
-            stack.extend(node)
-    return found
-
-
-def _untrusted(source, extra):
-    """The types of a skops file (a path or bytes) that loading it with ``extra`` refuses."""
-    import skops.io as sio
-
-    if isinstance(source, bytes):
-        untrusted = sio.get_untrusted_types(data=source)
-        with zipfile.ZipFile(io.BytesIO(source)) as z:
-            schema = json.loads(z.read("schema.json"))
-    else:
-        untrusted = sio.get_untrusted_types(file=source)
-        with zipfile.ZipFile(source) as z:
-            schema = json.loads(z.read("schema.json"))
-    trust = {*TRUSTED_TYPES, *extra}
-    refused = {t for t in untrusted if t not in trust}
-    refused |= {t for t in _schema_types(schema) if t in _NOT_TRUSTED and t not in extra}
-    return sorted(refused)
-
-
-def _why_not(types):
-    """What the refused types are, with the reason for those sklift refuses on purpose."""
-    return ", ".join(f"{t} ({_NOT_TRUSTED[t]})" if t in _NOT_TRUSTED else t for t in types)
 
 
 # ----------------------------------------------------------------------------------------------
