@@ -94,6 +94,16 @@ def test_make_virtual_views_respects_the_ranges_and_repeats_when_seeded(mouse):
     assert v.cameras == again.cameras
 
 
+def test_make_virtual_views_aims_every_camera_at_the_centre_of_the_poses(mouse):
+    v = make_virtual_views(mouse[:20], n_views=5, random_state=0)
+    np.testing.assert_allclose(v.target, np.mean(mouse[:20], axis=(0, 1)))
+    for cam in v.cameras:  # the target falls on each camera's principal point
+        px = cam.project(v.target[None, None])[0, 0]
+        np.testing.assert_allclose(px, cam.K[:2, 2], atol=1e-6)
+    with pytest.raises(TypeError, match="target"):  # the point is no longer a setting
+        make_virtual_views(mouse[:20], target=np.zeros(3))
+
+
 def test_make_virtual_views_draws_around_a_rig():
     rig = load_dannce_rig()
     poses = rig.labels3d[:10]

@@ -177,15 +177,13 @@ def _draw_cameras(
         "elevation": [tuple, list],
         "distance": [tuple, list, None],
         "focal_length": [tuple, list, None],
-        "target": ["array-like", None],
         "noise": [Interval(numbers.Real, 0, None, closed="left")],
         "groups": ["array-like", None],
         "random_state": ["random_state"],
     },
     prefer_skip_nested_validation=True,
 )
-# The virtual cameras' ranges (azimuth, elevation, distance, focal length) as keywords.
-def make_virtual_views(  # noqa: PLR0913
+def make_virtual_views(
     poses: ArrayLike,
     *,
     n_views: int = 16,
@@ -194,7 +192,6 @@ def make_virtual_views(  # noqa: PLR0913
     elevation: tuple[float, float] = (-90.0, 85.0),
     distance: tuple[float, float] | None = None,
     focal_length: tuple[float, float] | None = None,
-    target: ArrayLike | None = None,
     noise: float = 0.0,
     groups: ArrayLike | None = None,
     random_state: int | np.random.RandomState | None = None,
@@ -202,8 +199,9 @@ def make_virtual_views(  # noqa: PLR0913
     """See 3D poses through random virtual cameras: 2D training data for any camera.
 
     Each virtual camera stands still, as a real one does, at a random azimuth and elevation
-    around the arena and a random distance from it, and looks at the arena's centre; the
-    animal moves in its field of view.  Every pose is projected through every camera
+    around the animal's arena and a random distance from it, and looks at the centre of
+    ``poses`` (the mean keypoint position, returned as ``target``); the animal moves in its
+    field of view.  Every pose is projected through every camera
     (pinhole, no distortion).  With the 3D poses as targets, the result trains a
     :class:`~sklift.lifting.CameraLifter`, which then lifts from any calibrated camera,
     including cameras of a rig it never saw.
@@ -216,23 +214,22 @@ def make_virtual_views(  # noqa: PLR0913
     n_views : int, default=16
         Number of virtual cameras.
     cameras : :class:`~sklift.cameras.Camera` or list of Camera, default=None
-        A real rig to draw around: the distances span its cameras' distances to ``target``
-        (from 0.8 times the smallest to 1.2 times the largest) and the focal lengths theirs
+        A real rig to draw around: the distances span its cameras' distances to the centre
+        of ``poses`` (from 0.8 times the smallest to 1.2 times the largest) and the focal lengths theirs
         (0.9 to 1.1 times).  Their positions and orientations are *not* reused: the virtual
         cameras stand anywhere in ``azimuth`` and ``elevation``.
     azimuth : (low, high), default=(-180, 180)
-        Range of the cameras' azimuths about the vertical axis through ``target``, degrees.
+        Range of the cameras' azimuths about the vertical axis through the centre of
+        ``poses``, degrees.
     elevation : (low, high), default=(-90, 85)
-        Range of the cameras' elevations above the floor plane seen from ``target``, degrees:
-        -90 looks straight up through a glass floor, 0 from the side, 90 straight down.
+        Range of the cameras' elevations above the floor plane seen from the centre of
+        ``poses``, degrees: -90 looks straight up through a glass floor, 0 from the side, 90 straight down.
     distance : (low, high), default=None
-        Range of the distances to ``target`` in mm, drawn log-uniformly.  None: from
+        Range of the distances to that centre in mm, drawn log-uniformly.  None: from
         ``cameras``, else ``(300, 1000)``.
     focal_length : (low, high), default=None
         Range of ``fx = fy`` in px.  None: from ``cameras``, else ``(800, 2000)``.  Only the
         pixel ``noise`` depends on it: a lifter sees normalised camera coordinates.
-    target : array-like of shape (3,), default=None
-        The point every camera looks at; None is the mean keypoint position of ``poses``.
     noise : float, default=0.0
         Standard deviation of Gaussian noise added to every pixel coordinate (px).
     groups : array-like of shape (n_frames,), default=None
@@ -256,6 +253,9 @@ def make_virtual_views(  # noqa: PLR0913
         - ``cameras`` : list of ``n_views`` :class:`~sklift.cameras.Camera`, ``virtual0``, ...
         - ``azimuth``, ``elevation``, ``distance`` : ndarray of shape (n_views,), each
           camera's placement (degrees, degrees, mm).
+        - ``target`` : ndarray of shape (3,), the point every camera looks at: the mean
+          keypoint position of ``poses`` (to aim elsewhere, shift the poses: every camera's
+          placement is relative to it).
 
     See Also
     --------
@@ -272,23 +272,21 @@ def make_virtual_views(  # noqa: PLR0913
     """
     P = _check_poses(poses)
     seq = sequence_ids(P.reshape(len(P), -1), check_groups(groups, len(P)))
-    target = _check_target(target, P)
+    target = _aim(P)
     az = _check_range(azimuth, "azimuth", -360.0, 360.0)
     el = _check_range(elevation, "elevation", -90.0, 90.0)
     dist_range, f_range = _rig_ranges(cameras, target, distance, focal_length)
     rng = check_random_state(random_state)
     views, azim, elev, dist = _draw_cameras(rng, n_views, target, az, el, dist_range, f_range)
     data = _film_views(P, views, seq, noise, rng)
-    return Bunch(**data, cameras=views, azimuth=azim, elevation=elev, distance=dist)
+    return Bunch(**data, cameras=views, azimuth=azim, elevation=elev, distance=dist, target=target)
 
 
-def _check_target(target: ArrayLike | None, P: np.ndarray) -> np.ndarray:
-    """The point the cameras look at, ``(3,)``: ``target``, or the mean keypoint position."""
-    if target is None:
-        if np.isnan(P).all():
-            raise ValueError("poses are all NaN: no pose to aim the cameras at.")
-        target = np.nanmean(P, axis=(0, 1))
-    return np.asarray(target, dtype=float).reshape(3)
+def _aim(P: np.ndarray) -> np.ndarray:
+    """The point the cameras look at, ``(3,)``: the mean keypoint position of the poses."""
+    if np.isnan(P).all():
+        raise ValueError("poses are all NaN: no pose to aim the cameras at.")
+    return np.nanmean(P, axis=(0, 1))
 
 
 def _film_views(
