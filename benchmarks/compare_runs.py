@@ -2,8 +2,8 @@
 
 Run from the repository root, after running the benchmarks once with the code before a change
 (``PYTHONPATH=<copy of sklift's parent> python benchmarks/bench_<name>.py --output
-<folder>/<name>.json`` for triangulation, orthogonal, memory and lifters) and once with this
-tree (``make bench``, into ``benchmarks/results/``)::
+<folder>/<name>.json`` for triangulation, orthogonal, memory and lifters; ``bench_compile.py
+--code <copy>``) and once with this tree (``make bench``, into ``benchmarks/results/``)::
 
     python benchmarks/compare_runs.py BEFORE_FOLDER [AFTER_FOLDER] [--output FILE.json]
 
@@ -18,7 +18,9 @@ and time: before over after):
   cores, the paper's method, the parallax correction);
 - ``memory.json``: the peak over the input (MB) of each triangulator and input type;
 - ``lifters.json``: training frames per second per configuration, and the fraction of the
-  machine's matrix-multiply peak measured in the same run (robust to the load).
+  machine's matrix-multiply peak measured in the same run (robust to the load);
+- ``compile.json``: the import and first-call seconds of each workload with a cold numba
+  cache, a warm one, and after ``sklift warmup``.
 
 Writes ``benchmarks/results/before_after.{json,md}`` unless ``--output`` says otherwise.
 """
@@ -83,11 +85,22 @@ def _rows_lifters(run):
     return out
 
 
+def _rows_compile(run):
+    out = {}
+    for rec in run.get("rows") or ():
+        for field in ("import_s", "first_call_s"):
+            if field in rec:
+                what = field.replace("_s", "").replace("_", " ")
+                out[f"{rec['work']}, {rec['cache']}: {what} (s)"] = (rec[field], False)
+    return out
+
+
 READERS = {
     "triangulation": _rows_triangulation,
     "orthogonal": _rows_orthogonal,
     "memory": _rows_memory,
     "lifters": _rows_lifters,
+    "compile": _rows_compile,
 }
 
 
