@@ -12,15 +12,16 @@ import dataclasses
 import numbers
 from typing import Any, ClassVar
 
-from sklearn.utils._param_validation import Interval, StrOptions, validate_parameter_constraints
+from sklearn.utils._param_validation import Interval, StrOptions
 
 from sklift.cameras._camera import Camera
+from sklift.utils._settings import SettingsMixin
 
 __all__ = ["OrthogonalSettings"]
 
 
 @dataclasses.dataclass(frozen=True)
-class OrthogonalSettings:
+class OrthogonalSettings(SettingsMixin):
     """The settings of the orthogonal triangulation, in one frozen object.
 
     What :class:`OrthogonalTriangulator` takes besides its calibration, and
@@ -96,6 +97,7 @@ class OrthogonalSettings:
     block_size: int | None = None
     n_jobs: int | None = None
 
+    _method: ClassVar[str] = "the orthogonal triangulation"
     _parameter_constraints: ClassVar[dict] = {
         "bottom": [str],
         "cameras": ["array-like", None],
@@ -131,68 +133,3 @@ class OrthogonalSettings:
         "max_speed",
         "outlier_threshold",
     )
-
-    def __post_init__(self) -> None:
-        validate_parameter_constraints(
-            self._parameter_constraints, self.as_params(), caller_name=type(self).__name__
-        )
-
-    def replace(self, **changes: Any) -> OrthogonalSettings:
-        """A copy with ``changes``, checked as :meth:`check` does.
-
-        Parameters
-        ----------
-        **changes
-            New values of settings, by name.
-
-        Returns
-        -------
-        settings : OrthogonalSettings
-            A new object; this one is left as it is.
-        """
-        return self.check(changes, base=self, caller="OrthogonalSettings.replace")
-
-    def as_params(self) -> dict[str, Any]:
-        """The settings as a dict ``{name: value}`` (the values themselves, not copies).
-
-        Returns
-        -------
-        params : dict
-            Every setting under its parameter name, as the estimator's ``get_params`` has it.
-        """
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-
-    @classmethod
-    def check(
-        cls,
-        params: dict[str, Any],
-        *,
-        base: OrthogonalSettings | None = None,
-        caller: str,
-    ) -> OrthogonalSettings:
-        """Settings from ``params`` (names and values) over ``base``, each checked.
-
-        Parameters
-        ----------
-        params : dict
-            Settings by name; an unknown name is a TypeError, as for any function.
-        base : OrthogonalSettings, default=None
-            The settings ``params`` change (default the defaults).
-        caller : str
-            The function or class the user called, for the error messages.
-
-        Returns
-        -------
-        settings : OrthogonalSettings
-            ``base`` with ``params`` put in.
-        """
-        names = [f.name for f in dataclasses.fields(cls)]
-        unknown = sorted(set(params) - set(names))
-        if unknown:
-            raise TypeError(
-                f"{caller} got unexpected keyword argument(s) {unknown}; the settings of the "
-                f"orthogonal triangulation are {names}."
-            )
-        merged = {**(base or cls()).as_params(), **params}
-        validate_parameter_constraints(cls._parameter_constraints, merged, caller_name=caller)
-        return cls(**merged)
