@@ -14,7 +14,7 @@ from conftest import SHARED_DATA
 from sklift.cameras import Camera, cameras_from_projection_matrices
 from sklift.datasets import look_at as datasets_look_at
 from sklift.io import write_anipose_calibration
-from sklift.triangulation import DLTTriangulator, triangulate_dlt
+from sklift.triangulation import DLTSettings, DLTTriangulator, triangulate_dlt
 from sklift.triangulation.dlt._linear import block_scratch
 from sklift.utils import multiview_to_frame
 
@@ -421,6 +421,102 @@ def test_triangulate_dlt_bad_arguments(synthetic):
     inf_lik[0, 0, 0, 2] = np.inf
     with pytest.raises(ValueError, match="likelihood inf at frame"):
         triangulate_dlt(inf_lik, cams)
+
+
+# ---------------------------------------------------------------- the settings object
+
+
+def test_triangulate_dlt_settings_object_gives_the_keywords_points(synthetic, rng):
+    """``settings=DLTSettings(...)``, the same keywords and the estimator agree."""
+    cams, _, det = synthetic
+    noisy, _ = with_outliers(det, rng)
+    chosen = {"loss": "cauchy", "f_scale": 2.0, "outlier_threshold": 10.0, "max_iter": 5}
+    by_keyword = triangulate_dlt(noisy, cams, **chosen)
+    by_object = triangulate_dlt(noisy, cams, settings=DLTSettings(**chosen))
+    assert_allclose(by_object.points, by_keyword.points, rtol=1e-12, atol=1e-9)
+    assert_array_equal(by_object.views_used, by_keyword.views_used)
+    tri = DLTTriangulator(cams, **chosen).fit(noisy)
+    assert_allclose(tri.triangulate(noisy).points, by_object.points, rtol=1e-12, atol=1e-9)
+    # The default robust fit is another result: the settings did reach the pipeline.
+    assert not np.allclose(triangulate_dlt(noisy, cams).points, by_object.points)
+
+
+def test_triangulate_dlt_keyword_overrides_settings(synthetic):
+    cams, _, det = synthetic
+    det = det.copy()
+    det[::2, 3, :, 2] = 0.1  # camera 3 unreliable in half the frames
+    settings = DLTSettings(min_cameras=5, refine=False)
+    five = triangulate_dlt(det, cams, settings=settings)
+    assert np.isnan(five.points[::2]).all() and not np.isnan(five.points[1::2]).any()
+    two = triangulate_dlt(det, cams, settings=settings, min_cameras=2)
+    assert not np.isnan(two.points).any()
+    plain = triangulate_dlt(det, cams, refine=False, min_cameras=2)
+    assert_allclose(two.points, plain.points, rtol=1e-12, atol=1e-9)
+    assert settings.min_cameras == 5  # the user's object is left as it is
+
+
+def test_triangulate_dlt_unknown_keyword_names_the_settings(synthetic):
+    cams, _, det = synthetic
+    with pytest.raises(TypeError, match=r"triangulate_dlt got unexpected keyword argument\(s\)"):
+        triangulate_dlt(det, cams, min_camera=3)
+    with pytest.raises(TypeError) as info:
+        triangulate_dlt(det, cams, min_camera=3)
+    message = str(info.value)
+    assert "did you mean 'min_cameras'" in message
+    for name in DLTSettings.names():
+        assert repr(name) in message
+    with pytest.raises(ValueError, match="'settings' parameter of triangulate_dlt must be"):
+        triangulate_dlt(det, cams, settings={"min_cameras": 3})
+
+
+@pytest.mark.parametrize(
+    "bad", [{"min_cameras": 1}, {"loss": "bogus"}, {"outlier_threshold": 0.0}], ids=str
+)
+def test_triangulate_dlt_bad_setting_is_the_estimators_error(synthetic, bad):
+    """A bad setting is the same ValueError, by keyword, on a settings object, in the estimator;
+    each names the function or class the user called."""
+    cams, _, det = synthetic
+    with pytest.raises(ValueError) as estimator:
+        DLTTriangulator(cams, **bad).fit(det)
+    with pytest.raises(ValueError) as function:
+        triangulate_dlt(det, cams, **bad)
+    with pytest.raises(ValueError) as over_settings:
+        triangulate_dlt(det, cams, settings=DLTSettings(max_iter=3), **bad)
+    with pytest.raises(ValueError) as settings:
+        DLTSettings(**bad)
+    with pytest.raises(ValueError) as replaced:
+        DLTSettings().replace(**bad)
+    (name,) = bad
+    expected = str(estimator.value)
+    assert f"The {name!r} parameter of DLTTriangulator must be" in expected
+    for info, caller in [
+        (function, "triangulate_dlt"),
+        (over_settings, "triangulate_dlt"),
+        (settings, "DLTSettings"),
+        (replaced, "DLTSettings.replace"),
+    ]:
+        assert str(info.value) == expected.replace("DLTTriangulator", caller)
+
+
+def test_dlt_settings_are_spelled_once_frozen_and_checked():
+    import dataclasses
+    import inspect
+
+    defaults = DLTSettings().as_params()
+    signature = inspect.signature(DLTTriangulator).parameters
+    assert {k: signature[k].default for k in defaults} == defaults
+    for name, constraint in DLTSettings._parameter_constraints.items():
+        assert DLTTriangulator._parameter_constraints[name] is constraint
+    settings = DLTSettings(solver="svd", refine=False)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        settings.refine = True
+    changed = settings.replace(max_iter=3)
+    assert (changed.max_iter, changed.solver, settings.max_iter) == (3, "svd", 20)
+    with pytest.raises(TypeError, match=r"DLTSettings.replace got unexpected.*\['maxiter'\]"):
+        settings.replace(maxiter=3)
+    assert DLTSettings.from_params(DLTTriangulator(None, loss="soft_l1").get_params()) == (
+        DLTSettings(loss="soft_l1")
+    )
 
 
 # ---------------------------------------------------------------- the transformer

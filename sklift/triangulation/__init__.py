@@ -2,6 +2,7 @@
 
 from sklift.triangulation._identities import match_identities, triangulate_individuals
 from sklift.triangulation.dlt._estimator import DLTTriangulator, triangulate_dlt
+from sklift.triangulation.dlt._settings import DLTSettings
 from sklift.triangulation.orthogonal._estimator import OrthogonalTriangulator
 from sklift.triangulation.orthogonal._file import (
     read_orthogonal_calibration,
@@ -11,6 +12,7 @@ from sklift.triangulation.orthogonal._function import triangulate_orthogonal
 from sklift.triangulation.orthogonal._settings import OrthogonalSettings
 
 __all__ = [
+    "DLTSettings",
     "DLTTriangulator",
     "OrthogonalSettings",
     "OrthogonalTriangulator",

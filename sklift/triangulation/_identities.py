@@ -37,6 +37,7 @@ from sklearn.utils._param_validation import Interval, validate_params
 
 from sklift.triangulation._common import check_cameras
 from sklift.triangulation.dlt._estimator import triangulate_dlt
+from sklift.triangulation.dlt._settings import DLTSettings
 
 if TYPE_CHECKING:
     from sklift.cameras import Camera
@@ -45,7 +46,7 @@ __all__ = ["match_identities", "triangulate_individuals"]
 
 MULTI_LEVELS = ["camera", "individual", "keypoint", "coord"]
 _BLOCK = 512  # frames per block of the pairing costs (memory: ~ n_cameras^2 n_tracks^3 per frame)
-_FAST = {"refine": False, "outlier_threshold": None}  # the plain DLT, for candidates
+_FAST = DLTSettings(refine=False, outlier_threshold=None)  # the plain DLT, for candidates
 
 
 # ----------------------------------------------------------------------------------------------
@@ -165,8 +166,8 @@ def _pair_costs(
             out = triangulate_dlt(
                 pair.reshape(-1, 2, n_kp, 3),
                 [cameras[ref], cameras[c]],
+                settings=_FAST,
                 likelihood_threshold=threshold,
-                **_FAST,
             )
         points = out.points.reshape(n_frames, n_tracks, n_tracks, n_kp, 3)
         err = out.reprojection_error.reshape(n_frames, n_tracks, n_tracks, n_kp)
@@ -212,7 +213,7 @@ def _candidates(
     stacked = picked.transpose(0, 2, 1, 3, 4).reshape(-1, n_cams, n_kp, 3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        out = triangulate_dlt(stacked, cameras, likelihood_threshold=threshold, **_FAST)
+        out = triangulate_dlt(stacked, cameras, settings=_FAST, likelihood_threshold=threshold)
     return out.points.reshape(n_frames, n_tracks, n_kp, 3)
 
 
@@ -454,7 +455,8 @@ def triangulate_individuals(detections: pd.DataFrame, cameras: Any, **kwargs: An
     cameras : list of Camera, Rig, str or path-like, or array-like of shape (n_cameras, 3, 4)
         The calibration.
     **kwargs
-        Options of :func:`triangulate_dlt` (``likelihood_threshold``, ``min_cameras``,
+        Keywords of :func:`triangulate_dlt`: ``settings`` (a :class:`DLTSettings`), ``n_jobs``
+        and any setting by name (``likelihood_threshold``, ``min_cameras``,
         ``outlier_threshold``, ...).
 
     Returns

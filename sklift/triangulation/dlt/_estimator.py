@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context
-from sklearn.utils._param_validation import Interval, StrOptions, validate_params
+from sklearn.utils._param_validation import validate_params
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from sklift.cameras._camera import Camera
@@ -23,12 +23,11 @@ from sklift.triangulation._common import (
     flat_detection_blocks,
 )
 from sklift.triangulation.dlt._pipeline import (
-    DLTOptions,
     check_weights,
     triangulate_blocks,
     warn_no_detections,
 )
-from sklift.triangulation.dlt._robust import LOSSES
+from sklift.triangulation.dlt._settings import DLTSettings
 from sklift.utils._validation import to_flat
 
 if TYPE_CHECKING:
@@ -38,19 +37,8 @@ if TYPE_CHECKING:
 
 __all__ = ["DLTTriangulator", "triangulate_dlt"]
 
-SOLVERS = ("linear", "eigh", "svd")
-
-_OPTIONS = {
-    "likelihood_threshold": [Interval(numbers.Real, 0, 1, closed="both")],
-    "min_cameras": [Interval(numbers.Integral, 2, None, closed="left")],
-    "solver": [StrOptions(set(SOLVERS))],
-    "refine": ["boolean"],
-    "loss": [StrOptions(set(LOSSES))],
-    "f_scale": [Interval(numbers.Real, 0, None, closed="neither")],
-    "outlier_threshold": [Interval(numbers.Real, 0, None, closed="neither"), None],
-    "max_iter": [Interval(numbers.Integral, 1, None, closed="left")],
-    "n_jobs": [numbers.Integral, None],
-}
+# Threads; 0 and booleans are refused by _check_n_jobs, with joblib's meaning in the message.
+_N_JOBS = [numbers.Integral, None]
 
 
 def _check_n_jobs(n_jobs: int | None) -> None:
@@ -63,25 +51,19 @@ def _check_n_jobs(n_jobs: int | None) -> None:
         "pixels": ["array-like"],
         "cameras": ["array-like", str, os.PathLike, Camera],
         "weights": ["array-like", None],
-        **_OPTIONS,
+        "settings": [DLTSettings, None],
+        "n_jobs": _N_JOBS,
     },
     prefer_skip_nested_validation=True,
 )
-# The function twin of DLTTriangulator: its DLTOptions as keywords.
-def triangulate_dlt(  # noqa: PLR0913
+def triangulate_dlt(
     pixels: pd.DataFrame | ArrayLike,
     cameras: Any,
     weights: ArrayLike | None = None,
     *,
-    likelihood_threshold: float = 0.5,
-    min_cameras: int = 2,
-    solver: str = "linear",
-    refine: bool = True,
-    loss: str = "huber",
-    f_scale: float = 3.0,
-    outlier_threshold: float | None = 15.0,
-    max_iter: int = 20,
+    settings: DLTSettings | None = None,
     n_jobs: int | None = None,
+    **params: Any,
 ) -> Bunch:
     """Triangulate multi-view detections by likelihood-weighted DLT, robust to outlier views.
 
@@ -107,43 +89,11 @@ def triangulate_dlt(  # noqa: PLR0913
     weights : array-like of shape (n_frames, n_cameras, n_keypoints), default=None
         Non-negative weights that replace the likelihoods (``likelihood_threshold`` applies to
         them; NaN is 0).
-    likelihood_threshold : float in [0, 1], default=0.5
-        Views whose likelihood is below this are not used.
-    min_cameras : int >= 2, default=2
-        Points seen reliably by fewer cameras are NaN.
-    solver : {"linear", "eigh", "svd"}, default="linear"
-        The first solution. ``"linear"``: least squares with the homogeneous coordinate fixed
-        to 1, solved in closed form (without ``refine``, solved once more with each camera's
-        rows divided by the point's depth, so that the residuals are pixels: Hartley & Sturm's
-        iterative linear method). ``"eigh"`` / ``"svd"``: the textbook homogeneous DLT, the
-        smallest eigenvector of ``A^T A`` by ``np.linalg.eigh`` or ``np.linalg.svd`` (slower,
-        and no more accurate; see the user guide's table).
-    refine : bool, default=True
-        Refine each point on the likelihood-weighted robust reprojection error in px
-        (``sum_c w_c rho(r_c^2 / f_scale^2)``, ``rho`` the ``loss``), all points at once, by
-        iteratively reweighted least squares: each iteration solves the DLT again with each
-        camera's equations divided by the point's depth and weighted by ``rho'``, until a
-        point moves less than 1e-5 of the rig's size (the cameras' RMS distance from their
-        centroid) or after ``max_iter`` iterations. With the Huber loss a point whose views
-        are all within ``f_scale`` of the least-squares point needs no iteration: that point
-        is its Huber point.
-        False gives the plain (reweighted) DLT; with ``outlier_threshold=None`` too, the
-        fastest option.
-    loss : {"linear", "soft_l1", "huber", "cauchy"}, default="huber"
-        Robust loss of the refinement, as in :func:`scipy.optimize.least_squares`.
-    f_scale : float, default=3.0
-        Residual (px) where the robust loss starts to down-weight a view.
-    outlier_threshold : float or None, default=15.0
-        Camera-subset outlier rejection, in px. A point seen by more than
-        ``max(2, min_cameras)`` cameras whose fit leaves a view further than this from its
-        detection is solved again without each of its views in turn (all such points at once);
-        the view whose removal leaves the fewest views beyond the threshold (then the smallest
-        largest error) is left out, if that is an improvement, and this repeats while a view is further than the threshold and more than
-        ``max(2, min_cameras)`` views remain (aniposelib's ``triangulate_ransac`` tries camera
-        subsets for the same purpose, one point at a time). The error is measured in the
-        undistorted image (a px is ``1 / f`` of a normalized unit). None turns it off.
-    max_iter : int, default=20
-        Most refinement iterations per point.
+    settings : DLTSettings, default=None
+        The method's settings (``likelihood_threshold``, ``min_cameras``, ``solver``,
+        ``refine``, ``loss``, ``f_scale``, ``outlier_threshold``, ``max_iter``), each
+        described in :class:`DLTSettings`; None is the defaults, those of
+        :class:`DLTTriangulator`.
     n_jobs : int, default=None
         Threads that share the blocks of points (numpy releases the GIL); None means 1 (unless
         in a :func:`joblib.parallel_config` context), -1 all cores, never more than the cores this
@@ -152,6 +102,10 @@ def triangulate_dlt(  # noqa: PLR0913
         where measured.  Threads take larger
         blocks, so the points agree with one thread's to rounding (a relative 1e-12), as they
         do for other input layouts and machines; the same call gives the same bits.
+    **params
+        Settings by name, over ``settings``: any field of :class:`DLTSettings`
+        (``triangulate_dlt(pixels, cameras, refine=False, outlier_threshold=None)`` is the
+        plain DLT).  A name that is not a setting is a TypeError that lists them.
 
     Returns
     -------
@@ -174,11 +128,14 @@ def triangulate_dlt(  # noqa: PLR0913
     ------
     ValueError
         For detections that do not match the calibration (camera names or count), inf pixels
-        or likelihoods, negative weights, or parameters out of range.
+        or likelihoods, negative weights, or settings out of range.
+    TypeError
+        For a keyword that is neither a parameter nor a setting.
 
     See Also
     --------
     DLTTriangulator : The same as a scikit-learn transformer.
+    DLTSettings : The settings, described in full.
 
     Examples
     --------
@@ -198,23 +155,14 @@ def triangulate_dlt(  # noqa: PLR0913
     >>> result.views_used[0, :, 0], result.n_cameras
     (array([ True, False,  True]), array([[2]]))
     """
+    settings = DLTSettings.check(params, base=settings, caller="triangulate_dlt")
     _check_n_jobs(n_jobs)
     cameras = check_cameras(cameras)
     names = [c.name for c in cameras]
     blocks: DetectionBlocks = detection_blocks(pixels, names)
     if weights is not None:
         weights = check_weights(weights, (blocks.n_frames, blocks.n_cameras, blocks.n_keypoints))
-    options = DLTOptions(
-        likelihood_threshold=likelihood_threshold,
-        min_cameras=min_cameras,
-        solver=solver,
-        refine=refine,
-        loss=loss,
-        f_scale=f_scale,
-        outlier_threshold=outlier_threshold,
-        max_iter=max_iter,
-    )
-    out = triangulate_blocks(blocks, cameras, options, weights=weights, n_jobs=n_jobs)
+    out = triangulate_blocks(blocks, cameras, settings, weights=weights, n_jobs=n_jobs)
     out.cameras_without_detections = warn_no_detections(out, names)
     out.cameras = names
     out.keypoints = blocks.keypoints
@@ -231,6 +179,9 @@ class DLTTriangulator(PosesOutMixin, TransformerMixin, BaseEstimator):
     error, cameras used, which views were used and which rejected) as well; ``transform``
     never changes the fitted state.
 
+    The parameters from ``likelihood_threshold`` to ``solver`` are the fields of
+    :class:`DLTSettings`, where each is described in full (the constraints are that class's).
+
     Parameters
     ----------
     cameras : list of Camera, str or path-like, or array-like of shape (n_cameras, 3, 4)
@@ -241,21 +192,19 @@ class DLTTriangulator(PosesOutMixin, TransformerMixin, BaseEstimator):
     min_cameras : int >= 2, default=2
         Points seen reliably by fewer cameras are NaN.
     refine : bool, default=True
-        Refine each point on the robust reprojection error in px (see
-        :func:`triangulate_dlt`); False with ``outlier_threshold=None`` is the plain DLT, the
-        fastest option.
+        Refine each point on the robust reprojection error in px; False with
+        ``outlier_threshold=None`` is the plain DLT, the fastest option.
     loss : {"linear", "soft_l1", "huber", "cauchy"}, default="huber"
         Robust loss of the refinement.
     f_scale : float, default=3.0
         Residual (px) where the robust loss starts to down-weight a view.
     outlier_threshold : float or None, default=15.0
         In px: a point's view further than this from the fit is left out, one view at a time,
-        while more than ``max(2, min_cameras)`` remain (see :func:`triangulate_dlt`); None
-        keeps every reliable view.
+        while more than ``max(2, min_cameras)`` remain; None keeps every reliable view.
     max_iter : int, default=20
         Most refinement iterations per point.
     solver : {"linear", "eigh", "svd"}, default="linear"
-        Linear solver of the first solution, see :func:`triangulate_dlt`.
+        Linear solver of the first solution.
     n_jobs : int, default=None
         Threads that share the blocks of points; None means 1, -1 all cores (never more than
         the cores this process may use; see :func:`triangulate_dlt`).  The points agree
@@ -281,6 +230,7 @@ class DLTTriangulator(PosesOutMixin, TransformerMixin, BaseEstimator):
     See Also
     --------
     triangulate_dlt : The function behind it.
+    DLTSettings : The settings, described in full.
 
     Notes
     -----
@@ -314,7 +264,9 @@ class DLTTriangulator(PosesOutMixin, TransformerMixin, BaseEstimator):
 
     _parameter_constraints: dict = {
         "cameras": ["array-like", str, os.PathLike],
-        **_OPTIONS,
+        # The settings, their defaults and constraints: spelled once, in DLTSettings.
+        **DLTSettings._parameter_constraints,
+        "n_jobs": _N_JOBS,
         "keypoints": ["array-like", None],
     }
 
@@ -435,8 +387,8 @@ class DLTTriangulator(PosesOutMixin, TransformerMixin, BaseEstimator):
     def _run(self, X: pd.DataFrame | ArrayLike, report: bool) -> Bunch:
         check_is_fitted(self)
         blocks, kps = self._validate(X, reset=False)
-        options = DLTOptions.of(self.get_params(deep=False))
-        out = triangulate_blocks(blocks, self.cameras_, options, report=report, n_jobs=self.n_jobs)
+        settings = DLTSettings.from_params(self.get_params(deep=False))
+        out = triangulate_blocks(blocks, self.cameras_, settings, report=report, n_jobs=self.n_jobs)
         out.cameras_without_detections = warn_no_detections(out, self.camera_names_)
         out.cameras = list(self.camera_names_)
         out.keypoints = list(kps)

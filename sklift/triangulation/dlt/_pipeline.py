@@ -5,7 +5,6 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -34,6 +33,7 @@ if TYPE_CHECKING:
     from sklift.cameras._camera import Camera
     from sklift.cameras._projection import Scratch
     from sklift.triangulation._blocks import DetectionBlocks
+    from sklift.triangulation.dlt._settings import DLTSettings
 
 __all__ = []
 
@@ -89,29 +89,10 @@ def check_weights(weights: Any, shape: tuple[int, ...]) -> np.ndarray:
     return weights
 
 
-@dataclass(frozen=True)
-class DLTOptions:
-    """The DLT's settings, as :func:`triangulate_dlt` takes them (see there)."""
-
-    likelihood_threshold: float = 0.5
-    min_cameras: int = 2
-    solver: str = "linear"
-    refine: bool = True
-    loss: str = "huber"
-    f_scale: float = 3.0
-    outlier_threshold: float | None = 15.0
-    max_iter: int = 20
-
-    @classmethod
-    def of(cls, params: dict[str, Any]) -> DLTOptions:
-        """The options among ``params`` (an estimator's or a call's), the others left out."""
-        return cls(**{f.name: params[f.name] for f in fields(cls)})
-
-
 def triangulate_blocks(
     blocks: DetectionBlocks,
     cameras: Sequence[Camera],
-    options: DLTOptions,
+    options: DLTSettings,
     *,
     weights: np.ndarray | None = None,
     report: bool = True,
@@ -124,7 +105,7 @@ def triangulate_blocks(
     likelihood, or ``weights``; zero below the threshold or for NaN pixels), its pixels
     undistorted for all cameras at once, its points solved, refined and checked for outlier
     views, in scratch arrays that stay in cache (:class:`_Pipeline`). ``options`` is a
-    :class:`DLTOptions`; ``report=False`` returns the points only.
+    :class:`DLTSettings`; ``report=False`` returns the points only.
     """
     run = _Pipeline(blocks, cameras, options, weights, report, effective_n_jobs(n_jobs))
     # Blocks are independent and numpy releases the GIL inside its loops, so threads share
@@ -147,7 +128,7 @@ class _Pipeline:
         self,
         blocks: DetectionBlocks,
         cameras: Sequence[Camera],
-        options: DLTOptions,
+        options: DLTSettings,
         weights: np.ndarray | None,
         report: bool,
         jobs: int,
