@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from sklift.datasets import load_mouse3d
-from sklift.model_selection import PRESETS, make_lifting_data, window_sweep
+from sklift.model_selection import PRESETS, ChunkShuffleSplit, make_lifting_data, window_sweep
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import RESULTS, atomic_write, machine_info, write_results  # noqa: E402
@@ -97,13 +97,18 @@ def main(argv=None):
         mouse.poses, mouse.keypoints, scenario=args.scenario, select=MOUSE3D_KEYPOINTS
     )
     t0 = time.perf_counter()
+    # Chunks of the largest window by default, as window_sweep makes them for an int cv.
+    cv = settings["n_splits"]
+    if args.chunk_size is not None:
+        cv = ChunkShuffleSplit(
+            args.chunk_size, n_splits=settings["n_splits"], test_size=0.2, random_state=args.seed
+        )
     sweep = window_sweep(
         X,
         y,
         windows=settings["windows"],
+        cv=cv,
         preset=settings["preset"],
-        chunk_size=args.chunk_size,
-        n_splits=settings["n_splits"],
         random_state=args.seed,
         n_jobs=n_jobs,
         **params,

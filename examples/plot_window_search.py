@@ -33,17 +33,18 @@ X, y = make_lifting_data(mouse.poses, mouse.keypoints, scenario="xy", select=key
 # %%
 # The sweep
 # ---------
-# Windows of 1 (a frame-wise model), 3, 9, 27 and 81 frames, three splits.  Every window is
-# scored on the same chunks of 81 frames, the largest window: with chunks that shrank with the
-# window, a short window's test frames would sit closer to train frames and look better than
-# they are.  Small networks (64 channels, 10 epochs) keep it to about half a minute; pass
-# ``preset="paper"`` and ``windows=(15, 27, 81, 135, 243)`` on a GPU for the paper's sweep.
+# Windows of 1 (a frame-wise model), 3, 9, 27 and 81 frames, three splits (``cv=3``).  Every
+# window is scored on the same chunks of 81 frames, the largest window: with chunks that shrank
+# with the window, a short window's test frames would sit closer to train frames and look
+# better than they are.  Small networks (64 channels, 10 epochs) keep it to about half a
+# minute; pass ``preset="paper"`` and ``windows=(15, 27, 81, 135, 243)`` on a GPU for the
+# paper's sweep.
 sweep = window_sweep(
     X,
     y,
     windows=(1, 3, 9, 27, 81),
+    cv=3,
     preset="small",
-    n_splits=3,
     channels=64,
     max_epochs=10,
     batch_size=256,

@@ -524,6 +524,25 @@ def test_evaluate_prints_and_writes_the_table(files, tmp_path, capsys):
 def test_evaluate_bad_scenario(files, capsys):
     assert main(["evaluate", str(files["root"] / "truth3d.h5"), "--scenarios", "xy,top"]) == 1
     assert "unknown scenario(s) ['top']" in _error_line(capsys, "evaluate")
+    assert main(["evaluate", str(files["root"] / "truth3d.h5"), "--splits", "0"]) == 1
+    assert "--splits: The 'n_splits' parameter" in _error_line(capsys, "evaluate")
+
+
+def test_evaluate_options_are_the_settings_of_evaluate_scenarios():
+    from sklift._cli._evaluate import _settings
+    from sklift.cli import _parser
+    from sklift.model_selection import ScenarioSettings
+
+    args = _parser().parse_args(["evaluate", "p.h5", "--models", "linear", "--epochs", "2"])
+    settings = _settings(args)
+    # What the options leave out is ScenarioSettings' default, spelled there only.
+    default = ScenarioSettings()
+    assert settings.scenarios == default.scenarios and settings.preset == default.preset
+    assert settings.random_state == default.random_state and settings.n_splits is None
+    assert settings.models == ("linear",)
+    assert settings.lifter_params == {"linear": {"max_epochs": 2}}
+    args = _parser().parse_args(["evaluate", "p.h5", "--splits", "4", "--keypoints", "a,b"])
+    assert (_settings(args).n_splits, _settings(args).select) == (4, ["a", "b"])
 
 
 def test_demo_quick_writes_model_poses_and_figures(tmp_path, capsys):

@@ -12,6 +12,7 @@ from sklift.model_selection import (
     PRESETS,
     ChunkShuffleSplit,
     ScenarioResult,
+    ScenarioSettings,
     evaluate_scenarios,
     make_lifter,
     make_lifting_data,
@@ -289,6 +290,34 @@ def test_window_sweep_fixed_chunks_and_errors(lifting):
         window_sweep(X, y, windows=(3,), estimator=make_lifter("linear", preset="small"))
 
 
+@pytest.mark.parametrize("cv", [2, ChunkShuffleSplit(3, n_splits=2, random_state=0)])
+def test_window_sweep_cv_int_or_splitter_gives_the_same_splits(lifting, cv):
+    X, y = lifting
+    kwargs = dict(windows=(1, 3), preset="small", max_epochs=2)
+    sweep = window_sweep(X, y, cv=cv, **kwargs)
+    # An int: that many splits with chunks of the largest window, seeded by random_state
+    # (the default 0), so the splitter of the same chunks, splits and seed gives the same.
+    assert sweep["chunk_size"].tolist() == [3, 3] and sweep["n_splits"].tolist() == [2, 2]
+    ref = window_sweep(X, y, **kwargs)  # the small preset's 2 splits
+    assert_allclose(sweep["test_error_z_mean"], ref["test_error_z_mean"], rtol=1e-5)
+
+
+def test_window_sweep_warns_of_chunks_shorter_than_the_window(lifting):
+    X, y = lifting
+    cv = ChunkShuffleSplit(2, n_splits=1, random_state=0)
+    with pytest.warns(UserWarning, match=r"chunks of cv \(2 frames\) are shorter than the largest"):
+        window_sweep(X, y, windows=(3,), cv=cv, preset="small", max_epochs=1)
+    with pytest.raises(ValueError, match="an int cv is a number of splits >= 1, got 0"):
+        window_sweep(X, y, windows=(3,), cv=0, preset="small")
+
+
+@pytest.mark.parametrize("old", [{"chunk_size": 20}, {"n_splits": 3}])
+def test_window_sweep_old_chunk_keywords_name_cv(lifting, old):
+    X, y = lifting
+    with pytest.raises(TypeError, match=r"no longer takes .*pass cv=ChunkShuffleSplit"):
+        window_sweep(X, y, windows=(3,), preset="small", **old)
+
+
 def test_make_lifting_data_alignment_zeros_are_exact(mouse):
     poses, keypoints = mouse
     X, y = make_lifting_data(poses, keypoints, scenario="xz", select=KEYPOINTS)
@@ -348,13 +377,7 @@ def test_evaluate_scenarios_blocked_protocol_holds_out_long_blocks():
 def test_protocol_requirements_is_the_frame_count_evaluate_scenarios_asks_for(protocol, mouse):
     poses, keypoints = mouse
     repeats, needed, why = protocol_requirements(
-        protocol,
-        ["linear", "temporal"],
-        preset="small",
-        lifter_params={},
-        n_splits=None,
-        test_size=0.2,
-        chunk_size=None,
+        ScenarioSettings(protocol=protocol, preset="small")
     )
     assert repeats == PRESETS["small"]["n_splits"]
     assert needed > 1 and why
@@ -362,3 +385,64 @@ def test_protocol_requirements_is_the_frame_count_evaluate_scenarios_asks_for(pr
         evaluate_scenarios(
             poses[: needed - 1], keypoints, protocol=protocol, preset="small", verbose=0
         )
+
+
+# ------------------------------------------------------------------------- ScenarioSettings
+TINY = dict(scenarios="xy", models="linear", preset="small", select=KEYPOINTS, n_splits=1)
+
+
+def test_evaluate_scenarios_settings_or_keywords_give_the_same_result(mouse):
+    poses, keypoints = mouse
+    params = {"linear": {"max_epochs": 2}}
+    by_keywords = evaluate_scenarios(poses, keypoints, lifter_params=params, verbose=0, **TINY)
+    settings = ScenarioSettings(lifter_params=params, **TINY)
+    by_settings = evaluate_scenarios(poses, keypoints, settings=settings, verbose=0)
+    cols = ["train_error_z", "test_error_z", "test_error", "n_train", "n_test"]
+    assert_allclose(by_settings.splits[cols], by_keywords.splits[cols], rtol=1e-5)
+    info = {k: v for k, v in by_settings.protocol.items() if k != "wall_time_s"}
+    assert info == {k: v for k, v in by_keywords.protocol.items() if k != "wall_time_s"}
+    assert info["scenarios"] == ["xy"] and info["n_splits"] == 1 and info["random_state"] == 0
+    # A keyword overrides the same setting of settings, which is left as it was.
+    chunked = evaluate_scenarios(poses, keypoints, settings=settings, chunk_size=20, verbose=0)
+    assert (chunked.splits["chunk_size"] == 20).all() and settings.chunk_size is None
+    assert chunked.protocol["chunk_size"] == {"linear": 20}
+
+
+def test_evaluate_scenarios_unknown_keyword_lists_the_settings(mouse):
+    poses, keypoints = mouse
+    with pytest.raises(TypeError, match=r"\['n_split'\].*did you mean 'n_splits'.*'lifter_params'"):
+        evaluate_scenarios(poses, keypoints, n_split=2)
+    with pytest.raises(TypeError, match="settings"):
+        evaluate_scenarios(poses, keypoints, settings={"n_splits": 2})
+
+
+def test_scenario_settings_checks_and_replace():
+    settings = ScenarioSettings(scenarios="xy", models=["linear"])
+    assert settings.scenarios == ("xy",) and settings.models == ("linear",)
+    assert settings.as_params()["protocol"] == "paper"
+    blocked = settings.replace(protocol="blocked", n_splits=4)
+    assert (blocked.protocol, blocked.n_splits, settings.protocol) == ("blocked", 4, "paper")
+    assert ScenarioSettings(protocol="forward", preset="quick")._repeats() == 3
+    assert ScenarioSettings(protocol="forward", preset="paper")._repeats() == 3
+    assert ScenarioSettings(preset="paper")._repeats() == PRESETS["paper"]["n_splits"]
+    with pytest.raises(ValueError, match="'paper', 'blocked' or 'forward'"):
+        settings.replace(protocol="all")
+    with pytest.raises(ValueError, match=r"unknown scenario\(s\) \['top'\]"):
+        ScenarioSettings(scenarios=("xy", "top"))
+    with pytest.raises(ValueError, match="model must be one of"):
+        ScenarioSettings(models="mlp")
+    with pytest.raises(ValueError, match="preset must be one of"):
+        ScenarioSettings(preset="huge")
+    with pytest.raises(ValueError, match="at least one scenario and one model"):
+        ScenarioSettings(models=())
+    with pytest.raises(ValueError, match="'n_splits' parameter of ScenarioSettings.replace"):
+        settings.replace(n_splits=0)
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        settings.replace(n_jobs=2)
+
+
+def test_scenario_settings_lifter_params_one_dict_or_per_model():
+    one = ScenarioSettings(lifter_params={"max_epochs": 3})
+    assert one._model_params("linear") == one._model_params("temporal") == {"max_epochs": 3}
+    per = ScenarioSettings(lifter_params={"temporal": {"window": 3}})
+    assert per._model_params("temporal") == {"window": 3} and per._model_params("linear") == {}

@@ -1,4 +1,9 @@
-"""The arguments of ``sklift evaluate`` (its run: :mod:`sklift._cli._evaluate`)."""
+"""The arguments of ``sklift evaluate`` (its run: :mod:`sklift._cli._evaluate`).
+
+The options that are settings of the evaluation default to None: the run takes those of
+:class:`sklift.model_selection.ScenarioSettings` (this module is imported for ``--help``,
+before the estimators), which the help texts name.
+"""
 
 from __future__ import annotations
 
@@ -67,22 +72,22 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> argp
     p.add_argument(
         "--scenarios",
         type=comma_list,
-        default=list(SCENARIOS),
+        default=None,
         metavar="S1,S2,...",
         help=f"scenarios among {','.join(SCENARIOS)} (default: all)",
     )
     p.add_argument(
         "--models",
         type=comma_list,
-        default=["linear", "temporal"],
+        default=None,
         metavar="M1,M2",
         help="models among linear,temporal (default: both)",
     )
     p.add_argument(
         "--preset",
         choices=("quick", "paper", "small"),
-        default="quick",
-        help="lifter size and training length",
+        default=None,
+        help="lifter size and training length (default: quick)",
     )
     p.add_argument(
         "--splits",
@@ -124,7 +129,9 @@ def _add_protocol_options(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="skip the per-keypoint table (one more fit per scenario and model)",
     )
-    p.add_argument("--random-state", type=int, default=0, help="seed of splits and networks")
+    p.add_argument(
+        "--random-state", type=int, default=None, help="seed of splits and networks (default: 0)"
+    )
     p.add_argument(
         "--out",
         default=None,

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from sklift._cli._args_evaluate import PROTOCOLS, SCENARIOS
+from sklift._cli._args_evaluate import PROTOCOLS
 from sklift._cli._common import CommandError, Outputs, Progress, format_table
 from sklift._cli._poses_in import alignment_keypoints, fill_missing, poses3d_frame, read_poses3d
 from sklift._cli._report import (
@@ -25,7 +25,7 @@ from sklift._cli._report import (
     keypoint_table,
 )
 from sklift.lifting import make_view_lifter, view_coordinates
-from sklift.model_selection import PAPER_TABLE, ForwardSplit, evaluate_scenarios
+from sklift.model_selection import PAPER_TABLE, ForwardSplit, ScenarioSettings, evaluate_scenarios
 from sklift.model_selection._scenarios import protocol_requirements
 
 if TYPE_CHECKING:
@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         out = outputs.check(
             args.out, force=args.force, suffixes=(".md", ".csv", ".json"), inputs=args.poses3d
         )
+    settings = _settings(args)
     protocols = _check_options(args)
     per_keypoint = not args.no_per_keypoint
     progress = Progress(3 if per_keypoint else 2)
@@ -59,26 +60,26 @@ def run(args: argparse.Namespace) -> int:
         data = _read(args)
     if data.n_filled:
         progress.write(f"      filled {data.n_filled} missing points over time")
-    params = _lifter_params(args)
-    n_fits = _check_lengths(args, protocols, params, data.groups)
+    settings = settings.replace(nose=data.nose, tail=data.tail)
+    n_fits = _check_lengths(args, settings, protocols, data.groups)
     results: dict[str, ScenarioResult] = {}
     with (
         progress.step(
-            f"evaluating {len(args.models)} model(s) on {len(args.scenarios)} "
+            f"evaluating {len(settings.models)} model(s) on {len(settings.scenarios)} "
             f"scenario(s), {len(data.poses)} frames: {n_fits} fits"
         ),
         input_range_notes(progress.write, "sklift evaluate: note: a test set: ", limit=1),
     ):
         for protocol in protocols:
-            results[protocol] = _evaluate(args, data, protocol, params)
+            results[protocol] = _evaluate(args, data, settings.replace(protocol=protocol))
     tables: dict[str, pd.DataFrame] = {}
     if per_keypoint:
-        n_extra = len(args.scenarios) * len(args.models)
+        n_extra = len(settings.scenarios) * len(settings.models)
         with progress.step(
             f"per keypoint: {n_extra} more fit(s), on the earlier frames of each file, "
             "tested on its last 20 %"
         ):
-            tables = _keypoint_tables(args, data, params)
+            tables = _keypoint_tables(data, settings)
     text = _report(results, tables, paper=args.paper)
     print(text)
     if out is not None:
@@ -87,21 +88,43 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+# The options that are settings of evaluate_scenarios (ScenarioSettings), by setting.
+_SETTING_OPTIONS = {
+    "scenarios": "--scenarios",
+    "models": "--models",
+    "preset": "--preset",
+    "n_splits": "--splits",
+    "random_state": "--random-state",
+    "select": "--keypoints",
+}
+
+
+def _settings(args: argparse.Namespace) -> ScenarioSettings:
+    """The evaluation's settings from the options, each checked with its option named.
+
+    An option left out takes the default of :class:`ScenarioSettings`; the lifter
+    parameters are those of :func:`_lifter_params`.
+    """
+    settings = ScenarioSettings()
+    for name, option in _SETTING_OPTIONS.items():
+        value = getattr(args, option.lstrip("-").replace("-", "_"))
+        if value is None:
+            continue
+        try:
+            settings = ScenarioSettings.check(
+                {name: value}, base=settings, caller="sklift evaluate"
+            )
+        except ValueError as exc:
+            raise CommandError(f"{option}: {str(exc).rstrip('.')}") from exc
+    # The lifter parameters' options, by their names (not max_epochs, num_threads).
+    for value, option in ((args.threads, "--threads"), (args.epochs, "--epochs")):
+        if value is not None and value < 1:
+            raise CommandError(f"{option} must be at least 1, got {value}")
+    return settings.replace(lifter_params=_lifter_params(args, settings.models))
+
+
 def _check_options(args: argparse.Namespace) -> tuple[str, ...]:
-    """The protocols to run; a one-line error for an option out of range."""
-    bad = [s for s in args.scenarios if s not in SCENARIOS]
-    if bad:
-        raise CommandError(f"unknown scenario(s) {bad}; choose among {list(SCENARIOS)}")
-    bad = [m for m in args.models if m not in ("linear", "temporal")]
-    if bad:
-        raise CommandError(f"unknown model(s) {bad}; choose among ['linear', 'temporal']")
-    if args.threads is not None and args.threads < 1:
-        raise CommandError(f"--threads must be at least 1, got {args.threads}")
-    if args.splits is not None and args.splits < 1:
-        raise CommandError(f"--splits must be at least 1, got {args.splits}")
-    # The option's name in the message, not the lifter parameter's (max_epochs).
-    if args.epochs is not None and args.epochs < 1:
-        raise CommandError(f"--epochs must be at least 1, got {args.epochs}")
+    """The protocols to run; a one-line error for --splits too few for one of them."""
     protocols = PROTOCOL_SETS.get(args.protocol, (args.protocol,))
     if args.splits == 1 and "forward" in protocols:
         raise CommandError(
@@ -139,10 +162,10 @@ def _read(args: argparse.Namespace) -> _Data:
     return _Data(poses, keypoints, groups, filled, n_filled, nose, tail)
 
 
-def _lifter_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+def _lifter_params(args: argparse.Namespace, models: tuple[str, ...]) -> dict[str, dict[str, Any]]:
     """Per model, the lifter parameters the options override (epochs, threads)."""
     params: dict[str, dict[str, Any]] = {}
-    for model in args.models:
+    for model in models:
         params[model] = {}
         if args.epochs is not None:
             params[model]["max_epochs"] = args.epochs
@@ -153,8 +176,8 @@ def _lifter_params(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
 
 def _check_lengths(
     args: argparse.Namespace,
+    settings: ScenarioSettings,
     protocols: tuple[str, ...],
-    params: dict[str, dict[str, Any]],
     groups: np.ndarray,
 ) -> int:
     """Every file is long enough for the protocols; -> the number of fits they make."""
@@ -162,18 +185,10 @@ def _check_lengths(
     n_fits = 0
     for protocol in protocols:
         try:
-            repeats, needed, why = protocol_requirements(
-                protocol,
-                args.models,
-                preset=args.preset,
-                lifter_params=params,
-                n_splits=args.splits,
-                test_size=0.2,
-                chunk_size=None,
-            )
+            repeats, needed, why = protocol_requirements(settings.replace(protocol=protocol))
         except ValueError as exc:
             raise CommandError(str(exc)) from exc
-        n_fits += repeats * len(args.scenarios) * len(args.models)
+        n_fits += repeats * len(settings.scenarios) * len(settings.models)
         # One file is one sequence; the forward protocol splits each of several files.
         short: np.ndarray | list[bool]
         short = lengths < needed if protocol == "forward" or len(lengths) == 1 else []
@@ -181,30 +196,19 @@ def _check_lengths(
             i = int(np.argmax(short))
             raise CommandError(
                 f"{str(args.poses3d[i])!r} has {lengths[i]} frame(s); sklift evaluate "
-                f"--protocol {protocol} --preset {args.preset} needs at least {needed} frames "
+                f"--protocol {protocol} --preset {settings.preset} needs at least {needed} frames "
                 f"per file ({why})"
             )
     return n_fits
 
 
-def _evaluate(
-    args: argparse.Namespace, data: _Data, protocol: str, params: dict[str, dict[str, Any]]
-) -> ScenarioResult:
+def _evaluate(args: argparse.Namespace, data: _Data, settings: ScenarioSettings) -> ScenarioResult:
     try:
         return evaluate_scenarios(
             data.poses,
             data.keypoints,
-            scenarios=args.scenarios,
-            models=args.models,
-            protocol=protocol,
-            preset=args.preset,
-            n_splits=args.splits,
-            random_state=args.random_state,
             groups=data.groups if len(args.poses3d) > 1 else None,
-            nose=data.nose,
-            tail=data.tail,
-            select=args.keypoints,
-            lifter_params=params,
+            settings=settings,
         )
     except ValueError as exc:
         raise CommandError(str(exc)) from exc
@@ -266,36 +270,35 @@ def _write(
             tmp.write_text(json.dumps(payload, indent=1, default=str) + "\n")
 
 
-def _keypoint_tables(
-    args: argparse.Namespace, data: _Data, params: dict[str, dict[str, Any]]
-) -> dict[str, pd.DataFrame]:
+def _keypoint_tables(data: _Data, settings: ScenarioSettings) -> dict[str, pd.DataFrame]:
     """Per scenario, :func:`~sklift._cli._report.keypoint_table` of one forward split.
 
     Each model trains on the earlier frames of each file and is tested on its last 20 %,
     after a gap of the largest window (:class:`~sklift.model_selection.ForwardSplit`).
     """
     poses, keypoints, groups, filled = data.poses, data.keypoints, data.groups, data.filled
-    nose, tail = data.nose, data.tail
-    if args.keypoints:
-        index = [keypoints.index(k) for k in args.keypoints]
-        poses, filled, keypoints = poses[:, index], filled[:, index], list(args.keypoints)
+    nose, tail, select = data.nose, data.tail, settings.select
+    params = settings.lifter_params or {}
+    if select:
+        index = [keypoints.index(k) for k in select]
+        poses, filled, keypoints = poses[:, index], filled[:, index], list(select)
     Y = poses3d_frame(poses, keypoints)
     tables: dict[str, pd.DataFrame] = {}
-    for scenario in args.scenarios:
+    for scenario in settings.scenarios:
         X: Any  # a DataFrame, as Y is (view_coordinates is typed DataFrame or ndarray)
         X = view_coordinates(Y, scenario, nose=nose, tail=tail)
         models = {
             m: make_view_lifter(
                 scenario,
                 m,
-                preset=args.preset,
+                preset=settings.preset,
                 nose=nose,
                 tail=tail,
-                random_state=args.random_state,
+                random_state=settings.random_state,
                 verbose=0,
                 **params[m],
             )
-            for m in args.models
+            for m in settings.models
         }
         gap = max(int(e.get_params().get("lifter__window", 1)) for e in models.values())
         try:
@@ -306,7 +309,7 @@ def _keypoint_tables(
                 f"per keypoint: {str(exc).rstrip('.')}; pass --no-per-keypoint to skip it"
             ) from exc
         errors: dict[str, np.ndarray]
-        baseline: Any  # an array once a model is scored (args.models is never empty)
+        baseline: Any  # an array once a model is scored (settings.models is never empty)
         errors, baseline = {}, None
         for name, model in models.items():
             try:

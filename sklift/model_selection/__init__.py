@@ -6,6 +6,7 @@ from sklift.lifting import PRESETS, make_lifter, make_lifting_data  # noqa: E402
 from sklift.model_selection._evaluate import EvaluationResult, evaluate_lifter
 from sklift.model_selection._forward import ForwardSplit
 from sklift.model_selection._scenario_result import PAPER_TABLE, ScenarioResult
+from sklift.model_selection._scenario_settings import ScenarioSettings
 from sklift.model_selection._scenarios import evaluate_scenarios
 from sklift.model_selection._split import BlockShuffleSplit, ChunkShuffleSplit
 from sklift.model_selection._sweep import window_sweep
@@ -18,6 +19,7 @@ __all__ = [
     "EvaluationResult",
     "ForwardSplit",
     "ScenarioResult",
+    "ScenarioSettings",
     "evaluate_lifter",
     "evaluate_scenarios",
     "make_lifter",

@@ -13,21 +13,23 @@ import numbers
 import time
 import warnings
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
+from sklearn.utils._param_validation import validate_params
 from sklearn.utils.parallel import Parallel, delayed
 from tqdm.auto import tqdm
 
 from sklift.lifting import make_view_lifter
-from sklift.lifting._presets import MODELS, check_model, check_preset, lifter_window
 from sklift.lifting._presets import lifter_params as preset_lifter_params
+from sklift.lifting._presets import lifter_window
 from sklift.model_selection._forward import ForwardSplit
 from sklift.model_selection._scenario_fit import _run_split, _scenario_data
 from sklift.model_selection._scenario_result import ScenarioResult
+from sklift.model_selection._scenario_settings import ScenarioSettings
 from sklift.model_selection._split import BlockShuffleSplit, ChunkShuffleSplit
 from sklift.preprocessing import (
     as_poses,
@@ -39,19 +41,6 @@ from sklift.utils import (
 )
 
 __all__ = ["evaluate_scenarios"]
-
-PROTOCOLS = ("paper", "blocked", "forward")
-
-# The forward protocol's splits are consecutive test stretches of ``test_size`` of the frames:
-# 3 of 20 % take 60 % of them, so it takes at most this many, whatever the preset's repeats.
-_FORWARD_MAX_SPLITS = 3
-
-
-def _default_n_splits(protocol: str, preset_n_splits: int) -> int:
-    """The repeats of ``protocol`` when ``n_splits`` is None: the preset's (forward: at most 3)."""
-    if protocol == "forward":
-        return min(int(preset_n_splits), _FORWARD_MAX_SPLITS)
-    return int(preset_n_splits)
 
 
 def _paper_chunks(
@@ -65,45 +54,23 @@ def _paper_chunks(
     return chunks
 
 
-def _windows(
-    models: Iterable[str], preset: str, lifter_params: dict[str, dict[str, Any]]
-) -> dict[str, int]:
+def _windows(run: ScenarioSettings) -> dict[str, int]:
     """The receptive field (frames) of each model's lifter: its window, 1 for a linear one."""
     windows: dict[str, int] = {}
-    for model in models:
-        est = make_view_lifter("xy", model, preset=preset, **lifter_params.get(model, {}))
+    for model in run.models:
+        est = make_view_lifter("xy", model, preset=run.preset, **run._model_params(model))
         windows[model] = lifter_window(est) or 1
     return windows
 
 
-def protocol_requirements(
-    protocol: str,
-    models: Iterable[str],
-    *,
-    preset: str,
-    lifter_params: dict[str, dict[str, Any]],
-    n_splits: int | None,
-    test_size: float | int,
-    chunk_size: int | None,
-) -> tuple[int, int, str]:
-    """What :func:`evaluate_scenarios` needs for ``protocol``: its repeats and frames.
+def protocol_requirements(settings: ScenarioSettings) -> tuple[int, int, str]:
+    """What :func:`evaluate_scenarios` needs for ``settings``: its repeats and frames.
 
     Parameters
     ----------
-    protocol : {"paper", "blocked", "forward"}
-        The evaluation protocol.
-    models : list of str
-        The models (``"linear"``, ``"temporal"``).
-    preset : str
-        The lifter preset (:data:`~sklift.lifting.PRESETS`).
-    lifter_params : dict
-        Each model's lifter overrides, ``{model: {name: value}}``.
-    n_splits : int or None
-        The repeats; None takes the preset's (at most 3 for ``"forward"``).
-    test_size : float or int
-        The test share of each split.
-    chunk_size : int or None
-        The paper protocol's chunk size; None: the window (temporal), 1 (linear).
+    settings : ScenarioSettings
+        The settings of the evaluation (its protocol, models, preset, lifter parameters,
+        repeats, test size and chunks).
 
     Returns
     -------
@@ -113,12 +80,22 @@ def protocol_requirements(
         The frames one sequence needs for every split of the protocol.
     why : str
         What those frames hold, for a message.
+
+    Examples
+    --------
+    >>> from sklift.model_selection import ScenarioSettings
+    >>> from sklift.model_selection._scenarios import protocol_requirements
+    >>> protocol_requirements(ScenarioSettings(protocol="forward", preset="small"))[:2]
+    (2, 16)
     """
-    if n_splits is None:
-        n_splits = _default_n_splits(protocol, check_preset(preset)["n_splits"])
-    windows = _windows(models, preset, lifter_params)
+    windows = _windows(settings)
+    n_splits = settings._repeats()
     needed, why = _frames_needed(
-        protocol, windows, n_splits=n_splits, test_size=test_size, chunk_size=chunk_size
+        settings.protocol,
+        windows,
+        n_splits=n_splits,
+        test_size=settings.test_size,
+        chunk_size=settings.chunk_size,
     )
     return n_splits, needed, why
 
@@ -169,27 +146,20 @@ def _frames_needed(
     )
 
 
-# The protocols' settings (splits, sizes, seeds, presets, jobs) as keywords.
-def evaluate_scenarios(  # noqa: PLR0913
+@validate_params(
+    {"settings": [ScenarioSettings, None]},
+    prefer_skip_nested_validation=True,
+)
+def evaluate_scenarios(
     poses: pd.DataFrame | ArrayLike,
     keypoints: Sequence[str] | None = None,
     *,
-    scenarios: str | Sequence[str] = ("xy", "xz", "xz45", "zy"),
-    models: str | Sequence[str] = ("linear", "temporal"),
-    protocol: str = "paper",
-    preset: str = "quick",
-    n_splits: int | None = None,
-    chunk_size: int | None = None,
-    test_size: float | int = 0.2,
-    random_state: int | None = 0,
     groups: ArrayLike | None = None,
-    nose: str | int | None = None,
-    tail: str | int | None = None,
-    select: str | Sequence[str] | None = None,
     truth: pd.DataFrame | ArrayLike | None = None,
-    lifter_params: dict[str, Any] | None = None,
+    settings: ScenarioSettings | None = None,
     n_jobs: int | None = None,
     verbose: int = 1,
+    **params: Any,
 ) -> ScenarioResult:
     """Evaluate :class:`~sklift.lifting.ViewLifter` on every viewing scenario: the paper's Table 1.
 
@@ -221,65 +191,45 @@ def evaluate_scenarios(  # noqa: PLR0913
       split in time so.  The same splits for every model.  No test frame comes before a
       training frame: judge models on it.
 
+    The settings (scenarios, models, protocol, preset, repeats, chunks, test size, seed,
+    alignment keypoints, selected keypoints, lifter parameters) are those of
+    :class:`ScenarioSettings`, each described there; give them as ``settings``, as keywords,
+    or both (a keyword overrides the same setting of ``settings``).
+
     Parameters
     ----------
     poses : DataFrame or array-like of shape (n_frames, n_keypoints, 3) or (n_frames, n_keypoints * 3)
         Triangulated 3D poses in mm, z up, rows in time order.
     keypoints : list of str, default=None
         Keypoint names (default the DataFrame's).
-    scenarios : sequence of str, default=("xy", "xz", "xz45", "zy")
-        Keys of :data:`~sklift.preprocessing.SCENARIOS`.
-    models : sequence of {"linear", "temporal"}, default=("linear", "temporal")
-        The lifters.
-    protocol : {"paper", "blocked", "forward"}, default="paper"
-        The splits (see above).  To run several, call once per protocol (the command line's
-        ``sklift evaluate --protocol all`` does).
-    preset : {"quick", "paper", "small"}, default="quick"
-        Lifter settings (see :func:`~sklift.lifting.make_lifter`).
-    n_splits : int, default=None
-        Repeats; None takes the preset's (paper 10, quick 3, small 2), at most 3 for
-        ``"forward"`` (its test stretches follow each other: ``n_splits * test_size`` of the
-        frames are tested on).
-    chunk_size : int, default=None
-        ``"paper"`` protocol: None for the paper's chunks (the window for the temporal model,
-        1 for the linear one); an int: these chunks for every model.
-    test_size : float, default=0.2
-        Fraction of the chunks (``"paper"``) or frames (``"blocked"``) in the test set, or
-        of the frames in each split's test stretch (``"forward"``, an int: frames).
-    random_state : int, default=0
-        Seeds the splits and the networks; the same int gives the same table (on the same
-        hardware and thread count).
     groups : array-like of shape (n_frames,), default=None
         Sequence id per frame (several recordings); chunks, blocks and windows stay within one.
-    nose : str or int, default=None
-        The nose keypoint (name or index), which gives the heading with ``tail``; None looks
-        for a keypoint named like a nose (see :func:`~sklift.lifting.make_lifting_data`).
-    tail : str or int, default=None
-        The tail-base keypoint (name or index); None looks for one named like a tail base.
-    select : list of str, default=None
-        Keypoints to lift, in this order (they must include the nose and the tail base, from
-        which the lifter aligns the view); None keeps all.
     truth : array-like of the shape of ``poses``, default=None
         Other 3D poses of the same frames to measure the test predictions against as well,
         e.g. the simulator's ground truth when ``poses`` are triangulated from simulated
         detections (the lifters train on, and are first scored against, ``poses``, as in the
         paper).  A side view's truth is aligned with the heading of ``poses``.  The column
         ``test_error_truth`` holds the MPJPE (mm) of the lifted 3D poses against them.
-    lifter_params : dict, default=None
-        Lifter parameters overriding the preset's: ``{"temporal": {...}, "linear": {...}}``,
-        or one dict for every model (``{"device": "cuda"}``).
+    settings : ScenarioSettings, default=None
+        The experiment's settings; None is the defaults of :class:`ScenarioSettings` (every
+        scenario, both models, the paper protocol, the quick preset).  To run several
+        protocols, call once per protocol (``settings.replace(protocol="blocked")``; the
+        command line's ``sklift evaluate --protocol all`` does).
     n_jobs : int, default=None
         Fits in parallel (joblib processes over scenarios, models and splits).
     verbose : int, default=1
         1: a progress bar of the fits with an ETA (tqdm, on stderr); 0: quiet.
+    **params
+        Settings by name, over ``settings``: any field of :class:`ScenarioSettings`
+        (``evaluate_scenarios(poses, keypoints, protocol="blocked", n_splits=3)``).
 
     Returns
     -------
     result : ScenarioResult
         ``result.splits``: one row per fit, columns ``scenario``, ``model``, ``split``,
         ``protocol``, ``chunk_size`` (``"paper"``) or ``block_size`` and ``gap``
-        (``"blocked"``) or ``gap`` (``"forward"``), ``train_loss_z`` (the last epoch's training loss, dropout on: the
-        paper's "train"), ``train_error_z``, ``test_error_z`` (MPJPE of the depth in z-units,
+        (``"blocked"``) or ``gap`` (``"forward"``), ``train_loss_z`` (the last epoch's
+        training loss, dropout on: the paper's "train"), ``train_error_z``, ``test_error_z`` (MPJPE of the depth in z-units,
         the space of the loss; train rows in evaluation mode), ``train_error``,
         ``test_error`` (MPJPE of the 3D poses in mm), ``test_error_mean_pose`` (mm, the
         baseline of predicting the train frames' mean depth, under every protocol),
@@ -289,12 +239,15 @@ def evaluate_scenarios(  # noqa: PLR0913
 
     Raises
     ------
+    TypeError
+        For a keyword that is not a setting (the message lists the settings).
     ValueError
-        For an unknown protocol, model or preset, or when the splits do not fit the data
-        (the message says how many frames the protocol needs).
+        For an unknown protocol, scenario, model or preset, or when the splits do not fit
+        the data (the message says how many frames the protocol needs).
 
     See Also
     --------
+    ScenarioSettings : The settings.
     PAPER_TABLE : The paper's numbers.
     window_sweep : The paper's Fig. 6.
 
@@ -317,75 +270,30 @@ def evaluate_scenarios(  # noqa: PLR0913
     (1, 4)
     >>> result.splits[["scenario", "model", "chunk_size"]].drop_duplicates().values.tolist()
     [['xy', 'linear', 1], ['xy', 'temporal', 9]]
+
+    The same settings as an object, changed for a second protocol:
+
+    >>> from sklift.model_selection import ScenarioSettings
+    >>> settings = ScenarioSettings(scenarios="xy", models="linear", preset="small",
+    ...                             select=["Nose", "Ear_L", "Ear_R", "Tail_0"])
+    >>> blocked = evaluate_scenarios(mouse.poses[:300], mouse.keypoints, verbose=0,
+    ...                              settings=settings.replace(protocol="blocked"))
+    >>> blocked.protocol["protocol"], blocked.protocol["n_splits"]
+    ('blocked', 2)
     """
-    run = _Run(
-        protocol=protocol,
-        preset=preset,
-        scenarios=scenarios,
-        models=models,
-        n_splits=n_splits,
-        test_size=test_size,
-        chunk_size=chunk_size,
-        lifter_params=lifter_params,
-        nose=nose,
-        tail=tail,
-    ).checked()
-    data = _read_poses(poses, keypoints, truth, select, groups)
-    rng = np.random.RandomState(random_state)
+    run = ScenarioSettings.check(params, base=settings, caller="evaluate_scenarios")
+    data = _read_poses(poses, keypoints, truth, run.select, groups)
+    rng = np.random.RandomState(run.random_state)
     split_seed = int(rng.randint(0, 2**31 - 1))
-    seeds = rng.randint(0, 2**31 - 1, size=run.n_splits)
-    windows = _windows(run.models, run.preset, run.lifter_params)
+    seeds = rng.randint(0, 2**31 - 1, size=run._repeats())
+    windows = _windows(run)
     _check_enough_frames(run, windows, data)
     cvs, meta_cv = _splitters(run, windows, data, split_seed)
     tasks = _tasks(run, data, cvs, meta_cv, seeds)
     start = time.time()
     rows = _run_tasks(tasks, data.groups, n_jobs=n_jobs, verbose=verbose, protocol=run.protocol)
-    info = _run_info(run, meta_cv, data, random_state, time.time() - start)
+    info = _run_info(run, meta_cv, data, time.time() - start)
     return ScenarioResult(pd.DataFrame(rows), protocol=info)
-
-
-@dataclass(frozen=True)
-class _Run:
-    """The settings of one :func:`evaluate_scenarios` call, checked, as its steps take them."""
-
-    protocol: str
-    preset: str
-    scenarios: Any
-    models: Any
-    n_splits: Any  # int once checked
-    test_size: float
-    chunk_size: int | None
-    lifter_params: Any
-    nose: str | int | None
-    tail: str | int | None
-
-    def checked(self) -> _Run:
-        """These settings checked, with lists of scenarios and models and the repeats known."""
-        if self.protocol not in PROTOCOLS:
-            raise ValueError(
-                f"protocol must be 'paper', 'blocked' or 'forward', got {self.protocol!r}; to "
-                "run several, call evaluate_scenarios once per protocol."
-            )
-        settings = check_preset(self.preset)
-        scenarios = [self.scenarios] if isinstance(self.scenarios, str) else list(self.scenarios)
-        models = [self.models] if isinstance(self.models, str) else list(self.models)
-        for model in models:
-            check_model(model)
-        if not scenarios or not models:
-            raise ValueError("evaluate_scenarios needs at least one scenario and one model.")
-        n_splits = self.n_splits
-        if n_splits is None:
-            n_splits = _default_n_splits(self.protocol, settings["n_splits"])
-        lifter_params = dict(self.lifter_params or {})
-        if lifter_params and not set(lifter_params) <= set(MODELS):
-            lifter_params = dict.fromkeys(MODELS, lifter_params)
-        return replace(
-            self,
-            scenarios=scenarios,
-            models=models,
-            n_splits=n_splits,
-            lifter_params=lifter_params,
-        )
 
 
 @dataclass(frozen=True)
@@ -424,14 +332,14 @@ def _read_poses(poses: Any, keypoints: Any, truth: Any, select: Any, groups: Any
     return _Poses(P, T, kps, index, groups)
 
 
-def _check_enough_frames(run: _Run, windows: dict[str, int], data: _Poses) -> None:
+def _check_enough_frames(run: ScenarioSettings, windows: dict[str, int], data: _Poses) -> None:
     """One sequence: say how many frames the protocol needs, not what a splitter lacks."""
     if len(np.unique(sequence_ids(pd.Series(0, index=data.index), data.groups))) != 1:
         return
     needed, why = _frames_needed(
         run.protocol,
         windows,
-        n_splits=run.n_splits,
+        n_splits=run._repeats(),
         test_size=run.test_size,
         chunk_size=run.chunk_size,
     )
@@ -443,14 +351,14 @@ def _check_enough_frames(run: _Run, windows: dict[str, int], data: _Poses) -> No
 
 
 def _splitters(
-    run: _Run, windows: dict[str, int], data: _Poses, split_seed: int
+    run: ScenarioSettings, windows: dict[str, int], data: _Poses, split_seed: int
 ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
     """``({model: splitter}, {model: what the split rows say of it})`` of the protocol."""
     if run.protocol == "paper":
         chunks = _paper_chunks(run.models, windows, run.chunk_size)
         cvs = {
             model: ChunkShuffleSplit(
-                chunk, n_splits=run.n_splits, test_size=run.test_size, random_state=split_seed
+                chunk, n_splits=run._repeats(), test_size=run.test_size, random_state=split_seed
             )
             for model, chunk in chunks.items()
         }
@@ -458,13 +366,13 @@ def _splitters(
     # A gap of the largest receptive field: no training window reaches a test frame.
     gap = max(windows.values())
     if run.protocol == "forward":
-        cv = ForwardSplit(run.n_splits, test_size=run.test_size, gap=gap)
+        cv = ForwardSplit(run._repeats(), test_size=run.test_size, gap=gap)
         meta = {"gap": gap}
     else:
         n_test = int(run.test_size * data.n_frames)
         n_blocks = 2 if n_test >= 2 * 10 * gap else 1
         cv = BlockShuffleSplit(
-            run.n_splits,
+            run._repeats(),
             test_size=run.test_size,
             n_blocks=n_blocks,
             gap=gap,
@@ -476,14 +384,14 @@ def _splitters(
                 f"The blocked protocol's test block of {block} frames is shorter than 10 "
                 f"windows of {gap} frames: too few frames for a long held-out stretch.",
                 UserWarning,
-                stacklevel=3,
+                stacklevel=4,  # the caller, above validate_params' wrapper
             )
         meta = {"block_size": block, "gap": gap}
     return dict.fromkeys(run.models, cv), {model: dict(meta) for model in run.models}
 
 
 def _tasks(
-    run: _Run,
+    run: ScenarioSettings,
     data: _Poses,
     cvs: dict[str, Any],
     meta_cv: dict[str, dict[str, Any]],
@@ -503,7 +411,7 @@ def _tasks(
             data.truth,
         )
         for model in run.models:
-            params = run.lifter_params.get(model, {})
+            params = run._model_params(model)
             est = make_view_lifter(
                 scenario, model, preset=run.preset, nose=run.nose, tail=run.tail, **params
             )
@@ -551,28 +459,25 @@ def _run_tasks(
 
 
 def _run_info(
-    run: _Run,
+    run: ScenarioSettings,
     meta_cv: dict[str, dict[str, Any]],
     data: _Poses,
-    random_state: int | None,
     wall_time: float,
 ) -> dict[str, Any]:
     """``ScenarioResult.protocol``: what was run, on what, with which lifters."""
     models = run.models
     chunks = {m: meta_cv[m]["chunk_size"] for m in models} if run.protocol == "paper" else None
-    lifters = {
-        m: preset_lifter_params(m, run.preset, **run.lifter_params.get(m, {})) for m in models
-    }
+    lifters = {m: preset_lifter_params(m, run.preset, **run._model_params(m)) for m in models}
     return {
         "protocol": run.protocol,
         "preset": run.preset,
-        "scenarios": run.scenarios,
-        "models": models,
-        "n_splits": int(run.n_splits),
+        "scenarios": list(run.scenarios),
+        "models": list(models),
+        "n_splits": int(run._repeats()),
         "test_size": run.test_size,
         "splits": {m: meta_cv[m] for m in models},
         **({"chunk_size": chunks} if chunks is not None else {}),
-        "random_state": random_state,
+        "random_state": run.random_state,
         "lifters": lifters,
         "n_frames": int(data.n_frames),
         "keypoints": data.keypoints,

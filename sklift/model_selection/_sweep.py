@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numbers
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -60,8 +61,7 @@ def _window_param(estimator: Any) -> str:
     return names[0]
 
 
-# The sweep's settings as keywords, as evaluate_scenarios takes them.
-def window_sweep(  # noqa: PLR0913
+def window_sweep(
     X: pd.DataFrame | ArrayLike,
     y: pd.DataFrame | ArrayLike,
     *,
@@ -70,8 +70,6 @@ def window_sweep(  # noqa: PLR0913
     preset: str = "quick",
     estimator: Any = None,
     groups: ArrayLike | None = None,
-    chunk_size: int | None = None,
-    n_splits: int | None = None,
     random_state: int | np.random.RandomState | None = 0,
     n_jobs: int | None = None,
     verbose: int = 1,
@@ -88,7 +86,7 @@ def window_sweep(  # noqa: PLR0913
     The chunk size is fixed across windows: by default the largest window.  The paper ties the
     chunk to the window (chunks of 135 at window 135); with chunks that change with the window
     a small window's test frames would sit close to train frames and look better than they
-    are.  Windows longer than the chunk only see edge padding beyond it.
+    are.  Windows longer than the chunk only see edge padding beyond it (a warning says so).
 
     Parameters
     ----------
@@ -99,8 +97,11 @@ def window_sweep(  # noqa: PLR0913
     windows : sequence of int, default=(1, 3, 9, 27, 81, 135, 243)
         Odd windows with small prime factors (1 is a frame-wise model).
     cv : int or ChunkShuffleSplit, default=None
-        None: ``ChunkShuffleSplit(chunk_size, n_splits, test_size=0.2,
-        random_state=random_state)``; an int: that many splits.
+        The splits, as scikit-learn's ``cv``.  None: the preset's repeats (``n_splits`` of
+        :data:`~sklift.lifting.PRESETS`) of ``ChunkShuffleSplit(max(windows),
+        test_size=0.2, random_state=random_state)``; an int: that many such splits; a
+        :class:`ChunkShuffleSplit`: its chunks and splits (e.g. ``ChunkShuffleSplit(135,
+        n_splits=10)`` for chunks other than the largest window).
     preset : {"quick", "paper", "small"}, default="quick"
         Lifter settings of :func:`make_lifter` (the window is swept).
     estimator : estimator, default=None
@@ -108,19 +109,17 @@ def window_sweep(  # noqa: PLR0913
         ``make_lifter("temporal", preset=preset, **params)``.
     groups : array-like of shape (n_frames,), default=None
         Sequence id per frame.
-    chunk_size : int, default=None
-        Frames per chunk; None: ``max(windows)``.
-    n_splits : int, default=None
-        Repeats; None takes the preset's.
     random_state : int, default=0
-        Seeds the splits and the network (the same initial seed in every split).
+        Seeds the splits (of ``cv=None`` or an int) and the network (the same initial seed
+        in every split).
     n_jobs : int, default=None
         GridSearchCV's parallel fits.
     verbose : int, default=1
         1: a progress bar over the windows with an ETA (tqdm, on stderr); 0: quiet; 2 and
         more: GridSearchCV's messages too.
     **params
-        Lifter parameters overriding the preset's (e.g. ``max_epochs=10``).
+        Lifter parameters overriding the preset's (e.g. ``max_epochs=10``).  The chunks and
+        repeats are not among them: pass ``cv``.
 
     Returns
     -------
@@ -128,8 +127,8 @@ def window_sweep(  # noqa: PLR0913
         Indexed by ``window``: ``test_error_z_mean``, ``test_error_z_std``,
         ``test_error_mean``, ``test_error_std`` (MPJPE in z-units and in mm, std with
         ``ddof=1`` over the splits), ``train_error_z_mean``, ``train_error_z_std`` (train rows
-        in evaluation mode), ``fit_time`` (mean seconds per fit), ``chunk_size``,
-        ``n_splits``.  ``sweep.attrs["cv_results"]`` holds the ``cv_results_`` of the
+        in evaluation mode), ``fit_time`` (mean seconds per fit), ``chunk_size`` and
+        ``n_splits`` (those of the splitter).  ``sweep.attrs["cv_results"]`` holds the ``cv_results_`` of the
         GridSearchCV of each window, joined (without the ``rank_*`` entries).
 
     See Also
@@ -149,20 +148,32 @@ def window_sweep(  # noqa: PLR0913
     ([1, 3], 3)
     >>> bool((sweep["test_error_z_mean"] > 0).all())
     True
+
+    Chunks of 20 frames, three splits:
+
+    >>> from sklift.model_selection import ChunkShuffleSplit
+    >>> cv = ChunkShuffleSplit(20, n_splits=3, random_state=0)
+    >>> sweep = window_sweep(X, y, windows=(1, 3), preset="small", cv=cv)
+    >>> sweep[["chunk_size", "n_splits"]].iloc[0].tolist()
+    [20, 3]
     """
     windows = [int(w) for w in windows]
     if not windows:
         raise ValueError("window_sweep needs at least one window.")
     settings = check_preset(preset)
+    old = sorted({"chunk_size", "n_splits"} & set(params))
+    if old:
+        raise TypeError(
+            f"window_sweep no longer takes {' or '.join(f'{k}=' for k in old)}; pass "
+            "cv=ChunkShuffleSplit(chunk_size, n_splits=n_splits) (or cv=n_splits for chunks of "
+            "the largest window)."
+        )
     if estimator is None:
         estimator = make_lifter("temporal", preset=preset, random_state=random_state, **params)
     elif params:
         raise ValueError("Give lifter parameters on the estimator, not as **params.")
     cv = _check_sweep_cv(
-        cv,
-        chunk_size=max(windows) if chunk_size is None else int(chunk_size),
-        n_splits=settings["n_splits"] if n_splits is None else n_splits,
-        random_state=random_state,
+        cv, windows=windows, n_splits=settings["n_splits"], random_state=random_state
     )
     search = _WindowSearch(
         estimator=estimator,
@@ -182,12 +193,14 @@ def window_sweep(  # noqa: PLR0913
 
 
 def _check_sweep_cv(
-    cv: Any, *, chunk_size: int, n_splits: int, random_state: Any
+    cv: Any, *, windows: list[int], n_splits: int, random_state: Any
 ) -> ChunkShuffleSplit:
     """The ChunkShuffleSplit of a window sweep: built for None or an int, else checked."""
     if cv is None or (isinstance(cv, numbers.Integral) and not isinstance(cv, bool)):
+        if cv is not None and cv < 1:
+            raise ValueError(f"window_sweep: an int cv is a number of splits >= 1, got {cv}.")
         return ChunkShuffleSplit(
-            chunk_size,
+            max(windows),
             n_splits=n_splits if cv is None else int(cv),
             test_size=0.2,
             random_state=random_state,
@@ -196,6 +209,15 @@ def _check_sweep_cv(
         raise ValueError(
             f"window_sweep needs a ChunkShuffleSplit (or an int), got {cv!r}: only chunked splits "
             "keep each test frame's context out of the train set."
+        )
+    chunk = cv._validate()[0]
+    if chunk < max(windows):
+        warnings.warn(
+            f"window_sweep: the chunks of cv ({chunk} frames) are shorter than the largest "
+            f"window ({max(windows)}): windows longer than a chunk see edge padding beyond it, "
+            "which makes them look worse than they are.",
+            UserWarning,
+            stacklevel=3,
         )
     return cv
 
