@@ -234,7 +234,12 @@ def test_bundle_adjustment_robust_loss_resists_bad_corners(rig, rng):
     corners[bad] += rng.choice([-1, 1], size=(bad.sum(), 2)) * 8.0
     errors = {}
     for loss in ("linear", "soft_l1"):
-        est, _ = calibrate_cameras(corners, board, image_sizes=(1280, 1024), loss=loss, f_scale=0.5)
+        est, _ = calibrate_cameras(
+            corners,
+            board,
+            image_sizes=(1280, 1024),
+            solver_options={"loss": loss, "f_scale": 0.5},
+        )
         errors[loss] = np.linalg.norm(relative(*est)[1] - relative(*pair)[1])
     assert errors["soft_l1"] < 0.5 * errors["linear"]
     assert errors["soft_l1"] < 1.0
@@ -265,9 +270,7 @@ def test_calibrate_cameras_charuco_partial_corners(rig, rng):
     corners = synthetic_corners(rig, board, poses, rng, noise=0.1)
     drop = rng.random(corners.shape[:3]) < 0.3  # ChArUco views are often partial
     corners[drop] = np.nan
-    est, report = calibrate_cameras(
-        corners, board, image_sizes=(1280, 1024), zero_tangent_dist=False
-    )
+    est, report = calibrate_cameras(corners, board, image_sizes=(1280, 1024))
     R_true, t_true = relative(rig[0], rig[1])
     R_est, t_est = relative(est[0], est[1])
     assert rotation_angle_deg(R_est, R_true) < 0.1
@@ -298,3 +301,126 @@ def test_calibrate_cameras_errors(rig, rng):
         calibrate_cameras(corners, "checkerboard", image_sizes=(1280, 1024))
     with pytest.raises(ValueError, match="origin must be one of"):
         calibrate_cameras(corners, board, image_sizes=(1280, 1024), origin="floor")
+
+
+# ---------------------------------------------------------------- flags and solver options
+
+
+@pytest.fixture
+def k3_rig():
+    """Two cameras whose lenses have a 6th-order radial term (k3 != 0)."""
+    dist = [[-0.25, 0.08, 0.001, -0.0005, 0.4], [-0.18, 0.05, 0.0, 0.0008, 0.3]]
+    centres = [(-250, 20, 0), (0, -60, 30)]
+    return [
+        look_at(f"cam{i}", c, (0, 0, 700), dist=d)
+        for i, (c, d) in enumerate(zip(centres, dist, strict=True))
+    ]
+
+
+@pytest.fixture
+def k3_corners(k3_rig, rng):
+    board = Checkerboard(9, 6, square_size=40.0)
+    poses = random_board_poses(board, 16, rng)
+    return board, synthetic_corners(k3_rig, board, poses, rng, noise=0.1)
+
+
+def _lens_error(est, truth):
+    """Mean pixel distance of a grid of camera-frame rays over the image, by est and truth."""
+    grid = np.stack(np.meshgrid(np.linspace(-0.6, 0.6, 13), np.linspace(-0.5, 0.5, 11)), -1)
+    rays = np.column_stack([grid.reshape(-1, 2), np.ones(grid.size // 2)])
+    errors = []
+    for e, t in zip(est, truth, strict=True):
+        e, t = (c.replace(R=np.eye(3), t=np.zeros(3)) for c in (e, t))
+        errors.append(np.linalg.norm(e.project(rays) - t.project(rays), axis=-1).mean())
+    return float(np.mean(errors))
+
+
+def test_calibrate_cameras_flags_zero_fits_k3(k3_rig, k3_corners):
+    board, corners = k3_corners
+    default, fixed = calibrate_cameras(corners, board, image_sizes=(1280, 1024))
+    free, report = calibrate_cameras(corners, board, image_sizes=(1280, 1024), flags=0)
+    assert all(c.dist[4] == 0 for c in default)  # CALIB_FIX_K3 by default
+    assert all(c.dist[4] > 0.1 for c in free)
+    assert _lens_error(free, k3_rig) < 0.5 * _lens_error(default, k3_rig)
+    # With k3 the residuals are the corner noise (0.1 px per coordinate -> 0.14 px rms).
+    assert (report["rms_px"] < 0.15).all() and (fixed["rms_px"] > report["rms_px"]).all()
+    assert report.attrs["success"]
+
+
+def test_calibrate_cameras_zero_tangent_and_fixed_terms(k3_corners):
+    board, corners = k3_corners
+    flags = cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST
+    est, _ = calibrate_cameras(corners, board, image_sizes=(1280, 1024), flags=flags)
+    for cam in est:
+        assert_allclose(cam.dist[2:], 0.0, atol=0)  # p1 = p2 = k3 = 0 after the adjustment too
+        assert abs(cam.dist[0]) > 0.05
+    flags = cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_PRINCIPAL_POINT
+    est, _ = calibrate_cameras(corners, board, image_sizes=(1280, 1024), flags=flags)
+    for cam in est:
+        assert cam.dist[0] == 0
+        assert_allclose(cam.K[:2, 2], [639.5, 511.5], atol=0.51)  # the image centre
+
+
+def test_calibrate_cameras_fix_intrinsic_keeps_cv2_intrinsics(k3_corners):
+    board, corners = k3_corners
+    flags = cv2.CALIB_FIX_INTRINSIC | cv2.CALIB_FIX_K3
+    est, report = calibrate_cameras(corners, board, image_sizes=(1280, 1024), flags=flags)
+    adjusted, _ = calibrate_cameras(corners, board, image_sizes=(1280, 1024))
+    obj = board.object_points().astype(np.float32)
+    for c, cam in enumerate(est):
+        full = np.isfinite(corners[c]).all(axis=(1, 2))  # a checkerboard view counts if complete
+        img = [corners[c, v].astype(np.float32) for v in np.flatnonzero(full)]
+        _, K, dist, _, _ = cv2.calibrateCamera(
+            [obj] * len(img), img, (1280, 1024), None, None, flags=cv2.CALIB_FIX_K3
+        )
+        assert_allclose(cam.K, K, rtol=1e-9)
+        assert_allclose(cam.dist, np.ravel(dist)[:5], rtol=1e-9, atol=1e-12)
+        assert not np.allclose(adjusted[c].K, K, rtol=1e-9)  # without the flag they move
+    assert report.attrs["success"]
+
+
+def test_calibrate_cameras_solver_options_reach_least_squares(k3_corners):
+    board, corners = k3_corners
+    _, report = calibrate_cameras(
+        corners, board, image_sizes=(1280, 1024), solver_options={"max_nfev": 1}
+    )
+    assert report.attrs["nfev"] == 1
+    _, report = calibrate_cameras(
+        corners,
+        board,
+        image_sizes=(1280, 1024),
+        flags=0,
+        solver_options={"loss": "huber", "f_scale": 2.0, "ftol": 1e-10, "x_scale": 1.0},
+    )
+    assert report.attrs["success"] and (report["rms_px"] < 0.15).all()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        (
+            {"flags": cv2.CALIB_RATIONAL_MODEL},
+            ValueError,
+            r"bit\(s\) 0x4000 .* supported flags are",
+        ),
+        ({"flags": cv2.CALIB_USE_INTRINSIC_GUESS}, ValueError, "cv2.CALIB_FIX_K3"),
+        ({"flags": "k3"}, ValueError, "flags must be a non-negative int"),
+        ({"solver_options": {"tol": 1e-3}}, ValueError, r"Unknown .*\['tol'\].* loss, f_scale"),
+        ({"solver_options": {"method": "lm"}}, ValueError, r"cannot set \['method'\]"),
+        ({"solver_options": {"jac": "3-point"}}, ValueError, r"cannot set \['jac'\]"),
+        ({"solver_options": {"loss": "l2"}}, ValueError, "loss must be one of"),
+        ({"solver_options": {"f_scale": 0}}, ValueError, "f_scale must be a positive"),
+        ({"solver_options": {"max_nfev": 0}}, ValueError, "max_nfev must be a positive"),
+        ({"solver_options": "soft_l1"}, ValueError, "solver_options must be a dict"),
+        ({"fix_k3": False}, TypeError, "unexpected keyword argument 'fix_k3'"),
+        ({"zero_tangent_dist": True}, TypeError, "unexpected keyword argument"),
+        ({"fix_intrinsics": True}, TypeError, "unexpected keyword argument"),
+        ({"loss": "soft_l1"}, TypeError, "unexpected keyword argument 'loss'"),
+        ({"f_scale": 0.5}, TypeError, "unexpected keyword argument"),
+        ({"max_nfev": 5}, TypeError, "unexpected keyword argument"),
+    ],
+)
+def test_calibrate_cameras_bad_flags_and_solver_options(k3_corners, kwargs, error, message):
+    board, corners = k3_corners
+    with pytest.raises(error, match=message):
+        calibrate_cameras(corners, board, image_sizes=(1280, 1024), **kwargs)

@@ -2,15 +2,19 @@
 
 The reprojection residuals (px) of every corner seen, through the package's one projection
 (:mod:`sklift.cameras._projection`), their Jacobian by forward differences one parameter kind
-at a time, and :func:`scipy.optimize.least_squares`.  :func:`calibrate_cameras` calls it.
+at a time, and :func:`scipy.optimize.least_squares`.  :func:`calibrate_cameras` calls it,
+with the lens terms OpenCV's calibration flags leave free (:class:`_LensModel`) and the
+solver keywords the user gave (:func:`_check_solver_options`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import numbers
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
@@ -32,13 +36,130 @@ def _rvec(R: ArrayLike) -> np.ndarray:
     return Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
 
 
-@dataclass(frozen=True)
-class _Solver:
-    """The bundle adjustment's options of :func:`scipy.optimize.least_squares`."""
+# OpenCV's calibration flags that both stages honour, and what each keeps fixed of
+# fx, fy, cx, cy, k1, k2, p1, p2, k3 in the bundle adjustment.
+_LENS_FLAGS = {
+    "CALIB_FIX_PRINCIPAL_POINT": (cv2.CALIB_FIX_PRINCIPAL_POINT, (2, 3)),
+    "CALIB_ZERO_TANGENT_DIST": (cv2.CALIB_ZERO_TANGENT_DIST, (6, 7)),
+    "CALIB_FIX_K1": (cv2.CALIB_FIX_K1, (4,)),
+    "CALIB_FIX_K2": (cv2.CALIB_FIX_K2, (5,)),
+    "CALIB_FIX_K3": (cv2.CALIB_FIX_K3, (8,)),
+    "CALIB_FIX_INTRINSIC": (cv2.CALIB_FIX_INTRINSIC, tuple(range(_N_INTRINSICS))),
+}
+# CALIB_FIX_INTRINSIC is stereoCalibrate's: cv2.calibrateCamera gets the others only.
+_CV2_CALIBRATE_FLAGS = sum(
+    bit for name, (bit, _) in _LENS_FLAGS.items() if name != "CALIB_FIX_INTRINSIC"
+)
 
-    loss: str
-    f_scale: float
-    max_nfev: int | None
+
+@dataclass(frozen=True)
+class _LensModel:
+    """Which lens terms the calibration estimates, from OpenCV's calibration ``flags``."""
+
+    flags: int
+
+    @classmethod
+    def from_flags(cls, flags: Any) -> _LensModel:
+        """The lens model of ``flags``; a ValueError for a flag bit neither stage honours."""
+        if isinstance(flags, bool) or not isinstance(flags, numbers.Integral) or flags < 0:
+            raise ValueError(
+                "flags must be a non-negative int of OpenCV calibration flags combined with |, "
+                f"such as cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST; got {flags!r}."
+            )
+        supported = sum(bit for bit, _ in _LENS_FLAGS.values())
+        other = int(flags) & ~supported
+        if other:
+            raise ValueError(
+                f"flags has bit(s) {other:#x} that calibrate_cameras does not support; the "
+                f"supported flags are {', '.join('cv2.' + n for n in _LENS_FLAGS)} (combine "
+                f"them with |; 0 estimates every term), got flags={int(flags)}."
+            )
+        return cls(int(flags))
+
+    @property
+    def cv2_flags(self) -> int:
+        """The flags of ``cv2.calibrateCamera``."""
+        return self.flags & _CV2_CALIBRATE_FLAGS
+
+    @property
+    def free(self) -> np.ndarray:
+        """Which of fx, fy, cx, cy, k1, k2, p1, p2, k3 the bundle adjustment moves."""
+        free = np.ones(_N_INTRINSICS, dtype=bool)
+        for bit, fixed in _LENS_FLAGS.values():
+            if self.flags & bit:
+                free[list(fixed)] = False
+        return free
+
+
+# The keywords of scipy.optimize.least_squares a user may set, with their defaults here.
+_SOLVER_DEFAULTS: dict[str, Any] = {
+    "loss": "linear",
+    "f_scale": 1.0,
+    "max_nfev": None,
+    "ftol": 1e-8,
+    "xtol": 1e-8,
+    "gtol": 1e-8,
+    "x_scale": "jac",
+    "verbose": 0,
+}
+_LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+_OURS = ("fun", "x0", "jac", "method", "tr_solver", "jac_sparsity", "bounds", "args", "kwargs")
+
+
+def _positive(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, numbers.Real) and float(value) > 0
+
+
+def _check_solver_options(solver_options: Any) -> dict[str, Any]:
+    """The keywords of ``least_squares`` for the bundle adjustment: defaults and the user's."""
+    if solver_options is None:
+        return dict(_SOLVER_DEFAULTS)
+    if not isinstance(solver_options, Mapping):
+        raise ValueError(
+            "solver_options must be a dict of scipy.optimize.least_squares keywords, such as "
+            f"{{'loss': 'soft_l1', 'f_scale': 0.5}}; got {type(solver_options).__name__}."
+        )
+    accepted = ", ".join(_SOLVER_DEFAULTS)
+    ours = [k for k in solver_options if k in _OURS]
+    if ours:
+        raise ValueError(
+            f"solver_options cannot set {ours}: calibrate_cameras sets them for its bundle "
+            f"adjustment. The keys it accepts are {accepted}."
+        )
+    unknown = [k for k in solver_options if k not in _SOLVER_DEFAULTS]
+    if unknown:
+        raise ValueError(
+            f"Unknown solver_options key(s) {unknown}; the keywords of "
+            f"scipy.optimize.least_squares accepted are {accepted}."
+        )
+    options = {**_SOLVER_DEFAULTS, **solver_options}
+    problems = _solver_problems(options)
+    if problems:
+        raise ValueError("Invalid solver_options: " + "; ".join(problems) + ".")
+    return options
+
+
+def _solver_problems(options: dict[str, Any]) -> list[str]:
+    """What is wrong with the values of the solver ``options``, one line each."""
+    problems = []
+    loss = options["loss"]
+    if not callable(loss) and loss not in _LOSSES:
+        problems.append(f"loss must be one of {list(_LOSSES)} or a callable, got {loss!r}")
+    if not _positive(options["f_scale"]):
+        problems.append(f"f_scale must be a positive number (px), got {options['f_scale']!r}")
+    n = options["max_nfev"]
+    if n is not None and (isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1):
+        problems.append(f"max_nfev must be a positive integer or None, got {n!r}")
+    for key in ("ftol", "xtol", "gtol"):
+        tol = options[key]
+        if tol is not None and not (_positive(tol) or tol == 0):
+            problems.append(f"{key} must be a number >= 0 or None, got {tol!r}")
+    x_scale = options["x_scale"]
+    if not ((isinstance(x_scale, str) and x_scale == "jac") or _positive(x_scale)):
+        problems.append(f"x_scale must be 'jac' or a positive number, got {x_scale!r}")
+    if options["verbose"] not in (0, 1, 2):
+        problems.append(f"verbose must be 0, 1 or 2, got {options['verbose']!r}")
+    return problems
 
 
 class _BundleProblem:
@@ -157,7 +278,7 @@ class _BundleProblem:
 
 
 def _bundle_adjust(
-    problem: _BundleProblem, solver: _Solver
+    problem: _BundleProblem, solver_options: Mapping[str, Any]
 ) -> tuple[np.ndarray, np.ndarray, dict[int, np.ndarray], np.ndarray, Any]:
     """Refine all cameras and board poses together on the reprojection error (px)."""
     # The trust-region steps factor a tall, narrow matrix: BLAS threads gain little there and
@@ -169,10 +290,7 @@ def _bundle_adjust(
             jac=problem.jacobian,
             method="trf",
             tr_solver="exact" if problem.dense else "lsmr",
-            x_scale="jac",
-            loss=solver.loss,
-            f_scale=solver.f_scale,
-            max_nfev=solver.max_nfev,
+            **solver_options,
         )
     e, i, vw = problem.unpack(result.x)
     err = np.linalg.norm(result.fun.reshape(-1, 2), axis=1)

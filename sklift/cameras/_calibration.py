@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import cv2
@@ -14,11 +13,11 @@ from numpy.typing import ArrayLike
 
 from sklift.cameras._board import Checkerboard, _as_gray, _check_board
 from sklift.cameras._bundle import (
-    _N_INTRINSICS,
     _bundle_adjust,
     _BundleProblem,
+    _check_solver_options,
+    _LensModel,
     _rodrigues,
-    _Solver,
 )
 from sklift.cameras._camera import Camera
 
@@ -89,7 +88,6 @@ def cameras_from_projection_matrices(
 # Multi-camera calibration from board views.
 # --------------------------------------------------------------------------------------------
 
-_LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
 _ORIGINS = ("camera", "board")
 
 
@@ -296,34 +294,7 @@ def _initial_board_poses(
     return out
 
 
-@dataclass(frozen=True)
-class _LensModel:
-    """Which lens terms the calibration estimates (OpenCV's calibration flags)."""
-
-    fix_k3: bool
-    zero_tangent_dist: bool
-    fix_intrinsics: bool
-
-    @property
-    def cv2_flags(self) -> int:
-        """The flags of ``cv2.calibrateCamera``."""
-        return (cv2.CALIB_FIX_K3 if self.fix_k3 else 0) | (
-            cv2.CALIB_ZERO_TANGENT_DIST if self.zero_tangent_dist else 0
-        )
-
-    @property
-    def free(self) -> np.ndarray:
-        """Which of fx, fy, cx, cy, k1, k2, p1, p2, k3 the bundle adjustment moves."""
-        free = np.full(_N_INTRINSICS, not self.fix_intrinsics)
-        if self.fix_k3:
-            free[8] = False
-        if self.zero_tangent_dist:
-            free[6:8] = False
-        return free
-
-
-# Keyword by keyword: OpenCV's lens flags and scipy's solver options.
-def calibrate_cameras(  # noqa: PLR0913
+def calibrate_cameras(
     views: Sequence[Any] | Mapping[str, Any],
     board: Checkerboard | CharucoBoard,
     camera_names: Sequence[str] | None = None,
@@ -331,13 +302,9 @@ def calibrate_cameras(  # noqa: PLR0913
     image_sizes: tuple[int, int] | Sequence[tuple[int, int]] | None = None,
     reference_camera: int | str = 0,
     origin: str = "camera",
-    fix_k3: bool = True,
-    zero_tangent_dist: bool = False,
-    fix_intrinsics: bool = False,
+    flags: int = cv2.CALIB_FIX_K3,
     min_corners: int | None = None,
-    loss: str = "linear",
-    f_scale: float = 1.0,
-    max_nfev: int | None = None,
+    solver_options: Mapping[str, Any] | None = None,
 ) -> tuple[list[Camera], pd.DataFrame]:
     """Calibrate several cameras from synchronised views of a calibration board.
 
@@ -345,8 +312,8 @@ def calibrate_cameras(  # noqa: PLR0913
        board (at least 3, at different angles), which also gives the board's pose in them.
     2. Initial extrinsics by chaining the board poses of views that two cameras share, from the
        reference camera outwards (rotations averaged over the shared views).
-    3. A bundle adjustment of every camera (extrinsics and, unless ``fix_intrinsics``,
-       intrinsics with distortion) and every board pose on the reprojection error in px, by
+    3. A bundle adjustment of every camera (extrinsics and the intrinsics that ``flags``
+       leaves free) and every board pose on the reprojection error in px, by
        :func:`scipy.optimize.least_squares` with the Jacobian written out per camera and
        board pose (sparse: each residual depends on one camera and one pose) and an optional
        robust loss.
@@ -374,21 +341,26 @@ def calibrate_cameras(  # noqa: PLR0913
     origin : {"camera", "board"}, default="camera"
         World frame: the reference camera's (it gets ``R = I, t = 0``), or the board's in the
         first view in which the reference camera sees it (x, y on the board, z into it).
-    fix_k3 : bool, default=True
-        Keep the 6th-order radial term k3 at zero (it over-fits with few views).
-    zero_tangent_dist : bool, default=False
-        Keep the tangential terms p1, p2 at zero.
-    fix_intrinsics : bool, default=False
-        Bundle-adjust the extrinsics only, keeping cv2's intrinsics.
+    flags : int, default=cv2.CALIB_FIX_K3
+        OpenCV's calibration flags, combined with ``|``; both ``cv2.calibrateCamera`` and the
+        bundle adjustment honour them. ``cv2.CALIB_FIX_K3`` keeps the 6th-order radial term
+        k3 at zero (it over-fits with few views; ``flags=0`` estimates it),
+        ``cv2.CALIB_ZERO_TANGENT_DIST`` keeps p1, p2 at zero, ``cv2.CALIB_FIX_K1`` and
+        ``cv2.CALIB_FIX_K2`` keep k1, k2 at zero, ``cv2.CALIB_FIX_PRINCIPAL_POINT`` keeps
+        the principal point at the image centre, and ``cv2.CALIB_FIX_INTRINSIC``
+        bundle-adjusts the extrinsics only, keeping the intrinsics of
+        ``cv2.calibrateCamera``. Any other flag is a ValueError.
     min_corners : int, default=None
         Fewest corners for a view to count in the intrinsic calibration; default all corners
         for a checkerboard and 6 for a ChArUco board.
-    loss : {"linear", "soft_l1", "huber", "cauchy", "arctan"}, default="linear"
-        Loss of the bundle adjustment (robust to wrong corners when not "linear").
-    f_scale : float, default=1.0
-        Residual (px) where a robust loss starts to down-weight.
-    max_nfev : int, default=None
-        Most residual evaluations of the bundle adjustment (scipy's default when None).
+    solver_options : dict, default=None
+        Keywords of :func:`scipy.optimize.least_squares` for the bundle adjustment:
+        ``loss`` (default ``"linear"``; ``"soft_l1"``, ``"huber"``, ``"cauchy"`` or
+        ``"arctan"`` are robust to wrong corners), ``f_scale`` (default 1.0, the residual in
+        px where a robust loss starts to down-weight), ``max_nfev`` (default None, scipy's),
+        ``ftol``, ``xtol``, ``gtol`` (default 1e-8), ``x_scale`` (default ``"jac"``) and
+        ``verbose`` (default 0). Its other keywords (``method``, ``jac``, ``fun``, ...) are
+        calibrate_cameras' own, and any other key is a ValueError.
 
     Returns
     -------
@@ -405,7 +377,8 @@ def calibrate_cameras(  # noqa: PLR0913
     ------
     ValueError
         If a camera sees the board in fewer than 3 usable views, shares no view with the
-        others, or the inputs disagree in shape.
+        others, the inputs disagree in shape, ``flags`` has an unsupported flag or
+        ``solver_options`` an unknown key.
 
     Examples
     --------
@@ -430,7 +403,8 @@ def calibrate_cameras(  # noqa: PLR0913
     True
     """
     board = _check_board(board)
-    solver = _check_solver(loss, f_scale, max_nfev)
+    lens = _LensModel.from_flags(flags)
+    solver = _check_solver_options(solver_options)
     if origin not in _ORIGINS:
         raise ValueError(f"origin must be one of {list(_ORIGINS)}, got {origin!r}.")
     obs, names, sizes = _collect_views(views, board, camera_names, image_sizes)
@@ -438,7 +412,6 @@ def calibrate_cameras(  # noqa: PLR0913
     obj = board.object_points()
     if min_corners is None:
         min_corners = board.n_corners if isinstance(board, Checkerboard) else 6
-    lens = _LensModel(fix_k3, zero_tangent_dist, fix_intrinsics)
 
     fits = [
         _intrinsics(obs[c], obj, sizes[c], min_corners, lens.cv2_flags, name)
@@ -475,14 +448,6 @@ def calibrate_cameras(  # noqa: PLR0913
         nfev=int(result.nfev),
     )
     return cameras, report
-
-
-def _check_solver(loss: str, f_scale: Any, max_nfev: int | None) -> _Solver:
-    if loss not in _LOSSES:
-        raise ValueError(f"loss must be one of {list(_LOSSES)}, got {loss!r}.")
-    if not isinstance(f_scale, numbers.Real) or not f_scale > 0:  # type: ignore[operator]
-        raise ValueError(f"f_scale must be a positive number (px), got {f_scale!r}.")
-    return _Solver(loss, f_scale, max_nfev)  # type: ignore[arg-type]
 
 
 def _reference_index(reference_camera: int | str, names: list[str]) -> int:
