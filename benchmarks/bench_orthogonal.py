@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from _results import machine_info, write_results
 
-from sklift.cameras import calibrate_heights, fit_floor_homography
+from sklift.cameras import HeightCalibrator, calibrate_heights, fit_floor_homography
 from sklift.datasets import (
     load_mouse3d,
     make_rig,
@@ -95,8 +95,7 @@ def height_residuals(calib):
                 calib.detections,
                 calib.heights,
                 floor,
-                degree=degree,
-                distance=distance,
+                calibrator=HeightCalibrator(degree=degree, distance=distance),
                 camera_positions=positions,
             ).report
             RESULTS.setdefault("height_calibration", {})[f"degree{degree}_{distance}"] = {

@@ -24,7 +24,12 @@ checks them on cylinder positions the fit has not seen.
 import matplotlib.pyplot as plt
 import numpy as np
 
-from sklift.cameras import calibrate_heights, fit_floor_homography, height_calibration_data
+from sklift.cameras import (
+    HeightCalibrator,
+    calibrate_heights,
+    fit_floor_homography,
+    height_calibration_data,
+)
 from sklift.datasets import simulate_calibration_session
 from sklift.plotting import plot_height_calibration, plot_rig
 
@@ -52,10 +57,13 @@ print(floor)
 # -------------------------------------
 # :func:`~sklift.cameras.calibrate_heights` collects, for every side camera, one row
 # ``[v, x, y]`` per reliable marker detection (the marker's pixel row and the cylinder's floor
-# position from the bottom camera) with its known height, fits a degree-2 polynomial and
-# cross-validates it grouped by cylinder position: ``cv_rmse_mm`` is the error at positions the
-# fit has not seen.
-result = calibrate_heights(calib.detections, calib.heights, floor)
+# position from the bottom camera) with its known height, fits a clone of the template
+# ``calibrator`` (here a degree-2 polynomial, the default) and cross-validates it grouped by
+# cylinder position: ``cv_rmse_mm`` is the error at positions the fit has not seen.  The
+# heights may also name their markers, ``{"marker_0": 10.0, "marker_1": 40.0, ...}``.
+result = calibrate_heights(
+    calib.detections, calib.heights, floor, calibrator=HeightCalibrator(degree=2)
+)
 print(
     result.report[["n_samples", "n_positions", "rmse_mm", "cv_rmse_mm", "cv_p95_abs_mm"]].round(3)
 )

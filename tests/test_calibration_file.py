@@ -9,7 +9,7 @@ from sklearn.base import clone
 from sklearn.frozen import FrozenEstimator
 from sklearn.linear_model import LinearRegression
 
-from sklift.cameras import calibrate_heights, fit_floor_homography
+from sklift.cameras import HeightCalibrator, calibrate_heights, fit_floor_homography
 from sklift.datasets import make_rig, simulate_calibration_session, simulate_session
 from sklift.triangulation import (
     OrthogonalTriangulator,
@@ -54,8 +54,7 @@ def test_calibration_file_round_trip_gives_the_same_poses(calib, detections, tmp
         calib.detections,
         calib.heights,
         floor,
-        degree=degree,
-        distance=distance,
+        calibrator=HeightCalibrator(degree=degree, distance=distance),
         camera_positions=positions if distance == "camera_distance" else None,
         cv=None,
     )
@@ -92,6 +91,35 @@ def test_calibration_file_is_plain_json(calib, tmp_path):
         for c, p in zip(side1["coef"], side1["powers"], strict=True)
     )
     assert_allclose(z, tri.height_calibrators["side1"].predict(X)[0])
+
+
+def test_from_calibration_and_cli_name_markers_in_any_order(calib, tmp_path):
+    from sklift._cli._calibrate import calibrate_cylinder
+
+    tri = OrthogonalTriangulator.from_calibration(calib, degree=3)
+    markers, heights = ["marker_2", "marker_0", "marker_1"], [70.0, 10.0, 40.0]
+    named = OrthogonalTriangulator.from_calibration(
+        calib, heights=heights, markers=markers, degree=3
+    )
+    cli, _, _ = calibrate_cylinder(
+        calib.detections,
+        heights,
+        calib.floor_pixels,
+        calib.floor_points,
+        markers=markers,
+        degree=3,
+    )
+    for other in (named, cli):
+        assert sorted(other.height_calibrators) == sorted(tri.height_calibrators)
+        for cam, cal in tri.height_calibrators.items():
+            assert other.height_calibrators[cam].degree == 3
+            assert_allclose(other.height_calibrators[cam].coef_, cal.coef_, rtol=1e-7, atol=1e-7)
+    with pytest.raises(ValueError, match="Got 2 heights for the 3 marker keypoints"):
+        OrthogonalTriangulator.from_calibration(calib, heights=heights[:2], markers=markers)
+    with pytest.raises(ValueError, match="must be unique"):
+        OrthogonalTriangulator.from_calibration(
+            calib, heights=heights, markers=[*markers[:2], "marker_2"]
+        )
 
 
 def test_write_calibration_refuses_what_it_cannot_hold(calib, tmp_path):
@@ -150,7 +178,7 @@ def valid_json(calib, tmp_path_factory):
         calib.detections,
         calib.heights,
         floor,
-        distance="camera_distance",
+        calibrator=HeightCalibrator(distance="camera_distance"),
         camera_positions=positions,
         cv=None,
     )

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sklift.cameras import Camera, calibrate_heights, fit_floor_homography
+from sklift.cameras import Camera, HeightCalibrator, calibrate_heights, fit_floor_homography
 from sklift.cli import main
 from sklift.datasets import simulate_calibration_session
 from sklift.io import read_anipose_calibration, write_anipose_calibration, write_dlc
@@ -46,7 +46,7 @@ def calibration_dict(calib, tmp_path_factory):
         calib.detections,
         calib.heights,
         floor,
-        distance="camera_distance",
+        calibrator=HeightCalibrator(distance="camera_distance"),
         camera_positions={c: calib.rig[c] for c in SIDES},
         cv=None,
     )

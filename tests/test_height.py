@@ -28,6 +28,9 @@ def floor(calib):
     return fit_floor_homography(calib.floor_pixels, calib.floor_points)
 
 
+BY_DISTANCE = HeightCalibrator(distance="camera_distance")
+
+
 def _floor_samples(rng, n, radius=190.0):
     r = radius * np.sqrt(rng.uniform(size=n))
     a = rng.uniform(-np.pi, np.pi, n)
@@ -277,13 +280,13 @@ def test_calibrate_heights_residuals_and_held_out_positions(calib, floor):
 
 def test_calibrate_heights_camera_distance(calib, floor):
     with pytest.raises(ValueError, match="needs camera_positions"):
-        calibrate_heights(calib.detections, calib.heights, floor, distance="camera_distance")
+        calibrate_heights(calib.detections, calib.heights, floor, calibrator=BY_DISTANCE)
     positions = {c.name: c for c in calib.rig if c.name != "bottom"}
     result = calibrate_heights(
         calib.detections,
         calib.heights,
         floor,
-        distance="camera_distance",
+        calibrator=BY_DISTANCE,
         camera_positions=positions,
         cv=None,
     )
@@ -306,3 +309,85 @@ def test_fit_floor_homography_refuses_a_corrupt_value_by_name(calib, where):
     (pixels if where == "pixels" else points)[3, 0] = 1e30
     with pytest.raises(ValueError, match=rf"fit_floor_homography: {where} .*beyond.*row 3"):
         fit_floor_homography(pixels, points)
+
+
+def _coefs(result):
+    return {cam: np.concatenate([cal.coef_, cal.mean_, cal.scale_]) for cam, cal in result.items()}
+
+
+def test_calibrate_heights_mapping_in_any_order_is_the_array(calib, floor):
+    by_array = calibrate_heights(calib.detections, calib.heights, floor, cv=None).calibrators
+    markers = ["marker_0", "marker_1", "marker_2"]
+    shuffled = {m: float(h) for m, h in reversed(list(zip(markers, calib.heights, strict=True)))}
+    assert list(shuffled) == markers[::-1]
+    by_name = calibrate_heights(calib.detections, shuffled, floor, cv=None).calibrators
+    assert list(by_name) == list(by_array)
+    for cam, coef in _coefs(by_array).items():
+        assert_allclose(_coefs(by_name)[cam], coef, rtol=1e-9, atol=1e-9)
+    # Two markers named: only they are used.
+    two = {"marker_2": 70.0, "marker_0": 10.0}
+    fewer = calibrate_heights(
+        calib.detections, two, floor, calibrator=HeightCalibrator(degree=1), cv=None
+    )
+    _, y = height_calibration_data(calib.detections, "side1", floor, two)
+    assert set(y.tolist()) == {10.0, 70.0}
+    assert fewer.report.loc["side1", "n_samples"] == y.size < by_array["side1"].residuals_.size
+
+
+def test_calibrate_heights_mapping_errors(calib, floor):
+    det = calib.detections
+    with pytest.raises(ValueError, match=r"\['marker_9'\] that are not markers"):
+        calibrate_heights(det, {"marker_0": 10.0, "marker_9": 40.0, "marker_2": 70.0}, floor)
+    with pytest.raises(ValueError, match=r"\['base'\] that are not markers"):
+        calibrate_heights(det, {"base": 0.0, "marker_1": 40.0, "marker_2": 70.0}, floor)
+    with pytest.raises(ValueError, match="empty dict"):
+        calibrate_heights(det, {}, floor)
+    with pytest.raises(ValueError, match="heights must be a 1D sequence"):
+        calibrate_heights(det, {"marker_0": "low", "marker_1": 40.0, "marker_2": 70.0}, floor)
+    with pytest.raises(ValueError, match="pass markers=None"):
+        height_calibration_data(det, "side1", floor, {"marker_0": 10.0}, markers=["marker_0"])
+
+
+def test_calibrate_heights_template_reaches_every_camera_unfitted(calib, floor):
+    template = HeightCalibrator(degree=3)
+    before = template.get_params()
+    result = calibrate_heights(calib.detections, calib.heights, floor, calibrator=template)
+    assert {cal.degree for cal in result.calibrators.values()} == {3}
+    assert {cal.powers_.sum(axis=1).max() for cal in result.calibrators.values()} == {3}
+    assert all(cal.estimator is not template for cal in result.calibrators.values())
+    assert not hasattr(template, "coef_") and template.get_params() == before
+    # With camera_distance each clone gets its own camera's position; the template keeps none.
+    positions = {c.name: c for c in calib.rig if c.name != "bottom"}
+    template = HeightCalibrator(distance="camera_distance")
+    result = calibrate_heights(
+        calib.detections,
+        calib.heights,
+        floor,
+        calibrator=template,
+        camera_positions=positions,
+        cv=None,
+    )
+    for cam, cal in result.calibrators.items():
+        assert cal.camera_position is positions[cam]
+    assert template.camera_position is None and not hasattr(template, "coef_")
+    # One side camera: the template's own position serves it.
+    one = calibrate_heights(
+        calib.detections,
+        calib.heights,
+        floor,
+        cameras="side2",
+        calibrator=HeightCalibrator(distance="camera_distance", camera_position=positions["side2"]),
+        cv=None,
+    )
+    assert_allclose(one.calibrators["side2"].coef_, result.calibrators["side2"].coef_, atol=1e-9)
+
+
+def test_calibrate_heights_refuses_other_calibrators_and_old_keywords(calib, floor):
+    det = calib.detections
+    fitted = calibrate_heights(det, calib.heights, floor, cv=None).calibrators["side1"]
+    for wrong in (fitted, "degree=3", 3):  # a FrozenEstimator is not a template either
+        with pytest.raises(TypeError, match="calibrator must be a HeightCalibrator"):
+            calibrate_heights(det, calib.heights, floor, calibrator=wrong)
+    for old in ({"degree": 3}, {"distance": "camera_distance"}, {"markers": ["marker_0"]}):
+        with pytest.raises(TypeError, match="unexpected keyword argument"):
+            calibrate_heights(det, calib.heights, floor, **old)

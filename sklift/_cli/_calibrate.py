@@ -25,8 +25,14 @@ from sklift._cli._common import (
     parse_camera_files,
 )
 from sklift._cli._detections_in import read_detection_files
-from sklift.cameras import Checkerboard, calibrate_cameras, calibrate_heights, fit_floor_homography
-from sklift.cameras._height_data import TooFewDetectionsError
+from sklift.cameras import (
+    Checkerboard,
+    HeightCalibrator,
+    calibrate_cameras,
+    calibrate_heights,
+    fit_floor_homography,
+)
+from sklift.cameras._height_data import TooFewDetectionsError, heights_by_marker
 from sklift.io import write_anipose_calibration
 from sklift.triangulation import OrthogonalTriangulator, write_orthogonal_calibration
 
@@ -108,12 +114,11 @@ def calibrate_cylinder(
     try:
         result = calibrate_heights(
             detections,
-            heights,
+            heights_by_marker(heights, markers),
             floor,
             bottom=bottom,
             base=base,
-            markers=markers,
-            degree=degree,
+            calibrator=HeightCalibrator(degree=degree),
             likelihood_threshold=likelihood_threshold,
             cv=5 if n_positions >= 10 else None,
         )

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
-from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
+from sklearn.base import BaseEstimator, RegressorMixin, _fit_context, clone
 from sklearn.frozen import FrozenEstimator
 from sklearn.model_selection import GroupKFold, cross_val_predict
 from sklearn.preprocessing import PolynomialFeatures
@@ -303,30 +303,33 @@ class HeightCalibrator(HeightDictMixin, RegressorMixin, BaseEstimator):
 # --------------------------------------------------------------------------------------------
 
 
-# The CLI and OrthogonalTriangulator pass these 9 settings as keywords.
-def calibrate_heights(  # noqa: PLR0913
+def calibrate_heights(
     calibration_detections: pd.DataFrame | ArrayLike,
-    heights: ArrayLike,
+    heights: Mapping[str, float] | ArrayLike,
     floor_map: FloorHomography,
     *,
     cameras: str | Sequence[str] | None = None,
     bottom: str = "bottom",
     base: str = "base",
-    markers: Sequence[str] | None = None,
-    degree: int = 2,
-    distance: str = "floor_position",
+    calibrator: HeightCalibrator | None = None,
     camera_positions: Mapping[str, Camera | ArrayLike] | None = None,
     likelihood_threshold: float = 0.95,
     cv: int | None = 5,
 ) -> Bunch:
     """Fit one :class:`HeightCalibrator` per side camera from a calibration recording.
 
+    Each side camera gets a clone of ``calibrator`` (:func:`sklearn.base.clone`, as
+    :class:`sklearn.multioutput.MultiOutputRegressor` clones its estimator per output),
+    fitted on that camera's data; the template itself is left as it is.
+
     Parameters
     ----------
     calibration_detections : DataFrame or array-like of shape (n_frames, n_cameras, n_keypoints, 3)
         Multi-view detections of the cylinder (see :func:`height_calibration_data`).
-    heights : array-like of shape (n_markers,)
-        Marker heights in mm.
+    heights : dict of str to float, or array-like of shape (n_markers,)
+        Marker heights in mm: a mapping ``{marker keypoint: height}``, which names the markers
+        (in any order), or an array in the order of the detections' keypoints other than
+        ``base``.
     floor_map : FloorHomography
         Bottom-camera pixels to floor mm.
     cameras : str or sequence of str, default=None
@@ -335,15 +338,14 @@ def calibrate_heights(  # noqa: PLR0913
         The bottom camera, whose view of the base ``floor_map`` places on the floor.
     base : str, default="base"
         The keypoint of the cylinder's base.
-    markers : sequence of str, default=None
-        The marker keypoints, in the order of ``heights``; default every keypoint but ``base``,
-        in the detections' order.
-    degree : int, default=2
-        Polynomial degree.
-    distance : {"floor_position", "camera_distance"}, default="floor_position"
-        See :class:`HeightCalibrator`.
+    calibrator : HeightCalibrator, default=None
+        The unfitted template of every side camera's calibrator (its ``degree`` and
+        ``distance``); default ``HeightCalibrator()``.  With
+        ``distance="camera_distance"`` each clone gets its camera's ``camera_position`` from
+        ``camera_positions`` (the template's own serves a single side camera).
     camera_positions : dict of str to Camera or array-like of shape (2,) or (3,), default=None
-        Each side camera's position (needed with ``distance="camera_distance"``).
+        Each side camera's position (needed when ``calibrator`` has
+        ``distance="camera_distance"``).
     likelihood_threshold : float, default=0.95
         Detections at or below it are left out (see :func:`height_calibration_data`).
     cv : int or None, default=5
@@ -362,6 +364,8 @@ def calibrate_heights(  # noqa: PLR0913
 
     Raises
     ------
+    TypeError
+        If ``calibrator`` is not a :class:`HeightCalibrator`.
     ValueError
         If a camera, marker or the base is not in the detections, the heights do not match
         the markers, or a side camera's data cannot determine its polynomial.  When
@@ -387,16 +391,23 @@ def calibrate_heights(  # noqa: PLR0913
     ['side1', 'side2', 'side3', 'side4']
     >>> bool((result.report["cv_rmse_mm"] < 1.5).all())
     True
+
+    A template sets the polynomial of every camera; the heights may name their markers:
+
+    >>> result = calibrate_heights(
+    ...     calib.detections, {"marker_2": 70.0, "marker_0": 10.0, "marker_1": 40.0}, floor,
+    ...     calibrator=HeightCalibrator(degree=3), cv=None)
+    >>> sorted({cal.degree for cal in result.calibrators.values()})
+    [3]
     """
     values, names, keypoints = check_multiview(calibration_detections)
-    recording = _Recording(values, names, keypoints, heights, bottom, base, markers)
+    recording = _Recording(values, names, keypoints, heights, bottom, base, None)
     side = _side_cameras(names, cameras, bottom)
-    settings = _HeightFit(floor_map, degree, distance, likelihood_threshold, cv)
+    settings = _HeightFit(floor_map, _check_template(calibrator), likelihood_threshold, cv)
     settings.check(side, camera_positions)
     calibrators, rows = {}, []
     for cam in side:  # a loop over the side cameras only
-        position = None if camera_positions is None else camera_positions.get(cam)
-        model, rows_cam = settings.fit(recording, cam, position)
+        model, rows_cam = settings.fit(recording, cam, settings.model(cam, camera_positions))
         calibrators[cam] = FrozenEstimator(model)
         rows.append(rows_cam)
     report = pd.DataFrame(rows, index=pd.Index(side, name="camera"))
@@ -425,13 +436,24 @@ def _side_cameras(names: list[str], cameras: Any, bottom: str) -> list[str]:
     return side
 
 
+def _check_template(calibrator: Any) -> HeightCalibrator:
+    """The template calibrator: ``HeightCalibrator()`` for None, else an unfitted one."""
+    if calibrator is None:
+        return HeightCalibrator()
+    if not isinstance(calibrator, HeightCalibrator):
+        raise TypeError(
+            "calibrator must be a HeightCalibrator, the template of every side camera's "
+            f"calibrator (such as HeightCalibrator(degree=3)), got {type(calibrator).__name__}."
+        )
+    return calibrator
+
+
 @dataclass(frozen=True)
 class _HeightFit:
     """How :func:`calibrate_heights` fits and cross-validates each side camera."""
 
     floor_map: Any
-    degree: int
-    distance: str
+    template: HeightCalibrator
     likelihood_threshold: float
     cv: int | None
 
@@ -442,29 +464,36 @@ class _HeightFit:
             isinstance(cv, bool) or not isinstance(cv, numbers.Integral) or cv < 2
         ):
             raise ValueError(f"cv must be an integer >= 2 or None, got {cv!r}.")
-        if self.distance == "camera_distance":
-            missing = [c for c in side if camera_positions is None or c not in camera_positions]
-            if missing:
-                raise ValueError(
-                    f"distance='camera_distance' needs camera_positions for every side camera; "
-                    f"missing {missing}."
-                )
+        if self.template.distance != "camera_distance":
+            return
+        missing = [c for c in side if camera_positions is None or c not in camera_positions]
+        if self.template.camera_position is not None and len(missing) <= 1:
+            return  # the template's own position serves one camera
+        if missing:
+            raise ValueError(
+                "calibrator=HeightCalibrator(distance='camera_distance') needs "
+                f"camera_positions for every side camera; missing {missing}."
+            )
 
-    def model(self, position: Any) -> HeightCalibrator:
-        """An unfitted calibrator with these settings and the camera's position."""
-        return HeightCalibrator(
-            degree=self.degree, distance=self.distance, camera_position=position
-        )
+    def model(self, camera: str, camera_positions: Any) -> HeightCalibrator:
+        """An unfitted clone of the template, with the camera's position where it needs one."""
+        model = clone(self.template)
+        if (
+            model.distance == "camera_distance"
+            and camera_positions is not None
+            and camera in camera_positions
+        ):
+            model.set_params(camera_position=camera_positions[camera])
+        return model
 
     def fit(
-        self, recording: _Recording, camera: str, position: Any
+        self, recording: _Recording, camera: str, model: HeightCalibrator
     ) -> tuple[HeightCalibrator, dict[str, Any]]:
-        """The fitted calibrator of ``camera`` and its row of the report."""
+        """``model`` (unfitted) fitted on ``camera``'s data, and its row of the report."""
         X, y, groups = _calibration_data(
             recording, camera, self.floor_map, self.likelihood_threshold
         )
-        _check_enough(recording, camera, self.likelihood_threshold, y, self.degree)
-        model = self.model(position)
+        _check_enough(recording, camera, self.likelihood_threshold, y, model.degree)
         try:
             model.fit(X, y)
         except ValueError as err:
@@ -472,9 +501,7 @@ class _HeightFit:
         cv_res = np.full(y.shape, np.nan)
         n_pos = np.unique(groups).size
         if self.cv is not None and n_pos >= self.cv:
-            pred = cross_val_predict(
-                self.model(position), X, y, groups=groups, cv=GroupKFold(n_splits=self.cv)
-            )
+            pred = cross_val_predict(model, X, y, groups=groups, cv=GroupKFold(n_splits=self.cv))
             cv_res = y - pred
         res = np.abs(model.residuals_)
         return model, {

@@ -31,7 +31,10 @@ def _min_heights(degree: int) -> int:
 
 
 def _check_heights(heights: Any, n_markers: int | None = None) -> np.ndarray:
-    h = np.atleast_1d(np.asarray(heights, dtype=float))
+    try:
+        h = np.atleast_1d(np.asarray(heights, dtype=float))
+    except (TypeError, ValueError):
+        h = np.array([np.nan])
     if h.ndim != 1 or h.size < 1 or not np.isfinite(h).all():
         raise ValueError(f"heights must be a 1D sequence of marker heights in mm, got {heights!r}.")
     if n_markers is not None and h.size != n_markers:
@@ -39,14 +42,18 @@ def _check_heights(heights: Any, n_markers: int | None = None) -> np.ndarray:
     return h
 
 
-def _calibration_keypoints(
-    keypoints: list[str], base: str, markers: Any, n_heights: int
-) -> list[str]:
+def _check_base(keypoints: list[str], base: str) -> None:
     if base not in keypoints:
         raise ValueError(
             f"The calibration detections have no keypoint {base!r} (the cylinder's base, seen "
             f"by the bottom camera); keypoints are {keypoints}. Pass base=..."
         )
+
+
+def _calibration_keypoints(
+    keypoints: list[str], base: str, markers: Any, n_heights: int
+) -> list[str]:
+    _check_base(keypoints, base)
     if markers is None:
         markers = [k for k in keypoints if k != base]
     else:
@@ -60,6 +67,70 @@ def _calibration_keypoints(
             "one height per marker, in the same order."
         )
     return markers
+
+
+def _marker_heights(
+    keypoints: list[str], base: str, heights: Any, markers: Any
+) -> tuple[list[str], np.ndarray]:
+    """The marker keypoints and their heights (mm), from a mapping or from ``markers``."""
+    if not isinstance(heights, Mapping):
+        h = _check_heights(heights)
+        return _calibration_keypoints(keypoints, base, markers, h.size), h
+    if markers is not None:
+        raise ValueError(
+            "heights is a mapping {marker: height}, which names the markers: pass markers=None."
+        )
+    names = list(heights)
+    if not names:
+        raise ValueError("heights must map marker keypoints to heights in mm, got an empty dict.")
+    h = _check_heights(list(heights.values()))
+    _check_base(keypoints, base)
+    unknown = [m for m in names if m not in keypoints or m == base]
+    if unknown:
+        raise ValueError(
+            f"heights names marker keypoint(s) {unknown} that are not markers of the "
+            f"calibration detections, whose keypoints are {keypoints} (base {base!r})."
+        )
+    return [str(m) for m in names], h
+
+
+def heights_by_marker(heights: ArrayLike, markers: str | Sequence[str] | None) -> Any:
+    """``heights`` as ``{marker: height}`` when ``markers`` names them, else as given.
+
+    What :func:`~sklift.cameras.calibrate_heights` takes from callers that keep a separate
+    list of markers (the command line's ``--markers``, ``from_calibration(markers=...)``).
+
+    Parameters
+    ----------
+    heights : array-like of shape (n_markers,)
+        Marker heights in mm, in the order of ``markers``.
+    markers : str, sequence of str or None
+        The marker keypoints; None leaves ``heights`` as they are (in the order of the
+        detections' keypoints other than the base).
+
+    Returns
+    -------
+    heights : dict of str to float or array-like
+        The mapping, or ``heights`` itself when ``markers`` is None.
+
+    Examples
+    --------
+    >>> from sklift.cameras._height_data import heights_by_marker
+    >>> heights_by_marker([10.0, 40.0], ["low", "high"])
+    {'low': 10.0, 'high': 40.0}
+    """
+    if markers is None:
+        return heights
+    names = [markers] if isinstance(markers, str) else [str(m) for m in markers]
+    h = _check_heights(heights)
+    if h.size != len(names):
+        raise ValueError(
+            f"Got {h.size} heights for the {len(names)} marker keypoints {names}; give one "
+            "height per marker, in the same order."
+        )
+    if len(set(names)) != len(names):
+        raise ValueError(f"The marker keypoints must be unique, got {names}.")
+    return dict(zip(names, h.tolist(), strict=True))
 
 
 def _floor_xy(floor_map: Any, pixels: np.ndarray) -> np.ndarray:
@@ -76,8 +147,8 @@ class _Recording:
     """A calibration recording's validated detections and who is who in it (as given).
 
     ``values`` is ``(n_frames, n_cameras, n_keypoints, 3)`` (``check_multiview``), ``cameras``
-    and ``keypoints`` name its axes; ``heights``, ``bottom``, ``base`` and ``markers`` are the
-    user's, checked where they are used.
+    and ``keypoints`` name its axes; ``heights`` (an array, or a mapping ``{marker: height}``),
+    ``bottom``, ``base`` and ``markers`` are the user's, checked where they are used.
     """
 
     values: np.ndarray
@@ -87,6 +158,10 @@ class _Recording:
     bottom: str
     base: str
     markers: Any
+
+    def marker_heights(self) -> tuple[list[str], np.ndarray]:
+        """The marker keypoints and their heights in mm (checked)."""
+        return _marker_heights(self.keypoints, self.base, self.heights, self.markers)
 
     def side(self, camera: str, markers: Sequence[str]) -> np.ndarray:
         """``(n_frames, n_markers, 3)``: the side camera's detections of ``markers``."""
@@ -102,7 +177,7 @@ def height_calibration_data(
     detections: pd.DataFrame | ArrayLike,
     camera: str,
     floor_map: FloorHomography,
-    heights: ArrayLike,
+    heights: Mapping[str, float] | ArrayLike,
     *,
     bottom: str = "bottom",
     base: str = "base",
@@ -127,15 +202,16 @@ def height_calibration_data(
         The side camera.
     floor_map : FloorHomography
         Bottom-camera pixels to floor mm (:func:`fit_floor_homography`).
-    heights : array-like of shape (n_markers,)
-        Marker heights in mm, in the order of ``markers``.
+    heights : dict of str to float, or array-like of shape (n_markers,)
+        Marker heights in mm: a mapping ``{marker keypoint: height}`` (which names the
+        markers), or an array in the order of ``markers``.
     bottom : str, default="bottom"
         The bottom camera.
     base : str, default="base"
         The keypoint of the cylinder's base.
     markers : sequence of str, default=None
-        The marker keypoints, in the order of ``heights``; default every keypoint but ``base``,
-        in the detections' order.
+        The marker keypoints, in the order of an array ``heights``; default every keypoint but
+        ``base``, in the detections' order.  None with a mapping ``heights``.
     likelihood_threshold : float, default=0.95
         Detections at or below it are left out.
     return_groups : bool, default=False
@@ -260,10 +336,7 @@ def _check_enough(
     n_heights = np.unique(y).size
     if n_heights >= need:
         return
-    heights = _check_heights(recording.heights)
-    markers = _calibration_keypoints(
-        recording.keypoints, recording.base, recording.markers, heights.size
-    )
+    markers, heights = recording.marker_heights()
     s = recording.side(camera, markers)
     finite = np.isfinite(s[..., 1])
     if np.unique(heights[np.nonzero(finite)[1]]).size < need:
@@ -297,8 +370,7 @@ def _calibration_data(
             )
     if camera == bottom:
         raise ValueError(f"camera must be a side camera, not the bottom camera {bottom!r}.")
-    h = _check_heights(recording.heights)
-    markers = _calibration_keypoints(recording.keypoints, recording.base, recording.markers, h.size)
+    markers, h = recording.marker_heights()
     if isinstance(threshold, bool) or not isinstance(threshold, numbers.Real):
         raise ValueError(f"likelihood_threshold must be a number, got {threshold!r}.")
     b = recording.bottom_base()  # (n_frames, 3)

@@ -169,6 +169,13 @@ def _heights_nan(d):
     return returned(calibrate_heights(d.calib.detections, (10.0, np.nan, 70.0), fm))
 
 
+def _heights_mapping(d, heights):
+    from sklift.cameras import calibrate_heights, fit_floor_homography
+
+    fm = fit_floor_homography(d.calib.floor_pixels, d.calib.floor_points[:, :2])
+    return returned(calibrate_heights(d.calib.detections, heights, fm))
+
+
 def _read_json(d, edit):
     from sklift.triangulation import read_orthogonal_calibration
 
@@ -242,6 +249,16 @@ CASES = [
         (r"H|homography", r"singular|invertible|zero|finite"),
     ),
     case("calibrate_heights heights with NaN", _heights_nan, (r"height",)),
+    case(
+        "calibrate_heights heights {marker: NaN}",
+        lambda d: _heights_mapping(d, {"marker_0": 10.0, "marker_1": np.nan, "marker_2": 70.0}),
+        (r"height",),
+    ),
+    case(
+        "calibrate_heights heights {unknown marker: h}",
+        lambda d: _heights_mapping(d, {"marker_0": 10.0, "marker_7": 40.0, "marker_2": 70.0}),
+        (r"marker_7", r"keypoints"),
+    ),
     *(
         case(f"read_orthogonal_calibration {label}", lambda d, e=edit: _read_json(d, e), words)
         for label, (edit, words) in JSON_EDITS.items()

@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 from sklift.cameras._camera import Camera
 from sklift.cameras._floor import fit_floor_homography
-from sklift.cameras._height import calibrate_heights
-from sklift.cameras._height_data import TooFewDetectionsError
+from sklift.cameras._height import HeightCalibrator, calibrate_heights
+from sklift.cameras._height_data import TooFewDetectionsError, heights_by_marker
 
 if TYPE_CHECKING:
     from sklift.cameras._floor import FloorHomography
@@ -26,7 +26,9 @@ class CalibrationOptions:
 
     ``side_cameras`` (default every camera but the bottom one), ``base``, ``markers``,
     ``degree``, ``distance``, ``camera_positions`` and ``calibration_threshold`` (the
-    likelihood above which calibration detections are used).
+    likelihood above which calibration detections are used).  :func:`calibrate_cylinder`
+    passes ``markers`` to :func:`~sklift.cameras.calibrate_heights` as the keys of its
+    ``heights`` and ``degree``, ``distance`` as its template ``calibrator``.
     """
 
     side_cameras: Any = None
@@ -78,14 +80,12 @@ def calibrate_cylinder(
     try:
         result = calibrate_heights(
             detections,
-            heights,
+            heights_by_marker(heights, options.markers),
             floor_map,
             cameras=options.side_cameras,
             bottom=bottom,
             base=options.base,
-            markers=options.markers,
-            degree=options.degree,
-            distance=options.distance,
+            calibrator=HeightCalibrator(degree=options.degree, distance=options.distance),
             camera_positions=options.camera_positions,
             likelihood_threshold=options.calibration_threshold,
             cv=None,
