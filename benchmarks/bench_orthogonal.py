@@ -438,18 +438,19 @@ def throughput(n_frames):
     )
 
 
-# The stages of transform timed by stage_profile: (module, attribute, label).  The measure
+# The stages of transform timed by stage_profile: (module[:class], attribute, label), each
+# patched where _core looks it up.  The measure
 # pass holds the block reads, the bottom-view tests and the heights; the late heights hold
 # the pick of the side views of the points with a filled x, y.
 STAGES = (
-    ("_orthogonal_core", "_measure_pass", "measure pass (one read of the input)"),
-    ("_orthogonal_blocks.DetectionSource", "read_finite", "  block read and checks"),
-    ("_orthogonal_core", "side_disagreement", "  bottom-view test: side cameras"),
-    ("_orthogonal_core", "jump_outliers", "  bottom-view test: speed"),
-    ("_orthogonal_core", "point_heights", "  heights (measure pass and late)"),
-    ("_orthogonal_core", "_fill", "fills over time (x, y and z)"),
-    ("_orthogonal_core", "_late_heights", "late heights (points with a filled x, y)"),
-    ("_orthogonal_blocks.DetectionSource", "points", "  pick of their side views"),
+    ("orthogonal._core", "_measure_pass", "measure pass (one read of the input)"),
+    ("orthogonal._blocks:DetectionSource", "read_finite", "  block read and checks"),
+    ("orthogonal._core", "side_disagreement", "  bottom-view test: side cameras"),
+    ("orthogonal._core", "jump_outliers", "  bottom-view test: speed"),
+    ("orthogonal._core", "point_heights", "  heights (measure pass and late)"),
+    ("orthogonal._core", "_fill", "fills over time (x, y and z)"),
+    ("orthogonal._core", "_late_heights", "late heights (points with a filled x, y)"),
+    ("orthogonal._blocks:DetectionSource", "points", "  pick of their side views"),
 )
 
 
@@ -461,7 +462,7 @@ def stage_profile(calib, X, groups, out):
     tri = OrthogonalTriangulator.from_calibration(calib).fit(X)
     spent, patched = {}, []
     for where, name, label in STAGES:
-        module, _, cls = where.partition(".")
+        module, _, cls = where.partition(":")
         owner = importlib.import_module(f"sklift.triangulation.{module}")
         owner = getattr(owner, cls) if cls else owner
         original = getattr(owner, name)
