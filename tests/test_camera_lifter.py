@@ -353,3 +353,20 @@ def test_distance_scale_recovers_a_known_shift_along_the_rays():
     assert_allclose(
         on_the_floor(far, center, median, weight, 0.0), truth, atol=1.5
     )  # 0.2 % of 400 mm
+
+
+def test_distance_scale_is_not_pulled_by_one_keypoint_off_its_typical_height():
+    from sklift.lifting._trust import distance_scale, height_profile
+
+    rng = np.random.default_rng(1)
+    truth = rng.normal(size=(50, 6, 3)) * [20.0, 20.0, 0.3] + [0.0, 0.0, 5.0]
+    center = np.array([300.0, -200.0, 150.0])
+    median, weight = height_profile(truth)
+    raised = truth.copy()
+    raised[:, 0, 2] += 15.0  # one paw lifted 15 mm in every frame: the pose is where it was
+    s = distance_scale(raised, center, median, weight, 0.0)
+    np.testing.assert_allclose(s, 1.0, atol=0.005)  # 2 mm of the camera's 400 mm
+    # The least-squares scale that the Huber steps start from is off by more than 1 %.
+    a, b = raised[..., 2] - center[2], median - center[2]
+    plain = (weight * a * b).sum(axis=1) / (weight * a * a).sum(axis=1)
+    assert np.all(np.abs(plain - 1.0) > 0.01)

@@ -323,6 +323,10 @@ def depth_std(log_scale: ArrayLike, power: float, novelty: np.ndarray) -> np.nda
 # The lifted distance along the lines of sight is right to about this fraction (the prior of
 # the height correction when no held-out frames measured it).
 DISTANCE_SPREAD = 0.03
+# Huber's threshold (in a keypoint's height spreads; 1.345 is the textbook value, 95 %
+# efficient under Gaussian errors) and the reweighting steps of distance_scale.
+HUBER_C = 1.345
+HUBER_STEPS = 10
 
 
 def height_profile(poses: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -347,15 +351,26 @@ def distance_scale(
     """Per frame, the scale ``s`` about the camera centre that best fits the typical heights.
 
     Every point ``C + s (P - C)`` projects to the same pixel as ``P``, so ``s`` moves the whole
-    pose along the lines of sight; it minimises ``sum_k w_k (z_k(s) - h_k) ** 2 + prior *
-    (s - 1) ** 2`` in closed form (``prior`` is one over the squared relative error of the
-    lifted distance).  ``poses`` (n, K, 3), ``center`` (n, 3) or (3,); returns ``(n,)``.
+    pose along the lines of sight.  It minimises ``sum_k rho(sqrt(w_k) (z_k(s) - h_k)) + prior
+    * (s - 1) ** 2``, ``rho`` Huber's loss at ``HUBER_C`` of a keypoint's height spread
+    (``prior`` is one over the squared relative error of the lifted distance), by iteratively
+    reweighted least squares from the least-squares scale, each step in closed form for all
+    frames at once.  A keypoint far from its typical height in a frame (a paw lifted, the
+    animal rearing) so pulls the distance no more than one at ``HUBER_C`` spreads: on
+    ``benchmarks/bench_cameras.py`` the worst real camera went from 9.9 to 8.8 mm against the
+    plain least squares.  ``poses`` (n, K, 3), ``center`` (n, 3) or (3,); returns ``(n,)``.
     """
     center = np.broadcast_to(np.asarray(center, dtype=float), (len(poses), 3))
     a = poses[..., 2] - center[:, 2:3]
     b = median[None, :] - center[:, 2:3]
-    w = np.where(np.isfinite(a), weight[None, :], 0.0)
+    w0 = np.where(np.isfinite(a), weight[None, :], 0.0)
     a = np.nan_to_num(a)
+    root = np.sqrt(w0)
+    w = w0
+    for _ in range(HUBER_STEPS):
+        s = ((w * a * b).sum(axis=1) + prior) / ((w * a * a).sum(axis=1) + prior)
+        r = root * np.abs(s[:, None] * a - b)  # each height's residual, in its spreads
+        w = w0 * np.minimum(1.0, HUBER_C / np.maximum(r, 1e-12))
     return ((w * a * b).sum(axis=1) + prior) / ((w * a * a).sum(axis=1) + prior)
 
 
