@@ -147,8 +147,10 @@ class CameraLifter(_CameraStream, PoseOutputMixin, RegressorMixin, BaseEstimator
         heights, each weighted by how little its height varies (the paws and the tail base,
         which touch the floor, most; the nose, which rears, little), against the lifted
         distance weighted by how well the lifter places poses (measured on the held-out
-        frames of ``calibration_fraction``, else taken as 3 %).  A closed-form least-squares
-        step per frame.  False: the lifter's distance.
+        frames of ``calibration_fraction``, else taken as 3 %).  Huber-weighted least
+        squares per frame (a few closed-form steps for all frames at once), so that a
+        keypoint far from its typical height in a frame (a paw lifted, the animal rearing)
+        pulls the distance little.  False: the lifter's distance.
     calibration_fraction : float, default=0.2
         For ``predict(X, return_std=True)``: the last fraction of each camera's rows (its
         later frames), after a gap of the lifter's receptive field, is held out of a first
@@ -190,10 +192,10 @@ class CameraLifter(_CameraStream, PoseOutputMixin, RegressorMixin, BaseEstimator
 
     On the bundled mouse put in the arena of DANNCE's real six-camera rig, trained on 24
     virtual cameras and the first 80 % of the recording, tested on the last 20 % through each
-    real camera (``benchmarks/bench_cameras.py``), one model lifts every camera to 4.8 to 9.9
-    mm in the arena frame (11.2 to 19.0 mm without ``height_prior``), 0.30 to 0.81 times the
+    real camera (``benchmarks/bench_cameras.py``), one model lifts every camera to 5.0 to 8.8
+    mm in the arena frame (11.2 to 19.0 mm without ``height_prior``), 0.33 to 0.81 times the
     error of the same network trained for that camera, and with a smaller pose error on every
-    camera (3.5 to 6.7 mm against 8.0 to 13.8 mm, relative to the centroid).
+    camera (3.5 to 6.7 mm against 8.0 to 13.6 mm, relative to the centroid).
 
     Examples
     --------
