@@ -327,6 +327,7 @@ DISTANCE_SPREAD = 0.03
 # efficient under Gaussian errors) and the reweighting steps of distance_scale.
 HUBER_C = 1.345
 HUBER_STEPS = 10
+HUBER_TOL = 1e-7  # the steps stop once no frame's scale moves more than this
 
 
 def height_profile(poses: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -355,8 +356,9 @@ def distance_scale(
     * (s - 1) ** 2``, ``rho`` Huber's loss at ``HUBER_C`` of a keypoint's height spread
     (``prior`` is one over the squared relative error of the lifted distance), by iteratively
     reweighted least squares from the least-squares scale, each step in closed form for all
-    frames at once.  A keypoint far from its typical height in a frame (a paw lifted, the
-    animal rearing) so pulls the distance no more than one at ``HUBER_C`` spreads: on
+    frames at once (at most ``HUBER_STEPS``, until no scale moves more than ``HUBER_TOL``).
+    A keypoint far from its typical height in a frame (a paw lifted, the animal rearing) so
+    pulls the distance no more than one at ``HUBER_C`` spreads: on
     ``benchmarks/bench_cameras.py`` the worst real camera went from 9.9 to 8.8 mm against the
     plain least squares.  ``poses`` (n, K, 3), ``center`` (n, 3) or (3,); returns ``(n,)``.
     """
@@ -366,12 +368,14 @@ def distance_scale(
     w0 = np.where(np.isfinite(a), weight[None, :], 0.0)
     a = np.nan_to_num(a)
     root = np.sqrt(w0)
-    w = w0
+    s = ((w0 * a * b).sum(axis=1) + prior) / ((w0 * a * a).sum(axis=1) + prior)
     for _ in range(HUBER_STEPS):
-        s = ((w * a * b).sum(axis=1) + prior) / ((w * a * a).sum(axis=1) + prior)
         r = root * np.abs(s[:, None] * a - b)  # each height's residual, in its spreads
         w = w0 * np.minimum(1.0, HUBER_C / np.maximum(r, 1e-12))
-    return ((w * a * b).sum(axis=1) + prior) / ((w * a * a).sum(axis=1) + prior)
+        s, last = ((w * a * b).sum(axis=1) + prior) / ((w * a * a).sum(axis=1) + prior), s
+        if len(s) and np.max(np.abs(s - last)) < HUBER_TOL:
+            break
+    return s
 
 
 def on_the_floor(
