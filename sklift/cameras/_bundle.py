@@ -20,6 +20,12 @@ from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix
 from scipy.spatial.transform import Rotation
+from sklearn.utils._param_validation import (
+    Interval,
+    Options,
+    StrOptions,
+    validate_parameter_constraints,
+)
 from threadpoolctl import threadpool_limits
 
 from sklift.cameras._projection import pixels
@@ -103,11 +109,17 @@ _SOLVER_DEFAULTS: dict[str, Any] = {
     "verbose": 0,
 }
 _LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+_SOLVER_CONSTRAINTS: dict[str, list[Any]] = {
+    "loss": [StrOptions(set(_LOSSES)), callable],
+    "f_scale": [Interval(numbers.Real, 0, None, closed="neither")],
+    "max_nfev": [Interval(numbers.Integral, 1, None, closed="left"), None],
+    "ftol": [Interval(numbers.Real, 0, None, closed="left"), None],
+    "xtol": [Interval(numbers.Real, 0, None, closed="left"), None],
+    "gtol": [Interval(numbers.Real, 0, None, closed="left"), None],
+    "x_scale": [StrOptions({"jac"}), Interval(numbers.Real, 0, None, closed="neither")],
+    "verbose": [Options(numbers.Integral, {0, 1, 2})],
+}
 _OURS = ("fun", "x0", "jac", "method", "tr_solver", "jac_sparsity", "bounds", "args", "kwargs")
-
-
-def _positive(value: Any) -> bool:
-    return not isinstance(value, bool) and isinstance(value, numbers.Real) and float(value) > 0
 
 
 def _check_solver_options(solver_options: Any) -> dict[str, Any]:
@@ -133,33 +145,10 @@ def _check_solver_options(solver_options: Any) -> dict[str, Any]:
             f"scipy.optimize.least_squares accepted are {accepted}."
         )
     options = {**_SOLVER_DEFAULTS, **solver_options}
-    problems = _solver_problems(options)
-    if problems:
-        raise ValueError("Invalid solver_options: " + "; ".join(problems) + ".")
+    validate_parameter_constraints(
+        _SOLVER_CONSTRAINTS, options, caller_name="calibrate_cameras (solver_options)"
+    )
     return options
-
-
-def _solver_problems(options: dict[str, Any]) -> list[str]:
-    """What is wrong with the values of the solver ``options``, one line each."""
-    problems = []
-    loss = options["loss"]
-    if not callable(loss) and loss not in _LOSSES:
-        problems.append(f"loss must be one of {list(_LOSSES)} or a callable, got {loss!r}")
-    if not _positive(options["f_scale"]):
-        problems.append(f"f_scale must be a positive number (px), got {options['f_scale']!r}")
-    n = options["max_nfev"]
-    if n is not None and (isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1):
-        problems.append(f"max_nfev must be a positive integer or None, got {n!r}")
-    for key in ("ftol", "xtol", "gtol"):
-        tol = options[key]
-        if tol is not None and not (_positive(tol) or tol == 0):
-            problems.append(f"{key} must be a number >= 0 or None, got {tol!r}")
-    x_scale = options["x_scale"]
-    if not ((isinstance(x_scale, str) and x_scale == "jac") or _positive(x_scale)):
-        problems.append(f"x_scale must be 'jac' or a positive number, got {x_scale!r}")
-    if options["verbose"] not in (0, 1, 2):
-        problems.append(f"verbose must be 0, 1 or 2, got {options['verbose']!r}")
-    return problems
 
 
 class _BundleProblem:

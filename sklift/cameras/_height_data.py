@@ -31,12 +31,13 @@ def _min_heights(degree: int) -> int:
 
 
 def _check_heights(heights: Any, n_markers: int | None = None) -> np.ndarray:
+    expected = f"heights must be a 1D sequence of marker heights in mm, got {heights!r}."
     try:
         h = np.atleast_1d(np.asarray(heights, dtype=float))
     except (TypeError, ValueError):
-        h = np.array([np.nan])
+        raise ValueError(expected) from None
     if h.ndim != 1 or h.size < 1 or not np.isfinite(h).all():
-        raise ValueError(f"heights must be a 1D sequence of marker heights in mm, got {heights!r}.")
+        raise ValueError(expected)
     if n_markers is not None and h.size != n_markers:
         raise ValueError(f"Got {h.size} heights for {n_markers} marker keypoints.")
     return h

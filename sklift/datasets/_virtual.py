@@ -215,15 +215,16 @@ def make_virtual_views(
         Number of virtual cameras.
     cameras : :class:`~sklift.cameras.Camera` or list of Camera, default=None
         A real rig to draw around: the distances span its cameras' distances to the centre
-        of ``poses`` (from 0.8 times the smallest to 1.2 times the largest) and the focal lengths theirs
-        (0.9 to 1.1 times).  Their positions and orientations are *not* reused: the virtual
-        cameras stand anywhere in ``azimuth`` and ``elevation``.
+        of ``poses`` (from 0.8 times the smallest to 1.2 times the largest) and the focal
+        lengths theirs (0.9 to 1.1 times).  Their positions and orientations are *not*
+        reused: the virtual cameras stand anywhere in ``azimuth`` and ``elevation``.
     azimuth : (low, high), default=(-180, 180)
         Range of the cameras' azimuths about the vertical axis through the centre of
         ``poses``, degrees.
     elevation : (low, high), default=(-90, 85)
         Range of the cameras' elevations above the floor plane seen from the centre of
-        ``poses``, degrees: -90 looks straight up through a glass floor, 0 from the side, 90 straight down.
+        ``poses``, degrees: -90 looks straight up through a glass floor, 0 from the side, 90
+        straight down.
     distance : (low, high), default=None
         Range of the distances to that centre in mm, drawn log-uniformly.  None: from
         ``cameras``, else ``(300, 1000)``.

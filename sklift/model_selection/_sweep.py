@@ -128,8 +128,9 @@ def window_sweep(
         ``test_error_mean``, ``test_error_std`` (MPJPE in z-units and in mm, std with
         ``ddof=1`` over the splits), ``train_error_z_mean``, ``train_error_z_std`` (train rows
         in evaluation mode), ``fit_time`` (mean seconds per fit), ``chunk_size`` and
-        ``n_splits`` (those of the splitter).  ``sweep.attrs["cv_results"]`` holds the ``cv_results_`` of the
-        GridSearchCV of each window, joined (without the ``rank_*`` entries).
+        ``n_splits`` (those of the splitter).  ``sweep.attrs["cv_results"]`` holds the
+        ``cv_results_`` of the GridSearchCV of each window, joined (without the ``rank_*``
+        entries).
 
     See Also
     --------
