@@ -19,6 +19,7 @@ import skops.io as sio
 import torch
 from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.base import clone
+from sklearn.ensemble import BaggingRegressor
 from sklearn.linear_model import Ridge
 from sklearn.pipeline import Pipeline
 from skorch import NeuralNetRegressor
@@ -52,6 +53,10 @@ def _header(path):
 
 def _linear(**kw):
     return LinearLifter(**{"hidden_size": 16, "n_blocks": 1, **SMALL, **kw})
+
+
+def _ensemble():
+    return BaggingRegressor(_linear(), n_estimators=2, bootstrap=False, random_state=0)
 
 
 def _temporal(**kw):
@@ -99,6 +104,12 @@ def _models(mouse, rig):
             pixels,
         ),
         "linear_lifter": (_linear().fit(X2d.to_numpy(), y_depth), "predict", X2d.to_numpy()),
+        # A deep ensemble from scikit-learn's meta-estimator: members that differ by their seed.
+        "view_lifter_ensemble": (
+            ViewLifter("xy", _ensemble()).fit(X2d, Y3d),
+            "predict",
+            X2d,
+        ),
         "pipeline": (pipeline.fit(X2d, y_depth), "predict", X2d),
         "make_lifter": (
             make_lifter("temporal", preset="small", num_threads=1).fit(X2d, y_depth),
@@ -151,7 +162,7 @@ def saved(mouse, rig, tmp_path_factory):
 # in: float64 for the triangulators, float32 (eps 1.2e-7) for the nets.  A wrong weight or a
 # lost setting changes the output by far more.
 _NETS = {"view_lifter_linear", "view_lifter_temporal", "view_lifter_camera", "linear_lifter"}
-_NETS |= {"pipeline", "make_lifter"}
+_NETS |= {"pipeline", "make_lifter", "view_lifter_ensemble"}
 
 
 # ---------------------------------------------------------------------------- round trips
@@ -162,6 +173,7 @@ _NETS |= {"pipeline", "make_lifter"}
         "view_lifter_temporal",
         "view_lifter_camera",
         "linear_lifter",
+        "view_lifter_ensemble",
         "pipeline",
         "make_lifter",
         "orthogonal",
@@ -381,6 +393,20 @@ def test_load_refuses_a_doctored_net(saved, tmp_path, field, value, message):
     path = tmp_path / "doctored.skops"
     path.write_bytes(persistence._dumps(header)[0])
     with pytest.raises(ValueError, match=message):
+        load_model(path)
+
+
+def test_an_ensemble_keeps_its_members_and_refuses_a_doctored_state(saved, tmp_path):
+    folder, models, _ = saved
+    loaded = load_model(folder / "view_lifter_ensemble.skops")
+    members = loaded.lifter_.estimators_
+    assert len(members) == 2 and members[0].random_state != members[1].random_state
+    # What the ensemble's class sets beyond its parameters must be what the class sets.
+    header = _header(folder / "view_lifter_ensemble.skops")
+    header["estimator"].lifter_.estimator_params = ("net_",)
+    path = tmp_path / "doctored.skops"
+    path.write_bytes(persistence._dumps(header)[0])
+    with pytest.raises(ValueError, match=r"BaggingRegressor does not match its class"):
         load_model(path)
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from sklearn.base import BaseEstimator
+from sklearn.ensemble import BaseEnsemble
 
 from sklift.utils._saved_classes import _qualname
 from sklift.utils._saved_net import _SavedNet
@@ -145,12 +146,28 @@ def _is_sklift(obj: Any) -> bool:
     return module == "sklift" or module.startswith("sklift.")
 
 
+def _init_attributes(cls: type) -> dict[str, Any]:
+    """What a class's ``__init__`` sets beyond its parameters, with the value it sets.
+
+    scikit-learn's ensembles (``BaseEnsemble``: bagging, forests) keep ``estimator_params``,
+    the names of the parameters they pass to each member, fixed by the class.  Read from a
+    default instance of the class, never from the file.
+    """
+    if isinstance(cls, type) and issubclass(cls, BaseEnsemble):
+        try:
+            return {"estimator_params": cls().estimator_params}
+        except TypeError:  # an ensemble with a required parameter: nothing to compare with
+            return {}
+    return {}
+
+
 def _check_state(estimator: Any, where: str) -> None:
     """Refuse an estimator whose attributes are not its class's constructor parameters.
 
     An estimator holds each of its ``__init__`` parameters under the same name (``get_params``
     and ``repr`` read them); beyond them, scikit-learn's and sklift's hold only fitted
-    (``name_``) and private (``_name``) attributes.
+    (``name_``) and private (``_name``) attributes, and what :func:`_init_attributes` lists, with
+    the value the class gives it.
     """
     cls = type(estimator)
     try:
@@ -161,8 +178,13 @@ def _check_state(estimator: Any, where: str) -> None:
     missing = sorted(params - attrs.keys())
     unknown = []
     if _is_sklift(estimator) or cls.__module__.split(".")[0] == "sklearn":
+        fixed = _init_attributes(cls)
         unknown = sorted(
-            a for a in attrs if a not in params and not (a.endswith("_") or a.startswith("_"))
+            a
+            for a in attrs
+            if a not in params
+            and not (a.endswith("_") or a.startswith("_"))
+            and not (a in fixed and _same(attrs[a], fixed[a]))
         )
     if missing or unknown:
         problems = [f"missing parameters {missing}"] if missing else []
@@ -173,6 +195,14 @@ def _check_state(estimator: Any, where: str) -> None:
             + f"; {cls.__name__} takes {sorted(params)}): it was saved by another version of "
             "its package or the file was altered"
         )
+
+
+def _same(value: Any, expected: Any) -> bool:
+    """``value == expected`` for the plain values of :func:`_init_attributes` (tuples of str)."""
+    try:
+        return type(value) is type(expected) and bool(value == expected)
+    except (TypeError, ValueError):
+        return False
 
 
 def _check_finite(array: np.ndarray, where: str) -> None:
