@@ -192,10 +192,12 @@ class CameraLifter(_CameraStream, PoseOutputMixin, RegressorMixin, BaseEstimator
 
     On the bundled mouse put in the arena of DANNCE's real six-camera rig, trained on 24
     virtual cameras and the first 80 % of the recording, tested on the last 20 % through each
-    real camera (``benchmarks/bench_cameras.py``), one model lifts every camera to 5.0 to 8.8
-    mm in the arena frame (11.2 to 19.0 mm without ``height_prior``), 0.33 to 0.81 times the
-    error of the same network trained for that camera, and with a smaller pose error on every
-    camera (3.5 to 6.7 mm against 8.0 to 13.6 mm, relative to the centroid).
+    real camera (``benchmarks/bench_cameras.py``, mean over 3 seeds), one model lifts every
+    camera to 5.1 to 9.6 mm in the arena frame (11.2 to 19.0 mm without ``height_prior``, seed
+    0), 0.43 to 0.99 times the error of the same network trained for that camera, and with a
+    smaller pose error on every camera (4.1 to 7.4 mm against 7.9 to 16.8 mm, relative to the
+    centroid).  One seed moves a camera's error by up to 3.5 mm (which real viewpoints the
+    random virtual cameras cover): compare models over several seeds.
 
     Examples
     --------
