@@ -196,8 +196,8 @@ class CameraLifter(_CameraStream, PoseOutputMixin, RegressorMixin, BaseEstimator
     camera to 5.1 to 9.6 mm in the arena frame (11.2 to 19.0 mm without ``height_prior``, seed
     0), 0.43 to 0.99 times the error of the same network trained for that camera, and with a
     smaller pose error on every camera (4.1 to 7.4 mm against 7.9 to 16.8 mm, relative to the
-    centroid).  One seed moves a camera's error by up to 3.5 mm (which real viewpoints the
-    random virtual cameras cover): compare models over several seeds.
+    centroid).  A seed (the virtual cameras drawn, the network's initialisation) moves a
+    camera's error by up to 3.5 mm (std): compare models over several seeds.
 
     Examples
     --------
