@@ -26,7 +26,7 @@ initialisations; the table gives each figure as mean ± std over the seeds (one 
 the worst camera by more than 1 mm).  Writes ``benchmarks/results/cameras.json`` and
 ``cameras.md``.
 
-    PYTHONPATH=$PWD python benchmarks/bench_cameras.py --jobs 2    # 3 seeds, ~15 min on 2 CPU cores
+    PYTHONPATH=$PWD python benchmarks/bench_cameras.py --jobs 2    # 3 seeds, ~12 min on 2 CPU cores
 """
 
 from __future__ import annotations
@@ -84,8 +84,9 @@ def run_seed(seed, args, rig, train, test, arena):
     # calibration_fraction=0: the model kept is the same, fitted once (no return_std needed).
     network = lifter(args.epochs, args.hidden, seed)
     if args.ensemble > 1:
-        # A deep ensemble from scikit-learn's own meta-estimator: every member sees every
-        # row (no bootstrap) and differs by its seed; the prediction is their mean.
+        # A deep ensemble from scikit-learn's own meta-estimator: each member trains on
+        # --ensemble-rows of the rows, drawn without replacement (all of them by default),
+        # and has its own seed; the prediction is their mean.
         network = BaggingRegressor(
             network,
             n_estimators=args.ensemble,
@@ -147,9 +148,8 @@ COLUMNS = {
 }
 
 
-def summary(rows):
+def summary(frame):
     """Per camera: its elevation, and each figure as mean +- std over the seeds."""
-    frame = pd.DataFrame(rows)
     grouped = frame.groupby("camera", sort=False)
     table = pd.DataFrame({"elevation (deg)": grouped["elevation_deg"].first().round(2)})
     for key, title in COLUMNS.items():
@@ -195,8 +195,9 @@ def main(argv=None):
         delayed(run_seed)(seed, args, rig, train, test, arena) for seed in args.seeds
     )
     rows = [row for seed_rows, _ in results for row in seed_rows]
-    table, mean_error = summary(rows)
-    per_seed_max = pd.DataFrame(rows).groupby("seed")["error_invariant"].max()
+    frame = pd.DataFrame(rows)
+    table, mean_error = summary(frame)
+    per_seed_max = frame.groupby("seed")["error_invariant"].max()
     payload = {
         "command": "benchmarks/bench_cameras.py "
         + " ".join(
@@ -217,7 +218,7 @@ def main(argv=None):
         "rows": rows,
         "max_mean_error_invariant": float(mean_error.max()),
         "max_error_invariant_per_seed": {int(k): float(v) for k, v in per_seed_max.items()},
-        "max_ratio": float(pd.DataFrame(rows)["ratio"].max()),
+        "max_ratio": float(frame["ratio"].max()),
         "machine": machine_info(load_average_at_end=os.getloadavg()),
         "total_wall_time_s": round(time.perf_counter() - t0, 1),
     }

@@ -360,7 +360,8 @@ def distance_scale(
     A keypoint far from its typical height in a frame (a paw lifted, the animal rearing) so
     pulls the distance no more than one at ``HUBER_C`` spreads: on
     ``benchmarks/bench_cameras.py`` (seed 0) the worst real camera went from 9.9 to 8.8 mm
-    against the plain least squares.  ``poses`` (n, K, 3), ``center`` (n, 3) or (3,); returns ``(n,)``.
+    against the plain least squares.  ``poses`` (n, K, 3), ``center`` (n, 3) or (3,); returns
+    ``(n,)``.
     """
     center = np.broadcast_to(np.asarray(center, dtype=float), (len(poses), 3))
     a = poses[..., 2] - center[:, 2:3]

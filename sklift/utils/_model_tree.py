@@ -153,7 +153,7 @@ def _init_attributes(cls: type) -> dict[str, Any]:
     the names of the parameters they pass to each member, fixed by the class.  Read from a
     default instance of the class, never from the file.
     """
-    if isinstance(cls, type) and issubclass(cls, BaseEnsemble):
+    if issubclass(cls, BaseEnsemble):
         try:
             return {"estimator_params": cls().estimator_params}
         except TypeError:  # an ensemble with a required parameter: nothing to compare with
